@@ -90,7 +90,11 @@ fn worked_values() {
     // R = 0.3 e_x, s = e_y; spin 2 rad/s about z and spin-up 1 rad/s² about z.
     let s = Sensor::new("a", Vec3::new(0.3, 0.0, 0.0), Vec3::new(0.0, 2.0, 0.0)).unwrap();
     assert_eq!(s.direction(), Vec3::y());
-    let m = Motion::new(Vec3::new(1.0, 2.0, 3.0), Vec3::new(0.0, 0.0, 1.0), Vec3::new(0.0, 0.0, 2.0));
+    let m = Motion::new(
+        Vec3::new(1.0, 2.0, 3.0),
+        Vec3::new(0.0, 0.0, 1.0),
+        Vec3::new(0.0, 0.0, 2.0),
+    );
     // σ_L·e_y = 2, Ω̇ × R = 0.3 e_y, centripetal −1.2 e_x has no y part.
     assert_relative_eq!(s.ideal(&m), 2.3, max_relative = 1e-15);
     assert_eq!(s.lever(), Vec3::new(0.0, 0.0, 0.3));
@@ -99,7 +103,10 @@ fn worked_values() {
 #[test]
 fn invalid_sensors_are_named() {
     let e = Sensor::new("bad", Vec3::zeros(), Vec3::zeros()).unwrap_err();
-    assert_eq!(e.to_string(), "sensor 'bad': sensitive direction has zero length");
+    assert_eq!(
+        e.to_string(),
+        "sensor 'bad': sensitive direction has zero length"
+    );
     let e = Sensor::new("n", Vec3::new(f64::NAN, 0.0, 0.0), Vec3::x()).unwrap_err();
     assert_eq!(e.to_string(), "sensor 'n': position is not finite");
     assert!(Sensor::new("", Vec3::zeros(), Vec3::x()).is_err());

@@ -1,0 +1,1 @@
+//! Placeholder: this crate's doc arrives with its implementation.

@@ -1,0 +1,60 @@
+//! Parsers for flag values shared by several commands.
+
+use kinematics::Vec3;
+
+/// Parses `X,Y,Z` (three finite numbers, negative components allowed) into a vector.
+pub fn parse_vec3(s: &str) -> Result<Vec3, String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        return Err(format!(
+            "expected three comma-separated numbers X,Y,Z, got '{s}'"
+        ));
+    }
+    let mut v = [0.0; 3];
+    for (slot, p) in v.iter_mut().zip(&parts) {
+        *slot = p
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| format!("'{p}' in '{s}' is not a finite number"))?;
+    }
+    Ok(Vec3::new(v[0], v[1], v[2]))
+}
+
+/// Parses a non-negative finite number (a noise level, a length).
+pub fn parse_nonneg(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x >= 0.0 => Ok(x),
+        _ => Err(format!("'{s}' is not a finite non-negative number")),
+    }
+}
+
+/// Parses a strictly positive finite number (a time step, a dimension).
+pub fn parse_positive(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        _ => Err(format!("'{s}' is not a finite positive number")),
+    }
+}
+
+/// Parses a sample count: a whole number of at least 1.
+pub fn parse_count(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<i64>() {
+        Ok(n) if n >= 1 => Ok(n as usize),
+        Ok(n) => Err(format!("the number of samples must be at least 1, got {n}")),
+        Err(_) => Err(format!("'{s}' is not a whole number")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vec3_parses_negative_and_rejects_garbage() {
+        assert_eq!(parse_vec3("-1, 2,3e0").unwrap(), Vec3::new(-1.0, 2.0, 3.0));
+        assert!(parse_vec3("1,2").is_err());
+        assert!(parse_vec3("1,2,nan").is_err());
+        assert!(parse_count("-5").unwrap_err().contains("at least 1"));
+    }
+}

@@ -1,0 +1,92 @@
+//! `gyrofree`: simulate, calibrate and reconstruct from arrays of linear accelerometers.
+//!
+//! The command-line contract (file formats, flags, exit codes) is `shared/design/CLI.md`; this
+//! file only parses the command line and maps failures to one sentence on stderr and an exit
+//! code (0 success, 2 bad input, 1 other failure). Each command lives in its own module under
+//! `cmd/`.
+
+mod args;
+mod cmd;
+mod error;
+mod plot;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use crate::error::CliResult;
+
+/// Gyroscope-free IMU toolkit: simulate, calibrate and reconstruct rigid-body motion from
+/// arrays of linear accelerometers.
+#[derive(Parser, Debug)]
+#[command(name = "gyrofree", version, about, long_about = None)]
+#[command(after_help = "Example:\n  gyrofree demo --out out/demo")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Simulate a motion and the outputs of a layout of accelerometers.
+    Simulate(cmd::simulate::Args),
+    /// Reconstruct σ_L, Ω̇ and Ω at every sample from the outputs of a known layout.
+    Reconstruct(cmd::reconstruct::Args),
+    /// Calibrate each sensor's position and direction from its output under a known motion.
+    Calibrate(cmd::calibrate::Args),
+    /// Layout presets and layout diagnostics.
+    #[command(subcommand)]
+    Layout(cmd::layout::Command),
+    /// Reproduce the paper's examples as tables and SVG figures.
+    Paper(cmd::paper::Args),
+    /// The main job on an embedded default: simulate, calibrate, reconstruct, report and plot.
+    Demo(cmd::demo::Args),
+}
+
+fn run(cli: Cli) -> CliResult {
+    match cli.command {
+        Command::Simulate(a) => cmd::simulate::run(&a),
+        Command::Reconstruct(a) => cmd::reconstruct::run(&a),
+        Command::Calibrate(a) => cmd::calibrate::run(&a),
+        Command::Layout(c) => cmd::layout::run(&c),
+        Command::Paper(a) => cmd::paper::run(&a),
+        Command::Demo(a) => cmd::demo::run(&a),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(
+                e.kind(),
+                ErrorKind::DisplayHelp
+                    | ErrorKind::DisplayVersion
+                    | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+            ) {
+                // Help and version go to stdout as clap renders them.
+                let _ = e.print();
+                let code = if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
+                    2
+                } else {
+                    0
+                };
+                return ExitCode::from(code);
+            }
+            // Bad flags: one sentence (clap's first line), not clap's multi-line report.
+            let text = e.render().to_string();
+            let first = text.lines().next().unwrap_or("invalid command line");
+            let first = first.strip_prefix("error: ").unwrap_or(first);
+            eprintln!("gyrofree: {first} (see --help)");
+            return ExitCode::from(2);
+        }
+    };
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("gyrofree: {}", e.message);
+            ExitCode::from(e.code)
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! Placeholder: filled in by the noise issue (#5).

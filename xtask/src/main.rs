@@ -1,0 +1,142 @@
+//! `cargo xtask <task>`: project automation.
+//!
+//! - `ci`: the steps of `.ci/run` (fmt check, clippy with `-D warnings`, the README's test
+//!   command), run locally.
+//! - `tidy`: repository rules that code review would otherwise police: every Rust file opens with
+//!   a `//!` doc, and crates depend only downward in the layer order of `docs/ARCHITECTURE.md`.
+//! - `report-calib`: Monte Carlo of calibration uncertainty against the reported 1-σ.
+//! - `report-noise`: reconstruction error under noise against the Cramér–Rao bound.
+//! - `report-mounting`: special arrangements under mounting errors, closed form vs general.
+
+mod report_calib;
+mod report_mounting;
+mod report_noise;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::{Context, Result, bail};
+
+/// The crates in layer order: a crate may depend only on crates before it.
+const LAYERS: [&str; 8] = [
+    "kinematics",
+    "testkit",
+    "simgen",
+    "formats",
+    "calib",
+    "recon",
+    "layouts",
+    "gyrofree",
+];
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("xtask lives in the workspace")
+        .to_path_buf()
+}
+
+fn cargo(args: &[&str]) -> Result<()> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    eprintln!("$ cargo {}", args.join(" "));
+    let status = Command::new(cargo)
+        .args(args)
+        .current_dir(root())
+        .status()
+        .context("cannot run cargo")?;
+    if !status.success() {
+        bail!("cargo {} failed", args.join(" "));
+    }
+    Ok(())
+}
+
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
+    for entry in std::fs::read_dir(dir)? {
+        let p = entry?.path();
+        let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        if p.is_dir() {
+            if name != "target" && !name.starts_with('.') {
+                rust_files(&p, out)?;
+            }
+        } else if name.ends_with(".rs") {
+            out.push(p);
+        }
+    }
+    Ok(())
+}
+
+fn tidy() -> Result<()> {
+    let root = root();
+    let mut files = Vec::new();
+    rust_files(&root.join("crates"), &mut files)?;
+    rust_files(&root.join("xtask"), &mut files)?;
+    let mut problems = Vec::new();
+    for f in &files {
+        let text = std::fs::read_to_string(f)?;
+        if !text.starts_with("//!") {
+            problems.push(format!("{} does not open with a `//!` doc", f.display()));
+        }
+    }
+    for dir in std::fs::read_dir(root.join("crates"))? {
+        let manifest = dir?.path().join("Cargo.toml");
+        let Ok(text) = std::fs::read_to_string(&manifest) else {
+            continue;
+        };
+        let name = text
+            .lines()
+            .find_map(|l| l.strip_prefix("name = \""))
+            .and_then(|l| l.strip_suffix('"'))
+            .unwrap_or("");
+        let Some(level) = LAYERS.iter().position(|l| *l == name) else {
+            problems.push(format!("crate {name} is not in the layer list of xtask"));
+            continue;
+        };
+        let mut section = "";
+        for line in text.lines() {
+            if line.starts_with('[') {
+                section = line;
+                continue;
+            }
+            if section != "[dependencies]" {
+                continue;
+            }
+            let dep = line.split(['.', ' ', '=']).next().unwrap_or("");
+            if let Some(d) = LAYERS.iter().position(|l| *l == dep) {
+                if d >= level {
+                    problems.push(format!("{name} depends on {dep}, which is not below it"));
+                }
+            }
+        }
+    }
+    if problems.is_empty() {
+        eprintln!("tidy: {} Rust files, layering respected", files.len());
+        Ok(())
+    } else {
+        bail!("tidy found problems:\n  {}", problems.join("\n  "))
+    }
+}
+
+fn main() -> Result<()> {
+    let task = std::env::args().nth(1).unwrap_or_default();
+    let rest: Vec<String> = std::env::args().skip(2).collect();
+    match task.as_str() {
+        "ci" => {
+            cargo(&["fmt", "--all", "--", "--check"])?;
+            cargo(&[
+                "clippy",
+                "--workspace",
+                "--all-targets",
+                "--",
+                "-D",
+                "warnings",
+            ])?;
+            tidy()?;
+            cargo(&["test", "--workspace"])
+        }
+        "tidy" => tidy(),
+        "report-calib" => report_calib::run(&rest),
+        "report-noise" => report_noise::run(&rest),
+        "report-mounting" => report_mounting::run(&rest),
+        _ => bail!("usage: cargo xtask <ci|tidy|report-calib|report-noise|report-mounting> [args]"),
+    }
+}

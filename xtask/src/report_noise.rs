@@ -1,0 +1,8 @@
+//! Placeholder for the noise report (filled in by its issue).
+
+use anyhow::{Result, bail};
+
+/// Runs the report with its command-line arguments.
+pub fn run(_args: &[String]) -> Result<()> {
+    bail!("the noise report is not built yet")
+}
