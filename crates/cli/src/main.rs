@@ -75,10 +75,18 @@ fn main() -> ExitCode {
                 return ExitCode::from(code);
             }
             // Bad flags: one sentence (clap's first line), not clap's multi-line report.
+            // Clap's report is the message, sometimes continued on indented lines (the missing
+            // arguments), then a blank line and the usage; keep the message and its
+            // continuation on one line.
             let text = e.render().to_string();
-            let first = text.lines().next().unwrap_or("invalid command line");
-            let first = first.strip_prefix("error: ").unwrap_or(first);
-            eprintln!("gyrofree: {first} (see --help)");
+            let message: Vec<&str> = text
+                .lines()
+                .take_while(|l| !l.trim().is_empty() && !l.starts_with("Usage:"))
+                .map(str::trim)
+                .collect();
+            let message = message.join(" ");
+            let message = message.strip_prefix("error: ").unwrap_or(&message);
+            eprintln!("gyrofree: {message} (see --help)");
             return ExitCode::from(2);
         }
     };
