@@ -433,7 +433,7 @@ pub fn write_layout(
     writeln!(out, "{header}")?;
     for (i, s) in layout.sensors().iter().enumerate() {
         let (p, d) = (s.position(), s.direction());
-        let mut row = format!("{}", s.name());
+        let mut row = s.name().to_string();
         for x in [p.x, p.y, p.z, d.x, d.y, d.z] {
             row.push(',');
             row.push_str(&fmt_f64(x));
@@ -508,17 +508,16 @@ impl<R: Read> DataReader<R> {
         for n in layout.names() {
             map.push(table.column(n).expect("checked above"));
         }
-        if !m.allow_extra {
-            if let Some(extra) = table
+        if !m.allow_extra
+            && let Some(extra) = table
                 .header
                 .iter()
                 .find(|h| h.as_str() != "t" && layout.index_of(h).is_none())
-            {
-                return Err(FormatError::file(
-                    path,
-                    format!("column '{extra}' names no sensor of the layout"),
-                ));
-            }
+        {
+            return Err(FormatError::file(
+                path,
+                format!("column '{extra}' names no sensor of the layout"),
+            ));
         }
         Ok(Self {
             table,
@@ -545,19 +544,19 @@ impl<R: Read> DataReader<R> {
             return Ok(None);
         }
         let t = self.table.number(self.t_col)?;
-        if let Some(last) = self.last_t {
-            if t <= last {
-                return Err(FormatError::cell(
-                    &self.table.path,
-                    self.table.line(),
-                    "t",
-                    format!(
-                        "time {} does not increase (previous {})",
-                        fmt_f64(t),
-                        fmt_f64(last)
-                    ),
-                ));
-            }
+        if let Some(last) = self.last_t
+            && t <= last
+        {
+            return Err(FormatError::cell(
+                &self.table.path,
+                self.table.line(),
+                "t",
+                format!(
+                    "time {} does not increase (previous {})",
+                    fmt_f64(t),
+                    fmt_f64(last)
+                ),
+            ));
         }
         self.last_t = Some(t);
         for (slot, &c) in out.iter_mut().zip(&self.map) {
@@ -691,19 +690,19 @@ impl<R: Read> MotionReader<R> {
             return Ok(None);
         }
         let t = self.table.number(self.cols[0])?;
-        if let Some(last) = self.last_t {
-            if t <= last {
-                return Err(FormatError::cell(
-                    &self.table.path,
-                    self.table.line(),
-                    "t",
-                    format!(
-                        "time {} does not increase (previous {})",
-                        fmt_f64(t),
-                        fmt_f64(last)
-                    ),
-                ));
-            }
+        if let Some(last) = self.last_t
+            && t <= last
+        {
+            return Err(FormatError::cell(
+                &self.table.path,
+                self.table.line(),
+                "t",
+                format!(
+                    "time {} does not increase (previous {})",
+                    fmt_f64(t),
+                    fmt_f64(last)
+                ),
+            ));
         }
         self.last_t = Some(t);
         let mut v = [0.0; 9];

@@ -346,8 +346,7 @@ impl Component {
             Component::Steps { initial, steps } => (
                 steps
                     .iter()
-                    .filter(|s| s.t <= t)
-                    .next_back()
+                    .rfind(|s| s.t <= t)
                     .map_or(*initial, |s| s.value),
                 0.0,
             ),
