@@ -1,1 +1,203 @@
-//! Placeholder: filled in by the noise issue (#5).
+//! The `linear` solver: `N ≥ 12`, the six entries of `ΩΩᵀ` as linear unknowns.
+//!
+//! # The estimate
+//!
+//! `q_j(Ω) = Ωᵀ M_j Ω = Σ_ab M_j,ab (ΩΩᵀ)_ab` is linear in the symmetric matrix `Q = ΩΩᵀ`. With
+//! `w = [Q₁₁, Q₂₂, Q₃₃, Q₁₂, Q₁₃, Q₂₃]` and `G_j = [M₁₁, M₂₂, M₃₃, 2M₁₂, 2M₁₃, 2M₂₃]` (of
+//! sensor `j`), the calibrated outputs are `p = [H G] [σ_L; Ω̇; w]`: twelve linear unknowns,
+//! solved by weighted least squares through the pseudo-inverse of `W^{1/2}[H G]` (set up once
+//! from its SVD). `Ω` is the rank-one part of the estimate `Q̂`: `Ω = ±√λ u` for its largest
+//! eigenpair `(λ, u)` (`Ω = 0` when `λ ≤ 0`). The sign is the one closest to the tracked
+//! prediction `Ω_prev + Ω̇_prev·dt`; at the first sample the one closest to
+//! `Options::initial_rate`, or without it (**Decision**) the one whose largest component is
+//! positive. `σ_L` and `Ω̇` are then back-substituted with that `Ω` (as for every solver:
+//! `H_w⁺ W^{1/2}(p − q(Ω))`).
+//!
+//! Exact on noise-free data, but statistically poor: `Q̂` spends six unknowns on three, and the
+//! noise of `Q̂` is not shaped like `ΩΩᵀ` (NOTES §4 measured about 180× the Cramér–Rao bound on
+//! random 12-sensor layouts). It is the cheap non-iterative start for [`crate::ml`].
+//!
+//! `[H G]` is refused for `N < 12` ([`ReconError::TooFewSensors`]), and when it is rank deficient
+//! ([`ReconError::RankDeficient`]); see [`system_matrix`].
+//!
+//! # Example
+//! ```
+//! use kinematics::{Motion, Vec3};
+//! use recon::{Options, Solver, linear::LinearSolver};
+//!
+//! let layout = simgen::random_layout(12, 0.3, 5);
+//! let truth = Motion::new(Vec3::new(0.0, 0.0, 9.8), Vec3::new(1.0, 2.0, 3.0),
+//!                         Vec3::new(-2.0, 0.5, 1.0));
+//! let opts = Options { initial_rate: Some(truth.ang_rate), ..Default::default() };
+//! let mut solver = LinearSolver::new(&layout, &opts).unwrap();
+//! let est = solver.step(0.0, &layout.outputs(&truth)).unwrap();
+//! assert!((est.motion.ang_rate - truth.ang_rate).norm() < 1e-9);
+//! ```
+
+use kinematics::{Layout, Mat3, Motion, Vec3};
+use nalgebra::{DMatrix, SymmetricEigen};
+
+use crate::crb::{check_noise, full_svd, h_matrix};
+use crate::ml::{MAX_CONDITION, Projection, Reduced};
+use crate::{Estimate, Options, ReconError, Solver};
+
+/// The N×12 matrix `[H G]` of the module doc (unweighted): rows `[s_jᵀ, c_jᵀ, G_j]`.
+pub fn system_matrix(layout: &Layout) -> DMatrix<f64> {
+    let h = h_matrix(layout);
+    DMatrix::from_fn(layout.len(), 12, |j, k| {
+        if k < 6 {
+            return h[(j, k)];
+        }
+        let m = layout.sensors()[j].quadratic_form();
+        match k - 6 {
+            0 => m[(0, 0)],
+            1 => m[(1, 1)],
+            2 => m[(2, 2)],
+            3 => 2.0 * m[(0, 1)],
+            4 => 2.0 * m[(0, 2)],
+            _ => 2.0 * m[(1, 2)],
+        }
+    })
+}
+
+/// The linear solver (`--solver linear`).
+#[derive(Clone, Debug)]
+pub struct LinearSolver {
+    proj: Projection,
+    /// `L = (W^{1/2}[H G])⁺ W^{1/2}`, 12×N, applied to calibrated outputs.
+    pinv: DMatrix<f64>,
+    reduced: Reduced,
+    initial: Option<Vec3>,
+    prev: Option<(f64, Motion)>,
+}
+
+impl LinearSolver {
+    /// Sets up the solver; `opts.noise` weights the sensors, `opts.initial_rate` fixes the sign
+    /// at the first sample.
+    pub fn new(layout: &Layout, opts: &Options) -> Result<Self, ReconError> {
+        let n = layout.len();
+        if n < 12 {
+            return Err(ReconError::TooFewSensors {
+                solver: "linear".into(),
+                need: 12,
+                have: n,
+            });
+        }
+        if let Some(sig) = &opts.noise {
+            check_noise(layout, sig)?;
+        }
+        if let Some(w) = opts.initial_rate {
+            if !w.iter().all(|v| v.is_finite()) {
+                return Err(ReconError::NonFinite {
+                    what: "the initial rate".into(),
+                });
+            }
+        }
+        let sw: Vec<f64> = layout
+            .sensors()
+            .iter()
+            .enumerate()
+            .map(|(j, s)| s.scale().abs() / opts.noise.as_ref().map_or(1.0, |v| v[j]))
+            .collect();
+        let mut a = system_matrix(layout);
+        for (j, w) in sw.iter().enumerate() {
+            a.row_mut(j).scale_mut(*w);
+        }
+        let (u, s, v) = full_svd(&a);
+        let tol = n as f64 * f64::EPSILON * s[0];
+        let rank = s.iter().filter(|x| **x > tol).count();
+        if rank < 12 {
+            return Err(ReconError::RankDeficient {
+                matrix: "12-column system [H G]".into(),
+                rank,
+                need: 12,
+                reason: "the layout cannot separate the six products Ω_aΩ_b from σ_L and Ω̇ \
+                         linearly; use the ml or auto solver"
+                    .into(),
+            });
+        }
+        let cond = s[0] / s[11];
+        if cond > MAX_CONDITION {
+            return Err(ReconError::IllConditioned {
+                matrix: "12-column system [H G]".into(),
+                cond,
+                limit: MAX_CONDITION,
+            });
+        }
+        let pinv = DMatrix::from_fn(12, n, |r, j| {
+            (0..12).map(|k| v[(r, k)] * u[(j, k)] / s[k]).sum::<f64>() * sw[j]
+        });
+        let proj = Projection::new(layout, opts.noise.as_deref())?;
+        let reduced = proj.reduce(&vec![0.0; n])?;
+        Ok(Self {
+            proj,
+            pinv,
+            reduced,
+            initial: opts.initial_rate,
+            prev: None,
+        })
+    }
+
+    /// The linear estimate of `ΩΩᵀ` for the raw sample `y`, and `Ω` from its rank-one part with
+    /// the sign convention "largest component positive" (stateless).
+    pub fn rate_estimate(&self, y: &[f64]) -> Result<(Mat3, Vec3), ReconError> {
+        let r = self.proj.reduce(y)?;
+        Ok(self.rank_one(&r.p))
+    }
+
+    fn rank_one(&self, p: &[f64]) -> (Mat3, Vec3) {
+        let mut w = [0.0; 6];
+        for (k, wk) in w.iter_mut().enumerate() {
+            *wk = (0..p.len()).map(|j| self.pinv[(6 + k, j)] * p[j]).sum();
+        }
+        let q = Mat3::new(w[0], w[3], w[4], w[3], w[1], w[5], w[4], w[5], w[2]);
+        let eig = SymmetricEigen::new(q);
+        let i = eig.eigenvalues.imax();
+        let lambda = eig.eigenvalues[i];
+        if lambda <= 0.0 {
+            return (q, Vec3::zeros());
+        }
+        let mut omega = eig.eigenvectors.column(i).into_owned() * lambda.sqrt();
+        if omega[omega.iamax()] < 0.0 {
+            omega = -omega;
+        }
+        (q, omega)
+    }
+}
+
+impl Solver for LinearSolver {
+    fn name(&self) -> &str {
+        "linear"
+    }
+
+    fn step(&mut self, t: f64, y: &[f64]) -> Result<Estimate, ReconError> {
+        if !t.is_finite() {
+            return Err(ReconError::NonFinite {
+                what: "the sample time".into(),
+            });
+        }
+        self.proj.reduce_into(y, &mut self.reduced)?;
+        let reference = match self.prev {
+            Some((tp, mp)) => {
+                if t <= tp {
+                    return Err(ReconError::TimeNotIncreasing { t, previous: tp });
+                }
+                Some(mp.ang_rate + mp.ang_accel * (t - tp))
+            }
+            None => self.initial,
+        };
+        let (_, mut omega) = self.rank_one(&self.reduced.p);
+        if let Some(r) = reference {
+            if omega.dot(&r) < 0.0 {
+                omega = -omega;
+            }
+        }
+        let motion = self.proj.back_substitute(&self.reduced, &omega);
+        self.prev = Some((t, motion));
+        Ok(Estimate {
+            motion,
+            branches: 2,
+            separation: 2.0 * omega.norm(),
+        })
+    }
+}
