@@ -1,0 +1,2 @@
+//! Criterion bench of one-sensor calibration.
+fn main() {}
