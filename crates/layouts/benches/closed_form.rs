@@ -1,0 +1,73 @@
+//! Closed form against the general solvers on the same layout and data: one group, throughput
+//! in samples per second (the ratio is quoted in `docs/layouts.md` and `docs/benchmarks.md`).
+
+use std::hint::black_box;
+
+use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
+use kinematics::{Layout, Vec3};
+use recon::{Options, Solver};
+
+const SAMPLES: usize = 500;
+
+fn record(layout: &Layout) -> (Vec<f64>, Vec<Vec<f64>>, Vec3) {
+    let profile = simgen::MotionProfile::random_sines(3, 3, 15.0, 30.0, 2.0);
+    let opts = simgen::MotionOptions {
+        samples: SAMPLES,
+        dt: 0.002,
+        initial_rate: Vec3::new(1.0, -2.0, 0.5),
+        integrator: simgen::Integrator::Exact,
+        ..simgen::MotionOptions::paper()
+    };
+    let rec = simgen::generate_motion(&profile, &opts).expect("valid profile");
+    let data = simgen::sensor_outputs(layout, &rec.motion, simgen::SensorNoise::None, 0);
+    (rec.t, data, opts.initial_rate)
+}
+
+fn run(mut s: Box<dyn Solver>, t: &[f64], data: &[Vec<f64>]) -> f64 {
+    let mut acc = 0.0;
+    for (ti, y) in t.iter().zip(data) {
+        acc += s
+            .step(*ti, black_box(y))
+            .expect("exact data")
+            .motion
+            .ang_rate
+            .x;
+    }
+    acc
+}
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("closed_form_vs_general");
+    g.throughput(Throughput::Elements(SAMPLES as u64));
+    let cases = [
+        (
+            "ballistometer",
+            layouts::ballistometer(0.1, 0.03).expect("valid"),
+        ),
+        ("3-2-2-2", layouts::three_two_two_two(0.1).expect("valid")),
+    ];
+    for (name, layout) in &cases {
+        let (t, data, w0) = record(layout);
+        let opts = Options {
+            initial_rate: Some(w0),
+            ..Options::default()
+        };
+        for solver in [*name, "pencil", "auto"] {
+            let id = format!("{name}/solver={solver}");
+            g.bench_function(id, |b| {
+                b.iter_batched(
+                    || match layouts::build_solver(solver, layout, &opts) {
+                        Some(s) => s.expect("the layout is the arrangement"),
+                        None => recon::build_solver(solver, layout, &opts).expect("9 sensors"),
+                    },
+                    |s| run(s, &t, &data),
+                    BatchSize::SmallInput,
+                )
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

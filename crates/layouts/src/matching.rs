@@ -1,0 +1,107 @@
+//! Recognising a special arrangement in a layout: which sensor fills which slot of the nominal
+//! geometry, with what sign, and undoing the instrument errors of each.
+
+use kinematics::{Layout, Vec3};
+use recon::ReconError;
+
+/// Tolerance of the arrangement check: every sensitive direction within this angle (rad) of
+/// the nominal one (or its opposite), and every position within this fraction of the
+/// arrangement's size of the nominal point. The closed forms are exact only on the exact
+/// geometry; a measured layout that is off by more should use a general solver.
+pub const ARRANGEMENT_TOL: f64 = 1e-6;
+
+/// Which layout sensor sits in each of the nine slots, and how to turn its raw output into the
+/// ideal reading along the slot's nominal direction: `p = (y − bias)·gain`, `gain = ±1/scale`.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct SlotMap {
+    pub index: [usize; 9],
+    pub gain: [f64; 9],
+    pub bias: [f64; 9],
+}
+
+impl SlotMap {
+    pub fn new(layout: &Layout, index: [usize; 9], sign: [f64; 9]) -> Self {
+        let s = layout.sensors();
+        Self {
+            index,
+            gain: std::array::from_fn(|i| sign[i] / s[index[i]].scale()),
+            bias: std::array::from_fn(|i| s[index[i]].bias()),
+        }
+    }
+
+    /// The ideal slot readings of one sample (checked for length and finiteness).
+    pub fn ideal(&self, n: usize, y: &[f64]) -> Result<[f64; 9], ReconError> {
+        if y.len() != n {
+            return Err(ReconError::WrongLength {
+                expected: n,
+                got: y.len(),
+            });
+        }
+        if let Some(j) = y.iter().position(|v| !v.is_finite()) {
+            return Err(ReconError::NonFinite {
+                what: format!("output {j} of the sample"),
+            });
+        }
+        Ok(std::array::from_fn(|i| {
+            (y[self.index[i]] - self.bias[i]) * self.gain[i]
+        }))
+    }
+
+    /// The 1-σ noise of each slot's ideal reading, from the per-sensor noise in layout order.
+    pub fn noise(&self, noise: &[f64]) -> [f64; 9] {
+        std::array::from_fn(|i| noise[self.index[i]] * self.gain[i].abs())
+    }
+}
+
+/// `+1` or `−1` when `d` is within [`ARRANGEMENT_TOL`] of `±u` (both unit), else `None`.
+pub(crate) fn parallel_sign(d: &Vec3, u: &Vec3) -> Option<f64> {
+    (d.cross(u).norm() <= ARRANGEMENT_TOL).then(|| d.dot(u).signum())
+}
+
+pub(crate) fn not_this(arrangement: &str, reason: impl Into<String>) -> ReconError {
+    ReconError::NotThisArrangement {
+        arrangement: arrangement.into(),
+        reason: reason.into(),
+    }
+}
+
+/// Checks the options common to the closed-form solvers: a finite initial rate, and one finite
+/// non-negative noise value per sensor.
+pub(crate) fn check_options(layout: &Layout, opts: &recon::Options) -> Result<(), ReconError> {
+    if let Some(w) = &opts.initial_rate
+        && !w.iter().all(|v| v.is_finite())
+    {
+        return Err(ReconError::NonFinite {
+            what: "the initial rate".into(),
+        });
+    }
+    if let Some(n) = &opts.noise {
+        if n.len() != layout.len() {
+            return Err(ReconError::BadOption(format!(
+                "{} noise values given for a layout of {} sensors",
+                n.len(),
+                layout.len()
+            )));
+        }
+        if let Some(v) = n.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
+            return Err(ReconError::BadOption(format!(
+                "sensor noise {v} is not a finite non-negative number"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// `dt` since the previous sample, refusing time that does not increase.
+pub(crate) fn time_step(previous: Option<f64>, t: f64) -> Result<Option<f64>, ReconError> {
+    if !t.is_finite() {
+        return Err(ReconError::NonFinite {
+            what: "the sample time".into(),
+        });
+    }
+    match previous {
+        Some(p) if t <= p => Err(ReconError::TimeNotIncreasing { t, previous: p }),
+        Some(p) => Ok(Some(t - p)),
+        None => Ok(None),
+    }
+}
