@@ -46,16 +46,22 @@ fn finite(name: &'static str, value: f64) -> Result<(), PresetError> {
 pub fn ballistometer_slots(rb: f64, ab: f64) -> [(Vec3, Vec3); 9] {
     let h = 0.5 * (rb + ab);
     let d = std::f64::consts::FRAC_1_SQRT_2;
+    // Written out (rather than negated) so that no component is −0 in the CSV.
+    let (x, y, z) = (
+        Vec3::new(-1.0, 0.0, 0.0),
+        Vec3::new(0.0, -1.0, 0.0),
+        Vec3::new(0.0, 0.0, -1.0),
+    );
     [
-        (Vec3::new(0.0, rb, ab), -Vec3::y()),
-        (Vec3::new(rb, ab, 0.0), -Vec3::x()),
-        (Vec3::new(0.0, ab, rb), -Vec3::z()),
-        (Vec3::new(ab, 0.0, rb), -Vec3::z()),
-        (Vec3::new(ab, rb, 0.0), -Vec3::y()),
-        (Vec3::new(rb, 0.0, ab), -Vec3::x()),
-        (Vec3::new(0.0, h, h), -Vec3::new(0.0, d, d)),
-        (Vec3::new(h, 0.0, h), -Vec3::new(d, 0.0, d)),
-        (Vec3::new(h, h, 0.0), -Vec3::new(d, d, 0.0)),
+        (Vec3::new(0.0, rb, ab), y),
+        (Vec3::new(rb, ab, 0.0), x),
+        (Vec3::new(0.0, ab, rb), z),
+        (Vec3::new(ab, 0.0, rb), z),
+        (Vec3::new(ab, rb, 0.0), y),
+        (Vec3::new(rb, 0.0, ab), x),
+        (Vec3::new(0.0, h, h), Vec3::new(0.0, -d, -d)),
+        (Vec3::new(h, 0.0, h), Vec3::new(-d, 0.0, -d)),
+        (Vec3::new(h, h, 0.0), Vec3::new(-d, -d, 0.0)),
     ]
 }
 
