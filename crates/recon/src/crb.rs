@@ -272,7 +272,11 @@ impl CrbModel {
     /// The direction of `Ω` where the bound is largest (see the module doc).
     pub fn worst_direction(&self) -> WorstDirection {
         // Smallest eigenvalue of J_r(u)ᵀJ_r(u): the inverse of the largest variance at |Ω| = 1.
-        let lmin = |u: &Vec3| SymmetricEigen::new(self.projection.normal_matrix(u)).eigenvalues.min();
+        let lmin = |u: &Vec3| {
+            SymmetricEigen::new(self.projection.normal_matrix(u))
+                .eigenvalues
+                .min()
+        };
         const POINTS: usize = 2000;
         let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
         let mut scan: Vec<(f64, Vec3)> = (0..POINTS)
@@ -323,7 +327,11 @@ impl CrbModel {
 
 /// Two unit vectors completing `u` to an orthonormal basis.
 fn tangent_basis(u: &Vec3) -> (Vec3, Vec3) {
-    let a = if u.x.abs() < 0.9 { Vec3::x() } else { Vec3::y() };
+    let a = if u.x.abs() < 0.9 {
+        Vec3::x()
+    } else {
+        Vec3::y()
+    };
     let e1 = u.cross(&a).normalize();
     (e1, u.cross(&e1))
 }

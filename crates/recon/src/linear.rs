@@ -86,12 +86,12 @@ impl LinearSolver {
         if let Some(sig) = &opts.noise {
             check_noise(layout, sig)?;
         }
-        if let Some(w) = opts.initial_rate {
-            if !w.iter().all(|v| v.is_finite()) {
-                return Err(ReconError::NonFinite {
-                    what: "the initial rate".into(),
-                });
-            }
+        if let Some(w) = opts.initial_rate
+            && !w.iter().all(|v| v.is_finite())
+        {
+            return Err(ReconError::NonFinite {
+                what: "the initial rate".into(),
+            });
         }
         let sw: Vec<f64> = layout
             .sensors()
@@ -187,10 +187,10 @@ impl Solver for LinearSolver {
             None => self.initial,
         };
         let (_, mut omega) = self.rank_one(&self.reduced.p);
-        if let Some(r) = reference {
-            if omega.dot(&r) < 0.0 {
-                omega = -omega;
-            }
+        if let Some(r) = reference
+            && omega.dot(&r) < 0.0
+        {
+            omega = -omega;
         }
         let motion = self.proj.back_substitute(&self.reduced, &omega);
         self.prev = Some((t, motion));

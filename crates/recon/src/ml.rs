@@ -14,10 +14,13 @@
 //! ```
 //!
 //! `H` does not depend on `Ω`, so the projected residual `r_ℓ = P_ℓ − ΩᵀA_ℓΩ` has the exact
-//! Jacobian `∂r_ℓ/∂Ω = −2 (A_ℓΩ)ᵀ` and the cost `‖r‖²` the gradient `−4 Σ_ℓ r_ℓ A_ℓ Ω`. [`refine`]
-//! minimises it by Levenberg–Marquardt (Marquardt's diagonal scaling, each step a Householder
-//! least-squares solve of the damped 3-column system, never the normal equations), then
-//! back-substitutes `[σ_L; Ω̇] = H_w⁺ W^{1/2} (p − q(Ω))`. Without noise levels every weight
+//! Jacobian `∂r_ℓ/∂Ω = −2 (A_ℓΩ)ᵀ`, the cost `‖r‖²` the gradient `−4 Σ_ℓ r_ℓ A_ℓ Ω` and the
+//! Hessian `2(J_rᵀJ_r − 2 Σ_ℓ r_ℓ A_ℓ)`. [`refine`] minimises it by Levenberg–Marquardt
+//! (Marquardt's diagonal scaling `diag(J_rᵀJ_r)`) on the *exact* Hessian rather than its
+//! Gauss–Newton part: the residual term is a free 3×3 sum, and without it the iteration
+//! converges only linearly on noisy samples near a poorly resolved direction of `Ω` (a Gauss–
+//! Newton version needed more than 50 iterations on such samples in the property test). It
+//! then back-substitutes `[σ_L; Ω̇] = H_w⁺ W^{1/2} (p − q(Ω))`. Without noise levels every weight
 //! is 1 and the cost is in (m/s²)²; with them it is a χ² with `N − 9` degrees of freedom.
 //!
 //! The cost is even in `Ω`: `refine` converges to the branch whose basin holds its start.
@@ -260,7 +263,8 @@ impl Default for RefineOptions {
 /// Why [`refine`] stopped.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Termination {
-    /// The step (or the decrease of the cost) fell below the tolerance.
+    /// The gradient is at its rounding level, an undamped step fell below the tolerance, or
+    /// no damped step decreases the cost.
     Converged,
     /// The start is a stationary point with a singular Jacobian (`Ω = 0`): nothing to do.
     Stationary,
@@ -306,126 +310,97 @@ pub fn refine_reduced(
             what: "the start of the refinement".into(),
         });
     }
-    let m = proj.equations();
     let mut omega = start;
-    let mut res = vec![0.0; m];
-    let mut jac = vec![[0.0; 3]; m];
-    let eval = |w: &Vec3, res: &mut [f64], jac: &mut [[f64; 3]]| -> f64 {
-        let mut c = 0.0;
-        for ((a, p), (rl, jl)) in proj.a.iter().zip(&r.rhs).zip(res.iter_mut().zip(jac)) {
-            let aw = a * w;
-            *rl = p - w.dot(&aw);
-            *jl = [-2.0 * aw.x, -2.0 * aw.y, -2.0 * aw.z];
-            c += *rl * *rl;
-        }
-        c
-    };
-    let mut cost = eval(&omega, &mut res, &mut jac);
+    let mut model = Model::at(proj, r, &omega);
     let mut lambda = 1e-6;
     let mut iterations = 0;
     let mut termination = Termination::MaxIters;
-    let mut rows = Vec::with_capacity(m + 3);
-    let mut rhs = Vec::with_capacity(m + 3);
-    let mut tres = vec![0.0; m];
-    let mut tjac = vec![[0.0; 3]; m];
     while iterations < opts.max_iters {
-        iterations += 1;
-        // Marquardt scaling: D² = diag(JᵀJ), floored so that a vanishing column still damps.
-        let mut d2 = [0.0f64; 3];
-        for jl in &jac {
-            for k in 0..3 {
-                d2[k] += jl[k] * jl[k];
-            }
+        // A gradient within its own rounding error: no step can do better.
+        if model.gradient.norm() <= 4.0 * model.gradient_rounding {
+            termination = Termination::Converged;
+            break;
         }
-        let dmax = d2.iter().cloned().fold(0.0, f64::max);
+        iterations += 1;
+        let d = model.gn.diagonal();
+        let dmax = d.max();
         if dmax == 0.0 {
+            // J_r = 0 only at Ω = 0, where the gradient vanishes too.
             termination = Termination::Stationary;
             break;
         }
-        rows.clear();
-        rhs.clear();
-        rows.extend_from_slice(&jac);
-        rhs.extend(res.iter().map(|v| -v));
-        for k in 0..3 {
-            let mut row = [0.0; 3];
-            row[k] = (lambda * d2[k].max(1e-12 * dmax)).sqrt();
-            rows.push(row);
-            rhs.push(0.0);
-        }
-        let Some(step) = lstsq3(&mut rows, &mut rhs) else {
-            lambda *= 10.0;
-            continue;
-        };
-        let cand = omega + step;
-        let c = eval(&cand, &mut tres, &mut tjac);
-        if c <= cost {
-            let decrease = cost - c;
-            omega = cand;
-            cost = c;
-            std::mem::swap(&mut res, &mut tres);
-            std::mem::swap(&mut jac, &mut tjac);
-            lambda = (lambda * 0.1).max(1e-15);
-            if step.norm() <= opts.step_tol * omega.norm().max(1.0)
-                || decrease <= 1e-15 * cost
-            {
-                termination = Termination::Converged;
-                break;
+        // Marquardt scaling diag(J_rᵀJ_r), floored so that a vanishing column still damps.
+        let damp = Mat3::from_diagonal(&d.map(|v| v.max(1e-12 * dmax))) * lambda;
+        // No Cholesky factor: the damped exact Hessian is indefinite here, and more damping
+        // moves towards gradient descent.
+        let step = (model.hessian + damp)
+            .cholesky()
+            .map(|chol| -chol.solve(&model.gradient));
+        let next = step.map(|st| (st, Model::at(proj, r, &(omega + st))));
+        match next {
+            Some((st, next)) if next.cost < model.cost => {
+                omega += st;
+                model = next;
+                lambda = (lambda * 0.1).max(1e-15);
+                if st.norm() <= opts.step_tol * omega.norm().max(1.0) && lambda <= 1e-3 {
+                    termination = Termination::Converged;
+                    break;
+                }
             }
-        } else {
-            lambda *= 10.0;
-            if lambda > 1e12 {
-                // No descent is possible along any damped step: a (numerical) minimum.
-                termination = Termination::Converged;
-                break;
+            _ => {
+                lambda *= 10.0;
+                if lambda > 1e12 {
+                    // No damped step decreases the cost: a minimum to rounding precision.
+                    termination = Termination::Converged;
+                    break;
+                }
             }
         }
     }
     Ok(Refined {
         motion: proj.back_substitute(r, &omega),
         iterations,
-        cost,
+        cost: model.cost,
         termination,
     })
 }
 
-/// Least squares `min ‖A x − b‖` for a tall `L×3` matrix by Householder QR, in place.
-/// `None` when `A` is numerically rank deficient.
-fn lstsq3(a: &mut [[f64; 3]], b: &mut [f64]) -> Option<Vec3> {
-    let l = a.len();
-    let scale = a
-        .iter()
-        .flat_map(|r| r.iter())
-        .fold(0.0f64, |s, v| s.max(v.abs()));
-    let mut diag = [0.0; 3];
-    for k in 0..3 {
-        let norm = (k..l).map(|i| a[i][k] * a[i][k]).sum::<f64>().sqrt();
-        if norm <= 1e-14 * scale || norm == 0.0 {
-            return None;
+/// The local quadratic model of the projected cost `C = Σ_ℓ r_ℓ²`, halved: `C/2`, its
+/// gradient `J_rᵀ r`, the Gauss–Newton matrix `J_rᵀ J_r` and the exact half Hessian
+/// `J_rᵀ J_r − 2 Σ_ℓ r_ℓ A_ℓ`.
+struct Model {
+    cost: f64,
+    gradient: Vec3,
+    /// Bound on the rounding error of `gradient`: `Σ_ℓ 4ε(|P_ℓ| + |ΩᵀA_ℓΩ|)·|∂r_ℓ/∂Ω|`.
+    gradient_rounding: f64,
+    gn: Mat3,
+    hessian: Mat3,
+}
+
+impl Model {
+    fn at(proj: &Projection, r: &Reduced, w: &Vec3) -> Self {
+        let mut m = Self {
+            cost: 0.0,
+            gradient: Vec3::zeros(),
+            gradient_rounding: 0.0,
+            gn: Mat3::zeros(),
+            hessian: Mat3::zeros(),
+        };
+        for (a, p) in proj.a.iter().zip(&r.rhs) {
+            let aw = a * w;
+            let q = w.dot(&aw);
+            let rl = p - q;
+            // ∂r_ℓ/∂Ω = −2 A_ℓΩ, ∂²r_ℓ/∂Ω² = −2 A_ℓ.
+            let jl = aw * -2.0;
+            m.gradient_rounding += 4.0 * f64::EPSILON * (p.abs() + q.abs()) * jl.norm();
+            m.cost += rl * rl;
+            m.gradient += jl * rl;
+            m.gn += jl * jl.transpose();
+            m.hessian -= a * (2.0 * rl);
         }
-        let alpha = if a[k][k] > 0.0 { -norm } else { norm };
-        // v = x − α e_k, stored in column k (rows k..l).
-        a[k][k] -= alpha;
-        let vnorm2: f64 = (k..l).map(|i| a[i][k] * a[i][k]).sum();
-        for c in k + 1..3 {
-            let dot: f64 = (k..l).map(|i| a[i][k] * a[i][c]).sum();
-            let f = 2.0 * dot / vnorm2;
-            for i in k..l {
-                a[i][c] -= f * a[i][k];
-            }
-        }
-        let dot: f64 = (k..l).map(|i| a[i][k] * b[i]).sum();
-        let f = 2.0 * dot / vnorm2;
-        for i in k..l {
-            b[i] -= f * a[i][k];
-        }
-        diag[k] = alpha;
+        m.hessian += m.gn;
+        m
     }
-    let mut x = [0.0; 3];
-    for k in (0..3).rev() {
-        let s: f64 = (k + 1..3).map(|c| a[k][c] * x[c]).sum();
-        x[k] = (b[k] - s) / diag[k];
-    }
-    Some(Vec3::new(x[0], x[1], x[2]))
 }
 
 /// The tracked maximum-likelihood solver (`--solver ml`).
@@ -513,5 +488,305 @@ impl Solver for MlSolver {
             branches: 2,
             separation: 2.0 * r.motion.ang_rate.norm(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use kinematics::Sensor;
+    use proptest::prelude::*;
+    use simgen::{SensorNoise, sensor_outputs};
+
+    /// A random direction times `frac·|ω|`: a start within a ball around the truth.
+    fn offset(omega: &Vec3, dir: &Vec3, frac: f64) -> Vec3 {
+        omega + dir.normalize() * (frac * omega.norm())
+    }
+
+    /// Central differences of the projected cost.
+    fn fd_gradient(proj: &Projection, r: &Reduced, w: &Vec3, h: f64) -> Vec3 {
+        Vec3::from_fn(|k, _| {
+            let mut e = Vec3::zeros();
+            e[k] = h;
+            (proj.cost(r, &(w + e)) - proj.cost(r, &(w - e))) / (2.0 * h)
+        })
+    }
+
+    /// `‖J_r‖_F · ‖r‖`: the scale of the gradient `2J_rᵀr` at `w`.
+    fn gradient_scale(proj: &Projection, r: &Reduced, w: &Vec3) -> f64 {
+        proj.normal_matrix(w).trace().sqrt() * proj.cost(r, w).sqrt()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+
+        /// For N ≥ 10, a start within 20 % of |Ω| around the truth converges to the truth on
+        /// exact data and to a stationary point of the projected residual on noisy data.
+        #[test]
+        fn refine_converges_to_truth_and_stationary_points(
+            (layout, truth, dir, frac, seed) in (10usize..=16).prop_flat_map(|n| (
+                testkit::layout(n, 0.3),
+                testkit::motion(10.0, 20.0, 5.0),
+                testkit::unit_vec3(),
+                0.0..0.2f64,
+                any::<u64>(),
+            ))
+        ) {
+            prop_assume!(truth.ang_rate.norm() > 1.0);
+            let proj = match Projection::new(&layout, None) {
+                Ok(p) => p,
+                Err(ReconError::IllConditioned { .. }) => return Err(TestCaseError::reject("ill-conditioned H")),
+                Err(e) => return Err(TestCaseError::fail(e.to_string())),
+            };
+            let start = offset(&truth.ang_rate, &dir, frac);
+            let opts = RefineOptions::default();
+
+            // Exact data: the truth (the cost is zero there and the start lies in its basin).
+            let y = layout.outputs(&truth);
+            let r = refine(&proj, &y, start, &opts).unwrap();
+            prop_assert_eq!(r.termination, Termination::Converged, "exact: {:?} truth {} start {}", r, truth.ang_rate, start);
+            let w = truth.ang_rate.norm();
+            // Quadratic convergence leaves the last step's square: far below 1e-9 relative.
+            prop_assert!((r.motion.ang_rate - truth.ang_rate).norm() <= 1e-9 * w, "got {} truth {} start {} iters {} cost {}", r.motion.ang_rate, truth.ang_rate, start, r.iterations, r.cost);
+            // σ_L, Ω̇ by back-substitution: relative to the output scale (|Ω|²·0.3 m + inputs).
+            let scale = 1.0 + truth.accel.norm() + truth.ang_accel.norm() + w * w;
+            prop_assert!((r.motion.accel - truth.accel).norm() <= 1e-7 * scale);
+            prop_assert!((r.motion.ang_accel - truth.ang_accel).norm() <= 1e-6 * scale);
+
+            // Noisy data: a stationary point, checked against central differences.
+            let noisy = &sensor_outputs(&layout, &[truth], SensorNoise::Gaussian { sigma: 0.01 }, seed)[0];
+            let red = proj.reduce(noisy).unwrap();
+            let r = refine_reduced(&proj, &red, start, &opts).unwrap();
+            prop_assert_eq!(r.termination, Termination::Converged, "noisy: {:?} truth {} start {}", r, truth.ang_rate, start);
+            let wh = r.motion.ang_rate;
+            let g_scale = gradient_scale(&proj, &red, &wh);
+            // h = 1e-6·|Ω|: the truncation error h²/6·|∂³C| with |∂³C| ≲ 24·m·|A|²·|Ω| (about
+            // 1e2 here) is ~1e-10, and the rounding error ε·C/h ~ 1e-13: both far below
+            // 1e-5·‖J‖‖r‖ ~ 1e-6.
+            let fd = fd_gradient(&proj, &red, &wh, 1e-6 * wh.norm());
+            let an = proj.gradient(&red, &wh);
+            prop_assert!(an.norm() <= 1e-6 * g_scale, "analytic gradient {} vs scale {}", an.norm(), g_scale);
+            prop_assert!(fd.norm() <= 1e-5 * g_scale, "fd gradient {} vs scale {}", fd.norm(), g_scale);
+            prop_assert!((r.cost - proj.cost(&red, &wh)).abs() <= 1e-12 * (1.0 + r.cost));
+            // The same branch as the truth: the error is noise-sized, not the distance 2|Ω|
+            // to the mirror branch (0.01 m/s² noise, levers ≥ 0.01 m: far below |Ω|/2).
+            prop_assert!((wh - truth.ang_rate).norm() < 0.5 * w);
+        }
+
+        /// The analytic gradient of the projected cost against central differences, anywhere.
+        #[test]
+        fn gradient_matches_finite_differences(
+            layout in testkit::layout(11, 0.3),
+            truth in testkit::motion(10.0, 20.0, 5.0),
+            w in testkit::vec3(5.0),
+        ) {
+            prop_assume!(w.norm() > 0.5);
+            let Ok(proj) = Projection::new(&layout, None) else {
+                return Err(TestCaseError::reject("ill-conditioned H"));
+            };
+            let red = proj.reduce(&layout.outputs(&truth)).unwrap();
+            let h = 1e-5 * w.norm();
+            let fd = fd_gradient(&proj, &red, &w, h);
+            let an = proj.gradient(&red, &w);
+            // The cost is a quartic: the central difference is exact up to h²·|∂³C|/6 and
+            // rounding ε·C/h, both below 1e-6 of the gradient's scale ‖J‖‖r‖ + ‖J‖².
+            let scale = gradient_scale(&proj, &red, &w) + proj.normal_matrix(&w).trace();
+            prop_assert!((fd - an).norm() <= 1e-6 * scale, "fd {fd} analytic {an}");
+        }
+
+        /// The projected cost equals the full weighted least-squares residual minimised over
+        /// (σ_L, Ω̇) by an independent dense solve, and back-substitution gives its minimiser.
+        #[test]
+        fn projection_equals_full_least_squares(
+            layout in testkit::layout(12, 0.3),
+            truth in testkit::motion(10.0, 20.0, 5.0),
+            w in testkit::vec3(5.0),
+            sig in proptest::collection::vec(0.005..0.05f64, 12),
+            seed in any::<u64>(),
+        ) {
+            let Ok(proj) = Projection::new(&layout, Some(&sig)) else {
+                return Err(TestCaseError::reject("ill-conditioned H"));
+            };
+            let y = &sensor_outputs(&layout, &[truth], SensorNoise::Gaussian { sigma: 0.02 }, seed)[0];
+            let red = proj.reduce(y).unwrap();
+            let n = layout.len();
+            let h = h_matrix(&layout);
+            let hw = DMatrix::from_fn(n, 6, |j, k| h[(j, k)] / sig[j]);
+            let d = nalgebra::DVector::from_fn(n, |j, _| {
+                let s = &layout.sensors()[j];
+                (y[j] - s.ideal(&Motion::new(Vec3::zeros(), Vec3::zeros(), w))) / sig[j]
+            });
+            let x = hw.clone().svd(true, true).solve(&d, 1e-14).unwrap();
+            let full = (&d - &hw * &x).norm_squared();
+            let c = proj.cost(&red, &w);
+            prop_assert!((c - full).abs() <= 1e-9 * (1.0 + full), "projected {c} full {full}");
+            let m = proj.back_substitute(&red, &w);
+            let xs = m.to_array();
+            let xscale = 1.0 + x.norm();
+            for k in 0..6 {
+                prop_assert!((xs[k] - x[k]).abs() <= 1e-9 * xscale);
+            }
+        }
+    }
+
+    fn record(n: usize, seed: u64) -> (Layout, Vec<f64>, Vec<Motion>) {
+        let layout = simgen::random_layout(n, 0.3, seed);
+        let profile = simgen::MotionProfile::random_sines(seed, 3, 5.0, 10.0, 2.0);
+        let opts = simgen::MotionOptions {
+            samples: 400,
+            dt: 0.002,
+            initial_rate: Vec3::new(3.0, -2.0, 4.0),
+            integrator: simgen::Integrator::Exact,
+            ..simgen::MotionOptions::paper()
+        };
+        let rec = simgen::generate_motion(&profile, &opts).unwrap();
+        (layout, rec.t, rec.motion)
+    }
+
+    #[test]
+    fn solver_tracks_exact_record() {
+        for (n, init) in [(9, true), (10, true), (12, false), (24, false)] {
+            let (layout, t, motion) = record(n, 11 + n as u64);
+            let opts = Options {
+                initial_rate: init.then_some(motion[0].ang_rate),
+                ..Default::default()
+            };
+            let mut s = MlSolver::new(&layout, &opts).unwrap();
+            for (ti, m) in t.iter().zip(&motion) {
+                let e = s.step(*ti, &layout.outputs(m)).unwrap();
+                // Exact data: each sample converges to the truth (relative to |Ω| ≈ 5 rad/s).
+                assert!(
+                    (e.motion.ang_rate - m.ang_rate).norm() < 1e-8 * m.ang_rate.norm(),
+                    "n = {n}, t = {ti}: {} vs {}",
+                    e.motion.ang_rate,
+                    m.ang_rate
+                );
+                assert!((e.motion.ang_accel - m.ang_accel).norm() < 1e-6);
+            }
+        }
+    }
+
+    #[test]
+    fn refusals_are_named() {
+        let small = simgen::random_layout(8, 0.3, 1);
+        assert!(matches!(
+            MlSolver::new(
+                &small,
+                &Options {
+                    initial_rate: Some(Vec3::x()),
+                    ..Default::default()
+                }
+            ),
+            Err(ReconError::TooFewSensors {
+                need: 9,
+                have: 8,
+                ..
+            })
+        ));
+        let nine = simgen::random_layout(9, 0.3, 1);
+        let e = MlSolver::new(&nine, &Options::default()).unwrap_err();
+        assert!(
+            matches!(e, ReconError::BadOption(ref m) if m.contains("initial rate")),
+            "{e}"
+        );
+        let bad_noise = Options {
+            initial_rate: Some(Vec3::x()),
+            noise: Some(vec![0.01; 8]),
+        };
+        assert!(matches!(
+            MlSolver::new(&nine, &bad_noise),
+            Err(ReconError::BadOption(_))
+        ));
+        let neg_noise = Options {
+            initial_rate: Some(Vec3::x()),
+            noise: Some(vec![-0.01; 9]),
+        };
+        assert!(matches!(
+            MlSolver::new(&nine, &neg_noise),
+            Err(ReconError::BadOption(_))
+        ));
+        // All sensors at the origin: no lever arms, H has rank 3.
+        let flat = Layout::new(
+            (0..10)
+                .map(|i| {
+                    Sensor::new(
+                        format!("a{i}"),
+                        Vec3::zeros(),
+                        Vec3::new(1.0, i as f64, (i * i) as f64),
+                    )
+                    .unwrap()
+                })
+                .collect(),
+        )
+        .unwrap();
+        assert!(matches!(
+            Projection::new(&flat, None),
+            Err(ReconError::RankDeficient {
+                rank: 3,
+                need: 6,
+                ..
+            })
+        ));
+
+        let opts = Options {
+            initial_rate: Some(Vec3::x()),
+            ..Default::default()
+        };
+        let mut s = MlSolver::new(&nine, &opts).unwrap();
+        assert!(matches!(
+            s.step(0.0, &[0.0; 8]),
+            Err(ReconError::WrongLength {
+                expected: 9,
+                got: 8
+            })
+        ));
+        let mut y = vec![0.0; 9];
+        y[3] = f64::NAN;
+        assert!(matches!(s.step(0.0, &y), Err(ReconError::NonFinite { .. })));
+        s.step(1.0, &[0.0; 9]).unwrap();
+        assert!(matches!(
+            s.step(1.0, &[0.0; 9]),
+            Err(ReconError::TimeNotIncreasing { .. })
+        ));
+        assert!(
+            refine(
+                &Projection::new(&nine, None).unwrap(),
+                &[0.0; 9],
+                Vec3::new(f64::NAN, 0.0, 0.0),
+                &RefineOptions::default()
+            )
+            .is_err()
+        );
+    }
+
+    #[test]
+    fn instrument_errors_are_removed() {
+        let base = simgen::random_layout(10, 0.3, 4);
+        let layout = Layout::new(
+            base.sensors()
+                .iter()
+                .enumerate()
+                .map(|(i, s)| {
+                    s.with_instrument(0.1 * i as f64 - 0.3, 1.0 + 0.01 * i as f64 - 0.05)
+                        .unwrap()
+                })
+                .collect(),
+        )
+        .unwrap();
+        let truth = Motion::new(
+            Vec3::new(0.5, 1.0, 9.8),
+            Vec3::new(-3.0, 2.0, 1.0),
+            Vec3::new(1.0, 2.0, -4.0),
+        );
+        let proj = Projection::new(&layout, None).unwrap();
+        let r = refine(
+            &proj,
+            &layout.outputs(&truth),
+            truth.ang_rate * 0.9,
+            &RefineOptions::default(),
+        )
+        .unwrap();
+        assert!((r.motion.ang_rate - truth.ang_rate).norm() < 1e-9);
+        assert!((r.motion.accel - truth.accel).norm() < 1e-8);
     }
 }
