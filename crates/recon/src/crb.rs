@@ -341,3 +341,203 @@ fn tangent_basis(u: &Vec3) -> (Vec3, Vec3) {
 pub fn crb(layout: &Layout, rate: &Vec3, sigma: &[f64]) -> Result<Crb, ReconError> {
     CrbModel::new(layout, sigma)?.at(rate)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ml::{RefineOptions, refine};
+    use kinematics::Motion;
+    use proptest::prelude::*;
+    use simgen::{SensorNoise, sensor_outputs};
+
+    /// The Fisher matrix from a central-difference Jacobian of the instrument outputs.
+    fn fd_fisher(layout: &Layout, m: &Motion, sigma: &[f64]) -> DMatrix<f64> {
+        let x = m.to_array();
+        let n = layout.len();
+        let mut j = DMatrix::zeros(n, 9);
+        for k in 0..9 {
+            let h = 1e-6 * (1.0 + x[k].abs());
+            let (mut xp, mut xm) = (x, x);
+            xp[k] += h;
+            xm[k] -= h;
+            let (yp, ym) = (
+                layout.outputs(&Motion::from_array(&xp)),
+                layout.outputs(&Motion::from_array(&xm)),
+            );
+            for r in 0..n {
+                j[(r, k)] = (yp[r] - ym[r]) / (2.0 * h) / sigma[r];
+            }
+        }
+        j.transpose() * j
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(32))]
+
+        /// The bound equals the inverse of a Fisher matrix built from a finite-difference
+        /// Jacobian (instrument scale factors included), and its Ω block equals the cheap
+        /// Schur-complement route of `rate_bound`.
+        #[test]
+        fn bound_matches_finite_difference_fisher(
+            (layout, m, sigma) in (9usize..=16).prop_flat_map(|n| (
+                testkit::layout(n, 0.3),
+                testkit::motion(10.0, 20.0, 5.0),
+                proptest::collection::vec(0.005..0.05f64, n),
+            )),
+            scale in 0.9..1.1f64,
+        ) {
+            prop_assume!(m.ang_rate.norm() > 1.0);
+            let layout = Layout::new(layout.sensors().iter().map(|s| s.with_instrument(0.2, scale).unwrap()).collect()).unwrap();
+            let Ok(model) = CrbModel::new(&layout, &sigma) else {
+                return Err(TestCaseError::reject("ill-conditioned H"));
+            };
+            let b = match model.at(&m.ang_rate) {
+                Ok(b) => b,
+                Err(ReconError::RankDeficient { .. }) => return Err(TestCaseError::reject("singular rate")),
+                Err(e) => return Err(TestCaseError::fail(e.to_string())),
+            };
+            let f = fd_fisher(&layout, &m, &sigma);
+            // The outputs are quadratic: central differences are exact up to rounding
+            // (~ε·|y|/h ≈ 1e-9 relative), so F·cov = I to ~cond(F)·1e-9.
+            let prod = &f * DMatrix::from_fn(9, 9, |i, j| b.covariance[(i, j)]);
+            let cond = conditioning(&f).condition;
+            prop_assume!(cond < 1e6);
+            let err = (prod - DMatrix::<f64>::identity(9, 9)).norm();
+            prop_assert!(err <= 1e-8 * cond, "‖F·cov − I‖ = {err}, cond {cond}");
+            let rb = model.rate_bound(&m.ang_rate);
+            prop_assert!((rb * rb - b.rate_mse()).abs() <= 1e-8 * b.rate_mse(), "{} vs {}", rb * rb, b.rate_mse());
+        }
+    }
+
+    /// Monte Carlo: ML estimates from the truth on noisy samples have the bound's covariance
+    /// (the model is nearly linear at this noise level, so ML is efficient).
+    #[test]
+    fn monte_carlo_covariance_matches_bound() {
+        let layout = simgen::random_layout(12, 0.3, 21);
+        let m = Motion::new(
+            Vec3::new(1.0, 2.0, 9.8),
+            Vec3::new(5.0, -3.0, 2.0),
+            Vec3::new(2.0, -3.0, 4.0),
+        );
+        let sigma = 0.01;
+        let model = CrbModel::uniform(&layout, sigma).unwrap();
+        let bound = model.at(&m.ang_rate).unwrap();
+        let proj = Projection::new(&layout, None).unwrap();
+        const TRIALS: usize = 4000;
+        let ys = sensor_outputs(
+            &layout,
+            &vec![m; TRIALS],
+            SensorNoise::Gaussian { sigma },
+            5,
+        );
+        let mut sum = SMatrix::<f64, 9, 9>::zeros();
+        for y in &ys {
+            let r = refine(&proj, y, m.ang_rate, &RefineOptions::default()).unwrap();
+            let d = SMatrix::<f64, 9, 1>::from_fn(|i, _| r.motion.to_array()[i] - m.to_array()[i]);
+            sum += d * d.transpose();
+        }
+        let cov = sum / TRIALS as f64;
+        // A sample variance of 4000 draws has relative standard error √(2/4000) ≈ 2.2 %;
+        // 10 % is about 4.5 standard errors on each diagonal entry.
+        for i in 0..9 {
+            let ratio = cov[(i, i)] / bound.covariance[(i, i)];
+            assert!((ratio - 1.0).abs() < 0.1, "entry {i}: MC/CRB = {ratio}");
+        }
+        let tr: f64 = (6..9).map(|i| cov[(i, i)]).sum();
+        assert!(
+            (tr / bound.rate_mse() - 1.0).abs() < 0.06,
+            "trace ratio {}",
+            tr / bound.rate_mse()
+        );
+    }
+
+    #[test]
+    fn worst_direction_finds_the_cone_for_nine_sensors() {
+        let nine = simgen::random_layout(9, 0.3, 8);
+        let model = CrbModel::uniform(&nine, 0.01).unwrap();
+        let w = model.worst_direction();
+        assert!(w.singular && w.rate_sigma_at_unit_rate.is_infinite());
+        // On the cone det[A₁u, A₂u, A₃u] = 0 (relative to the product of the column norms).
+        let proj = Projection::new(&nine, None).unwrap();
+        let a = proj.forms();
+        let cols =
+            Mat3::from_columns(&[a[0] * w.direction, a[1] * w.direction, a[2] * w.direction]);
+        let norms: f64 = cols.column_iter().map(|c| c.norm()).product();
+        assert!(
+            cols.determinant().abs() <= 1e-6 * norms,
+            "det {}",
+            cols.determinant()
+        );
+        assert!(
+            model.rate_bound(&(w.direction * 2.0))
+                > 1e3 * model.rate_bound(&(Vec3::new(1.0, 1.0, 1.0).normalize() * 2.0))
+        );
+    }
+
+    #[test]
+    fn worst_direction_is_a_maximum_for_sixteen_sensors() {
+        let layout = simgen::random_layout(16, 0.3, 8);
+        let model = CrbModel::uniform(&layout, 0.01).unwrap();
+        let w = model.worst_direction();
+        assert!(!w.singular && w.rate_sigma_at_unit_rate.is_finite());
+        let b = model.at(&w.direction).unwrap();
+        // The largest 1-σ at unit rate: √λ_max of the Ω block.
+        let block = b.covariance.fixed_view::<3, 3>(6, 6).into_owned();
+        let worst = SymmetricEigen::new(block).eigenvalues.max().sqrt();
+        assert!((worst / w.rate_sigma_at_unit_rate - 1.0).abs() < 1e-6);
+        let mut rng = simgen::rng(3, simgen::Stream::Design);
+        use rand::RngExt;
+        for _ in 0..300 {
+            let u = Vec3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
+            if u.norm() < 0.1 {
+                continue;
+            }
+            let b = model.at(&u.normalize()).unwrap();
+            let block = b.covariance.fixed_view::<3, 3>(6, 6).into_owned();
+            let s = SymmetricEigen::new(block).eigenvalues.max().sqrt();
+            assert!(
+                s <= w.rate_sigma_at_unit_rate * (1.0 + 1e-6),
+                "{s} > {}",
+                w.rate_sigma_at_unit_rate
+            );
+        }
+    }
+
+    #[test]
+    fn refusals() {
+        let layout = simgen::random_layout(10, 0.3, 1);
+        let model = CrbModel::uniform(&layout, 0.01).unwrap();
+        assert!(matches!(
+            model.at(&Vec3::zeros()),
+            Err(ReconError::RankDeficient { .. })
+        ));
+        assert!(model.rate_bound(&Vec3::zeros()).is_infinite());
+        assert!(matches!(
+            model.at(&Vec3::new(f64::NAN, 0.0, 0.0)),
+            Err(ReconError::NonFinite { .. })
+        ));
+        assert!(matches!(
+            CrbModel::uniform(&layout, 0.0),
+            Err(ReconError::BadOption(_))
+        ));
+        assert!(matches!(
+            CrbModel::new(&layout, &[0.01; 3]),
+            Err(ReconError::BadOption(_))
+        ));
+        assert!(matches!(
+            CrbModel::uniform(&simgen::random_layout(8, 0.3, 1), 0.01),
+            Err(ReconError::TooFewSensors { .. })
+        ));
+        // The bound scales as σ/|Ω| for Ω and as σ for σ_L (at large |Ω|, the Ω block decouples).
+        let b1 = model.at(&Vec3::new(1.0, 2.0, 3.0)).unwrap();
+        let b2 = CrbModel::uniform(&layout, 0.02)
+            .unwrap()
+            .at(&Vec3::new(2.0, 4.0, 6.0))
+            .unwrap();
+        assert!((b2.ang_rate - b1.ang_rate).norm() <= 1e-9 * b1.ang_rate.norm());
+    }
+}

@@ -201,3 +201,111 @@ impl Solver for LinearSolver {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use kinematics::Sensor;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+
+        /// Exact data: the 12-column solve and the rank-one part give the truth, with the sign
+        /// of the initial rate.
+        #[test]
+        fn exact_data_give_the_truth(
+            (layout, truth) in (12usize..=20).prop_flat_map(|n| (
+                testkit::layout(n, 0.3),
+                testkit::motion(10.0, 20.0, 5.0),
+            ))
+        ) {
+            prop_assume!(truth.ang_rate.norm() > 0.5);
+            let opts = Options { initial_rate: Some(truth.ang_rate), ..Default::default() };
+            let mut s = match LinearSolver::new(&layout, &opts) {
+                Ok(s) => s,
+                Err(ReconError::IllConditioned { .. }) => return Err(TestCaseError::reject("ill-conditioned")),
+                Err(e) => return Err(TestCaseError::fail(e.to_string())),
+            };
+            let e = s.step(0.0, &layout.outputs(&truth)).unwrap();
+            let w = truth.ang_rate.norm();
+            // Rounding through a condition number ≤ 1e8 layout: generous 1e-7 relative.
+            prop_assert!((e.motion.ang_rate - truth.ang_rate).norm() <= 1e-7 * w);
+            let (q, _) = s.rate_estimate(&layout.outputs(&truth)).unwrap();
+            let qt = truth.ang_rate * truth.ang_rate.transpose();
+            prop_assert!((q - qt).norm() <= 1e-7 * (1.0 + w * w));
+        }
+    }
+
+    #[test]
+    fn sign_is_tracked_and_first_sign_follows_the_convention() {
+        let layout = simgen::random_layout(14, 0.3, 2);
+        let mut s = LinearSolver::new(&layout, &Options::default()).unwrap();
+        let m = Motion::new(
+            Vec3::zeros(),
+            Vec3::new(0.0, 0.0, -100.0),
+            Vec3::new(-1.0, 0.5, 0.2),
+        );
+        // No initial rate: the largest component is made positive.
+        let e = s.step(0.0, &layout.outputs(&m)).unwrap();
+        assert!((e.motion.ang_rate + m.ang_rate).norm() < 1e-9);
+        // q is even in Ω: the mirror branch has the same Ω̇ and σ_L.
+        assert!((e.motion.ang_accel - m.ang_accel).norm() < 1e-6);
+        // Decelerating through zero (between k = 4 and 5) and out the other side: the prediction
+        // Ω_prev + Ω̇_prev·dt keeps the sign continuous.
+        let (mut w, dt) = (-m.ang_rate, 0.001);
+        let acc = m.ang_rate * 230.0;
+        for k in 1..20 {
+            w += acc * dt;
+            let mk = Motion::new(Vec3::zeros(), acc, w);
+            let e = s.step(k as f64 * dt, &layout.outputs(&mk)).unwrap();
+            assert!(
+                (e.motion.ang_rate - w).norm() < 1e-9 * (1.0 + w.norm()),
+                "k = {k}"
+            );
+        }
+    }
+
+    #[test]
+    fn refusals_are_named() {
+        let eleven = simgen::random_layout(11, 0.3, 1);
+        assert!(matches!(
+            LinearSolver::new(&eleven, &Options::default()),
+            Err(ReconError::TooFewSensors {
+                need: 12,
+                have: 11,
+                ..
+            })
+        ));
+        // Six generic sensors, each twice: H has rank 6 but [H G] only rank 6 < 12.
+        let six = simgen::random_layout(6, 0.3, 3);
+        let twice = Layout::new(
+            (0..12)
+                .map(|i| {
+                    let s = &six.sensors()[i % 6];
+                    Sensor::new(format!("b{i}"), s.position(), s.direction()).unwrap()
+                })
+                .collect(),
+        )
+        .unwrap();
+        assert!(matches!(
+            LinearSolver::new(&twice, &Options::default()),
+            Err(ReconError::RankDeficient {
+                rank: 6,
+                need: 12,
+                ..
+            })
+        ));
+        let twelve = simgen::random_layout(12, 0.3, 1);
+        let mut s = LinearSolver::new(&twelve, &Options::default()).unwrap();
+        assert!(matches!(
+            s.step(0.0, &[1.0; 3]),
+            Err(ReconError::WrongLength { .. })
+        ));
+        s.step(0.0, &[1.0; 12]).unwrap();
+        assert!(matches!(
+            s.step(-1.0, &[1.0; 12]),
+            Err(ReconError::TimeNotIncreasing { .. })
+        ));
+    }
+}
