@@ -131,7 +131,8 @@ fn main() -> Result<()> {
                 "warnings",
             ])?;
             tidy()?;
-            cargo(&["test", "--workspace"])
+            cargo(&["test", "--workspace"])?;
+            cargo(&["test", "--workspace", "--benches", "-q"])
         }
         "tidy" => tidy(),
         "report-calib" => report_calib::run(&rest),
