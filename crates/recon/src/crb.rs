@@ -23,8 +23,12 @@
 //! # Worst direction
 //!
 //! Because `J_r` is linear in `Ω = ρu`, `cov(Ω̂) ⪰ ρ⁻² (J_r(u)ᵀ J_r(u))⁻¹`: every layout has a
-//! direction `u` of `Ω` where the bound is largest. For `N = 9` (`J_r` square) it is unbounded on
-//! the cone `det[A₁u, A₂u, A₃u] = 0`; for `N ≥ 10` it is generically finite.
+//! direction `u` of `Ω` where the bound is largest. It is unbounded where `J_r(u)` loses rank,
+//! i.e. where some `v ≠ 0` has `uᵀA_ℓv = 0` for every `ℓ`: `N − 6` bilinear equations on the
+//! four dimensions of `(u, v)` (two unit vectors). For `N = 9` that leaves a curve: the cone
+//! `det[A₁u, A₂u, A₃u] = 0`. For `N = 10` it leaves isolated directions, which exist on most
+//! random layouts (11 of 12 tested), so even a 10-sensor layout has rates it cannot resolve.
+//! From `N = 11` on there are generically none and the worst bound is finite.
 //! [`CrbModel::worst_direction`] scans a Fibonacci lattice of the half sphere (the bound is even
 //! in `u`) and polishes the worst point by a shrinking pattern search.
 //!
