@@ -72,6 +72,16 @@ pub enum ReconError {
         /// Sample time.
         t: f64,
     },
+    /// An iterative solver did not converge at a sample.
+    #[error("the {solver} solver did not converge at t = {t}: {reason}")]
+    NotConverged {
+        /// Solver name.
+        solver: String,
+        /// Sample time.
+        t: f64,
+        /// What failed.
+        reason: String,
+    },
     /// No solver of that name.
     #[error("unknown solver '{name}' (known: {known})")]
     UnknownSolver {

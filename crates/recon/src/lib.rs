@@ -1,12 +1,100 @@
-//! Placeholder crate doc: the reconstruction helper replaces this with the math (paper pp. 11–14,
-//! NOTES §4) and an example.
+//! Reconstruction of `σ_L`, `Ω̇` and `Ω` at every sample from the outputs of a known layout of
+//! N ≥ 9 uni-axial accelerometers (NLR-TP-98343 pp. 11–14; NOTES §4).
+//!
+//! # The math
+//! Sensor `j` at `R_j` with unit direction `s_j` reads `p_j = s_j·σ_L + c_j·Ω̇ + Ωᵀ M_j Ω` with
+//! `c_j = R_j × s_j` and `M_j = ½(s_j R_jᵀ + R_j s_jᵀ) − (s_j·R_j) I` (crate `kinematics`).
+//! Stacked: `p = H [σ_L; Ω̇] + q(Ω)`, `H_j = [s_jᵀ c_jᵀ]` (eq. 15).
+//!
+//! - **Elimination** ([`Elimination`], once per layout): the SVD of `H` gives `K`, an
+//!   orthonormal basis of its left null space, and `Kᵀ p = Kᵀ q(Ω)` is the set of `N − 6`
+//!   quadratic equations `Ωᵀ A_ℓ Ω = P_ℓ`, `A_ℓ = Σ_j K_jℓ M_j`, `P_ℓ = K_ℓᵀ p` (eq. 16). A
+//!   layout whose `H` has rank < 6 or a condition number above [`elimination::MAX_CONDITION`] is
+//!   refused with the reason.
+//! - **Every branch** ([`Pencil`]): the equations are even, so `±Ω` always solve them together.
+//!   For N = 9 there are up to 8 real solutions. With `Ω = ρu`, `|u| = 1`, two combinations of
+//!   the equations free of `P` are conics in `u`; a degenerate member of their pencil (a root of a
+//!   cubic) splits into two lines, each line meets another member in at most two points, and
+//!   `ρ² > 0` follows from any equation. Every candidate is polished by Gauss–Newton on all
+//!   `N − 6` equations. For N > 9 the conics come from three well-conditioned combinations.
+//! - **Tracking** ([`track`]): from `Ω` at the first sample, the candidate kept at each sample is
+//!   the one nearest `Ω_prev + dt (Ω̇_prev + Ω̇_k)/2`, with each candidate's own back-substituted
+//!   `Ω̇_k`; close branches are detected and the prediction carried through them; a candidate the
+//!   dynamics rule out is never taken.
+//! - **Back-substitution**: `[σ_L; Ω̇] = H⁺ (p − q(Ω))` ([`Elimination::back_substitute`]).
+//!
+//! # Solvers
+//! Every solver implements [`Solver`] and is built by name with [`build_solver`]:
+//! `auto` (default: all branches plus a Newton solve from the prediction, tracked),
+//! `pencil` (all branches from the pencil alone, tracked), `vreeburg` (the paper's planar
+//! decomposition, eq. 17–23, faithful, with its weaknesses measured in
+//! `docs/reconstruction.md`), and `ml`, `linear` from the noise part of the crate. Units are SI
+//! (m, m/s², rad/s, rad/s²); all vectors are in the body frame of the layout. Instrument bias
+//! and scale of the layout are removed before solving. What is not covered here: noise
+//! weighting (see [`ml`]) and the special closed-form arrangements (crate `layouts`).
+//!
+//! # Example
+//! ```
+//! use kinematics::{Motion, Vec3};
+//! use recon::{Options, Solver, build_solver};
+//!
+//! let layout = simgen::random_layout(9, 0.3, 7);
+//! let truth = Motion::new(
+//!     Vec3::new(1.0, -2.0, 9.81),
+//!     Vec3::new(0.5, 0.2, -1.0),
+//!     Vec3::new(2.0, -1.0, 3.0),
+//! );
+//! let opts = Options { initial_rate: Some(truth.ang_rate), ..Options::default() };
+//! let mut solver = build_solver("auto", &layout, &opts).unwrap();
+//! let est = solver.step(0.0, &layout.outputs(&truth)).unwrap();
+//! assert!((est.motion.ang_rate - truth.ang_rate).norm() < 1e-9);
+//! assert!((est.motion.ang_accel - truth.ang_accel).norm() < 1e-8);
+//! assert!(est.branches >= 2 && est.branches % 2 == 0); // ±Ω at least
+//! ```
 
+mod auto;
+pub mod elimination;
 mod error;
+pub mod pencil;
+pub mod quadratic;
 mod solver;
+pub mod track;
+pub mod vreeburg;
 
 pub mod crb;
 pub mod linear;
 pub mod ml;
 
+pub use auto::{AutoSolver, PencilSolver};
+pub use elimination::Elimination;
 pub use error::ReconError;
+pub use pencil::{Branch, Pencil};
 pub use solver::{Estimate, Options, Solver};
+pub use vreeburg::VreeburgSolver;
+
+use kinematics::Layout;
+
+/// The names [`build_solver`] knows, the default first.
+pub const SOLVER_NAMES: [&str; 5] = ["auto", "pencil", "vreeburg", "ml", "linear"];
+
+/// Builds the solver called `name` for `layout`; the constructor does the per-layout work and
+/// refuses a layout it cannot serve.
+pub fn build_solver(
+    name: &str,
+    layout: &Layout,
+    opts: &Options,
+) -> Result<Box<dyn Solver>, ReconError> {
+    Ok(match name {
+        "auto" => Box::new(AutoSolver::new(layout, opts)?),
+        "pencil" => Box::new(PencilSolver::new(layout, opts)?),
+        "vreeburg" => Box::new(VreeburgSolver::new(layout, opts)?),
+        "ml" => Box::new(ml::MlSolver::new(layout, opts)?),
+        "linear" => Box::new(linear::LinearSolver::new(layout, opts)?),
+        _ => {
+            return Err(ReconError::UnknownSolver {
+                name: name.into(),
+                known: SOLVER_NAMES.join(", "),
+            });
+        }
+    })
+}

@@ -1,0 +1,218 @@
+//! The `pencil` and `auto` solvers: every real branch at each sample, then the tracked choice.
+
+use kinematics::{Layout, Motion};
+
+use crate::pencil::{Branch, Pencil};
+use crate::track::Tracker;
+use crate::{Elimination, Estimate, Options, ReconError, Solver};
+
+/// Checks the options every solver shares; returns the largest per-sensor noise (0 without).
+pub(crate) fn check_options(layout: &Layout, opts: &Options) -> Result<f64, ReconError> {
+    if let Some(w) = opts.initial_rate {
+        if !w.iter().all(|v| v.is_finite()) {
+            return Err(ReconError::NonFinite {
+                what: "the initial rate".into(),
+            });
+        }
+    }
+    match &opts.noise {
+        None => Ok(0.0),
+        Some(s) if s.len() != layout.len() => Err(ReconError::BadOption(format!(
+            "{} noise levels given for a layout of {} sensors",
+            s.len(),
+            layout.len()
+        ))),
+        Some(s) => {
+            if let Some(bad) = s.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
+                return Err(ReconError::BadOption(format!(
+                    "noise level {bad} is not a finite non-negative number"
+                )));
+            }
+            Ok(s.iter().copied().fold(0.0, f64::max))
+        }
+    }
+}
+
+pub(crate) fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// The common machinery of [`PencilSolver`] and [`AutoSolver`].
+#[derive(Clone, Debug)]
+struct Tracked {
+    elim: Elimination,
+    pencil: Pencil,
+    tracker: Tracker,
+    noise_tol: f64,
+    p: Vec<f64>,
+    big_p: Vec<f64>,
+    branches: Vec<Branch>,
+    candidates: Vec<Motion>,
+}
+
+impl Tracked {
+    fn new(solver: &str, layout: &Layout, opts: &Options) -> Result<Self, ReconError> {
+        if layout.len() < 9 {
+            return Err(ReconError::TooFewSensors {
+                solver: solver.into(),
+                need: 9,
+                have: layout.len(),
+            });
+        }
+        let sigma = check_options(layout, opts)?;
+        let elim = Elimination::new(layout)?;
+        let pencil = Pencil::new(&elim)?;
+        let m = elim.equations();
+        // With white noise of at most σ per sensor, each P_ℓ = K_ℓᵀ p carries noise of at most
+        // σ (K has orthonormal columns), so the residual of the true branch over m equations
+        // stays below 4σ√m except with negligible probability.
+        let noise_tol = 4.0 * sigma * (m as f64).sqrt();
+        Ok(Self {
+            p: vec![0.0; elim.sensors()],
+            big_p: vec![0.0; m],
+            elim,
+            pencil,
+            tracker: Tracker::new(opts.initial_rate),
+            noise_tol,
+            branches: Vec::new(),
+            candidates: Vec::new(),
+        })
+    }
+
+    fn step(&mut self, t: f64, y: &[f64], seed_prediction: bool) -> Result<Estimate, ReconError> {
+        self.tracker.check_time(t)?;
+        self.elim.ideal_outputs(y, &mut self.p)?;
+        self.elim.project(&self.p, &mut self.big_p);
+        let mut seeds = Vec::with_capacity(2);
+        if seed_prediction {
+            if let Some(w) = self.tracker.predict(t) {
+                seeds.push(w);
+                seeds.push(-w);
+            }
+        }
+        self.pencil.branches(
+            self.elim.a(),
+            &self.big_p,
+            &seeds,
+            norm(&self.p),
+            self.noise_tol,
+            &mut self.branches,
+        );
+        self.candidates.clear();
+        for b in &self.branches {
+            self.candidates.push(self.elim.motion(&self.p, &b.omega));
+        }
+        let (elim, p) = (&self.elim, &self.p);
+        let (motion, decision) = self
+            .tracker
+            .choose(t, &self.candidates, |w| elim.motion(p, w))?;
+        Ok(Estimate {
+            motion,
+            branches: self.branches.len(),
+            separation: decision.separation,
+        })
+    }
+}
+
+/// `pencil`: every real branch from the pencil of conics alone (no seed from the prediction),
+/// with the tracked choice. Its branches at the last sample are available from
+/// [`PencilSolver::branches`].
+#[derive(Clone, Debug)]
+pub struct PencilSolver {
+    inner: Tracked,
+}
+
+impl PencilSolver {
+    /// Builds the solver for `layout` (N ≥ 9, `H` of full rank).
+    pub fn new(layout: &Layout, opts: &Options) -> Result<Self, ReconError> {
+        Ok(Self {
+            inner: Tracked::new("pencil", layout, opts)?,
+        })
+    }
+
+    /// Every real branch found at the last sample.
+    pub fn branches(&self) -> &[Branch] {
+        &self.inner.branches
+    }
+
+    /// The elimination of this solver's layout.
+    pub fn elimination(&self) -> &Elimination {
+        &self.inner.elim
+    }
+}
+
+impl Solver for PencilSolver {
+    fn name(&self) -> &str {
+        "pencil"
+    }
+    fn step(&mut self, t: f64, y: &[f64]) -> Result<Estimate, ReconError> {
+        self.inner.step(t, y, false)
+    }
+}
+
+/// `auto` (the default): every real branch from the pencil plus a Newton solve started from
+/// the tracked prediction (NOTES §4: together they found every branch), the tracked choice,
+/// and for N ≥ 10 the maximum-likelihood refinement of the chosen branch (issue #5).
+#[derive(Debug)]
+pub struct AutoSolver {
+    inner: Tracked,
+    ml: Option<crate::ml::Projection>,
+}
+
+impl AutoSolver {
+    /// Builds the solver for `layout` (N ≥ 9, `H` of full rank).
+    pub fn new(layout: &Layout, opts: &Options) -> Result<Self, ReconError> {
+        let inner = Tracked::new("auto", layout, opts)?;
+        let ml = if layout.len() >= 10 {
+            Some(crate::ml::Projection::new(layout, opts.noise.as_deref())?)
+        } else {
+            None
+        };
+        Ok(Self { inner, ml })
+    }
+
+    /// Every real branch found at the last sample.
+    pub fn branches(&self) -> &[Branch] {
+        &self.inner.branches
+    }
+
+    /// The elimination of this solver's layout.
+    pub fn elimination(&self) -> &Elimination {
+        &self.inner.elim
+    }
+
+    /// The maximum-likelihood refinement of the tracked branch for N ≥ 10 (issue #5's
+    /// [`crate::ml::refine`], weighted by `Options::noise` when given). On exact data it
+    /// returns the tracked branch; a refinement that fails or leaves the branch's basin (moves
+    /// further than the distance to the nearest other branch) is not used.
+    fn refine(&self, y: &[f64], estimate: Estimate) -> Result<Estimate, ReconError> {
+        let Some(proj) = &self.ml else {
+            return Ok(estimate);
+        };
+        let refined = crate::ml::refine(
+            proj,
+            y,
+            estimate.motion.ang_rate,
+            &crate::ml::RefineOptions::default(),
+        )?;
+        let moved = (refined.motion.ang_rate - estimate.motion.ang_rate).norm();
+        if refined.motion.is_finite() && moved < 0.5 * estimate.separation {
+            Ok(Estimate {
+                motion: refined.motion,
+                ..estimate
+            })
+        } else {
+            Ok(estimate)
+        }
+    }
+}
+
+impl Solver for AutoSolver {
+    fn name(&self) -> &str {
+        "auto"
+    }
+    fn step(&mut self, t: f64, y: &[f64]) -> Result<Estimate, ReconError> {
+        let e = self.inner.step(t, y, true)?;
+        self.refine(y, e)
+    }
+}

@@ -1,0 +1,226 @@
+//! Branch tracking (NOTES §4): the branch kept at each sample is the one the integral of `Ω̇`
+//! predicts, using each candidate's own back-substituted `Ω̇`.
+//!
+//! With the previous state `(Ω_prev, Ω̇_prev)` and the interval `dt`, candidate `k` (with its
+//! own `Ω̇_k = [H⁺(p − q(Ω_k))]_Ω̇`) is predicted at `Ω̂_k = Ω_prev + dt (Ω̇_prev + Ω̇_k)/2`
+//! (the trapezoid rule) and missed by `d_k = |Ω_k − Ω̂_k|`; the smallest miss wins.
+//!
+//! - **Ambiguity**: when a second candidate misses by less than three times the larger of the
+//!   winner's miss and the recent prediction error, the prediction cannot tell them apart (two
+//!   branches crossing, or `±Ω` near `Ω = 0`). The winner is reported, but the state carried
+//!   to the next sample is the prediction `Ω̂`, not the candidate, until the branches separate.
+//! - **No jump**: when even the best candidate misses by more than a hundred times the recent
+//!   prediction error (and more than 1e-4 of `max(|Ω|, 1 rad/s)`), the dynamics rule every
+//!   candidate out; the tracker then coasts on the prediction instead of jumping branch.
+//! - **First sample**: the candidate nearest the given initial rate; without one, the candidate
+//!   of smallest `|Ω|` (a record usually starts near rest), signed so that its largest
+//!   component is positive. The sign of `Ω` is then a convention.
+
+use kinematics::{Motion, Vec3};
+
+use crate::ReconError;
+
+/// Factor by which a second candidate's miss must exceed the winner's to count as distinct.
+const AMBIGUITY_FACTOR: f64 = 3.0;
+/// Factor over the recent prediction error beyond which a candidate is ruled out.
+const GATE_FACTOR: f64 = 100.0;
+/// Absolute floor of the gate, relative to `max(|Ω|, 1 rad/s)`: the trapezoid's own error on a
+/// smooth record (dt³|Ω⃛|/12) stays far below it at kHz sampling, while the spurious branches
+/// of NOTES §4 pass at up to 0.1 rad/s.
+const GATE_FLOOR: f64 = 1e-4;
+/// Per-sample decay of the remembered prediction error.
+const ERROR_DECAY: f64 = 0.95;
+
+#[derive(Clone, Copy, Debug)]
+struct State {
+    t: f64,
+    omega: Vec3,
+    ang_accel: Vec3,
+}
+
+/// What the tracker decided at one sample.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Decision {
+    /// The index of the chosen candidate; `None` when the tracker coasted on its prediction.
+    pub index: Option<usize>,
+    /// Whether another candidate was too close to the prediction to be told apart.
+    pub ambiguous: bool,
+    /// Distance (rad/s) from the reported `Ω` to the nearest other candidate.
+    pub separation: f64,
+}
+
+/// The branch tracker: feed it the candidate motions of each sample in time order.
+#[derive(Clone, Debug, Default)]
+pub struct Tracker {
+    initial_rate: Option<Vec3>,
+    state: Option<State>,
+    error: f64,
+}
+
+impl Tracker {
+    /// A tracker that starts from `initial_rate` (or from the first-sample rule without it).
+    pub fn new(initial_rate: Option<Vec3>) -> Self {
+        Self {
+            initial_rate,
+            state: None,
+            error: 0.0,
+        }
+    }
+
+    /// The first-order prediction `Ω_prev + dt Ω̇_prev` at time `t` (a seed for Newton), or the
+    /// initial rate before the first sample.
+    pub fn predict(&self, t: f64) -> Option<Vec3> {
+        match self.state {
+            Some(s) => Some(s.omega + s.ang_accel * (t - s.t)),
+            None => self.initial_rate,
+        }
+    }
+
+    /// Checks `t` against the previous sample time.
+    pub fn check_time(&self, t: f64) -> Result<(), ReconError> {
+        if !t.is_finite() {
+            return Err(ReconError::NonFinite {
+                what: "the sample time".into(),
+            });
+        }
+        if let Some(s) = self.state {
+            if t <= s.t {
+                return Err(ReconError::TimeNotIncreasing { t, previous: s.t });
+            }
+        }
+        Ok(())
+    }
+
+    /// Chooses among `candidates` at time `t`; `motion_at` back-substitutes a motion for an
+    /// arbitrary `Ω` (used when coasting). Returns the reported motion and the decision.
+    pub fn choose(
+        &mut self,
+        t: f64,
+        candidates: &[Motion],
+        motion_at: impl Fn(&Vec3) -> Motion,
+    ) -> Result<(Motion, Decision), ReconError> {
+        self.check_time(t)?;
+        let separation = |k: usize| {
+            candidates
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != k)
+                .map(|(_, c)| (c.ang_rate - candidates[k].ang_rate).norm())
+                .fold(f64::INFINITY, f64::min)
+        };
+        let Some(prev) = self.state else {
+            if candidates.is_empty() {
+                return Err(ReconError::NoRealSolution { t });
+            }
+            let k = match self.initial_rate {
+                Some(w0) => argmin(candidates.iter().map(|c| (c.ang_rate - w0).norm())),
+                None => first_sample_rule(candidates),
+            };
+            let m = candidates[k];
+            self.state = Some(State {
+                t,
+                omega: m.ang_rate,
+                ang_accel: m.ang_accel,
+            });
+            return Ok((
+                m,
+                Decision {
+                    index: Some(k),
+                    ambiguous: false,
+                    separation: separation(k),
+                },
+            ));
+        };
+        let dt = t - prev.t;
+        let predicted = |c: &Motion| prev.omega + (prev.ang_accel + c.ang_accel) * (dt / 2.0);
+        let misses: Vec<f64> = candidates
+            .iter()
+            .map(|c| (c.ang_rate - predicted(c)).norm())
+            .collect();
+        let scale = prev.omega.norm().max(1.0);
+        let gate = (GATE_FACTOR * self.error).max(GATE_FLOOR * scale);
+        let best = (!misses.is_empty()).then(|| argmin(misses.iter().copied()));
+        match best {
+            Some(k) if misses[k] <= gate => {
+                let d1 = misses[k];
+                let limit = AMBIGUITY_FACTOR * d1.max(self.error) + 1e-12 * scale;
+                let ambiguous = misses
+                    .iter()
+                    .enumerate()
+                    .any(|(j, &d)| j != k && d <= limit);
+                let m = candidates[k];
+                self.error = d1.max(ERROR_DECAY * self.error);
+                self.state = Some(State {
+                    t,
+                    omega: if ambiguous { predicted(&m) } else { m.ang_rate },
+                    ang_accel: m.ang_accel,
+                });
+                Ok((
+                    m,
+                    Decision {
+                        index: Some(k),
+                        ambiguous,
+                        separation: separation(k),
+                    },
+                ))
+            }
+            _ => {
+                // Coast: every candidate is ruled out by the dynamics.
+                let first = motion_at(&(prev.omega + prev.ang_accel * dt));
+                let w = prev.omega + (prev.ang_accel + first.ang_accel) * (dt / 2.0);
+                let m = motion_at(&w);
+                self.state = Some(State {
+                    t,
+                    omega: w,
+                    ang_accel: m.ang_accel,
+                });
+                let sep = candidates
+                    .iter()
+                    .map(|c| (c.ang_rate - w).norm())
+                    .fold(f64::INFINITY, f64::min);
+                Ok((
+                    m,
+                    Decision {
+                        index: None,
+                        ambiguous: true,
+                        separation: sep,
+                    },
+                ))
+            }
+        }
+    }
+}
+
+fn argmin(values: impl Iterator<Item = f64>) -> usize {
+    values
+        .enumerate()
+        .fold(
+            (0, f64::INFINITY),
+            |(bi, bv), (i, v)| {
+                if v < bv { (i, v) } else { (bi, bv) }
+            },
+        )
+        .0
+}
+
+/// Smallest `|Ω|`; among a `±` pair the one whose largest-magnitude component is positive.
+fn first_sample_rule(candidates: &[Motion]) -> usize {
+    let key = |c: &Motion| {
+        let w = c.ang_rate;
+        let big = w
+            .iter()
+            .copied()
+            .fold(0.0f64, |a, v| if v.abs() > a.abs() { v } else { a });
+        // Sort by magnitude first (relative tie tolerance), then prefer a positive component.
+        (w.norm(), if big >= 0.0 { 0.0 } else { 1.0 })
+    };
+    let mut best = 0;
+    for (i, c) in candidates.iter().enumerate().skip(1) {
+        let (n, s) = key(c);
+        let (bn, bs) = key(&candidates[best]);
+        if n < bn * (1.0 - 1e-9) || (n <= bn * (1.0 + 1e-9) && s < bs) {
+            best = i;
+        }
+    }
+    best
+}
