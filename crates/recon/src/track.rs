@@ -12,9 +12,15 @@
 //! - **No jump**: when even the best candidate misses by more than a hundred times the recent
 //!   prediction error (and more than 1e-4 of `max(|Ω|, 1 rad/s)`), the dynamics rule every
 //!   candidate out; the tracker then coasts on the prediction instead of jumping branch.
+//!   After [`MAX_COAST`] coasted samples in a row the prediction has drifted too far to trust;
+//!   the tracker then re-acquires the candidate nearest its prediction (reported as ambiguous).
 //! - **First sample**: the candidate nearest the given initial rate; without one, the candidate
 //!   of smallest `|Ω|` (a record usually starts near rest), signed so that its largest
-//!   component is positive. The sign of `Ω` is then a convention.
+//!   component is positive, so the first sample's sign is a convention. At the second sample
+//!   the first sample's candidates are reconsidered: the pair of candidates (first, second)
+//!   most consistent with `Ω̇` integrating to `Ω` is taken, which fixes the sign from then on
+//!   (`±Ω` share `Ω̇`, so the wrong sign misses by `2 dt |Ω̇|`; with `Ω̇ = 0` the sign stays
+//!   undetermined and the choice is flagged ambiguous).
 
 use kinematics::{Motion, Vec3};
 
@@ -30,6 +36,8 @@ const GATE_FACTOR: f64 = 100.0;
 const GATE_FLOOR: f64 = 1e-4;
 /// Per-sample decay of the remembered prediction error.
 const ERROR_DECAY: f64 = 0.95;
+/// Most consecutive samples the tracker coasts on its prediction before re-acquiring.
+pub const MAX_COAST: usize = 5;
 
 #[derive(Clone, Copy, Debug)]
 struct State {
@@ -55,6 +63,9 @@ pub struct Tracker {
     initial_rate: Option<Vec3>,
     state: Option<State>,
     error: f64,
+    /// The first sample's time and candidates, kept when there was no initial rate.
+    pending: Option<(f64, Vec<Motion>)>,
+    coasting: usize,
 }
 
 impl Tracker {
@@ -64,6 +75,8 @@ impl Tracker {
             initial_rate,
             state: None,
             error: 0.0,
+            pending: None,
+            coasting: 0,
         }
     }
 
@@ -108,6 +121,26 @@ impl Tracker {
                 .map(|(_, c)| (c.ang_rate - candidates[k].ang_rate).norm())
                 .fold(f64::INFINITY, f64::min)
         };
+        if let Some((t1, first)) = self.pending.take() {
+            // Reconsider the first sample: the candidate that best integrates to one of ours.
+            let dt = t - t1;
+            let miss = |a: &Motion| {
+                candidates
+                    .iter()
+                    .map(|c| {
+                        (c.ang_rate - a.ang_rate - (a.ang_accel + c.ang_accel) * (dt / 2.0)).norm()
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            };
+            if !candidates.is_empty() {
+                let i = argmin(first.iter().map(miss));
+                self.state = Some(State {
+                    t: t1,
+                    omega: first[i].ang_rate,
+                    ang_accel: first[i].ang_accel,
+                });
+            }
+        }
         let Some(prev) = self.state else {
             if candidates.is_empty() {
                 return Err(ReconError::NoRealSolution { t });
@@ -122,6 +155,9 @@ impl Tracker {
                 omega: m.ang_rate,
                 ang_accel: m.ang_accel,
             });
+            if self.initial_rate.is_none() {
+                self.pending = Some((t, candidates.to_vec()));
+            }
             return Ok((
                 m,
                 Decision {
@@ -140,19 +176,30 @@ impl Tracker {
         let scale = prev.omega.norm().max(1.0);
         let gate = (GATE_FACTOR * self.error).max(GATE_FLOOR * scale);
         let best = (!misses.is_empty()).then(|| argmin(misses.iter().copied()));
+        let reacquire = self.coasting >= MAX_COAST;
         match best {
-            Some(k) if misses[k] <= gate => {
+            Some(k) if misses[k] <= gate || reacquire => {
                 let d1 = misses[k];
                 let limit = AMBIGUITY_FACTOR * d1.max(self.error) + 1e-12 * scale;
-                let ambiguous = misses
-                    .iter()
-                    .enumerate()
-                    .any(|(j, &d)| j != k && d <= limit);
+                let ambiguous = reacquire
+                    || misses
+                        .iter()
+                        .enumerate()
+                        .any(|(j, &d)| j != k && d <= limit);
                 let m = candidates[k];
-                self.error = d1.max(ERROR_DECAY * self.error);
+                self.error = if reacquire {
+                    d1
+                } else {
+                    d1.max(ERROR_DECAY * self.error)
+                };
+                self.coasting = 0;
                 self.state = Some(State {
                     t,
-                    omega: if ambiguous { predicted(&m) } else { m.ang_rate },
+                    omega: if ambiguous && !reacquire {
+                        predicted(&m)
+                    } else {
+                        m.ang_rate
+                    },
                     ang_accel: m.ang_accel,
                 });
                 Ok((
@@ -169,6 +216,10 @@ impl Tracker {
                 let first = motion_at(&(prev.omega + prev.ang_accel * dt));
                 let w = prev.omega + (prev.ang_accel + first.ang_accel) * (dt / 2.0);
                 let m = motion_at(&w);
+                if !m.is_finite() {
+                    return Err(ReconError::NoRealSolution { t });
+                }
+                self.coasting += 1;
                 self.state = Some(State {
                     t,
                     omega: w,

@@ -139,7 +139,7 @@ fn bad_input_is_an_error() {
 }
 
 /// Without an initial rate the first sample takes the branch of smallest |Ω| with its largest
-/// component positive.
+/// component positive; from the second sample on the dynamics fix the sign.
 #[test]
 fn first_sample_rule_without_initial_rate() {
     let layout = simgen::random_layout(12, 0.3, 8);
@@ -153,4 +153,21 @@ fn first_sample_rule_without_initial_rate() {
     );
     assert_eq!(e.branches, 2);
     assert!((e.separation - 2.0 * m.ang_rate.norm()).abs() < 1e-9);
+
+    let rec = smooth_record(3, 300, 1e-3, 8.0);
+    let rec: Vec<_> = rec.into_iter().skip(100).collect();
+    for n in [9, 12] {
+        let layout = simgen::random_layout(n, 0.3, 21);
+        let mut s = build_solver("auto", &layout, &Options::default()).unwrap();
+        for (i, (t, m)) in rec.iter().enumerate() {
+            let e = s.step(*t, &layout.outputs(m)).unwrap();
+            if i >= 1 {
+                assert!(
+                    is_exact(&e.motion, m),
+                    "N={n} sample {i}: {:?}",
+                    rel_errors(&e.motion, m)
+                );
+            }
+        }
+    }
 }
