@@ -22,9 +22,16 @@ fn record(seed: u64) -> Vec<(f64, Motion)> {
         seed,
         ..MotionOptions::default()
     };
-    let rec = generate_motion(&MotionProfile::random_sines(seed, 3, 10.0, 10.0, 2.0), &opts)
-        .expect("valid profile");
-    let peak = rec.motion.iter().map(|m| m.ang_rate.norm()).fold(0.0, f64::max);
+    let rec = generate_motion(
+        &MotionProfile::random_sines(seed, 3, 10.0, 10.0, 2.0),
+        &opts,
+    )
+    .expect("valid profile");
+    let peak = rec
+        .motion
+        .iter()
+        .map(|m| m.ang_rate.norm())
+        .fold(0.0, f64::max);
     let k = 10.0 / peak;
     rec.t
         .iter()

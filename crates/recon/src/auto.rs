@@ -8,12 +8,12 @@ use crate::{Elimination, Estimate, Options, ReconError, Solver};
 
 /// Checks the options every solver shares; returns the largest per-sensor noise (0 without).
 pub(crate) fn check_options(layout: &Layout, opts: &Options) -> Result<f64, ReconError> {
-    if let Some(w) = opts.initial_rate {
-        if !w.iter().all(|v| v.is_finite()) {
-            return Err(ReconError::NonFinite {
-                what: "the initial rate".into(),
-            });
-        }
+    if let Some(w) = opts.initial_rate
+        && !w.iter().all(|v| v.is_finite())
+    {
+        return Err(ReconError::NonFinite {
+            what: "the initial rate".into(),
+        });
     }
     match &opts.noise {
         None => Ok(0.0),
@@ -84,11 +84,9 @@ impl Tracked {
         self.elim.ideal_outputs(y, &mut self.p)?;
         self.elim.project(&self.p, &mut self.big_p);
         let mut seeds = Vec::with_capacity(2);
-        if seed_prediction {
-            if let Some(w) = self.tracker.predict(t) {
-                seeds.push(w);
-                seeds.push(-w);
-            }
+        if seed_prediction && let Some(w) = self.tracker.predict(t) {
+            seeds.push(w);
+            seeds.push(-w);
         }
         self.pencil.branches(
             self.elim.a(),

@@ -96,10 +96,10 @@ impl Tracker {
                 what: "the sample time".into(),
             });
         }
-        if let Some(s) = self.state {
-            if t <= s.t {
-                return Err(ReconError::TimeNotIncreasing { t, previous: s.t });
-            }
+        if let Some(s) = self.state
+            && t <= s.t
+        {
+            return Err(ReconError::TimeNotIncreasing { t, previous: s.t });
         }
         Ok(())
     }

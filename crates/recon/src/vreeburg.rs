@@ -395,10 +395,10 @@ impl Solver for VreeburgSolver {
                 what: "the sample time".into(),
             });
         }
-        if let Some((tp, _)) = self.prev {
-            if t <= tp {
-                return Err(ReconError::TimeNotIncreasing { t, previous: tp });
-            }
+        if let Some((tp, _)) = self.prev
+            && t <= tp
+        {
+            return Err(ReconError::TimeNotIncreasing { t, previous: tp });
         }
         self.elim.ideal_outputs(y, &mut self.p)?;
         self.elim.project(&self.p, &mut self.big_p);

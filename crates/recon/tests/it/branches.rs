@@ -55,13 +55,12 @@ fn multistart(a: &[Mat3], p: &[f64], rng: &mut ChaCha8Rng) -> Vec<Vec3> {
         } else {
             rng.random_range(0.1..30.0)
         };
-        if let Some(w) = newton(a, p, u * rho * rng.random_range(0.7..1.3)) {
-            if !roots
+        if let Some(w) = newton(a, p, u * rho * rng.random_range(0.7..1.3))
+            && !roots
                 .iter()
                 .any(|r| (r - w).norm() < 1e-6 * w.norm().max(1e-3))
-            {
-                roots.push(w);
-            }
+        {
+            roots.push(w);
         }
     }
     roots
