@@ -115,10 +115,10 @@ pub fn run(args: &Args) -> CliResult {
             .write(t, &est.motion, &[est.branches as f64, est.separation])
             .map_err(write_err)?;
         count += 1;
-        if let Some(bar) = &progress {
-            if count % 1000 == 0 {
-                bar.set_position(count);
-            }
+        if let Some(bar) = &progress
+            && count.is_multiple_of(1000)
+        {
+            bar.set_position(count);
         }
     }
     writer.finish().map_err(write_err)?;
