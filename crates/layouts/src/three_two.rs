@@ -285,28 +285,56 @@ impl ThreeTwoSolver {
         w
     }
 
-    /// Iterated extended Kalman update of the prediction `(prior, cov)` by the products `z`.
+    /// The correction of the prediction `(prior, cov)` by the products `z`: the maximum a
+    /// posteriori `Ω` of `‖z − h(Ω)‖²_{R⁻¹} + ‖Ω − Ω⁻‖²_{P⁻⁻¹}` (an iterated extended Kalman
+    /// update), found by Levenberg–Marquardt so that inconsistent products (noise, mounting
+    /// errors) cannot make it diverge; the posterior covariance is the inverse Hessian.
     fn update(&self, prior: Vec3, cov: Mat3, z: &Vec3) -> (Vec3, Mat3) {
-        let r = self.cov_products;
+        let weight = self
+            .cov_products
+            .try_inverse()
+            .expect("positive definite: every sensor has noise ≥ DEFAULT_NOISE");
+        // A floor on the prior variance keeps its inverse finite when Ω⁻ is given exactly.
+        let floor = (1e-12 * (1.0 + prior.norm())).powi(2);
+        let Some(info) = (cov + Mat3::identity() * floor).try_inverse() else {
+            return (prior, cov);
+        };
+        let cost = |w: &Vec3| {
+            let r = z - products(w);
+            let d = w - prior;
+            r.dot(&(weight * r)) + d.dot(&(info * d))
+        };
         let mut w = prior;
-        let mut gain = Mat3::zeros();
-        let mut jac = products_jacobian(&w);
-        for _ in 0..30 {
-            jac = products_jacobian(&w);
-            let s = jac * cov * jac.transpose() + r;
-            let Some(s_inv) = s.try_inverse() else {
+        let mut f = cost(&w);
+        let mut lambda = 1e-6;
+        for _ in 0..100 {
+            let jac = products_jacobian(&w);
+            let hess = jac.transpose() * weight * jac + info;
+            let grad = jac.transpose() * weight * (z - products(&w)) - info * (w - prior);
+            let damped = hess + Mat3::from_diagonal(&hess.diagonal()) * lambda;
+            let Some(step) = damped.try_inverse().map(|m| m * grad) else {
                 break;
             };
-            gain = cov * jac.transpose() * s_inv;
-            let next = prior + gain * (z - products(&w) - jac * (prior - w));
-            let step = (next - w).norm();
-            w = next;
-            if step <= 1e-15 * (1.0 + w.norm()) {
-                break;
+            let next = w + step;
+            let f_next = cost(&next);
+            if f_next <= f {
+                let small = step.norm() <= 1e-15 * (1.0 + w.norm());
+                w = next;
+                f = f_next;
+                lambda = (lambda / 3.0).max(1e-12);
+                if small {
+                    break;
+                }
+            } else {
+                lambda *= 4.0;
+                if lambda > 1e12 {
+                    break;
+                }
             }
         }
-        let a = Mat3::identity() - gain * jac;
-        let post = a * cov * a.transpose() + gain * r * gain.transpose();
+        let jac = products_jacobian(&w);
+        let hess = jac.transpose() * weight * jac + info;
+        let post = hess.try_inverse().unwrap_or(cov);
         (w, (post + post.transpose()) * 0.5)
     }
 }
