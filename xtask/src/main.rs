@@ -101,10 +101,10 @@ fn tidy() -> Result<()> {
                 continue;
             }
             let dep = line.split(['.', ' ', '=']).next().unwrap_or("");
-            if let Some(d) = LAYERS.iter().position(|l| *l == dep) {
-                if d >= level {
-                    problems.push(format!("{name} depends on {dep}, which is not below it"));
-                }
+            if let Some(d) = LAYERS.iter().position(|l| *l == dep)
+                && d >= level
+            {
+                problems.push(format!("{name} depends on {dep}, which is not below it"));
             }
         }
     }

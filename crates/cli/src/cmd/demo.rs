@@ -144,7 +144,6 @@ pub fn run(args: &Args) -> CliResult {
     let opts = recon::Options {
         initial_rate: Some(w0),
         noise: Some(vec![TEST_NOISE; N_SENSORS]),
-        ..Default::default()
     };
     println!("reconstruction (solver auto), RMS error over the run:");
     println!(
