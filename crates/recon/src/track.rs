@@ -13,7 +13,10 @@
 //!   prediction error (and more than 1e-4 of `max(|Ω|, 1 rad/s)`), the dynamics rule every
 //!   candidate out; the tracker then coasts on the prediction instead of jumping branch.
 //!   After [`MAX_COAST`] coasted samples in a row the prediction has drifted too far to trust;
-//!   the tracker then re-acquires the candidate nearest its prediction (reported as ambiguous).
+//!   the tracker then re-acquires the candidate nearest its explicit prediction
+//!   `Ω_prev + dt Ω̇_prev` (reported as ambiguous), provided it lies within `|Ω̂| + 1 rad/s` of
+//!   it; otherwise it keeps coasting (a far "branch" of inconsistent data is not a plausible
+//!   continuation).
 //! - **First sample**: the candidate nearest the given initial rate; without one, the candidate
 //!   of smallest `|Ω|` (a record usually starts near rest), signed so that its largest
 //!   component is positive, so the first sample's sign is a convention. At the second sample
@@ -36,6 +39,9 @@ const GATE_FACTOR: f64 = 100.0;
 const GATE_FLOOR: f64 = 1e-4;
 /// Per-sample decay of the remembered prediction error.
 const ERROR_DECAY: f64 = 0.95;
+/// On re-acquisition, the largest distance from the explicit prediction, relative to
+/// `|prediction| + 1 rad/s`, at which a candidate is a plausible continuation.
+const REACQUIRE_RADIUS: f64 = 1.0;
 /// Most consecutive samples the tracker coasts on its prediction before re-acquiring.
 pub const MAX_COAST: usize = 5;
 
@@ -175,10 +181,24 @@ impl Tracker {
             .collect();
         let scale = prev.omega.norm().max(1.0);
         let gate = (GATE_FACTOR * self.error).max(GATE_FLOOR * scale);
-        let best = (!misses.is_empty()).then(|| argmin(misses.iter().copied()));
+        let mut best = (!misses.is_empty()).then(|| argmin(misses.iter().copied()));
         let reacquire = self.coasting >= MAX_COAST;
+        if reacquire && !candidates.is_empty() {
+            // Re-acquire by distance to the explicit prediction, which does not use the
+            // candidate's own Ω̇: on inconsistent data (a mis-mounted layout) a polished branch
+            // can run far along a flat valley of the residual, and its own back-substituted Ω̇
+            // is then meaningless. A candidate farther from the prediction than the prediction's
+            // own size (plus 1 rad/s) is not a plausible continuation: keep coasting instead.
+            let explicit = prev.omega + prev.ang_accel * dt;
+            let dist: Vec<f64> = candidates
+                .iter()
+                .map(|c| (c.ang_rate - explicit).norm())
+                .collect();
+            let k = argmin(dist.iter().copied());
+            best = (dist[k] <= REACQUIRE_RADIUS * (explicit.norm() + 1.0)).then_some(k);
+        }
         match best {
-            Some(k) if misses[k] <= gate || reacquire => {
+            Some(k) if reacquire || misses[k] <= gate => {
                 let d1 = misses[k];
                 let limit = AMBIGUITY_FACTOR * d1.max(self.error) + 1e-12 * scale;
                 let ambiguous = reacquire

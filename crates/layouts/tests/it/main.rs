@@ -367,3 +367,49 @@ fn bad_samples_and_options() {
     assert!(ballistometer(f64::NAN, 0.1).is_err());
     assert!(three_two_two_two(0.0).is_err());
 }
+
+/// A mis-mounted 3-2-2-2 (1 mm, 1°) reconstructed with its nominal geometry makes the data
+/// inconsistent with every Ω. The general solver's answer is then wrong by the size of the
+/// motion, but it must stay bounded: a polished "branch" that ran far along a flat valley of the
+/// residual (it reached 4.5e7 rad/s before the tracker's re-acquisition was guarded) is not a
+/// plausible continuation of the tracked rate.
+#[test]
+fn auto_on_a_mismounted_layout_stays_bounded() {
+    use simgen::{Integrator, MotionOptions, MotionProfile, MountErrors, SensorNoise};
+    let nominal = three_two_two_two(0.1).unwrap();
+    let errors = MountErrors {
+        position: 1e-3,
+        angle: 1f64.to_radians(),
+        ..MountErrors::default()
+    };
+    let truth = simgen::perturb_layout(&nominal, &errors, 1);
+    let profile = MotionProfile::random_sines(1 ^ 0x7E57, 3, 15.0, 30.0, 2.0);
+    let opts = MotionOptions {
+        samples: 2000,
+        dt: 0.002,
+        initial_rate: Vec3::new(1.0, -2.0, 0.5),
+        integrator: Integrator::Exact,
+        seed: 1,
+        ..MotionOptions::paper()
+    };
+    let rec = simgen::generate_motion(&profile, &opts).unwrap();
+    let data = simgen::sensor_outputs(&truth, &rec.motion, SensorNoise::None, 2);
+    let mut s = recon::build_solver("auto", &nominal, &with_rate(opts.initial_rate)).unwrap();
+    let peak = rec
+        .motion
+        .iter()
+        .map(|m| m.ang_rate.norm())
+        .fold(0.0, f64::max);
+    for ((t, m), y) in rec.t.iter().zip(&rec.motion).zip(&data) {
+        let e = s.step(*t, y).unwrap();
+        assert!(e.motion.is_finite());
+        // Bounded by a few times the motion's own size (the N = 9 sign ambiguity alone can
+        // double it), never by orders of magnitude.
+        assert!(
+            (e.motion.ang_rate - m.ang_rate).norm() <= 10.0 * (peak + 1.0),
+            "t = {t}: {} vs {}",
+            e.motion.ang_rate,
+            m.ang_rate
+        );
+    }
+}
