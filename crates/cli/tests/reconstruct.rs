@@ -224,3 +224,50 @@ fn bad_input_exits_2_with_one_sentence() {
     write_layout(&mut f, &flat, false, None).unwrap();
     assert_bad_input(&run(&d, &[]), "rank");
 }
+
+/// With a noise level, a `crb_rate` column holds the Cramér–Rao bound on Ω at each estimate:
+/// it must equal the library's bound at the true rate (the record is exact, so the estimate is
+/// the truth to ~1e-9 and the bound is smooth in Ω).
+#[test]
+fn noise_sigma_adds_the_cramer_rao_column() {
+    let dir = tempfile::tempdir().unwrap();
+    let (layout, truth) = setup(dir.path());
+    let out = gyrofree(
+        &[
+            "reconstruct",
+            "--layout",
+            "l.csv",
+            "--data",
+            "d.csv",
+            "--initial-rate",
+            "1,-2,0.5",
+            "--noise-sigma",
+            "0.01",
+            "-o",
+            "m.csv",
+        ],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(dir.path().join("m.csv")).unwrap();
+    let mut lines = text.lines();
+    assert!(
+        lines
+            .next()
+            .unwrap()
+            .ends_with(",branches,separation,crb_rate")
+    );
+    let model = recon::crb::CrbModel::uniform(&layout, 0.01).unwrap();
+    for ((_, m), line) in truth.iter().zip(lines).step_by(50) {
+        let bound: f64 = line.rsplit(',').next().unwrap().parse().unwrap();
+        let expect = model.rate_bound(&m.ang_rate);
+        assert!(
+            bound > 0.0 && (bound - expect).abs() <= 1e-6 * expect,
+            "{bound} vs {expect}"
+        );
+    }
+}

@@ -12,7 +12,7 @@ use recon::{Options, build_solver};
 use simgen::{Integrator, MotionOptions, MotionProfile, generate_motion};
 
 /// Solvers in the group: one line per solver.
-const SOLVERS: &[&str] = &["auto", "pencil", "vreeburg"];
+const SOLVERS: &[&str] = &["auto", "pencil", "vreeburg", "ml", "linear"];
 /// Layout sizes.
 const SIZES: [usize; 3] = [9, 12, 24];
 /// Samples of the record replayed in a loop.

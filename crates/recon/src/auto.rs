@@ -155,6 +155,8 @@ impl Solver for PencilSolver {
 pub struct AutoSolver {
     inner: Tracked,
     ml: Option<crate::ml::Projection>,
+    /// The last reported (refined) sample: `(t, Ω, Ω̇)`, the warm start of the next refinement.
+    last: Option<(f64, kinematics::Vec3, kinematics::Vec3)>,
 }
 
 impl AutoSolver {
@@ -166,7 +168,11 @@ impl AutoSolver {
         } else {
             None
         };
-        Ok(Self { inner, ml })
+        Ok(Self {
+            inner,
+            ml,
+            last: None,
+        })
     }
 
     /// Every real branch found at the last sample.
@@ -180,28 +186,46 @@ impl AutoSolver {
     }
 
     /// The maximum-likelihood refinement of the tracked branch for N ≥ 10 (issue #5's
-    /// [`crate::ml::refine`], weighted by `Options::noise` when given). On exact data it
-    /// returns the tracked branch; a refinement that fails or leaves the branch's basin (moves
-    /// further than the distance to the nearest other branch) is not used.
-    fn refine(&self, y: &[f64], estimate: Estimate) -> Result<Estimate, ReconError> {
+    /// [`crate::ml::refine`], weighted by `Options::noise` when given).
+    ///
+    /// Two starts: the tracked branch itself, and the previous reported sample advanced by its
+    /// `Ω̇` (the warm start of the `ml` solver, which keeps following a noisy record where the
+    /// pencil's candidates near a poorly resolved direction of Ω fall close together). The
+    /// lower projected cost wins, and it is used if it stays on the tracked branch's side of
+    /// the sign ambiguity (nearer `Ω` than `−Ω`; for N ≥ 10 the solution is unique up to sign)
+    /// and does not raise the cost. On exact data it returns the tracked branch.
+    fn refine(&mut self, t: f64, y: &[f64], estimate: Estimate) -> Result<Estimate, ReconError> {
         let Some(proj) = &self.ml else {
             return Ok(estimate);
         };
-        let refined = crate::ml::refine(
-            proj,
-            y,
-            estimate.motion.ang_rate,
-            &crate::ml::RefineOptions::default(),
-        )?;
-        let moved = (refined.motion.ang_rate - estimate.motion.ang_rate).norm();
-        if refined.motion.is_finite() && moved < 0.5 * estimate.separation {
-            Ok(Estimate {
-                motion: refined.motion,
-                ..estimate
-            })
-        } else {
-            Ok(estimate)
+        let tracked = estimate.motion.ang_rate;
+        let reduced = proj.reduce(y)?;
+        let opts = crate::ml::RefineOptions::default();
+        let mut best = crate::ml::refine_reduced(proj, &reduced, tracked, &opts)?;
+        if let Some((t0, w0, b0)) = self.last {
+            let start = w0 + b0 * (t - t0);
+            if start.iter().all(|v| v.is_finite())
+                && (start - tracked).norm() < (start + tracked).norm()
+            {
+                let other = crate::ml::refine_reduced(proj, &reduced, start, &opts)?;
+                if other.motion.is_finite() && other.cost < best.cost {
+                    best = other;
+                }
+            }
         }
+        let w = best.motion.ang_rate;
+        let same_side = (w - tracked).norm() < (w + tracked).norm();
+        let out =
+            if best.motion.is_finite() && same_side && best.cost <= proj.cost(&reduced, &tracked) {
+                Estimate {
+                    motion: best.motion,
+                    ..estimate
+                }
+            } else {
+                estimate
+            };
+        self.last = Some((t, out.motion.ang_rate, out.motion.ang_accel));
+        Ok(out)
     }
 }
 
@@ -211,6 +235,6 @@ impl Solver for AutoSolver {
     }
     fn step(&mut self, t: f64, y: &[f64]) -> Result<Estimate, ReconError> {
         let e = self.inner.step(t, y, true)?;
-        self.refine(y, e)
+        self.refine(t, y, e)
     }
 }

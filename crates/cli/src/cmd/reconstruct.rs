@@ -3,7 +3,9 @@
 //! Streams the data file row by row (constant memory on a file of any length) through the
 //! chosen solver and writes the motion CSV of CLI.md with two diagnostic columns after the ten
 //! motion columns: `branches` (real solutions `Ω` the solver saw, `±Ω` counted apart) and
-//! `separation` (rad/s from the reported `Ω` to the nearest other branch; `inf` when none).
+//! `separation` (rad/s from the reported `Ω` to the nearest other branch; `inf` when none),
+//! and, when a noise level is known (`--noise-sigma` or the layout's `noise` column), `crb_rate`:
+//! the Cramér–Rao bound on Ω at the estimate, √trace of its covariance block (rad/s).
 //! Solver names are looked up first among the special arrangements (crate `layouts`), then
 //! among the general solvers (`recon::SOLVER_NAMES`).
 
@@ -89,8 +91,23 @@ pub fn run(args: &Args) -> CliResult {
         .map_err(|e| failure(format!("cannot create {}: {e}", args.output.display())))?;
     let write_err =
         |e: std::io::Error| failure(format!("cannot write {}: {e}", args.output.display()));
-    let mut writer =
-        MotionWriter::new(BufWriter::new(out), &["branches", "separation"]).map_err(write_err)?;
+    // With a noise level (flag or layout column), a third diagnostic: the Cramér–Rao bound on
+    // Ω at the estimate, √trace of its 3×3 block (rad/s; inf where the bound is unbounded).
+    let crb = match &opts.noise {
+        Some(sigma) => Some(recon::crb::CrbModel::new(&layout, sigma).map_err(|e| {
+            bad_input(format!(
+                "{}: no Cramér–Rao bound for this layout: {e}",
+                args.layout.display()
+            ))
+        })?),
+        None => None,
+    };
+    let columns: &[&str] = if crb.is_some() {
+        &["branches", "separation", "crb_rate"]
+    } else {
+        &["branches", "separation"]
+    };
+    let mut writer = MotionWriter::new(BufWriter::new(out), columns).map_err(write_err)?;
     let long = std::fs::metadata(&args.data)
         .map(|m| m.len() > LONG_FILE)
         .unwrap_or(false);
@@ -111,8 +128,14 @@ pub fn run(args: &Args) -> CliResult {
                 _ => failure(msg),
             }
         })?;
+        let diag = [
+            est.branches as f64,
+            est.separation,
+            crb.as_ref()
+                .map_or(f64::NAN, |m| m.rate_bound(&est.motion.ang_rate)),
+        ];
         writer
-            .write(t, &est.motion, &[est.branches as f64, est.separation])
+            .write(t, &est.motion, &diag[..columns.len()])
             .map_err(write_err)?;
         count += 1;
         if let Some(bar) = &progress
