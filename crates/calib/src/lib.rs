@@ -278,6 +278,20 @@ pub fn calibrate_layout(
     rows: &[Vec<f64>],
     opts: &CalibOptions,
 ) -> Vec<Result<Calibration, CalibError>> {
+    calibrate_layout_with(layout, motion, rows, |_| opts.clone())
+}
+
+/// [`calibrate_layout`] with options per sensor: `options(j)` for sensor `j` (for example a
+/// known noise level per sensor in [`CalibOptions::noise_sigma`]).
+///
+/// # Panics
+/// If a row does not have one value per sensor (a programming error).
+pub fn calibrate_layout_with(
+    layout: &Layout,
+    motion: &[Motion],
+    rows: &[Vec<f64>],
+    options: impl Fn(usize) -> CalibOptions + Sync,
+) -> Vec<Result<Calibration, CalibError>> {
     assert!(
         rows.iter().all(|r| r.len() == layout.len()),
         "every row needs one value per sensor"
@@ -288,7 +302,7 @@ pub fn calibrate_layout(
         .enumerate()
         .map(|(j, s)| {
             let y: Vec<f64> = rows.iter().map(|r| r[j]).collect();
-            calibrate(s, motion, &y, opts)
+            calibrate(s, motion, &y, &options(j))
         })
         .collect()
 }

@@ -263,3 +263,32 @@ fn help_shows_an_example() {
     assert!(o.status.success());
     assert!(String::from_utf8_lossy(&o.stdout).contains("Example:"));
 }
+
+#[test]
+fn a_noise_column_is_used_as_the_known_noise_level() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, m, d) = files(dir.path(), 0.01);
+    let l = dir.path().join("nominal_noise.csv");
+    let mut buf = Vec::new();
+    formats::write_layout(&mut buf, &nominal(), false, Some(&[0.02, 0.0])).unwrap();
+    std::fs::write(&l, buf).unwrap();
+    let out = dir.path().join("cal.csv");
+    let o = run(&[
+        "calibrate",
+        "--layout",
+        s(&l),
+        "--data",
+        s(&d),
+        "--motion",
+        s(&m),
+        "--bias",
+        "--scale",
+        "-o",
+        s(&out),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    // a1 declares 0.02; a2 declares 0 (unknown), so its σ is estimated (≈ 0.01).
+    assert!(text.contains("noise σ   2.000e-2"), "{text}");
+    assert_eq!(text.matches("noise σ").count(), 2, "{text}");
+}

@@ -133,3 +133,49 @@ fn levenberg_marquardt_recovers_from_a_far_start() {
     assert!(c.converged);
     assert!((c.sensor.position() - truth.position()).norm() < 1e-10);
 }
+
+#[test]
+fn a_known_noise_level_scales_the_covariance() {
+    let truth = kinematics::Sensor::new(
+        "a",
+        kinematics::Vec3::new(0.2, -0.1, 0.15),
+        kinematics::Vec3::new(0.2, 0.9, -0.3),
+    )
+    .unwrap();
+    let m = rich_motion(2, 100);
+    let y: Vec<f64> = m.iter().map(|x| truth.output(x)).collect();
+    let with = |s: f64| {
+        calibrate(
+            &truth,
+            &m,
+            &y,
+            &CalibOptions {
+                noise_sigma: Some(s),
+                ..CalibOptions::default()
+            },
+        )
+        .unwrap()
+        .uncertainty
+        .unwrap()
+    };
+    let (a, b) = (with(0.01), with(0.02));
+    assert_eq!(a.noise_sigma, 0.01);
+    // σ(JᵀJ)⁻¹ᐟ²: linear in the given σ, to rounding.
+    assert!((b.sigma_position - a.sigma_position * 2.0).norm() < 1e-12 * a.sigma_position.norm());
+    // Per-sensor options through calibrate_layout_with.
+    let layout = Layout::new(vec![truth.clone()]).unwrap();
+    let rows: Vec<Vec<f64>> = y.iter().map(|v| vec![*v]).collect();
+    let r = calib::calibrate_layout_with(&layout, &m, &rows, |_| CalibOptions {
+        noise_sigma: Some(0.01),
+        ..CalibOptions::default()
+    });
+    assert_eq!(
+        r[0].as_ref()
+            .unwrap()
+            .uncertainty
+            .as_ref()
+            .unwrap()
+            .sigma_position,
+        a.sigma_position
+    );
+}

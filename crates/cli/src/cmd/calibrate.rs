@@ -3,7 +3,9 @@
 //!
 //! The motion file and the data file must hold the same samples (same count, same times).
 //! Every sensor is calibrated independently (in parallel) with `calib::calibrate_layout`; the
-//! calibrated layout is written as a layout CSV and a per-sensor report goes to stdout.
+//! calibrated layout is written as a layout CSV and a per-sensor report goes to stdout. A
+//! positive `noise` column in the nominal layout is taken as the known 1-σ output noise of that
+//! sensor for the uncertainty; otherwise the noise is estimated from the residual.
 
 use std::path::{Path, PathBuf};
 
@@ -123,11 +125,17 @@ pub fn run(args: &Args) -> CliResult {
         max_iterations: args.max_iterations,
         ..CalibOptions::default()
     };
-    let results = calib::calibrate_layout(
+    // A positive `noise` column of the layout is a known 1-σ output noise: the covariance uses
+    // it instead of the residual's estimate.
+    let noise = table.noise;
+    let results = calib::calibrate_layout_with(
         &layout,
         &motion.motion[start..end],
         &data.rows[start..end],
-        &opts,
+        |j| CalibOptions {
+            noise_sigma: noise.as_ref().map(|n| n[j]).filter(|&n| n > 0.0),
+            ..opts.clone()
+        },
     );
     let mut sensors = Vec::with_capacity(layout.len());
     let mut reports = Vec::with_capacity(layout.len());
@@ -220,6 +228,7 @@ fn print_report(c: &Calibration, bias: bool, scale: bool) {
     );
     match &c.uncertainty {
         Some(u) => {
+            println!("  noise σ   {:.3e} m/s²", u.noise_sigma);
             println!(
                 "  position  {} m   1-σ {} m",
                 vec(&s.position()),
