@@ -47,15 +47,7 @@ impl Elimination {
             });
         }
         let sensors = layout.sensors();
-        let mut h = DMatrix::zeros(n, 6);
-        for (j, s) in sensors.iter().enumerate() {
-            let d = s.direction();
-            let c = s.lever();
-            for i in 0..3 {
-                h[(j, i)] = d[i];
-                h[(j, 3 + i)] = c[i];
-            }
-        }
+        let h = crate::crb::h_matrix(layout);
         let hf = faer::Mat::<f64>::from_fn(n, 6, |i, j| h[(i, j)]);
         let svd = hf.svd().map_err(|_| ReconError::IllConditioned {
             matrix: "H = [s c]".into(),
