@@ -14,9 +14,12 @@
 //!   candidate out; the tracker then coasts on the prediction instead of jumping branch.
 //!   After [`MAX_COAST`] coasted samples in a row the prediction has drifted too far to trust;
 //!   the tracker then re-acquires the candidate nearest its explicit prediction
-//!   `Ω_prev + dt Ω̇_prev` (reported as ambiguous), provided it lies within `|Ω̂| + 1 rad/s` of
-//!   it; otherwise it keeps coasting (a far "branch" of inconsistent data is not a plausible
-//!   continuation).
+//!   `Ω_prev + dt Ω̇_prev` (reported as ambiguous).
+//! - **Plausibility**: at every sample (and from a given initial rate) a candidate farther than
+//!   `|Ω̂| + 1 rad/s` from the explicit prediction `Ω̂ = Ω_prev + dt Ω̇_prev` is ruled out, whatever
+//!   its own `Ω̇`: on inconsistent data (a mis-mounted layout) polished "branches" can run far
+//!   along flat valleys of the residual. When no candidate is plausible the tracker coasts (or,
+//!   at the first sample, starts from the initial rate itself).
 //! - **First sample**: the candidate nearest the given initial rate; without one, the candidate
 //!   of smallest `|Ω|` (a record usually starts near rest), signed so that its largest
 //!   component is positive, so the first sample's sign is a convention. At the second sample
@@ -39,8 +42,8 @@ const GATE_FACTOR: f64 = 100.0;
 const GATE_FLOOR: f64 = 1e-4;
 /// Per-sample decay of the remembered prediction error.
 const ERROR_DECAY: f64 = 0.95;
-/// On re-acquisition, the largest distance from the explicit prediction, relative to
-/// `|prediction| + 1 rad/s`, at which a candidate is a plausible continuation.
+/// The largest distance from the explicit prediction, relative to `|prediction| + 1 rad/s`, at
+/// which a candidate is a plausible continuation (at every sample, and from the initial rate).
 const REACQUIRE_RADIUS: f64 = 1.0;
 /// Most consecutive samples the tracker coasts on its prediction before re-acquiring.
 pub const MAX_COAST: usize = 5;
@@ -152,7 +155,35 @@ impl Tracker {
                 return Err(ReconError::NoRealSolution { t });
             }
             let k = match self.initial_rate {
-                Some(w0) => argmin(candidates.iter().map(|c| (c.ang_rate - w0).norm())),
+                Some(w0) => {
+                    let k = argmin(candidates.iter().map(|c| (c.ang_rate - w0).norm()));
+                    if !plausible(&candidates[k].ang_rate, &w0) {
+                        // No candidate continues the given initial rate (inconsistent data: a
+                        // mis-mounted layout): start from the initial rate itself.
+                        let m = motion_at(&w0);
+                        if !m.is_finite() {
+                            return Err(ReconError::NoRealSolution { t });
+                        }
+                        self.state = Some(State {
+                            t,
+                            omega: w0,
+                            ang_accel: m.ang_accel,
+                        });
+                        let sep = candidates
+                            .iter()
+                            .map(|c| (c.ang_rate - w0).norm())
+                            .fold(f64::INFINITY, f64::min);
+                        return Ok((
+                            m,
+                            Decision {
+                                index: None,
+                                ambiguous: true,
+                                separation: sep,
+                            },
+                        ));
+                    }
+                    k
+                }
                 None => first_sample_rule(candidates),
             };
             let m = candidates[k];
@@ -181,22 +212,33 @@ impl Tracker {
             .collect();
         let scale = prev.omega.norm().max(1.0);
         let gate = (GATE_FACTOR * self.error).max(GATE_FLOOR * scale);
-        let mut best = (!misses.is_empty()).then(|| argmin(misses.iter().copied()));
+        // A candidate farther from the explicit prediction `Ω_prev + dt Ω̇_prev` (which does not
+        // use the candidate's own Ω̇) than the prediction's own size plus 1 rad/s is not a
+        // plausible continuation, whatever its own Ω̇ says: on inconsistent data (a mis-mounted
+        // layout) a polished branch can run far along a flat valley of the residual, and its
+        // back-substituted Ω̇ is then meaningless. On consistent data the bound never binds
+        // (Ω moves by dt·|Ω̇| per sample).
+        let explicit = prev.omega + prev.ang_accel * dt;
+        let ok: Vec<bool> = candidates
+            .iter()
+            .map(|c| plausible(&c.ang_rate, &explicit))
+            .collect();
         let reacquire = self.coasting >= MAX_COAST;
-        if reacquire && !candidates.is_empty() {
-            // Re-acquire by distance to the explicit prediction, which does not use the
-            // candidate's own Ω̇: on inconsistent data (a mis-mounted layout) a polished branch
-            // can run far along a flat valley of the residual, and its own back-substituted Ω̇
-            // is then meaningless. A candidate farther from the prediction than the prediction's
-            // own size (plus 1 rad/s) is not a plausible continuation: keep coasting instead.
-            let explicit = prev.omega + prev.ang_accel * dt;
-            let dist: Vec<f64> = candidates
+        let best = if reacquire {
+            // Re-acquire by distance to the explicit prediction.
+            let dist = candidates.iter().map(|c| (c.ang_rate - explicit).norm());
+            (!candidates.is_empty())
+                .then(|| argmin(dist))
+                .filter(|&k| ok[k])
+        } else {
+            let gated = misses
                 .iter()
-                .map(|c| (c.ang_rate - explicit).norm())
-                .collect();
-            let k = argmin(dist.iter().copied());
-            best = (dist[k] <= REACQUIRE_RADIUS * (explicit.norm() + 1.0)).then_some(k);
-        }
+                .zip(&ok)
+                .map(|(&d, &p)| if p { d } else { f64::INFINITY });
+            (!candidates.is_empty())
+                .then(|| argmin(gated))
+                .filter(|&k| ok[k])
+        };
         match best {
             Some(k) if reacquire || misses[k] <= gate => {
                 let d1 = misses[k];
@@ -260,6 +302,12 @@ impl Tracker {
             }
         }
     }
+}
+
+/// Whether `omega` is a plausible continuation of the prediction `predicted`: within
+/// [`REACQUIRE_RADIUS`] `· (|predicted| + 1 rad/s)` of it.
+fn plausible(omega: &Vec3, predicted: &Vec3) -> bool {
+    (omega - predicted).norm() <= REACQUIRE_RADIUS * (predicted.norm() + 1.0)
 }
 
 fn argmin(values: impl Iterator<Item = f64>) -> usize {

@@ -382,34 +382,39 @@ fn auto_on_a_mismounted_layout_stays_bounded() {
         angle: 1f64.to_radians(),
         ..MountErrors::default()
     };
-    let truth = simgen::perturb_layout(&nominal, &errors, 1);
-    let profile = MotionProfile::random_sines(1 ^ 0x7E57, 3, 15.0, 30.0, 2.0);
-    let opts = MotionOptions {
-        samples: 2000,
-        dt: 0.002,
-        initial_rate: Vec3::new(1.0, -2.0, 0.5),
-        integrator: Integrator::Exact,
-        seed: 1,
-        ..MotionOptions::paper()
-    };
-    let rec = simgen::generate_motion(&profile, &opts).unwrap();
-    let data = simgen::sensor_outputs(&truth, &rec.motion, SensorNoise::None, 2);
-    let mut s = recon::build_solver("auto", &nominal, &with_rate(opts.initial_rate)).unwrap();
-    let peak = rec
-        .motion
-        .iter()
-        .map(|m| m.ang_rate.norm())
-        .fold(0.0, f64::max);
-    for ((t, m), y) in rec.t.iter().zip(&rec.motion).zip(&data) {
-        let e = s.step(*t, y).unwrap();
-        assert!(e.motion.is_finite());
-        // Bounded by a few times the motion's own size (the N = 9 sign ambiguity alone can
-        // double it), never by orders of magnitude.
-        assert!(
-            (e.motion.ang_rate - m.ang_rate).norm() <= 10.0 * (peak + 1.0),
-            "t = {t}: {} vs {}",
-            e.motion.ang_rate,
-            m.ang_rate
-        );
+    // Seeds whose draws used to run away: at the first sample (no candidate near the initial
+    // rate, all of them far along the forms' common null directions, the coordinate axes) and
+    // mid-record (a gated candidate 20× the motion's size).
+    for seed in [1u64, 1001, 5001, 8001, 9001] {
+        let truth = simgen::perturb_layout(&nominal, &errors, seed);
+        let profile = MotionProfile::random_sines(seed ^ 0x7E57, 3, 15.0, 30.0, 2.0);
+        let opts = MotionOptions {
+            samples: 2000,
+            dt: 0.002,
+            initial_rate: Vec3::new(1.0, -2.0, 0.5),
+            integrator: Integrator::Exact,
+            seed,
+            ..MotionOptions::paper()
+        };
+        let rec = simgen::generate_motion(&profile, &opts).unwrap();
+        let data = simgen::sensor_outputs(&truth, &rec.motion, SensorNoise::None, seed + 1);
+        let mut s = recon::build_solver("auto", &nominal, &with_rate(opts.initial_rate)).unwrap();
+        let peak = rec
+            .motion
+            .iter()
+            .map(|m| m.ang_rate.norm())
+            .fold(0.0, f64::max);
+        for ((t, m), y) in rec.t.iter().zip(&rec.motion).zip(&data) {
+            let e = s.step(*t, y).unwrap();
+            assert!(e.motion.is_finite());
+            // Bounded by a few times the motion's own size (the N = 9 sign ambiguity alone can
+            // double it), never by orders of magnitude.
+            assert!(
+                (e.motion.ang_rate - m.ang_rate).norm() <= 10.0 * (peak + 1.0),
+                "seed {seed}, t = {t}: {} vs {}",
+                e.motion.ang_rate,
+                m.ang_rate
+            );
+        }
     }
 }
