@@ -397,7 +397,7 @@ mod tests {
         let mut bad = packet(1_024_000 + 1_000, &counts(2));
         bad[50] ^= 0x01; // a flipped bit: the checksum fails
         let good2 = packet(2 * 1_024_000 + 1_000, &counts(3));
-        let mut s = stream(&[good1.clone()]);
+        let mut s = stream(std::slice::from_ref(&good1));
         s.extend_from_slice(&[0x12, 0xAA, 0x34]); // stray bytes, one of them a false header
         s.extend_from_slice(&bad);
         s.extend_from_slice(&good2);
@@ -452,7 +452,7 @@ mod tests {
         }
         let p = packet(0, &counts(0));
         for cut in 0..PACKET_BYTES {
-            let mut s = stream(&[p.clone()]);
+            let mut s = stream(std::slice::from_ref(&p));
             s.truncate(ACK_BYTES + cut);
             assert!(parse_mimu4444bt(&s, "cut.bin").is_err());
         }
