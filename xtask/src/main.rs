@@ -7,8 +7,10 @@
 //! - `report-calib`: Monte Carlo of calibration uncertainty against the reported 1-σ.
 //! - `report-noise`: reconstruction error under noise against the Cramér–Rao bound.
 //! - `report-mounting`: special arrangements under mounting errors, closed form vs general.
+//! - `report-mimu`: reconstruction from the real MIMU4444BT recording against its gyroscopes.
 
 mod report_calib;
+mod report_mimu;
 mod report_mounting;
 mod report_noise;
 
@@ -138,6 +140,9 @@ fn main() -> Result<()> {
         "report-calib" => report_calib::run(&rest),
         "report-noise" => report_noise::run(&rest),
         "report-mounting" => report_mounting::run(&rest),
-        _ => bail!("usage: cargo xtask <ci|tidy|report-calib|report-noise|report-mounting> [args]"),
+        "report-mimu" => report_mimu::run(&rest),
+        _ => bail!(
+            "usage: cargo xtask <ci|tidy|report-calib|report-noise|report-mounting|report-mimu> [args]"
+        ),
     }
 }
