@@ -217,10 +217,6 @@ impl AutoSolver {
         let same_side = (w - tracked).norm() < (w + tracked).norm();
         let out =
             if best.motion.is_finite() && same_side && best.cost <= proj.cost(&reduced, &tracked) {
-                // The tracker continues from the refined estimate of its branch.
-                self.inner
-                    .tracker
-                    .refine_last(best.motion.ang_rate, best.motion.ang_accel);
                 Estimate {
                     motion: best.motion,
                     ..estimate

@@ -98,16 +98,6 @@ impl Tracker {
         }
     }
 
-    /// Replaces the state kept from the last sample by a refined estimate of the same branch
-    /// (the maximum-likelihood polish of `auto`), so that the next prediction starts from the
-    /// better estimate. Does nothing before the first sample.
-    pub fn refine_last(&mut self, omega: Vec3, ang_accel: Vec3) {
-        if let Some(s) = &mut self.state {
-            s.omega = omega;
-            s.ang_accel = ang_accel;
-        }
-    }
-
     /// Checks `t` against the previous sample time.
     pub fn check_time(&self, t: f64) -> Result<(), ReconError> {
         if !t.is_finite() {
