@@ -253,6 +253,37 @@ impl<R: Read> Table<R> {
             .map_err(|e| csv_error(&self.path, e))
     }
 
+    /// Reads the next sample row of a data or motion file; `Ok(false)` at the end, an error
+    /// when the file ends before its first sample (`rows` read so far).
+    fn next_sample(&mut self, rows: usize) -> Result<bool, FormatError> {
+        let more = self.next()?;
+        if !more && rows == 0 {
+            return Err(FormatError::file(&self.path, "the file has no samples"));
+        }
+        Ok(more)
+    }
+
+    /// The time in column `col` of the current row, which must exceed `last` (updated).
+    fn time(&self, col: usize, last: &mut Option<f64>) -> Result<f64, FormatError> {
+        let t = self.number(col)?;
+        if let Some(prev) = *last
+            && t <= prev
+        {
+            return Err(FormatError::cell(
+                &self.path,
+                self.line(),
+                &self.header[col],
+                format!(
+                    "time {} does not increase (previous {})",
+                    fmt_f64(t),
+                    fmt_f64(prev)
+                ),
+            ));
+        }
+        *last = Some(t);
+        Ok(t)
+    }
+
     fn line(&self) -> u64 {
         self.record.position().map_or(0, csv::Position::line)
     }
@@ -539,31 +570,10 @@ impl<R: Read> DataReader<R> {
     /// If `out` does not have one slot per layout sensor.
     pub fn next_into(&mut self, out: &mut [f64]) -> Result<Option<f64>, FormatError> {
         assert_eq!(out.len(), self.map.len(), "one output slot per sensor");
-        if !self.table.next()? {
-            if self.rows == 0 {
-                return Err(FormatError::file(
-                    &self.table.path,
-                    "the file has no samples",
-                ));
-            }
+        if !self.table.next_sample(self.rows)? {
             return Ok(None);
         }
-        let t = self.table.number(self.t_col)?;
-        if let Some(last) = self.last_t
-            && t <= last
-        {
-            return Err(FormatError::cell(
-                &self.table.path,
-                self.table.line(),
-                "t",
-                format!(
-                    "time {} does not increase (previous {})",
-                    fmt_f64(t),
-                    fmt_f64(last)
-                ),
-            ));
-        }
-        self.last_t = Some(t);
+        let t = self.table.time(self.t_col, &mut self.last_t)?;
         for (slot, &c) in out.iter_mut().zip(&self.map) {
             *slot = self.table.number(c)?;
         }
@@ -685,31 +695,10 @@ impl<R: Read> MotionReader<R> {
 
     /// Reads the next sample; `None` at the end.
     pub fn next_sample(&mut self) -> Result<Option<(f64, Motion)>, FormatError> {
-        if !self.table.next()? {
-            if self.rows == 0 {
-                return Err(FormatError::file(
-                    &self.table.path,
-                    "the file has no samples",
-                ));
-            }
+        if !self.table.next_sample(self.rows)? {
             return Ok(None);
         }
-        let t = self.table.number(self.cols[0])?;
-        if let Some(last) = self.last_t
-            && t <= last
-        {
-            return Err(FormatError::cell(
-                &self.table.path,
-                self.table.line(),
-                "t",
-                format!(
-                    "time {} does not increase (previous {})",
-                    fmt_f64(t),
-                    fmt_f64(last)
-                ),
-            ));
-        }
-        self.last_t = Some(t);
+        let t = self.table.time(self.cols[0], &mut self.last_t)?;
         let mut v = [0.0; 9];
         for k in 0..9 {
             v[k] = self.table.number(self.cols[k + 1])?;
