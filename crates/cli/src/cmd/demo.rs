@@ -73,7 +73,11 @@ pub fn run(args: &Args) -> CliResult {
         ..MotionOptions::paper()
     };
     let calib_run = simulate(&real, &calib_profile, &calib_opts, CALIB_NOISE)?;
-    write_motion(&out.join("calib_motion.csv"), &calib_run)?;
+    write_motion(
+        &out.join("calib_motion.csv"),
+        &calib_run.t,
+        &calib_run.motion,
+    )?;
     write_data(&out.join("calib_data.csv"), &real, &calib_run)?;
     let copts = calib::CalibOptions {
         estimate_bias: true,
@@ -128,7 +132,7 @@ pub fn run(args: &Args) -> CliResult {
         ..MotionOptions::paper()
     };
     let test_run = simulate(&real, &test_profile, &test_opts, TEST_NOISE)?;
-    write_motion(&out.join("motion.csv"), &test_run)?;
+    write_motion(&out.join("motion.csv"), &test_run.t, &test_run.motion)?;
     write_data(&out.join("data.csv"), &real, &test_run)?;
     let peak = test_run
         .motion
@@ -168,7 +172,7 @@ pub fn run(args: &Args) -> CliResult {
             rms(&|m| m.ang_accel),
             rms(&|m| m.accel)
         );
-        write_estimate(
+        write_motion(
             &out.join(format!("reconstructed_{label}.csv")),
             &test_run.t,
             &est,
@@ -262,13 +266,4 @@ fn write_layout(path: &Path, layout: &Layout) -> CliResult {
     formats::write_layout(&mut w, layout, false, None)
         .and_then(|()| w.flush())
         .map_err(|e| failure(format!("cannot write {}: {e}", path.display())))
-}
-
-fn write_estimate(path: &Path, t: &[f64], est: &[Motion]) -> CliResult {
-    let err = |e: std::io::Error| failure(format!("cannot write {}: {e}", path.display()));
-    let mut w = formats::MotionWriter::new(create(path)?, &[]).map_err(err)?;
-    for (t, m) in t.iter().zip(est) {
-        w.write(*t, m, &[]).map_err(err)?;
-    }
-    w.finish().map_err(err)?.flush().map_err(err)
 }

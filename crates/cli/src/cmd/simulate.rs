@@ -127,7 +127,7 @@ pub fn run(args: &Args) -> CliResult {
         (Some(half_width), NoiseKind::Uniform) => SensorNoise::Uniform { half_width },
     };
     let sim = simulate(&table.layout, &profile, &opts, noise)?;
-    write_motion(&args.motion, &sim)?;
+    write_motion(&args.motion, &sim.t, &sim.motion)?;
     write_data(&args.data, &table.layout, &sim)?;
     eprintln!(
         "simulated {} samples of {} sensors (dt = {} s): {} and {}",
@@ -166,11 +166,11 @@ fn write_error(path: &Path) -> impl Fn(std::io::Error) -> crate::error::CliError
     move |e| failure(format!("cannot write {}: {e}", path.display()))
 }
 
-/// Writes the true motion CSV.
-pub fn write_motion(path: &Path, sim: &Simulated) -> CliResult {
+/// Writes a motion CSV (the ten motion columns, no diagnostics).
+pub fn write_motion(path: &Path, t: &[f64], motion: &[kinematics::Motion]) -> CliResult {
     let err = write_error(path);
     let mut w = MotionWriter::new(create(path)?, &[]).map_err(&err)?;
-    for (t, m) in sim.t.iter().zip(&sim.motion) {
+    for (t, m) in t.iter().zip(motion) {
         w.write(*t, m, &[]).map_err(&err)?;
     }
     w.finish().map_err(&err)?.flush().map_err(&err)
