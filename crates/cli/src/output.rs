@@ -24,6 +24,11 @@
 //!   are refused too. The refusal is one sentence and exit code 2.
 //! * A target that is a symbolic link keeps its link: the file it points to is replaced. A new
 //!   file gets the usual permissions (0666 less the umask); a replaced file keeps its own.
+//! * **Durable, without waiting at the end.** The commit syncs the file before the rename (a
+//!   crash just after it cannot leave an empty file in place of a good one). A large output
+//!   has the disk's write-back started while it is still being written ([`WriteBehind`]: a
+//!   helper thread syncs what was written every [`WRITE_BEHIND`] bytes), so the final sync
+//!   waits only for the tail.
 //! * A target that is not a regular file (`/dev/null`, `/dev/stdout`, a FIFO) is written in
 //!   place: there is nothing to protect, and a rename would replace the device node.
 
@@ -246,7 +251,7 @@ impl Outputs {
             ))
         })?;
         Ok(Output {
-            file: Some(Sink::Temporary(BufWriter::new(tmp))),
+            file: Some(Sink::Temporary(BufWriter::new(WriteBehind::new(tmp)))),
             target,
             shown: path.to_path_buf(),
         })
@@ -279,11 +284,84 @@ pub struct Output {
     shown: PathBuf,
 }
 
+/// Bytes of a temporary output between two background syncs.
+pub const WRITE_BEHIND: u64 = 8 << 20;
+
+/// A temporary file whose write-back to disk starts while it is written: every
+/// [`WRITE_BEHIND`] bytes a helper thread (started with the first such block) syncs the file's
+/// data so far, on its own handle, so the writer does not wait for it. The syncs are
+/// advisory: their errors are ignored, and the commit's own sync reports any failure.
+#[derive(Debug)]
+struct WriteBehind {
+    tmp: tempfile::NamedTempFile,
+    since: u64,
+    syncer: Option<(std::sync::mpsc::SyncSender<()>, std::thread::JoinHandle<()>)>,
+}
+
+impl WriteBehind {
+    fn new(tmp: tempfile::NamedTempFile) -> Self {
+        Self {
+            tmp,
+            since: 0,
+            syncer: None,
+        }
+    }
+
+    fn kick(&mut self) {
+        if self.syncer.is_none() {
+            let Ok(file) = self.tmp.as_file().try_clone() else {
+                return;
+            };
+            // One request waits at most: a sync that is due while one runs is merged with it.
+            let (tx, rx) = std::sync::mpsc::sync_channel::<()>(1);
+            let Ok(handle) = std::thread::Builder::new()
+                .name("write-behind".into())
+                .spawn(move || {
+                    for () in rx {
+                        let _ = file.sync_data();
+                    }
+                })
+            else {
+                return;
+            };
+            self.syncer = Some((tx, handle));
+        }
+        if let Some((tx, _)) = &self.syncer {
+            let _ = tx.try_send(());
+        }
+    }
+
+    /// Stops the helper (waiting for a sync in progress) and returns the file.
+    fn finish(mut self) -> tempfile::NamedTempFile {
+        if let Some((tx, handle)) = self.syncer.take() {
+            drop(tx);
+            let _ = handle.join();
+        }
+        self.tmp
+    }
+}
+
+impl Write for WriteBehind {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        let n = self.tmp.write(buf)?;
+        self.since += n as u64;
+        if self.since >= WRITE_BEHIND {
+            self.since = 0;
+            self.kick();
+        }
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        self.tmp.flush()
+    }
+}
+
 /// Where an [`Output`]'s bytes go.
 #[derive(Debug)]
 enum Sink {
     /// A temporary file beside the target, renamed over it on commit.
-    Temporary(BufWriter<tempfile::NamedTempFile>),
+    Temporary(BufWriter<WriteBehind>),
     /// A device, FIFO or socket, written in place.
     Direct(BufWriter<std::fs::File>),
 }
@@ -298,7 +376,7 @@ impl Output {
         let err = write_error(&self.shown);
         match self.file.take().expect("an Output is committed once") {
             Sink::Temporary(file) => {
-                let tmp = file.into_inner().map_err(|e| err(e.into_error()))?;
+                let tmp = file.into_inner().map_err(|e| err(e.into_error()))?.finish();
                 tmp.as_file().sync_all().map_err(&err)?;
                 tmp.persist(&self.target).map_err(|e| err(e.error))?;
             }
@@ -411,6 +489,35 @@ mod tests {
         w.write_all(b"new").unwrap();
         w.commit().unwrap();
         assert_eq!(std::fs::read_to_string(&target).unwrap(), "new");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn a_large_output_synced_behind_is_committed_whole_or_not_at_all() {
+        // Over three write-behind blocks, in odd-sized pieces: the helper thread syncs while
+        // the rest is written; the committed file has every byte, and a run that fails after
+        // the helper started still leaves the earlier file and no temporary file.
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("big.csv");
+        std::fs::write(&target, "good").unwrap();
+        let bytes: Vec<u8> = (0..(3 * WRITE_BEHIND + 12_345))
+            .map(|k| b'a' + (k % 26) as u8)
+            .collect();
+        let out = Outputs::none();
+        {
+            let mut w = out.create(&target).unwrap();
+            for piece in bytes[..bytes.len() / 2].chunks(100_003) {
+                w.write_all(piece).unwrap();
+            }
+        }
+        assert_eq!(std::fs::read_to_string(&target).unwrap(), "good");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+        let mut w = out.create(&target).unwrap();
+        for piece in bytes.chunks(65_537) {
+            w.write_all(piece).unwrap();
+        }
+        w.commit().unwrap();
+        assert!(std::fs::read(&target).unwrap() == bytes);
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
     }
 

@@ -10,9 +10,9 @@
 //! first failure in file order: a bad row is reported after every row before it was solved.
 
 use std::io::Write;
-use std::sync::mpsc::{Receiver, SyncSender, channel, sync_channel};
+use std::sync::mpsc::{Receiver, Sender, SyncSender, TrySendError, channel, sync_channel};
 
-use formats::{DataReader, FormatError, MotionWriter};
+use formats::{DataReader, FormatError, MotionWriter, format_motion_row};
 use recon::{Driver, Estimator, Output, ReconError};
 
 use crate::error::{CliError, CliResult};
@@ -72,6 +72,52 @@ impl Chunk {
             }
         }
         !(self.t.is_empty() && self.error.is_none())
+    }
+}
+
+/// What goes to the writer thread, in file order: estimates for it to format, or rows the
+/// solver thread formatted itself because the writer was behind (its queue full), with their
+/// number. Formatting is the writer's largest cost (18 shortest round-trip numbers a row for
+/// the smoother); this way both threads format when the solver has nothing else to do, as at
+/// the end of a smoother's record, and the bytes are the same either way.
+enum Batch {
+    Rows(Vec<Output>),
+    Text(Vec<u8>, u64),
+}
+
+/// The solver side of the channel to the writer, with the buffers it recycles.
+struct ToWriter<'a> {
+    send: &'a SyncSender<Batch>,
+    reusable_out: &'a Receiver<Vec<Output>>,
+    reusable_text: &'a Receiver<Vec<u8>>,
+    columns: usize,
+}
+
+impl ToWriter<'_> {
+    fn fresh_out(&self) -> Vec<Output> {
+        self.reusable_out
+            .try_recv()
+            .unwrap_or_else(|_| Vec::with_capacity(CHUNK_ROWS))
+    }
+
+    /// Hands `out` to the writer; formats it here first when the writer's queue is full.
+    /// `false` when the writer has gone (it failed; the caller reports its error).
+    fn send(&self, out: Vec<Output>) -> bool {
+        match self.send.try_send(Batch::Rows(out)) {
+            Ok(()) => true,
+            Err(TrySendError::Disconnected(_)) => false,
+            Err(TrySendError::Full(Batch::Rows(out))) => {
+                let mut text = self.reusable_text.try_recv().unwrap_or_default();
+                text.clear();
+                for o in &out {
+                    format_motion_row(&mut text, o.t, &o.motion, &o.diag[..self.columns]);
+                }
+                let rows = out.len() as u64;
+                drop(out);
+                self.send.send(Batch::Text(text, rows)).is_ok()
+            }
+            Err(TrySendError::Full(Batch::Text(..))) => unreachable!("only rows are tried"),
+        }
     }
 }
 
@@ -156,26 +202,40 @@ where
         Mode::Threads => std::thread::scope(|s| {
             let (to_solver, from_reader) = sync_channel::<Chunk>(IN_FLIGHT);
             let (recycle_chunk, reusable_chunk) = channel::<Chunk>();
-            let (to_writer, from_solver) = sync_channel::<Vec<Output>>(IN_FLIGHT);
+            let (to_writer, from_solver) = sync_channel::<Batch>(IN_FLIGHT);
             let (recycle_out, reusable_out) = channel::<Vec<Output>>();
+            let (recycle_text, reusable_text) = channel::<Vec<u8>>();
             let reader_thread = s.spawn(move || {
                 read_stage(&mut reader, width, &to_solver, &reusable_chunk, progress)
             });
             let columns = stages.columns;
             let writer_thread = s.spawn(move || -> std::io::Result<(MotionWriter<W>, u64)> {
                 let mut samples = 0;
-                for mut out in from_solver {
-                    samples += write_outputs(&mut writer, &mut out, columns)?;
+                for batch in from_solver {
                     // The solver may have stopped: a recycled buffer is then simply dropped.
-                    let _ = recycle_out.send(out);
+                    match batch {
+                        Batch::Rows(mut out) => {
+                            samples += write_outputs(&mut writer, &mut out, columns)?;
+                            let _ = recycle_out.send(out);
+                        }
+                        Batch::Text(text, rows) => {
+                            writer.write_formatted(&text)?;
+                            samples += rows;
+                            let _ = recycle_text.send(text);
+                        }
+                    }
                 }
                 Ok((writer, samples))
             });
             let solved = solve_stage(
                 &from_reader,
                 &recycle_chunk,
-                &to_writer,
-                &reusable_out,
+                &ToWriter {
+                    send: &to_writer,
+                    reusable_out: &reusable_out,
+                    reusable_text: &reusable_text,
+                    columns,
+                },
                 width,
                 driver,
                 stages,
@@ -222,23 +282,20 @@ fn read_stage<R: std::io::Read>(
 }
 
 /// The solver stage of the threaded pipeline.
-#[allow(clippy::too_many_arguments)]
 fn solve_stage<E: Estimator>(
     from_reader: &Receiver<Chunk>,
-    recycle_chunk: &std::sync::mpsc::Sender<Chunk>,
-    to_writer: &SyncSender<Vec<Output>>,
-    reusable_out: &Receiver<Vec<Output>>,
+    recycle_chunk: &Sender<Chunk>,
+    to_writer: &ToWriter<'_>,
     width: usize,
     driver: &mut Driver<E>,
     stages: &Stages<'_>,
     progress: &Progress,
 ) -> CliResult {
-    let fresh = || Vec::with_capacity(CHUNK_ROWS);
     for mut chunk in from_reader.iter() {
-        let mut out = reusable_out.try_recv().unwrap_or_else(|_| fresh());
+        let mut out = to_writer.fresh_out();
         solve(&chunk, width, driver, stages, &mut out)?;
         progress.add_samples(chunk.t.len() as u64);
-        if to_writer.send(out).is_err() {
+        if !to_writer.send(out) {
             // The writer failed; its error is reported by the caller.
             return Ok(());
         }
@@ -250,13 +307,17 @@ fn solve_stage<E: Estimator>(
     // The estimates still held go to the writer chunk by chunk, in recycled buffers: the
     // memory in flight stays bounded however long the record (a smoother emits it all here).
     let mut writer_gone = false;
+    // (In pieces of the pipeline's chunk size, however large the estimator's chunks: the
+    // finer the pieces, the more evenly the two threads share the formatting.)
     let finished = driver.finish_into(&mut |chunk| {
-        let mut out = reusable_out.try_recv().unwrap_or_else(|_| fresh());
-        out.extend_from_slice(chunk);
-        finish_outputs(&mut out, stages);
-        if to_writer.send(out).is_err() {
-            writer_gone = true;
-            return Err(sink_stopped());
+        for piece in chunk.chunks(CHUNK_ROWS) {
+            let mut out = to_writer.fresh_out();
+            out.extend_from_slice(piece);
+            finish_outputs(&mut out, stages);
+            if !to_writer.send(out) {
+                writer_gone = true;
+                return Err(sink_stopped());
+            }
         }
         Ok(())
     });

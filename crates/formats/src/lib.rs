@@ -67,7 +67,9 @@ mod table;
 pub use data::{Data, DataMatch, DataReader, DataWriter, read_data};
 pub use error::FormatError;
 pub use layout::{LayoutTable, parse_layout, read_layout, write_layout, write_layout_table};
-pub use motion::{MOTION_COLUMNS, MotionReader, MotionTable, MotionWriter, read_motion};
+pub use motion::{
+    MOTION_COLUMNS, MotionReader, MotionTable, MotionWriter, format_motion_row, read_motion,
+};
 pub use number::{fmt_f64, parse_f64, write_f64};
 pub use profile::{MAX_PROFILE, ProfileFile, ProfileGiven, parse_profile, read_profile};
 pub use table::{MAX_FIELDS, MAX_LINE};

@@ -9,7 +9,7 @@ use std::path::Path;
 use kinematics::Motion;
 
 use crate::FormatError;
-use crate::table::{Table, WRITE_BLOCK, flush_rows, open, write_row};
+use crate::table::{Table, WRITE_BLOCK, flush_rows, format_row, open, write_row};
 
 /// The motion columns after `t`, in the order of [`Motion::to_array`].
 pub const MOTION_COLUMNS: [&str; 9] = [
@@ -136,6 +136,24 @@ impl<W: Write> MotionWriter<W> {
         )
     }
 
+    /// The number of diagnostic columns after the ten.
+    pub fn extra(&self) -> usize {
+        self.extra
+    }
+
+    /// Writes rows formatted elsewhere by [`format_motion_row`] (with this writer's number of
+    /// extra columns), after the rows written so far: the same bytes as writing them one by
+    /// one. This lets another thread format rows while this one writes.
+    pub fn write_formatted(&mut self, text: &[u8]) -> io::Result<()> {
+        debug_assert!(text.is_empty() || text.ends_with(b"\n"), "whole rows only");
+        if self.pending.len() + text.len() < WRITE_BLOCK {
+            self.pending.extend_from_slice(text);
+            return Ok(());
+        }
+        flush_rows(&mut self.out, &mut self.pending)?;
+        self.out.write_all(text)
+    }
+
     /// Writes the rows still buffered, flushes and returns the writer. Rows are handed to the
     /// output in blocks, so only `finish` makes the last of them reach it: a writer dropped
     /// without `finish` loses them.
@@ -144,4 +162,14 @@ impl<W: Write> MotionWriter<W> {
         self.out.flush()?;
         Ok(self.out)
     }
+}
+
+/// Appends one motion row to `text`, byte for byte as [`MotionWriter::write`] writes it (for
+/// [`MotionWriter::write_formatted`]).
+pub fn format_motion_row(text: &mut Vec<u8>, t: f64, m: &Motion, extra: &[f64]) {
+    format_row(
+        text,
+        t,
+        m.to_array().into_iter().chain(extra.iter().copied()),
+    );
 }

@@ -596,16 +596,22 @@ pub(crate) fn write_row(
     t: f64,
     values: impl Iterator<Item = f64>,
 ) -> io::Result<()> {
-    write_f64(pending, t);
-    for v in values {
-        pending.push(b',');
-        write_f64(pending, v);
-    }
-    pending.push(b'\n');
+    format_row(pending, t, values);
     if pending.len() >= WRITE_BLOCK {
         flush_rows(out, pending)?;
     }
     Ok(())
+}
+
+/// Appends `t` and `values` as one CSV line to `text`.
+#[inline]
+pub(crate) fn format_row(text: &mut Vec<u8>, t: f64, values: impl Iterator<Item = f64>) {
+    write_f64(text, t);
+    for v in values {
+        text.push(b',');
+        write_f64(text, v);
+    }
+    text.push(b'\n');
 }
 
 /// Rows are formatted into one buffer and handed to the output in blocks of about this many

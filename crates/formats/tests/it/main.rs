@@ -4,8 +4,8 @@ mod layout;
 mod robust;
 
 use formats::{
-    DataMatch, DataReader, DataWriter, MotionReader, MotionWriter, fmt_f64, parse_layout,
-    parse_profile, write_layout,
+    DataMatch, DataReader, DataWriter, MotionReader, MotionWriter, fmt_f64, format_motion_row,
+    parse_layout, parse_profile, write_layout,
 };
 use kinematics::{Layout, Motion, Sensor, Vec3};
 use proptest::prelude::*;
@@ -188,6 +188,51 @@ fn data_and_motion_round_trip_bit_exact() {
     let mut r = MotionReader::new(buf.as_slice(), "mem").unwrap();
     assert_eq!(r.next_sample().unwrap(), Some((0.25, m)));
     assert_eq!(r.next_sample().unwrap(), None);
+}
+
+#[test]
+fn rows_formatted_elsewhere_are_the_bytes_written_row_by_row() {
+    // Rows alternate between `write` and `write_formatted` (as the pipeline's two threads
+    // share them), across several of the writer's 64 KiB blocks: the bytes equal those of
+    // writing every row with `write`.
+    let row = |k: usize| {
+        let x = k as f64;
+        (
+            x * 1e-3,
+            Motion::new(
+                Vec3::new(x.sin(), 1.0 / (x + 0.5), -x * 1e5),
+                Vec3::new(x.cos() * 1e-7, x.sqrt(), 2.0f64.powi(k as i32 % 60)),
+                Vec3::new(-x, x * 3.3e-300, 0.1 * x),
+            ),
+            [x.ln_1p(), f64::from(k as u32 % 3)],
+        )
+    };
+    let mut plain = Vec::new();
+    let mut w = MotionWriter::new(&mut plain, &["a", "b"]).unwrap();
+    for k in 0..5000 {
+        let (t, m, d) = row(k);
+        w.write(t, &m, &d).unwrap();
+    }
+    w.finish().unwrap();
+    let mut mixed = Vec::new();
+    let mut w = MotionWriter::new(&mut mixed, &["a", "b"]).unwrap();
+    assert_eq!(w.extra(), 2);
+    let mut text = Vec::new();
+    for block in 0..50 {
+        for k in block * 100..(block + 1) * 100 {
+            let (t, m, d) = row(k);
+            if block % 3 == 1 {
+                format_motion_row(&mut text, t, &m, &d);
+            } else {
+                w.write(t, &m, &d).unwrap();
+            }
+        }
+        w.write_formatted(&text).unwrap();
+        text.clear();
+    }
+    w.finish().unwrap();
+    assert!(plain.len() > 3 * 65536);
+    assert!(plain == mixed, "the bytes differ");
 }
 
 #[test]
