@@ -181,12 +181,19 @@ impl ThreeTwoGeometry {
     /// combinations, `Ω̇_i = (u − w)/2L`, `Ω_jΩ_k = (u + w)/2L` with `u = A_k@j − A_k0`,
     /// `w = A_j@k − A_j0` for `(i, j, k)` cyclic.
     pub fn linear_part(&self, p: &[f64; 9]) -> (Vec3, Vec3, Vec3) {
-        let p = nalgebra::SVector::<f64, 9>::from_row_slice(p);
-        (
-            Vec3::new(p[0], p[1], p[2]),
-            self.w_ang_accel * p,
-            self.w_products * p,
-        )
+        // The rows of `w_ang_accel` and `w_products` have four entries ±h each (see
+        // `from_parts`): written out instead of two dense 3×9 products.
+        let h = 0.5 / self.arm;
+        let mut ang_accel = Vec3::zeros();
+        let mut prods = Vec3::zeros();
+        for i in 0..3 {
+            let (j, k) = ((i + 1) % 3, (i + 2) % 3);
+            let u = p[arm_slot(j, k)] - p[k];
+            let w = p[arm_slot(k, j)] - p[j];
+            ang_accel[i] = h * (u - w);
+            prods[i] = h * (u + w);
+        }
+        (Vec3::new(p[0], p[1], p[2]), ang_accel, prods)
     }
 }
 
@@ -209,10 +216,10 @@ impl ThreeTwoGeometry {
 pub struct ThreeTwoSolver {
     geometry: ThreeTwoGeometry,
     initial_rate: Option<Vec3>,
-    cov_ang_accel: Mat3,
+    cov_ang_accel: Sym3,
     cov_products: Mat3,
     /// `cov_products⁻¹`, the weight of the products in the update (once per layout).
-    weight_products: Mat3,
+    weight_products: Sym3,
     state: Option<State>,
 }
 
@@ -220,7 +227,7 @@ pub struct ThreeTwoSolver {
 struct State {
     t: f64,
     omega: Vec3,
-    cov: Mat3,
+    cov: Sym3,
     ang_accel: Vec3,
     /// The sample before: its `Ω̇` and the interval to the last one.
     before: Option<(Vec3, f64)>,
@@ -254,9 +261,9 @@ impl ThreeTwoSolver {
         Ok(Self {
             geometry,
             initial_rate: opts.initial_rate,
-            cov_ang_accel,
+            cov_ang_accel: Sym3::from(&cov_ang_accel),
             cov_products,
-            weight_products,
+            weight_products: Sym3::from(&weight_products),
             state: None,
         })
     }
@@ -301,37 +308,43 @@ impl ThreeTwoSolver {
     /// posteriori `Ω` of `‖z − h(Ω)‖²_{R⁻¹} + ‖Ω − Ω⁻‖²_{P⁻⁻¹}` (an iterated extended Kalman
     /// update), found by Levenberg–Marquardt so that inconsistent products (noise, mounting
     /// errors) cannot make it diverge; the posterior covariance is the inverse Hessian.
-    fn update(&self, prior: Vec3, cov: Mat3, z: &Vec3) -> (Vec3, Mat3) {
+    fn update(&self, prior: Vec3, cov: Sym3, z: &Vec3) -> (Vec3, Sym3) {
         let weight = self.weight_products;
         // A floor on the prior variance keeps its inverse finite when Ω⁻ is given exactly.
         let floor = (1e-12 * (1.0 + prior.norm())).powi(2);
-        let Some(info) = (cov + Mat3::identity() * floor).try_inverse() else {
+        let mut floored = cov;
+        floored.0[0] += floor;
+        floored.0[3] += floor;
+        floored.0[5] += floor;
+        let Some(info) = floored.inverse() else {
             return (prior, cov);
         };
+        // The cost `‖z − h(Ω)‖²_W + ‖Ω − Ω⁻‖²_info` and `W r`, which the gradient reuses.
         let cost = |w: &Vec3| {
             let r = z - products(w);
+            let wr = weight.mul(&r);
             let d = w - prior;
-            r.dot(&(weight * r)) + d.dot(&(info * d))
+            (r.dot(&wr) + d.dot(&info.mul(&d)), wr)
         };
         let mut w = prior;
-        let mut f = cost(&w);
+        let (mut f, mut wr) = cost(&w);
         let mut lambda = 1e-6;
         for _ in 0..100 {
-            let jac = products_jacobian(&w);
-            let hess = jac.transpose() * weight * jac + info;
-            let grad = jac.transpose() * weight * (z - products(&w)) - info * (w - prior);
-            let damped = hess + Mat3::from_diagonal(&hess.diagonal()) * lambda;
-            let Some(step) = damped.try_inverse().map(|m| m * grad) else {
+            // The Jacobian of the products is symmetric: JᵀWJ = JWJ, JᵀWr = J(Wr).
+            let hess = weight.sandwich_products(&w).add(&info);
+            let grad = products_jacobian_mul(&w, &wr) - info.mul(&(w - prior));
+            let Some(step) = hess.damped(lambda).solve(&grad) else {
                 break;
             };
             let next = w + step;
-            let f_next = cost(&next);
+            let (f_next, wr_next) = cost(&next);
             if f_next <= f {
                 // Gauss–Newton converges quadratically here: after a step of 1e-12 (relative)
                 // the next would be below rounding.
                 let small = step.norm() <= 1e-12 * (1.0 + w.norm());
                 w = next;
                 f = f_next;
+                wr = wr_next;
                 lambda = (lambda / 3.0).max(1e-12);
                 if small {
                     break;
@@ -348,10 +361,118 @@ impl ThreeTwoSolver {
                 }
             }
         }
-        let jac = products_jacobian(&w);
-        let hess = jac.transpose() * weight * jac + info;
-        let post = hess.try_inverse().unwrap_or(cov);
-        (w, (post + post.transpose()) * 0.5)
+        let hess = weight.sandwich_products(&w).add(&info);
+        (w, hess.inverse().unwrap_or(cov))
+    }
+}
+
+/// `J(Ω) v` for the Jacobian of [`products`] (symmetric, zero diagonal).
+#[inline]
+fn products_jacobian_mul(omega: &Vec3, v: &Vec3) -> Vec3 {
+    Vec3::new(
+        omega.z * v.y + omega.y * v.z,
+        omega.z * v.x + omega.x * v.z,
+        omega.y * v.x + omega.x * v.y,
+    )
+}
+
+/// A symmetric 3×3 matrix by its upper triangle `[a00, a01, a02, a11, a12, a22]`: the
+/// update's few small matrices written out (a third of the instructions of the generic
+/// products and inverses, which were most of a sample's cost).
+#[derive(Clone, Copy, Debug)]
+struct Sym3([f64; 6]);
+
+impl From<&Mat3> for Sym3 {
+    /// The symmetric part of `m`.
+    fn from(m: &Mat3) -> Self {
+        let h = |i: usize, j: usize| 0.5 * (m[(i, j)] + m[(j, i)]);
+        Self([m[(0, 0)], h(0, 1), h(0, 2), m[(1, 1)], h(1, 2), m[(2, 2)]])
+    }
+}
+
+impl Sym3 {
+    #[inline]
+    fn mul(&self, v: &Vec3) -> Vec3 {
+        let [a, b, c, d, e, f] = self.0;
+        Vec3::new(
+            a * v.x + b * v.y + c * v.z,
+            b * v.x + d * v.y + e * v.z,
+            c * v.x + e * v.y + f * v.z,
+        )
+    }
+
+    #[inline]
+    fn scaled(&self, c: f64) -> Sym3 {
+        Sym3(self.0.map(|v| v * c))
+    }
+
+    #[inline]
+    fn add(&self, o: &Sym3) -> Sym3 {
+        Sym3(std::array::from_fn(|k| self.0[k] + o.0[k]))
+    }
+
+    /// `J W J` with `J` the Jacobian of [`products`] at `Ω` and `W` this matrix.
+    #[inline]
+    fn sandwich_products(&self, omega: &Vec3) -> Sym3 {
+        // Columns of W J: W times the columns of J, (0, z, y), (z, 0, x), (y, x, 0).
+        let (x, y, z) = (omega.x, omega.y, omega.z);
+        let c0 = self.mul(&Vec3::new(0.0, z, y));
+        let c1 = self.mul(&Vec3::new(z, 0.0, x));
+        let c2 = self.mul(&Vec3::new(y, x, 0.0));
+        // (J W J)_ij = J_iᵀ (W J)_j, rows of J equal to its columns.
+        Sym3([
+            z * c0.y + y * c0.z,
+            z * c1.y + y * c1.z,
+            z * c2.y + y * c2.z,
+            z * c1.x + x * c1.z,
+            z * c2.x + x * c2.z,
+            y * c2.x + x * c2.y,
+        ])
+    }
+
+    /// `A + λ diag(A)`.
+    #[inline]
+    fn damped(&self, lambda: f64) -> Sym3 {
+        let mut m = *self;
+        m.0[0] += lambda * self.0[0];
+        m.0[3] += lambda * self.0[3];
+        m.0[5] += lambda * self.0[5];
+        m
+    }
+
+    /// The inverse by cofactors; `None` unless the determinant is a finite number that is not
+    /// negligible against the entries (as for the generic inverse it replaces, a singular
+    /// matrix is refused, not inverted into infinities).
+    #[inline]
+    fn inverse(&self) -> Option<Sym3> {
+        let [a, b, c, d, e, f] = self.0;
+        let (c00, c01, c02) = (d * f - e * e, c * e - b * f, b * e - c * d);
+        let det = a * c00 + b * c01 + c * c02;
+        if !(det.is_finite() && det != 0.0) {
+            return None;
+        }
+        let inv = 1.0 / det;
+        let out = Sym3([
+            c00 * inv,
+            c01 * inv,
+            c02 * inv,
+            (a * f - c * c) * inv,
+            (b * c - a * e) * inv,
+            (a * d - b * b) * inv,
+        ]);
+        out.0.iter().all(|v| v.is_finite()).then_some(out)
+    }
+
+    /// `A⁻¹ g` by the inverse.
+    #[inline]
+    fn solve(&self, g: &Vec3) -> Option<Vec3> {
+        self.inverse().map(|m| m.mul(g))
+    }
+
+    #[cfg(test)]
+    fn to_mat(self) -> Mat3 {
+        let [a, b, c, d, e, f] = self.0;
+        Mat3::new(a, b, c, b, d, e, c, e, f)
     }
 }
 
@@ -376,18 +497,20 @@ impl Solver for ThreeTwoSolver {
                     }
                     None => (ang_accel - s.ang_accel) * (dt / 4.0),
                 };
-                let q = self.cov_ang_accel * (dt * dt / 2.0)
-                    + Mat3::from_diagonal(&err.component_mul(&err));
-                (prior, s.cov + q, Some((s.ang_accel, dt)))
+                let mut cov = s.cov.add(&self.cov_ang_accel.scaled(dt * dt / 2.0));
+                cov.0[0] += err.x * err.x;
+                cov.0[3] += err.y * err.y;
+                cov.0[5] += err.z * err.z;
+                (prior, cov, Some((s.ang_accel, dt)))
             }
             _ => match self.initial_rate {
-                Some(w0) => (w0, Mat3::zeros(), None),
+                Some(w0) => (w0, Sym3([0.0; 6]), None),
                 None => {
                     let w0 = self.guess_from_products(&z);
                     let spread = w0
                         .norm_squared()
                         .max(self.cov_products.diagonal().amax().sqrt());
-                    (w0, Mat3::identity() * spread, None)
+                    (w0, Sym3([spread, 0.0, 0.0, spread, 0.0, spread]), None)
                 }
             },
         };
@@ -404,5 +527,75 @@ impl Solver for ThreeTwoSolver {
             branches: 2,
             separation: 2.0 * omega.norm(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic stream of numbers in [−1, 1) (no RNG crate in this one).
+    fn numbers(seed: u64) -> impl FnMut() -> f64 {
+        let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        }
+    }
+
+    #[test]
+    fn written_out_algebra_matches_nalgebra() {
+        // Each written-out operation against the generic nalgebra expression it replaces, on
+        // random symmetric positive definite matrices of condition up to ~1e4: agreement to
+        // 1e-12 relative of the result's size (a few ulps times the condition number's
+        // amplification in the inverse).
+        let mut r = numbers(7);
+        for _ in 0..2000 {
+            let a = Mat3::from_fn(|_, _| r());
+            let m = a * a.transpose() + Mat3::identity() * (1e-4 + r().abs());
+            let s = Sym3::from(&m);
+            let v = Vec3::new(r(), r(), r()) * 10.0;
+            let w = Vec3::new(r(), r(), r()) * 5.0;
+            let tol = |x: f64| 1e-12 * x.max(1e-300);
+            assert!((s.mul(&v) - m * v).norm() <= tol((m * v).norm() + m.norm() * v.norm()));
+            let j = products_jacobian(&w);
+            assert!(
+                (products_jacobian_mul(&w, &v) - j.transpose() * v).norm()
+                    <= tol(j.norm() * v.norm())
+            );
+            let jwj = j.transpose() * m * j;
+            assert!(
+                (s.sandwich_products(&w).to_mat() - jwj).norm() <= tol(j.norm().powi(2) * m.norm())
+            );
+            let inv = m.try_inverse().unwrap();
+            let mine = s.inverse().unwrap().to_mat();
+            assert!((mine - inv).norm() <= 1e-8 * inv.norm(), "{mine} {inv}");
+            assert!((mine * m - Mat3::identity()).norm() <= 1e-8);
+        }
+        // Singular and non-finite matrices are refused.
+        assert!(Sym3([1.0, 1.0, 0.0, 1.0, 0.0, 0.0]).inverse().is_none());
+        assert!(
+            Sym3([f64::NAN, 0.0, 0.0, 1.0, 0.0, 1.0])
+                .inverse()
+                .is_none()
+        );
+    }
+
+    #[test]
+    fn written_out_linear_part_matches_the_dense_matrices() {
+        let layout = crate::presets::three_two_two_two(0.07).unwrap();
+        let g = ThreeTwoGeometry::identify(&layout).unwrap();
+        let mut r = numbers(3);
+        for _ in 0..500 {
+            let p: [f64; 9] = std::array::from_fn(|_| 50.0 * r());
+            let (a, b, c) = g.linear_part(&p);
+            let pv = nalgebra::SVector::<f64, 9>::from_row_slice(&p);
+            let scale = 1e-13 * pv.amax() / g.arm;
+            assert_eq!(a, Vec3::new(p[0], p[1], p[2]));
+            assert!((b - g.w_ang_accel * pv).amax() <= scale);
+            assert!((c - g.w_products * pv).amax() <= scale);
+        }
     }
 }
