@@ -10,6 +10,9 @@ use recon::ReconError;
 /// geometry; a measured layout that is off by more should use a general solver.
 pub const ARRANGEMENT_TOL: f64 = 1e-6;
 
+/// The slot map of a layout listed in slot order.
+const IN_ORDER: [usize; 9] = [0, 1, 2, 3, 4, 5, 6, 7, 8];
+
 /// Which layout sensor sits in each of the nine slots, and how to turn its raw output into the
 /// ideal reading along the slot's nominal direction: `p = (y − bias)·gain`, `gain = ±1/scale`.
 #[derive(Clone, Debug, PartialEq)]
@@ -41,6 +44,15 @@ impl SlotMap {
             return Err(ReconError::NonFinite {
                 what: format!("output {j} of the sample"),
             });
+        }
+        // Layouts listed in slot order (the presets, most real files) need no gather: a fixed
+        // array the compiler can read without bounds checks, a tenth of a closed form's cost.
+        if let Ok(y9) = <&[f64; 9]>::try_from(y)
+            && self.index == IN_ORDER
+        {
+            return Ok(std::array::from_fn(|i| {
+                (y9[i] - self.bias[i]) * self.gain[i]
+            }));
         }
         Ok(std::array::from_fn(|i| {
             (y[self.index[i]] - self.bias[i]) * self.gain[i]
