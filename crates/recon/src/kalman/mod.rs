@@ -178,7 +178,7 @@ struct Hypothesis {
 }
 
 /// Per-layout setup shared by the hypotheses.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 struct Setup {
     name: &'static str,
     model: Model,
@@ -559,6 +559,43 @@ fn score(
     }
 }
 
+/// [`score`] of each `(hypothesis, log10 ratio)` of `jobs` over `over`, in order. Each score
+/// is a function of its inputs alone (the setup's per-sample branches keep nothing between
+/// calls), so on a machine with two cores the second half runs on a second thread with a copy
+/// of the setup: the same numbers, in about half the time (the tuning is a third of the
+/// smoother's forward pass on a 100 000-sample record).
+fn scores(
+    setup: &mut Setup,
+    pair: &[Hypothesis],
+    jobs: &[(usize, f64)],
+    over: &[Sample],
+    tau: f64,
+    q_of: &(dyn Fn(f64) -> f64 + Sync),
+    fixed: Option<f64>,
+) -> Vec<(f64, f64)> {
+    let run = |setup: &mut Setup, part: &[(usize, f64)]| -> Vec<(f64, f64)> {
+        part.iter()
+            .map(|&(k, e)| score(setup, over, &pair[k], tau, q_of(e), fixed))
+            .collect()
+    };
+    let two = std::thread::available_parallelism().is_ok_and(|n| n.get() >= 2);
+    if !two || jobs.len() < 2 {
+        return run(setup, jobs);
+    }
+    let (mine, theirs) = jobs.split_at(jobs.len().div_ceil(2));
+    let mut copy = setup.clone();
+    std::thread::scope(|s| {
+        let other = s.spawn(|| run(&mut copy, theirs));
+        let mut out = run(setup, mine);
+        match other.join() {
+            Ok(rest) => out.extend(rest),
+            // A panic in the copy (a bug) is the caller's as it would have been serially.
+            Err(p) => std::panic::resume_unwind(p),
+        }
+        out
+    })
+}
+
 fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
     let name = setup.name;
     let tau = if window.len() > 1 {
@@ -682,7 +719,36 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
         // walk in steps of one decade from the short window's optimum to a local minimum and
         // one parabolic step (for the winner alone when the short window settled the sign).
         let mut cache: Vec<(usize, f64, usize, f64, f64)> = Vec::new(); // (hyp, e, len, s, λ)
-        let mut eval = |setup: &mut Setup, k: usize, e: f64, over: &[Sample]| -> (f64, f64) {
+        // Scores not yet known, computed together (on two threads when there are two).
+        let prefetch = |setup: &mut Setup,
+                        cache: &mut Vec<(usize, f64, usize, f64, f64)>,
+                        jobs: &[(usize, f64)],
+                        over: &[Sample]| {
+            let todo: Vec<(usize, f64)> = jobs
+                .iter()
+                .copied()
+                .filter(|&(k, e)| {
+                    !cache
+                        .iter()
+                        .any(|c| c.0 == k && c.1 == e && c.2 == over.len())
+                })
+                .collect();
+            let got = scores(setup, &pair, &todo, over, tau, &q_of, fixed);
+            for (&(k, e), (s, l)) in todo.iter().zip(got) {
+                cache.push((k, e, over.len(), s, l));
+            }
+        };
+        let grid_jobs: Vec<(usize, f64)> = GRID
+            .iter()
+            .flat_map(|&e| (0..pair.len()).map(move |k| (k, e)))
+            .collect();
+        prefetch(setup, &mut cache, &grid_jobs, short);
+        let eval = |setup: &mut Setup,
+                    cache: &mut Vec<(usize, f64, usize, f64, f64)>,
+                    k: usize,
+                    e: f64,
+                    over: &[Sample]|
+         -> (f64, f64) {
             if let Some(c) = cache
                 .iter()
                 .find(|c| c.0 == k && c.1 == e && c.2 == over.len())
@@ -694,17 +760,15 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
             (s, l)
         };
         let mut best = (f64::INFINITY, GRID[0], 0usize);
-        for &e in &GRID {
-            for k in 0..pair.len() {
-                let (s, _) = eval(setup, k, e, short);
-                if s < best.0 {
-                    best = (s, e, k);
-                }
+        for &(k, e) in &grid_jobs {
+            let (s, _) = eval(setup, &mut cache, k, e, short);
+            if s < best.0 {
+                best = (s, e, k);
             }
         }
         let (e1, k1) = (best.1, best.2);
         if pair.len() == 2 {
-            let other = eval(setup, 1 - k1, e1, short).0;
+            let other = eval(setup, &mut cache, 1 - k1, e1, short).0;
             margin = Some((0.5 * (other - best.0), short.len()));
         }
         let cands: Vec<usize> = if margin.is_some_and(|m| m.0 < SIGN_SETTLED) {
@@ -714,13 +778,24 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
         };
         let (lo, hi) = (GRID[0], GRID[GRID.len() - 1]);
         let mut results: Vec<(usize, f64, f64, f64)> = Vec::new(); // (hyp, e, s, λ)
+        // The first points of every walk, computed together.
+        let first: Vec<(usize, f64)> = cands
+            .iter()
+            .flat_map(|&k| {
+                [e1, e1 - 1.0, e1 + 1.0]
+                    .into_iter()
+                    .filter(|e| (lo..=hi).contains(e))
+                    .map(move |e| (k, e))
+            })
+            .collect();
+        prefetch(setup, &mut cache, &first, window);
         for &k in &cands {
             let mut pts: Vec<(f64, f64, f64)> = Vec::new(); // (e, s, λ), sorted by e
             let mut at = |setup: &mut Setup, e: f64, pts: &mut Vec<(f64, f64, f64)>| {
                 if pts.iter().any(|p| p.0 == e) {
                     return;
                 }
-                let (s, l) = eval(setup, k, e, window);
+                let (s, l) = eval(setup, &mut cache, k, e, window);
                 pts.push((e, s, l));
                 pts.sort_by(|a, b| a.0.total_cmp(&b.0));
             };
@@ -1325,5 +1400,67 @@ impl Estimator for Smoother {
         // for N ≥ 9, by widening the covariance otherwise); the RTS recursion is cut there.
         self.engine.gap = true;
         true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The tuning's scores computed together (split over two threads on a machine with two
+    /// cores) are bit for bit the scores computed one after the other on the one setup, on a
+    /// noisy record with shocks that make the runs gate and re-acquire (the per-sample
+    /// branches are used, so their scratch space is exercised on both copies).
+    #[test]
+    fn scores_together_equal_scores_one_by_one() {
+        let layout = simgen::random_layout(10, 0.3, 77);
+        let opts = simgen::MotionOptions {
+            samples: 400,
+            dt: 0.002,
+            initial_rate: Vec3::new(1.0, -2.0, 0.5),
+            seed: 5,
+            ..simgen::MotionOptions::default()
+        };
+        let p = simgen::MotionProfile::random_sines(5, 3, 2.0, 10.0, 2.0);
+        let rec = simgen::generate_motion(&p, &opts).unwrap();
+        let mut ys = simgen::sensor_outputs(
+            &layout,
+            &rec.motion,
+            simgen::SensorNoise::Gaussian { sigma: 0.01 },
+            9,
+        );
+        for k in [100, 101, 102, 103, 250] {
+            for v in ys[k].iter_mut() {
+                *v += 50.0;
+            }
+        }
+        let mut setup = Setup::new("smoother", &layout, &KalmanOptions::default()).unwrap();
+        let window: Vec<Sample> = rec
+            .t
+            .iter()
+            .zip(&ys)
+            .map(|(&t, y)| Sample {
+                t,
+                y: y.clone(),
+                red: setup.model.reduce(y),
+                gap: false,
+            })
+            .collect();
+        let hyps = setup.hypotheses(&window);
+        assert!(!hyps.is_empty());
+        let q_of = |e: f64| 10f64.powf(e);
+        let jobs: Vec<(usize, f64)> = (0..hyps.len())
+            .flat_map(|k| [-6.0, -2.0, 0.0, 2.0, 5.0].map(|e| (k, e)))
+            .collect();
+        let together = scores(&mut setup, &hyps, &jobs, &window, 0.002, &q_of, None);
+        let one_by_one: Vec<(f64, f64)> = jobs
+            .iter()
+            .map(|&(k, e)| score(&mut setup, &window, &hyps[k], 0.002, q_of(e), None))
+            .collect();
+        assert_eq!(together.len(), jobs.len());
+        for (a, b) in together.iter().zip(&one_by_one) {
+            assert_eq!(a.0.to_bits(), b.0.to_bits());
+            assert_eq!(a.1.to_bits(), b.1.to_bits());
+        }
     }
 }
