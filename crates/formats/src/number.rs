@@ -59,7 +59,14 @@ pub fn write_f64(out: &mut Vec<u8>, x: f64) {
                 .map_or(0, |d| body.len() - d - 1);
             j_mid != -(fraction as i32)
         };
-        if no_midpoint && !body.contains(&b'e') {
+        // zmij writes every number whose leading digit is at 10^-5 … 10^15 in plain notation
+        // (its `FIXED_DEC_EXP`), which covers this range: no exponent to look for. (The
+        // property test against the standard library guards this against a change of zmij.)
+        debug_assert!(
+            !body.contains(&b'e'),
+            "zmij wrote an exponent in the plain range"
+        );
+        if no_midpoint {
             out.extend_from_slice(body);
             return;
         }
