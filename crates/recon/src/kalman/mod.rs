@@ -1226,22 +1226,32 @@ impl Smoother {
     ) -> Result<(), ReconError> {
         self.end_forward()?;
         if self.forward.in_memory() {
-            // Short enough to be held: the outputs in place (as `rev` would hold them in
-            // memory anyway), handed out in chunks.
-            let mut all = Vec::new();
-            self.finish(&mut all)?;
-            for c in all.chunks(CHUNK) {
-                sink(c)?;
+            // Short enough to be held: each forward record is overwritten by its smoothed
+            // output as the backward pass leaves it (no second copy of the record), then the
+            // outputs are handed out oldest first, in chunks.
+            self.backward_in_place()?;
+            let forward = &self.forward;
+            let mut chunk: Vec<Output> = Vec::with_capacity(CHUNK);
+            for b in 0..forward.blocks() {
+                for r in forward.block(b).chunks_exact(FWD) {
+                    chunk.push(output_record(r));
+                    if chunk.len() == CHUNK {
+                        sink(&chunk)?;
+                        chunk.clear();
+                    }
+                }
             }
+            if !chunk.is_empty() {
+                sink(&chunk)?;
+            }
+            self.forward.clear();
             return Ok(());
         }
         // Backward pass, newest first; the smoothed outputs go to `rev` newest first.
         let mut rev = Store::new(OUT);
         let mut orec = [0.0; OUT];
         self.backward(&mut |_, o| {
-            orec[0] = o.t;
-            orec[1..10].copy_from_slice(&o.motion.to_array());
-            orec[10..].copy_from_slice(&o.diag);
+            pack_output(o, &mut orec);
             rev.push(&orec)
         })?;
         let mut buf = Vec::new();
@@ -1251,16 +1261,7 @@ impl Smoother {
             let start = end.saturating_sub(CHUNK);
             rev.read(start, end, &mut buf)?;
             chunk.clear();
-            for r in buf.chunks_exact(OUT).rev() {
-                let mut diag = [0.0; MAX_DIAG];
-                diag.copy_from_slice(&r[10..18]);
-                let arr: [f64; 9] = r[1..10].try_into().expect("nine values");
-                chunk.push(Output {
-                    t: r[0],
-                    motion: Motion::from_array(&arr),
-                    diag,
-                });
-            }
+            chunk.extend(buf.chunks_exact(OUT).rev().map(output_record));
             sink(&chunk)?;
             end = start;
         }
@@ -1299,17 +1300,8 @@ impl Smoother {
         let mut k = n;
         let mut process = |r: &[f64]| -> Result<(), ReconError> {
             k -= 1;
-            let cur = unpack(r);
-            let (xs, ps) = match &next {
-                Some((nx, xs1, ps1)) if nx.flag != 2 => {
-                    rts(&cur, nx.t - cur.t, tau, q, xs1, ps1).unwrap_or((cur.x, cur.p))
-                }
-                _ => (cur.x, cur.p),
-            };
-            let o = engine.output(cur.t, &xs, &ps, &cur.d, cur.flag, cur.nis);
-            emit(k, &o)?;
-            next = Some((cur, xs, ps));
-            Ok(())
+            let o = smooth_record(engine, tau, q, r, &mut next);
+            emit(k, &o)
         };
         let forward = &mut self.forward;
         if forward.in_memory() {
@@ -1332,6 +1324,70 @@ impl Smoother {
         }
         forward.clear();
         Ok(())
+    }
+}
+
+impl Smoother {
+    /// The backward pass over the in-memory forward records, each overwritten by its smoothed
+    /// output ([`pack_output`] in its first [`OUT`] values).
+    fn backward_in_place(&mut self) -> Result<(), ReconError> {
+        let (tau, q) = self
+            .engine
+            .run
+            .as_ref()
+            .map(|r| (r.1.tau, r.1.q))
+            .expect("started by end_forward");
+        let engine = &self.engine;
+        let forward = &mut self.forward;
+        let mut next: Option<(Step, Vec6, Mat6)> = None;
+        for b in (0..forward.blocks()).rev() {
+            for r in forward.block_mut(b).chunks_exact_mut(FWD).rev() {
+                let o = smooth_record(engine, tau, q, r, &mut next);
+                pack_output(&o, (&mut r[..OUT]).try_into().expect("OUT values"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The smoothed output of the forward record `r` given `next`, the forward step and smoothed
+/// state of the sample after it (`None` at the end of the record), which it then replaces by
+/// its own.
+fn smooth_record(
+    engine: &Engine,
+    tau: f64,
+    q: f64,
+    r: &[f64],
+    next: &mut Option<(Step, Vec6, Mat6)>,
+) -> Output {
+    let cur = unpack(r);
+    let (xs, ps) = match next {
+        Some((nx, xs1, ps1)) if nx.flag != 2 => {
+            rts(&cur, nx.t - cur.t, tau, q, xs1, ps1).unwrap_or((cur.x, cur.p))
+        }
+        _ => (cur.x, cur.p),
+    };
+    let o = engine.output(cur.t, &xs, &ps, &cur.d, cur.flag, cur.nis);
+    *next = Some((cur, xs, ps));
+    o
+}
+
+/// An output as a record of [`OUT`] values: t, the nine motion values, the eight diagnostics.
+fn pack_output(o: &Output, rec: &mut [f64; OUT]) {
+    rec[0] = o.t;
+    rec[1..10].copy_from_slice(&o.motion.to_array());
+    rec[10..].copy_from_slice(&o.diag[..OUT - 10]);
+}
+
+/// The output of a record written by [`pack_output`] (its first [`OUT`] values).
+fn output_record(r: &[f64]) -> Output {
+    let mut diag = [0.0; MAX_DIAG];
+    diag[..OUT - 10].copy_from_slice(&r[10..OUT]);
+    let arr: [f64; 9] = r[1..10].try_into().expect("nine values");
+    Output {
+        t: r[0],
+        motion: Motion::from_array(&arr),
+        diag,
     }
 }
 

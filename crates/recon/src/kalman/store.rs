@@ -148,6 +148,12 @@ impl Store {
         &self.blocks[index]
     }
 
+    /// The in-memory block `index`, writable (the smoother overwrites each forward record with
+    /// its smoothed output in place).
+    pub(crate) fn block_mut(&mut self, index: usize) -> &mut [f64] {
+        &mut self.blocks[index]
+    }
+
     /// Number of in-memory blocks.
     pub(crate) fn blocks(&self) -> usize {
         self.blocks.len()
