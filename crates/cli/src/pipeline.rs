@@ -2,7 +2,9 @@
 //! pushed through an [`Estimator`] (by its [`Driver`]), every estimate written as a motion row.
 //!
 //! With [`Mode::Threads`] the three stages overlap on separate threads: a reader thread parses
-//! chunks of [`CHUNK_ROWS`] rows, the calling thread solves, a writer thread formats; chunks go
+//! chunks of [`CHUNK_ROWS`] rows, the calling thread solves, a writer thread formats (and the
+//! calling thread formats a chunk itself when the writer's queue is full, so at the end of a
+//! smoother's record both format); chunks go
 //! through bounded channels ([`IN_FLIGHT`] each way) and are recycled, so memory is constant for
 //! an estimator that emits as it goes (a smoother holds its record itself). [`Mode::Inline`]
 //! runs the same stages one after the other on the calling thread (used when a batch already
