@@ -285,7 +285,7 @@ pub struct Output {
 }
 
 /// Bytes of a temporary output between two background syncs.
-pub const WRITE_BEHIND: u64 = 8 << 20;
+pub const WRITE_BEHIND: u64 = 2 << 20;
 
 /// A temporary file whose write-back to disk starts while it is written: every
 /// [`WRITE_BEHIND`] bytes a helper thread (started with the first such block) syncs the file's
