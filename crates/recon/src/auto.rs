@@ -1,15 +1,29 @@
 //! The `pencil` and `auto` solvers: every real branch at each sample, then the tracked choice.
 
-use kinematics::{Layout, Motion};
+use kinematics::{Layout, Mat3, Motion, Vec3};
 
 use crate::error::ReconError;
 use crate::pencil::{Branch, Pencil};
-use crate::projection::{Elimination, Projection};
+use crate::projection::{Elimination, Projection, Reduced};
 use crate::solver::{Estimate, Options, Solver};
-use crate::track::Tracker;
+use crate::track::{Prediction, RateTrack, Tracker};
 
 pub(crate) fn norm(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// `Ω̇ = f(Ω)` for the sample `r` (the back-substitution) and its Jacobian `∂f/∂Ω =
+/// −2 Σ_j E_Ω̇,j (M_j Ω)ᵀ` (`E_Ω̇` the `Ω̇` rows of [`Projection::e`]).
+fn accel_and_jacobian(proj: &Projection, r: &Reduced, omega: &Vec3) -> (Vec3, Mat3) {
+    let a = proj.back_substitute(r, omega).ang_accel;
+    let e = proj.e();
+    let mut d = Mat3::zeros();
+    for (j, m) in proj.m().iter().enumerate() {
+        let g = m * omega * -2.0;
+        let col = Vec3::new(e[(3, j)], e[(4, j)], e[(5, j)]);
+        d += col * g.transpose();
+    }
+    (a, d)
 }
 
 /// The common machinery of [`PencilSolver`] and [`AutoSolver`].
@@ -129,13 +143,18 @@ impl Solver for PencilSolver {
 
 /// `auto` (the default): every real branch from the pencil plus a Newton solve started from
 /// the tracked prediction (docs/notes.md §4: together they found every branch), the tracked choice,
-/// and for N ≥ 10 the maximum-likelihood refinement of the chosen branch (issue #5).
+/// and for N ≥ 10 the maximum-likelihood refinement (issue #5) of every branch, the local
+/// minimum reported chosen by a smoothed track of the estimates ([`RateTrack`], issue #14).
 #[derive(Debug)]
 pub struct AutoSolver {
     inner: Tracked,
     ml: Option<Projection>,
     /// The last reported (refined) sample: `(t, Ω, Ω̇)`, the warm start of the next refinement.
-    last: Option<(f64, kinematics::Vec3, kinematics::Vec3)>,
+    last: Option<(f64, Vec3, Vec3)>,
+    /// Samples refined since the start or the last gap.
+    settle: usize,
+    /// The smoothed prediction that chooses among the local minima, once settled.
+    track: Option<RateTrack>,
 }
 
 impl AutoSolver {
@@ -151,6 +170,8 @@ impl AutoSolver {
             inner,
             ml,
             last: None,
+            settle: 0,
+            track: None,
         })
     }
 
@@ -164,22 +185,37 @@ impl AutoSolver {
         &self.inner.elim
     }
 
-    /// The maximum-likelihood refinement of the tracked branch for N ≥ 10 (issue #5's
-    /// [`crate::ml::refine`], weighted by `Options::noise` when given).
+    /// The maximum-likelihood refinement for N ≥ 10 (issue #5's [`crate::ml::refine`],
+    /// weighted by `Options::noise` when given).
     ///
-    /// Two starts: the tracked branch itself, and the previous reported sample advanced by its
-    /// `Ω̇` (the warm start of the `ml` solver, which keeps following a noisy record where the
-    /// pencil's candidates near a poorly resolved direction of Ω fall close together). The
-    /// lower projected cost wins, and it is used if it stays on the tracked branch's side of
-    /// the sign ambiguity (nearer `Ω` than `−Ω`; for N ≥ 10 the solution is unique up to sign)
-    /// and does not raise the cost. On exact data it returns the tracked branch.
+    /// At the first two samples after a start or a gap (while the tracker still settles the
+    /// sign) the tracked branch is refined, and from the previous reported sample advanced by
+    /// its `Ω̇`; the lower projected cost wins if it stays on the tracked side and does not raise
+    /// the cost. From then on see [`AutoSolver::select`].
     fn refine(&mut self, t: f64, y: &[f64], estimate: Estimate) -> Result<Estimate, ReconError> {
         let Some(proj) = &self.ml else {
             return Ok(estimate);
         };
-        let tracked = estimate.motion.ang_rate;
         let reduced = proj.reduce(y)?;
         let opts = crate::ml::RefineOptions::default();
+        if let Some(track) = self.track {
+            let next = |w: &Vec3| accel_and_jacobian(proj, &reduced, w);
+            let pred = track.predict(t, next);
+            let out = self.select(&reduced, &pred, estimate)?;
+            let proj = self.ml.as_ref().expect("N ≥ 10");
+            let info = proj.normal_matrix(&out.motion.ang_rate);
+            let (w, lam) = pred.fuse(&out.motion.ang_rate, &info);
+            let (a, d) = accel_and_jacobian(proj, &reduced, &w);
+            self.track = Some(RateTrack::new(t, w, lam, a, d));
+            if !(w.iter().chain(&a).all(|v| v.is_finite())) {
+                // Never carry a non-finite track: start over as after a gap.
+                self.track = None;
+                self.settle = 0;
+            }
+            self.last = Some((t, out.motion.ang_rate, out.motion.ang_accel));
+            return Ok(out);
+        }
+        let tracked = estimate.motion.ang_rate;
         let mut best = crate::ml::refine_reduced(proj, &reduced, tracked, &opts)?;
         if let Some((t0, w0, b0)) = self.last {
             let start = w0 + b0 * (t - t0);
@@ -203,8 +239,92 @@ impl AutoSolver {
             } else {
                 estimate
             };
+        self.settle += 1;
+        if self.settle >= 2 {
+            let w = out.motion.ang_rate;
+            let (a, d) = accel_and_jacobian(proj, &reduced, &w);
+            self.track = Some(RateTrack::new(t, w, proj.normal_matrix(&w), a, d));
+        }
         self.last = Some((t, out.motion.ang_rate, out.motion.ang_accel));
         Ok(out)
+    }
+
+    /// The choice among the local minima of the sample's projected cost, once the track is
+    /// settled (see [`RateTrack`]).
+    ///
+    /// **Why.** At N = 10 a sample's cost often has a second local minimum a few tenths of a
+    /// rad/s from the true one, along a poorly resolved direction of `Ω`, where one sample's
+    /// estimate scatters by about as much; the two minima take turns at the lower cost, and now
+    /// and then the true one vanishes for a sample. Choosing by the cost, or by the distance to
+    /// the last sample's estimate, then jumps between them (measured on 8 random layouts: up
+    /// to 4× the per-sample CRB on the mean, 1.3 % of samples beyond 10× their bound). The
+    /// track averages ≈ 20 samples and so predicts `Ω` several times more precisely than one
+    /// sample resolves it.
+    ///
+    /// **How.** The prediction, the tracked branch and every branch of the pencil (one of each
+    /// `±` pair, the side nearer the prediction) start a refinement; each minimum `Ω_i` found,
+    /// of cost `c_i` (χ² when the noise is given) and information `J_i`, is scored by
+    /// `c_i + δ_iᵀ (Λ̄⁻¹ + J_i⁻¹)⁻¹ δ_i` with `δ_i` its miss of the prediction of information
+    /// `Λ̄`: −2 log of the likelihood of the sample in the Laplace approximation of its
+    /// basin, times the density of the prediction there (the common factors dropped). The
+    /// lowest score wins. The scale of the weights cancels from the comparison, so the choice
+    /// is the same whether or not the noise level is given. The reported estimate is a local
+    /// minimum of the sample's own cost — the track only chooses which — so `auto` stays a
+    /// per-sample estimator, and exact on exact data.
+    fn select(
+        &self,
+        reduced: &Reduced,
+        prediction: &Prediction,
+        estimate: Estimate,
+    ) -> Result<Estimate, ReconError> {
+        let proj = self.ml.as_ref().expect("N ≥ 10");
+        let opts = crate::ml::RefineOptions::default();
+        let pred = prediction.omega;
+        let scale = pred.norm().max(1.0);
+        let mut starts: Vec<Vec3> = Vec::with_capacity(self.inner.candidates.len() + 2);
+        let mut push = |w: Vec3| {
+            let w = if (w - pred).norm() <= (w + pred).norm() {
+                w
+            } else {
+                -w
+            };
+            // Both members of a ± pair give one start; the tracked branch is one of them.
+            if w.iter().all(|v| v.is_finite())
+                && starts.iter().all(|s| (s - w).norm() > 1e-9 * scale)
+            {
+                starts.push(w);
+            }
+        };
+        push(pred);
+        push(estimate.motion.ang_rate);
+        for c in &self.inner.candidates {
+            push(c.ang_rate);
+        }
+        let mut minima: Vec<(f64, Motion)> = Vec::with_capacity(starts.len());
+        for s in starts {
+            let r = crate::ml::refine_reduced(proj, reduced, s, &opts)?;
+            if !r.motion.is_finite() {
+                continue;
+            }
+            let info = proj.normal_matrix(&r.motion.ang_rate);
+            let score = r.cost + prediction.distance(&r.motion.ang_rate, &info);
+            minima.push((if score.is_nan() { f64::INFINITY } else { score }, r.motion));
+        }
+        let Some(&(_, motion)) = minima.iter().min_by(|a, b| a.0.total_cmp(&b.0)) else {
+            return Ok(estimate);
+        };
+        // The nearest other minimum: another one found here, or the mirror `−Ω`.
+        let w = motion.ang_rate;
+        let separation = minima
+            .iter()
+            .map(|(_, m)| (m.ang_rate - w).norm())
+            .filter(|&d| d > 1e-6 * scale)
+            .fold(2.0 * w.norm(), f64::min);
+        Ok(Estimate {
+            motion,
+            separation,
+            ..estimate
+        })
     }
 }
 
@@ -219,6 +339,112 @@ impl Solver for AutoSolver {
     fn gap(&mut self) -> bool {
         self.inner.tracker.gap();
         self.last = None;
+        self.settle = 0;
+        self.track = None;
         true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ml::{RefineOptions, refine_reduced};
+    use simgen::{Integrator, MotionOptions, MotionProfile, SensorNoise};
+
+    /// The smooth motion of `cargo xtask report-filter` (three sines per component up to
+    /// 2 Hz, |Ω̇| ≤ 10 rad/s², a random initial rate of 1–5 rad/s, 500 Hz, exact integral).
+    fn smooth(seed: u64, samples: usize) -> Vec<(f64, Motion)> {
+        let mut r = simgen::rng(seed, simgen::Stream::Design);
+        use rand::RngExt;
+        let dir = Vec3::new(
+            r.random_range(-1.0..1.0),
+            r.random_range(-1.0..1.0),
+            r.random_range(-1.0..1.0),
+        )
+        .normalize();
+        let opts = MotionOptions {
+            samples,
+            dt: 0.002,
+            initial_rate: dir * r.random_range(1.0..5.0),
+            integrator: Integrator::Exact,
+            seed,
+            ..MotionOptions::default()
+        };
+        let p = MotionProfile::random_sines(seed, 3, 2.0, 10.0, 2.0);
+        let rec = simgen::generate_motion(&p, &opts).expect("valid profile");
+        rec.t.into_iter().zip(rec.motion).collect()
+    }
+
+    /// Runs `auto` (true initial rate and σ) over a noisy record and, per sample, the local
+    /// minimum of the sample's cost that a refinement started from the truth reaches (the
+    /// per-sample estimate in the true basin). Returns (Σ|ΔΩ|² of auto, the same for the
+    /// truth-started minima, samples where auto is elsewhere).
+    fn against_true_basin(
+        n: usize,
+        layout_seed: u64,
+        motion_seed: u64,
+        samples: usize,
+    ) -> (f64, f64, usize) {
+        let sigma = 0.01;
+        let layout = simgen::random_layout(n, 0.3, layout_seed);
+        let rec = smooth(motion_seed, samples);
+        let ms: Vec<Motion> = rec.iter().map(|r| r.1).collect();
+        let ys = simgen::sensor_outputs(&layout, &ms, SensorNoise::Gaussian { sigma }, motion_seed);
+        let opts = Options::new()
+            .with_initial_rate(Some(rec[0].1.ang_rate))
+            .with_noise(Some(vec![sigma; n]));
+        let mut auto = AutoSolver::new(&layout, &opts).unwrap();
+        let proj = Projection::new(&layout, Some(&vec![sigma; n])).unwrap();
+        let (mut se, mut so, mut off) = (0.0, 0.0, 0);
+        for ((t, m), y) in rec.iter().zip(&ys) {
+            let w = auto.step(*t, y).unwrap().motion.ang_rate;
+            let r = proj.reduce(y).unwrap();
+            let o = refine_reduced(&proj, &r, m.ang_rate, &RefineOptions::default())
+                .unwrap()
+                .motion
+                .ang_rate;
+            se += (w - m.ang_rate).norm_squared();
+            so += (o - m.ang_rate).norm_squared();
+            if (w - o).norm() > 1e-6 * m.ang_rate.norm().max(1.0) {
+                off += 1;
+            }
+        }
+        (se, so, off)
+    }
+
+    /// The two layouts of `cargo xtask report-filter --only auto` where `auto` jumped between
+    /// the local minima of the noisy samples. Before the track chose among them: 1.54× and
+    /// 3.60× the squared error of the truth-started minima (1.30× and 4.02× the per-sample
+    /// CRB), 8 and 27 samples away from them. Now (measured) 1.0015× and 1.0000×, 1 and 0
+    /// samples.
+    #[test]
+    fn auto_stays_in_the_true_basin_on_the_report_layouts() {
+        for l in [2, 7] {
+            let seed = 10_000 + l;
+            let (se, so, off) = against_true_basin(10, seed, seed, 2500);
+            assert!(se <= 1.02 * so, "layout {l}: {se} against {so}");
+            assert!(off <= 3, "layout {l}: {off} samples off the true basin");
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(8))]
+
+        /// Random layouts of N = 10–12 under noise (σ = 0.01 m/s², 1000 samples): `auto`'s
+        /// squared error stays within 20 % of the truth-started minima's, and it is elsewhere
+        /// on at most 2 % of the samples. Measured on 200 random cases: at most 1.084× and 11
+        /// samples (where two minima are about as likely given the track, either choice is
+        /// fair); the choice before the track broke a bound on 32 of the 200 (up to 4.5× and
+        /// 72 samples).
+        #[test]
+        fn auto_stays_in_the_true_basin_under_noise(
+            n in 10usize..13,
+            layout_seed in 0u64..1_000_000,
+            motion_seed in 0u64..1_000_000,
+        ) {
+            let (se, so, off) = against_true_basin(n, layout_seed, motion_seed, 1000);
+            proptest::prop_assert!(se <= 1.2 * so, "{se} against {so}");
+            proptest::prop_assert!(off <= 20, "{off} samples off the true basin");
+        }
     }
 }

@@ -28,7 +28,11 @@
 //!   (`±Ω` share `Ω̇`, so the wrong sign misses by `2 dt |Ω̇|`; with `Ω̇ = 0` the sign stays
 //!   undetermined and the choice is flagged ambiguous).
 
-use kinematics::{Motion, Vec3};
+//!
+//! [`RateTrack`] is the second, finer stage of `auto` for N ≥ 10: a smoothed track of the
+//! reported estimates that chooses among the local minima of each noisy sample's cost.
+
+use kinematics::{Mat3, Motion, Vec3};
 
 use crate::error::ReconError;
 
@@ -352,4 +356,104 @@ fn first_sample_rule(candidates: &[Motion]) -> usize {
         }
     }
     best
+}
+
+/// Per-sample forgetting factor of [`RateTrack`]: the track remembers about the last
+/// `1/(1 − FORGET) = 20` samples.
+pub const FORGET: f64 = 0.95;
+
+/// A smoothed track of `Ω` through the reported per-sample estimates, which chooses among the
+/// local minima of a sample's cost (`auto` for N ≥ 10).
+///
+/// The per-sample estimates `Ω_k` have independent errors of covariance `J_k⁻¹` (`J_k` the
+/// Fisher information of the sample at `Ω_k`), and `Ω̇ = f_k(Ω)` is known from each sample once
+/// `Ω` is (the back-substitution). The track is the information filter for `Ω` with these
+/// estimates as measurements and the integral of `Ω̇` as the dynamics: from the fused
+/// `(Ω̂_k, Λ_k)`,
+///
+/// - **prediction**: `Ω̄ = Ω̂_k + dt (f_k(Ω̂_k) + f_{k+1}(Ω̂_k + dt f_k(Ω̂_k)))/2` (the trapezoid
+///   rule), its error propagated by `F = I + dt (D_k + D_{k+1})/2` with `D = ∂f/∂Ω` (an error of
+///   `Ω̂` is an error of every `Ω̇` derived from it), and the information faded by
+///   [`FORGET`] per sample for what the model leaves out: `Λ̄ = FORGET · F⁻ᵀ Λ_k F⁻¹`;
+/// - **update** with the estimate reported at `k+1`: `Λ_{k+1} = Λ̄ + J`, `Ω̂_{k+1} =
+///   Λ_{k+1}⁻¹ (Λ̄ Ω̄ + J Ω_{k+1})`.
+///
+/// `Λ` is about 20 single samples' information, so the prediction is several times more
+/// precise than any one estimate, which is what tells two nearby local minima of one sample's
+/// cost apart. A singular `J` or `Λ` (at `Ω = 0`) is no trouble: no inverse of either is formed.
+#[derive(Clone, Copy, Debug)]
+pub struct RateTrack {
+    t: f64,
+    omega: Vec3,
+    ang_accel: Vec3,
+    jacobian: Mat3,
+    info: Mat3,
+}
+
+/// The prediction of a [`RateTrack`] at the time of a new sample.
+#[derive(Clone, Copy, Debug)]
+pub struct Prediction {
+    /// The predicted `Ω̄`.
+    pub omega: Vec3,
+    /// Its information `Λ̄`.
+    pub info: Mat3,
+}
+
+impl RateTrack {
+    /// A track at time `t` from the fused `omega` of information `info`; `ang_accel` and
+    /// `jacobian` are `f(Ω)` and `∂f/∂Ω` at `omega` for this sample's data.
+    pub fn new(t: f64, omega: Vec3, info: Mat3, ang_accel: Vec3, jacobian: Mat3) -> Self {
+        Self {
+            t,
+            omega,
+            ang_accel,
+            jacobian,
+            info,
+        }
+    }
+
+    /// The explicit prediction `Ω̂ + dt f(Ω̂)` at `t`.
+    pub fn extrapolate(&self, t: f64) -> Vec3 {
+        self.omega + self.ang_accel * (t - self.t)
+    }
+
+    /// The prediction at `t`; `next(Ω)` gives `f(Ω)` and `∂f/∂Ω` for the new sample's data.
+    pub fn predict(&self, t: f64, next: impl Fn(&Vec3) -> (Vec3, Mat3)) -> Prediction {
+        let dt = t - self.t;
+        let (a1, d1) = next(&self.extrapolate(t));
+        let omega = self.omega + (self.ang_accel + a1) * (dt / 2.0);
+        let f = Mat3::identity() + (self.jacobian + d1) * (dt / 2.0);
+        let info = match f.try_inverse() {
+            Some(fi) => fi.transpose() * self.info * fi * FORGET,
+            None => Mat3::zeros(),
+        };
+        Prediction {
+            omega,
+            info: (info + info.transpose()) / 2.0,
+        }
+    }
+}
+
+impl Prediction {
+    /// The squared Mahalanobis distance of an estimate `omega` of information `info` from the
+    /// prediction: `δᵀ (Λ̄⁻¹ + J⁻¹)⁻¹ δ`, `δ = Ω − Ω̄`, written `δᵀ Λ̄ (Λ̄ + J)⁻¹ J δ`. Zero when
+    /// `Λ̄ + J` is singular (no information on either side).
+    pub fn distance(&self, omega: &Vec3, info: &Mat3) -> f64 {
+        let d = omega - self.omega;
+        match (self.info + info).cholesky() {
+            Some(c) => (self.info * d).dot(&c.solve(&(info * d))),
+            None => 0.0,
+        }
+    }
+
+    /// The fused `Ω̂ = (Λ̄ + J)⁻¹ (Λ̄ Ω̄ + J Ω)` and its information `Λ̄ + J` (`omega` itself when
+    /// `Λ̄ + J` is singular).
+    pub fn fuse(&self, omega: &Vec3, info: &Mat3) -> (Vec3, Mat3) {
+        let sum = self.info + info;
+        let w = match sum.cholesky() {
+            Some(c) => c.solve(&(self.info * self.omega + info * omega)),
+            None => *omega,
+        };
+        (w, sum)
+    }
 }
