@@ -27,7 +27,6 @@
 //!   most consistent with `Ω̇` integrating to `Ω` is taken, which fixes the sign from then on
 //!   (`±Ω` share `Ω̇`, so the wrong sign misses by `2 dt |Ω̇|`; with `Ω̇ = 0` the sign stays
 //!   undetermined and the choice is flagged ambiguous).
-
 //!
 //! [`RateTrack`] is the second, finer stage of `auto` for N ≥ 10: a smoothed track of the
 //! reported estimates that chooses among the local minima of each noisy sample's cost.
