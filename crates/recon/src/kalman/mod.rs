@@ -30,7 +30,8 @@
 //!   sample). Otherwise hypotheses run side by side and the larger likelihood is kept: for N ≥ 9
 //!   every per-sample branch of the first sample (the pencil, polished by weighted least
 //!   squares; `±Ω` always among them); for N = 7, 8 the best local minima of a batch
-//!   Gauss–Newton over the first [`BATCH_SAMPLES`] samples (constant jerk, 78 starts), the best
+//!   Gauss–Newton over the first 24 samples (constant jerk, 78 starts), each and its mirror
+//!   `−Ω` smoothed over the first [`BATCH_SAMPLES`] (`acquire::batch_start`), the best
 //!   four and the mirror `−Ω` of each. More than one pair is ranked on the short window; the
 //!   sign is decided on the coarse grid there, and both signs go on to the refinement when the
 //!   margin is below 25. The decision and its log-likelihood margin are reported. N ≤ 6 is
@@ -98,8 +99,9 @@ use crate::{Options, ReconError};
 pub const TUNING_SAMPLES_SMOOTHER: usize = 10_000;
 /// Samples the filter holds back to choose `q` and the start.
 pub const TUNING_SAMPLES_FILTER: usize = 2_000;
-/// Samples of the batch start for N = 7, 8.
-pub const BATCH_SAMPLES: usize = 24;
+/// Samples of the batch start for N = 7, 8 (the constant-jerk fit over the first 24 of them
+/// smoothed over all: `acquire::batch_start`).
+pub const BATCH_SAMPLES: usize = 500;
 /// Distinct minima of the batch fit kept as hypotheses (each with its mirror).
 const BATCH_MINIMA: usize = 4;
 /// A time step longer than this many first intervals is a gap (re-acquisition).
