@@ -21,8 +21,11 @@
 //! - **auto**: the per-sample `auto` solver at N = 10, σ = 0.01 m/s², on the `--layouts`
 //!   layouts of the smooth table (same seeds, same motions, the true initial rate and σ given):
 //!   per layout, mean |ΔΩ|² / mean per-sample CRB (samples with a finite bound) and the share
-//!   of samples whose squared error exceeds 10× their bound (the branch jumps), against the
-//!   target of ≤ 1.1× the bound on every layout.
+//!   of samples whose squared error exceeds 10× their bound, against the target of ≤ 1.1× the
+//!   bound on every layout; for reference, the same ratio for the per-sample maximum-likelihood
+//!   refinement started from the true Ω at every sample (the local minimum of the true basin,
+//!   which no per-sample estimate can be expected to beat), and the share of samples where
+//!   `auto` reports another minimum than that one (the branch jumps).
 //! - **speed**: CPU seconds (from /proc/self/stat) of the filter and the smoother at N = 12 on
 //!   200 000 samples with q, σ and the initial rate given, and with nothing given.
 //! - `--memory K`: streams K generated samples (N = 12) through the smoother, the output
@@ -445,10 +448,11 @@ fn auto_table(c: &Config, md: &mut String) {
     md.push_str(&format!(
         "### `auto` at N = {n} against the per-sample CRB (σ = {SIGMA} m/s², {} samples, the \
          layouts and motions of the smooth table, true initial rate and σ given)\n\n\
-         | layout | mean |ΔΩ|² / mean CRB | samples with |ΔΩ|² > 10× CRB | ≤ 1.1 |\n|---|---|---|---|\n",
+         | layout | mean |ΔΩ|² / mean CRB | samples with |ΔΩ|² > 10× CRB | ≤ 1.1 | ML from the \
+         true Ω: mean |ΔΩ|² / mean CRB | samples off that minimum |\n|---|---|---|---|---|---|\n",
         c.samples
     ));
-    let rows: Vec<Option<(f64, f64)>> = (0..c.layouts)
+    let rows: Vec<Option<(f64, f64, f64, f64)>> = (0..c.layouts)
         .into_par_iter()
         .map(|l| {
             let seed = 1000 * n as u64 + l as u64;
@@ -458,36 +462,50 @@ fn auto_table(c: &Config, md: &mut String) {
             let crb = CrbModel::uniform(&layout, SIGMA).ok()?;
             let mut est = build("auto", &layout, &rec).ok()?;
             let out = drive(est.as_mut(), &rec, &ys)?;
-            let (mut se, mut bound, mut k, mut far) = (0.0, 0.0, 0.0, 0.0);
-            for (o, (_, t)) in out.iter().zip(&rec) {
+            let proj = recon::Projection::new(&layout, Some(&vec![SIGMA; n])).ok()?;
+            let ropts = recon::ml::RefineOptions::default();
+            let (mut se, mut so, mut bound, mut k, mut far, mut off) =
+                (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+            for ((o, (_, t)), y) in out.iter().zip(&rec).zip(&ys) {
                 let e2 = (o.motion.ang_rate - t.ang_rate).norm_squared();
                 let b = crb.rate_bound(&t.ang_rate).powi(2);
+                let ml = recon::ml::refine(&proj, y, t.ang_rate, &ropts)
+                    .ok()?
+                    .motion
+                    .ang_rate;
                 if b.is_finite() {
                     se += if e2.is_finite() { e2 } else { f64::INFINITY };
+                    so += (ml - t.ang_rate).norm_squared();
                     bound += b;
                     k += 1.0;
                     if e2.is_nan() || e2 > 10.0 * b {
                         far += 1.0;
                     }
+                    let d = (o.motion.ang_rate - ml).norm();
+                    if d.is_nan() || d > 1e-6 * t.ang_rate.norm().max(1.0) {
+                        off += 1.0;
+                    }
                 }
             }
-            Some((se / bound, far / k))
+            Some((se / bound, far / k, so / bound, off / k))
         })
         .collect();
     let mut met = 0;
     for (l, r) in rows.iter().enumerate() {
         match r {
-            Some((ratio, far)) => {
+            Some((ratio, far, oracle, off)) => {
                 let ok = *ratio <= 1.1;
                 met += usize::from(ok);
                 md.push_str(&format!(
-                    "| {l} | {} | {:.2} % | {} |\n",
+                    "| {l} | {} | {:.2} % | {} | {} | {:.2} % |\n",
                     cell(Some(*ratio)),
                     100.0 * far,
-                    if ok { "yes" } else { "no" }
+                    if ok { "yes" } else { "no" },
+                    cell(Some(*oracle)),
+                    100.0 * off
                 ));
             }
-            None => md.push_str(&format!("| {l} | failed | — | no |\n")),
+            None => md.push_str(&format!("| {l} | failed | — | no | — | — |\n")),
         }
     }
     md.push_str(&format!(
