@@ -341,9 +341,6 @@ impl AutoSolver {
                 continue;
             }
             let info = proj.normal_matrix(&w);
-            if info.cholesky().is_none() {
-                continue;
-            }
             let score = r.cost + prediction.distance(&w, &info);
             let score = if score.is_nan() { f64::INFINITY } else { score };
             minima.push((score, r.cost, r.motion));
