@@ -133,8 +133,10 @@ pub(crate) const JERK_SAMPLES: usize = 24;
 const SMOOTHED_MINIMA: usize = 4;
 /// ... and at most, until one of them fits consistently.
 const MAX_SMOOTHED: usize = 12;
-/// Mean normalised innovation squared per equation of a consistent fit (1 expected; the
-/// noise level is estimated from 24 samples, and a wrong basin measured 30 or more).
+/// Largest mean normalised innovation squared per equation of a fit taken as consistent (1
+/// expected; the noise level comes from 24 samples and the ratio is fixed, so a good fit may
+/// sit a few times above; a wrong basin measured 30 or more, and at 2 or 5 two and one of the
+/// 200 N = 7 sign starts of the report lost the true basin by stopping too early).
 const CONSISTENT_NIS: f64 = 10.0;
 /// The jerk-to-noise ratio `ρ = q τ tr(GᵀG)/(3λ)` of the start smoothing (the smooth records
 /// of docs/filtering.md tune to `ρ ≈ 3–15`; the result is insensitive over `10^{−1}…10^4`).
@@ -148,9 +150,11 @@ const START_PASSES: usize = 6;
 /// 1. `(Ω₀, Ω̇₀)` minimising `Σ_k ‖z_k − GΩ̇(t_k) − h(Ω(t_k))‖²` over the first
 ///    [`JERK_SAMPLES`] under a constant jerk (a third unknown), by Levenberg–Marquardt from 13
 ///    directions × 6 magnitudes: the distinct local minima.
-/// 2. When there are more samples: the best [`SMOOTHED_MINIMA`] minima and the mirror `−Ω₀`
-///    of each refined by [`smooth_start`] over all of them (noise variance from the best
-///    constant-jerk fit, `ρ =` [`START_RATIO`]). **Why**: at N = 7 the 4 equations per sample
+/// 2. When there are more samples: the minima, best first, and the mirror `−Ω₀` of each
+///    refined by [`smooth_start`] over all of them (noise variance from the best constant-jerk
+///    fit, `ρ =` [`START_RATIO`]): at least [`SMOOTHED_MINIMA`], at most [`MAX_SMOOTHED`],
+///    until one fits consistently ([`CONSISTENT_NIS`]); when none does, the constant-jerk
+///    minima as they are. **Why**: at N = 7 the 4 equations per sample
 ///    leave the constant-jerk cost nearly flat over tenths of a rad/s (measured: the minimum
 ///    reached from the true start 0.8 rad/s from it, wrong-basin minima within 3 % of its
 ///    cost), and a filter started there converges slowly or to a wrong basin; the smoothing
