@@ -20,6 +20,8 @@ pub(crate) struct SlotMap {
     pub index: [usize; 9],
     pub gain: [f64; 9],
     pub bias: [f64; 9],
+    /// `index` is `0, 1, …, 8` (compared once here, not per sample).
+    in_order: bool,
 }
 
 impl SlotMap {
@@ -29,6 +31,7 @@ impl SlotMap {
             index,
             gain: std::array::from_fn(|i| sign[i] / s[index[i]].scale()),
             bias: std::array::from_fn(|i| s[index[i]].bias()),
+            in_order: index == IN_ORDER,
         }
     }
 
@@ -48,7 +51,7 @@ impl SlotMap {
         // Layouts listed in slot order (the presets, most real files) need no gather: a fixed
         // array the compiler can read without bounds checks, a tenth of a closed form's cost.
         if let Ok(y9) = <&[f64; 9]>::try_from(y)
-            && self.index == IN_ORDER
+            && self.in_order
         {
             return Ok(std::array::from_fn(|i| {
                 (y9[i] - self.bias[i]) * self.gain[i]

@@ -319,49 +319,49 @@ impl ThreeTwoSolver {
         let Some(info) = floored.inverse() else {
             return (prior, cov);
         };
-        // The cost `‖z − h(Ω)‖²_W + ‖Ω − Ω⁻‖²_info` and `W r`, which the gradient reuses.
+        // The cost `‖z − h(Ω)‖²_W + ‖Ω − Ω⁻‖²_info`, with `W r` and `info (Ω − Ω⁻)`, which the
+        // gradient reuses.
         let cost = |w: &Vec3| {
             let r = z - products(w);
             let wr = weight.mul(&r);
             let d = w - prior;
-            (r.dot(&wr) + d.dot(&info.mul(&d)), wr)
+            let id = info.mul(&d);
+            (r.dot(&wr) + d.dot(&id), wr, id)
         };
         let mut w = prior;
-        let (mut f, mut wr) = cost(&w);
+        let (mut f, mut wr, mut id) = cost(&w);
         let mut lambda = 1e-6;
+        // The Hessian at the last iterate, whose inverse is the posterior covariance at the end.
+        let mut hess = weight.sandwich_products(&w).add(&info);
         for _ in 0..100 {
             // The Jacobian of the products is symmetric: JᵀWJ = JWJ, JᵀWr = J(Wr).
-            let hess = weight.sandwich_products(&w).add(&info);
-            let grad = products_jacobian_mul(&w, &wr) - info.mul(&(w - prior));
+            let grad = products_jacobian_mul(&w, &wr) - id;
             let Some(step) = hess.damped(lambda).solve(&grad) else {
                 break;
             };
+            // A step of 1e-12 (relative) is rounding at the minimum: Gauss–Newton converges
+            // quadratically here, so `Ω` is already exact to that, and taking or refusing the
+            // step changes nothing that matters. Stop without costing it. (Refused, raising λ
+            // from 1e-6 to 1e12 would take 30 more solves for nothing.)
+            if step.norm() <= 1e-12 * (1.0 + w.norm()) {
+                break;
+            }
             let next = w + step;
-            let (f_next, wr_next) = cost(&next);
+            let (f_next, wr_next, id_next) = cost(&next);
             if f_next <= f {
-                // Gauss–Newton converges quadratically here: after a step of 1e-12 (relative)
-                // the next would be below rounding.
-                let small = step.norm() <= 1e-12 * (1.0 + w.norm());
                 w = next;
                 f = f_next;
                 wr = wr_next;
+                id = id_next;
                 lambda = (lambda / 3.0).max(1e-12);
-                if small {
-                    break;
-                }
+                hess = weight.sandwich_products(&w).add(&info);
             } else {
-                // A rejected step this small is rounding at the minimum: done. (Raising λ
-                // from 1e-6 to 1e12 would take 30 more solves for nothing.)
-                if step.norm() <= 1e-12 * (1.0 + w.norm()) {
-                    break;
-                }
                 lambda *= 4.0;
                 if lambda > 1e12 {
                     break;
                 }
             }
         }
-        let hess = weight.sandwich_products(&w).add(&info);
         (w, hess.inverse().unwrap_or(cov))
     }
 }
