@@ -42,7 +42,7 @@ use rayon::prelude::*;
 use recon::crb::CrbModel;
 use recon::kalman::{Filter, KalmanOptions, Mat6, Model, PosteriorCrb, Prior, Smoother, Vec6};
 use recon::{Estimator, Options, Output, PerSample};
-use simgen::{Integrator, MotionOptions, MotionProfile, SensorNoise};
+use simgen::SensorNoise;
 
 /// One pulse: its peak |Ω| and, per method, (peak error, mean squared error).
 type PulseRow = (f64, Vec<Option<(f64, f64)>>);
@@ -98,27 +98,9 @@ fn parse(args: &[String]) -> Result<Config> {
     Ok(c)
 }
 
-/// The smooth motion of the tables (seeded).
+/// The smooth motion of the tables (`simgen::smooth_record`).
 fn smooth(seed: u64, samples: usize) -> Vec<(f64, Motion)> {
-    let mut r = simgen::rng(seed, simgen::Stream::Design);
-    use rand::RngExt;
-    let dir = Vec3::new(
-        r.random_range(-1.0..1.0),
-        r.random_range(-1.0..1.0),
-        r.random_range(-1.0..1.0),
-    )
-    .normalize();
-    let opts = MotionOptions {
-        samples,
-        dt: 0.002,
-        initial_rate: dir * r.random_range(1.0..5.0),
-        integrator: Integrator::Exact,
-        seed,
-        ..MotionOptions::default()
-    };
-    let p = MotionProfile::random_sines(seed, 3, 2.0, 10.0, 2.0);
-    let rec = simgen::generate_motion(&p, &opts).expect("valid profile");
-    rec.t.into_iter().zip(rec.motion).collect()
+    simgen::smooth_record(seed, samples)
 }
 
 fn noisy(layout: &Layout, rec: &[(f64, Motion)], seed: u64) -> Vec<Vec<f64>> {

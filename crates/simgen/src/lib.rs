@@ -1076,6 +1076,30 @@ fn random_unit(r: &mut ChaCha8Rng) -> Vec3 {
     }
 }
 
+/// The smooth test record of the filtering report and its tests: `samples` at 500 Hz, three
+/// sines per component up to 2 Hz (|Ω̇| ≤ 10 rad/s²), an initial rate of 1–5 rad/s in a random
+/// direction, the exact integral; everything drawn from `seed`.
+pub fn smooth_record(seed: u64, samples: usize) -> Vec<(f64, Motion)> {
+    let mut r = rng(seed, Stream::Design);
+    let dir = Vec3::new(
+        r.random_range(-1.0..1.0),
+        r.random_range(-1.0..1.0),
+        r.random_range(-1.0..1.0),
+    )
+    .normalize();
+    let opts = MotionOptions {
+        samples,
+        dt: 0.002,
+        initial_rate: dir * r.random_range(1.0..5.0),
+        integrator: Integrator::Exact,
+        seed,
+        ..MotionOptions::default()
+    };
+    let p = MotionProfile::random_sines(seed, 3, 2.0, 10.0, 2.0);
+    let rec = generate_motion(&p, &opts).expect("a valid profile");
+    rec.t.into_iter().zip(rec.motion).collect()
+}
+
 /// A random layout of `n` ideal sensors `a1 … an`: positions uniform in the cube of half-side
 /// `radius` (m), directions uniform on the sphere.
 pub fn random_layout(n: usize, radius: f64, seed: u64) -> Layout {

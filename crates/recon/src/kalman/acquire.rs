@@ -594,30 +594,11 @@ fn iterated_update(
 mod tests {
     use super::*;
     use kinematics::Motion;
-    use simgen::{Integrator, MotionOptions, MotionProfile, SensorNoise};
+    use simgen::SensorNoise;
 
-    /// The smooth motion of `cargo xtask report-filter` (three sines per component up to
-    /// 2 Hz, |Ω̇| ≤ 10 rad/s², a random initial rate of 1–5 rad/s, 500 Hz, exact integral).
+    /// The smooth motion of the tables (`simgen::smooth_record`).
     fn smooth(seed: u64, samples: usize) -> Vec<(f64, Motion)> {
-        let mut r = simgen::rng(seed, simgen::Stream::Design);
-        use rand::RngExt;
-        let dir = Vec3::new(
-            r.random_range(-1.0..1.0),
-            r.random_range(-1.0..1.0),
-            r.random_range(-1.0..1.0),
-        )
-        .normalize();
-        let opts = MotionOptions {
-            samples,
-            dt: 0.002,
-            initial_rate: dir * r.random_range(1.0..5.0),
-            integrator: Integrator::Exact,
-            seed,
-            ..MotionOptions::default()
-        };
-        let p = MotionProfile::random_sines(seed, 3, 2.0, 10.0, 2.0);
-        let rec = simgen::generate_motion(&p, &opts).expect("valid profile");
-        rec.t.into_iter().zip(rec.motion).collect()
+        simgen::smooth_record(seed, samples)
     }
 
     /// For an N-sensor layout and the smooth motion of `seed` (σ = 0.01 m/s², nothing
