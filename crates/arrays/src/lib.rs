@@ -31,11 +31,14 @@
 //! ```
 
 pub mod calibrate;
+pub mod dynamic;
 pub mod estimator;
 pub mod evaluate;
 pub mod import;
 pub mod layout;
 pub mod mimu;
+#[cfg(test)]
+pub(crate) mod sim;
 pub mod statics;
 pub mod timing;
 

@@ -1,0 +1,700 @@
+//! Positions of the units and the reference's frame from moving data, with a rate reference.
+//!
+//! # The fit
+//! With the rate known, every sample is linear in its own `σ_L` and `Ω̇`: axis `j` (unit `u`,
+//! at `r_j = r⁰_j + Δr_u`, calibrated output `p_j`) reads
+//!
+//! ```text
+//! p_j = s_j·σ_L + (r_j × s_j)·Ω̇ + ΩᵀM_j(r_j)Ω [+ δ_u (s_j·σ̇_L + (r_j × s_j)·Ω̈) + δ_u·2ΩᵀM_jΩ̇],
+//! Ω   = R Ω_ref + τ Ω̇,
+//! ```
+//!
+//! the bracket when per-sample offsets `δ_u` of the units are given (module `timing`). To
+//! first order in `τ` and `δ` the delay and the second-order timing term are linear in the
+//! sample's own `Ω̇`: with `g = RΩ_ref`, `ΩᵀM_jΩ ≈ gᵀM_jg + 2τ(M_jg)·Ω̇`, so `Ω̇`'s column of
+//! `H` becomes `c_j + 2(τ + δ_u)M_j g` and the data `p_j − gᵀM_jg`. The per-sample nuisances
+//! (`σ_L`, `Ω̇`, and `σ̇_L`, `Ω̈` with offsets) are then projected out of the weighted data
+//! exactly: the residual of sample `n` is `e_n = (I − H_n H_n⁺) W (p_n − gᵀM g)`. No
+//! derivative of the data is formed, and no fixed point in `Ω̇` is needed. With offsets the
+//! fit starts from the one without them.
+//!
+//! The global parameters — the units' position changes `Δr_u` (their mean is fixed at zero: a
+//! common translation is absorbed by `σ_L` exactly, the gauge), the rotation `R = exp([θ]×)`
+//! of the reference into the array frame and a common delay `τ` — are fitted by
+//! Levenberg–Marquardt with the exact Jacobian of the projected residual (Golub–Pereyra:
+//! `∂e = P(∂d − ∂H x) − H⁺ᵀ ∂Hᵀ e`, `x = H⁺d`). The loss is Huber's on `‖e_n‖` (threshold
+//! [`DynamicOptions::huber`] times the median `‖e_n‖` of the start), by iteratively reweighted
+//! least squares.
+//!
+//! # Uncertainties
+//! `Cov = s² (Σ w_n J_nᵀ J_n)⁻¹` with `s² = Σ w_n ‖e_n‖² / (m − P)` (`m` projected equations,
+//! `P` parameters): with the sensor noise as weights `s² ≈ 1` when the model holds; on a real
+//! array the misfit of the model sets `s²`. Consecutive samples' misfits are correlated on a
+//! real record, so there the 1-σ are lower bounds; on simulated data with white noise they are
+//! checked by Monte Carlo.
+
+use kinematics::{Mat3, Vec3, quadratic_form};
+use nalgebra::{DMatrix, DVector};
+
+use crate::ArrayError;
+use crate::layout::ArrayLayout;
+use crate::timing::ArrayModel;
+
+/// Options of [`fit_dynamic`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DynamicOptions {
+    /// Fit the rotation of the reference into the array frame.
+    pub fit_rotation: bool,
+    /// Fit a common delay of the accelerometers against the reference.
+    pub fit_delay: bool,
+    /// Huber threshold in multiples of the median `‖e_n‖` at the start.
+    pub huber: f64,
+    /// Levenberg–Marquardt iterations at most.
+    pub iterations: usize,
+}
+
+impl Default for DynamicOptions {
+    fn default() -> Self {
+        Self {
+            fit_rotation: true,
+            fit_delay: true,
+            huber: 2.0,
+            iterations: 30,
+        }
+    }
+}
+
+/// The result of [`fit_dynamic`].
+#[derive(Clone, Debug)]
+pub struct DynamicFit {
+    /// Position change per unit (order of [`ArrayLayout::units`]), m; their mean is zero.
+    pub shift: Vec<Vec3>,
+    /// 1-σ of each component of [`DynamicFit::shift`], m.
+    pub shift_sigma: Vec<Vec3>,
+    /// Rotation vector `θ` of the reference into the array frame, rad (`Ω = exp([θ]×) Ω_ref`).
+    pub rotation: Vec3,
+    /// 1-σ of `θ`'s components, rad (left increments).
+    pub rotation_sigma: Vec3,
+    /// Common delay `τ`, s: the accelerometers see `Ω_ref` advanced by `τ` (`+ τ Ω̇`).
+    pub delay: f64,
+    /// 1-σ of `τ`, s.
+    pub delay_sigma: f64,
+    /// Mean projected cost per sample at the start and at the end (weighted, squared).
+    pub cost: (f64, f64),
+    /// The variance factor `s²`.
+    pub variance_factor: f64,
+    /// Samples whose Huber weight is below 1 at the end.
+    pub downweighted: usize,
+    /// Samples used.
+    pub samples: usize,
+    /// Iterations used.
+    pub iterations: usize,
+}
+
+/// The state of the fit.
+#[derive(Clone, Debug)]
+struct State {
+    shift: Vec<Vec3>,
+    rot: Mat3,
+    delay: f64,
+}
+
+/// One sample's projected residual, its nuisance solution and (optionally) the Jacobian with
+/// respect to `[Δr (3U), φ (3), τ (1)]`.
+struct SampleEval {
+    e: DVector<f64>,
+    #[allow(dead_code)]
+    ang_accel: Vec3,
+    rank: usize,
+    jac: Option<DMatrix<f64>>,
+}
+
+struct Problem<'a> {
+    model: &'a ArrayModel,
+    base: Vec<Vec3>,
+    p: &'a [Vec<f64>],
+    reference: &'a [Vec3],
+    offsets: Option<&'a [Vec<f64>]>,
+}
+
+impl Problem<'_> {
+    fn without_offsets(&self) -> Self {
+        Problem {
+            model: self.model,
+            base: self.base.clone(),
+            p: self.p,
+            reference: self.reference,
+            offsets: None,
+        }
+    }
+
+    /// The projected residual of sample `n` at `st` (and its Jacobian). The delay and the
+    /// second-order timing term are linear in the sample's `Ω̇` (to first order in `τ`, `δ`):
+    /// `(g + τΩ̇)ᵀM(g + τΩ̇) ≈ gᵀMg + 2τ(Mg)·Ω̇` with `g = RΩ_ref`, so they join `Ω̇`'s column
+    /// of `H` as `c_j + 2(τ + δ_u)M_j g`, and the elimination stays exact and linear.
+    fn eval(&self, st: &State, n: usize, jacobian: bool) -> Option<SampleEval> {
+        let m = self.model;
+        let nj = m.len();
+        let delta = self.offsets.map(|o| o[n].as_slice());
+        let k = if delta.is_some() { 12 } else { 6 };
+        let g = st.rot * self.reference[n];
+        let mut h = DMatrix::zeros(nj, k);
+        let mut d = DVector::zeros(nj);
+        let mut rows = Vec::with_capacity(nj);
+        for j in 0..nj {
+            let r = self.base[j] + st.shift[m.unit[j]];
+            let s = m.dir[j];
+            let q = quadratic_form(&r, &s);
+            let w = m.weight[j];
+            let du = delta.map_or(0.0, |d| d[m.unit[j]]);
+            let c = r.cross(&s) + q * g * (2.0 * (st.delay + du));
+            let cl = r.cross(&s);
+            for a in 0..3 {
+                h[(j, a)] = w * s[a];
+                h[(j, 3 + a)] = w * c[a];
+                if k == 12 {
+                    h[(j, 6 + a)] = w * du * s[a];
+                    h[(j, 9 + a)] = w * du * cl[a];
+                }
+            }
+            d[j] = w * (self.p[n][j] - g.dot(&(q * g)));
+            rows.push((s, q, du));
+        }
+        let svd = h.clone().svd(true, true);
+        let (u, vt) = (svd.u?, svd.v_t?);
+        let sv = svd.singular_values;
+        let max = sv.max();
+        let keep: Vec<usize> = (0..sv.len()).filter(|&i| sv[i] > 1e-9 * max).collect();
+        if keep.len() < 6 {
+            return None;
+        }
+        let r = keep.len();
+        let uk = DMatrix::from_fn(nj, r, |i, c| u[(i, keep[c])]);
+        let vk = DMatrix::from_fn(k, r, |i, c| vt[(keep[c], i)]);
+        let inv: Vec<f64> = keep.iter().map(|&i| 1.0 / sv[i]).collect();
+        // x = V Σ⁻¹ Uᵀ d, e = d − U Uᵀ d.
+        let utd = uk.transpose() * &d;
+        let x = &vk * DVector::from_fn(r, |i, _| utd[i] * inv[i]);
+        let e = &d - &uk * &utd;
+        let ang_accel = Vec3::new(x[3], x[4], x[5]);
+        let jac = jacobian.then(|| {
+            let np = 3 * m.units + 4;
+            // Per parameter: ∂d − ∂H x (N) and ∂Hᵀ e (k). Only Ω̇'s column of H (3..6)
+            // depends on the parameters.
+            let mut jm = DMatrix::zeros(nj, np);
+            let mut extra = DMatrix::zeros(k, np);
+            let xa = ang_accel;
+            let sk = -kinematics::skew(&g); // ∂g/∂φ (left increment)
+            let u0 = 3 * m.units;
+            for j in 0..nj {
+                let (s, q, du) = rows[j];
+                let w = m.weight[j];
+                let tt = 2.0 * (st.delay + du);
+                let qg = q * g;
+                let mut put = |col: usize, dd: f64, dc: Vec3| {
+                    jm[(j, col)] += dd - dc.dot(&xa);
+                    for b in 0..3 {
+                        extra[(3 + b, col)] += dc[b] * e[j];
+                    }
+                };
+                // Rotation: ∂d = −2W (Mg)·∂g, ∂c = 2(τ+δ) W M ∂g.
+                for a in 0..3 {
+                    let dg = sk.column(a).into_owned();
+                    put(u0 + a, -2.0 * w * qg.dot(&dg), q * dg * (tt * w));
+                }
+                // Delay: ∂c = 2 W M g.
+                put(u0 + 3, 0.0, qg * (2.0 * w));
+                // Positions: ∂d = −W gᵀ M_α g, ∂c = W (e_α × s + 2(τ+δ) M_α g).
+                let ub = 3 * m.unit[j];
+                for a in 0..3 {
+                    let ea = Vec3::ith(a, 1.0);
+                    let qa = quadratic_form(&ea, &s);
+                    let qag = qa * g;
+                    put(ub + a, -w * g.dot(&qag), (ea.cross(&s) + qag * tt) * w);
+                }
+                // The timing lever column δ_u (r × s) moves with the position too.
+                if k == 12 {
+                    let xt = Vec3::new(x[9], x[10], x[11]);
+                    for a in 0..3 {
+                        let dc = Vec3::ith(a, 1.0).cross(&s) * (w * du);
+                        jm[(j, ub + a)] -= dc.dot(&xt);
+                        for b in 0..3 {
+                            extra[(9 + b, ub + a)] += dc[b] * e[j];
+                        }
+                    }
+                }
+            }
+            let pj = &jm - &uk * (uk.transpose() * &jm);
+            // H⁺ᵀ = U Σ⁻¹ Vᵀ.
+            let vte = vk.transpose() * extra;
+            let scaled = DMatrix::from_fn(r, np, |i, c| vte[(i, c)] * inv[i]);
+            pj - &uk * scaled
+        });
+        Some(SampleEval {
+            e,
+            ang_accel,
+            rank: r,
+            jac,
+        })
+    }
+}
+
+/// An orthonormal basis (`U × (U−1)`) of the vectors of `R^U` with zero sum.
+fn zero_sum_basis(u: usize) -> DMatrix<f64> {
+    let c = DMatrix::from_fn(u, u, |i, j| f64::from(u8::from(i == j)) - 1.0 / u as f64);
+    let svd = c.svd(true, false);
+    let uu = svd.u.expect("requested");
+    let mut idx: Vec<usize> = (0..u).collect();
+    idx.sort_by(|&a, &b| svd.singular_values[b].total_cmp(&svd.singular_values[a]));
+    DMatrix::from_fn(u, u - 1, |i, k| uu[(i, idx[k])])
+}
+
+fn huber(x: f64, k: f64) -> (f64, f64) {
+    if x <= k {
+        (0.5 * x * x, 1.0)
+    } else {
+        (k * x - 0.5 * k * k, k / x)
+    }
+}
+
+fn rank_error() -> ArrayError {
+    ArrayError::Degenerate("a sample's H is rank-deficient in the dynamic fit".into())
+}
+
+/// Huber's threshold: `factor` times the median `‖e_n‖`.
+fn huber_threshold(evs: &[SampleEval], factor: f64) -> f64 {
+    let mut norms: Vec<f64> = evs.iter().map(|e| e.e.norm()).collect();
+    norms.sort_by(f64::total_cmp);
+    factor * norms[norms.len() / 2]
+}
+
+fn apply_step(map: &DMatrix<f64>, units: usize, st: &State, step: &DVector<f64>) -> State {
+    let d = map * step;
+    let mut s = st.clone();
+    for u in 0..units {
+        s.shift[u] += Vec3::new(d[3 * u], d[3 * u + 1], d[3 * u + 2]);
+    }
+    let phi = Vec3::new(d[3 * units], d[3 * units + 1], d[3 * units + 2]);
+    s.rot = *nalgebra::Rotation3::from_scaled_axis(phi).matrix() * st.rot;
+    s.delay += d[3 * units + 3];
+    s
+}
+
+/// Levenberg–Marquardt with Huber weights from `st`: the state, `Ω̇` per sample, the
+/// iterations and the mean squared residual per sample at the start.
+fn solve(
+    prob: &Problem,
+    map: &DMatrix<f64>,
+    mut st: State,
+    opts: &DynamicOptions,
+) -> Result<(State, usize, f64), ArrayError> {
+    let ns = prob.p.len();
+    let units = prob.model.units;
+    let np = map.ncols();
+    let evaluate_all = |st: &State, jac: bool| -> Option<Vec<SampleEval>> {
+        (0..ns).map(|n| prob.eval(st, n, jac)).collect()
+    };
+    let first = evaluate_all(&st, false).ok_or_else(rank_error)?;
+    let start_cost = first.iter().map(|e| e.e.norm_squared()).sum::<f64>() / ns as f64;
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    for it in 0..opts.iterations {
+        iterations = it + 1;
+        let evs = evaluate_all(&st, true).ok_or_else(rank_error)?;
+        // The threshold follows the residuals (a far start would make every sample an inlier).
+        let k_huber = huber_threshold(&evs, opts.huber);
+        let robust =
+            |evs: &[SampleEval]| -> f64 { evs.iter().map(|e| huber(e.e.norm(), k_huber).0).sum() };
+        let cost0 = robust(&evs);
+        let mut a = DMatrix::zeros(np, np);
+        let mut g = DVector::zeros(np);
+        for ev in &evs {
+            let (_, w) = huber(ev.e.norm(), k_huber);
+            let j = ev.jac.as_ref().expect("requested") * map;
+            a += (j.transpose() * &j) * w;
+            g += (j.transpose() * &ev.e) * w;
+        }
+        let mut accepted = None;
+        for _ in 0..12 {
+            let mut m = a.clone();
+            for i in 0..np {
+                m[(i, i)] += lambda * a[(i, i)].max(1e-300);
+            }
+            let Some(step) = m.cholesky().map(|c| c.solve(&(-&g))) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let cand = apply_step(map, units, &st, &step);
+            let Some(ce) = evaluate_all(&cand, false) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let c1 = robust(&ce);
+            if c1 < cost0 {
+                lambda = (lambda * 0.3).max(1e-9);
+                accepted = Some((cand, c1, step));
+                break;
+            }
+            lambda *= 10.0;
+        }
+        let Some((cand, c1, step)) = accepted else {
+            break;
+        };
+        st = cand;
+        // Converged when the cost no longer falls (relative 1e-10) or the step is tiny
+        // against the curvature.
+        let small = (0..np).all(|i| step[i].abs() * a[(i, i)].sqrt() < 1e-6 * cost0.sqrt());
+        if cost0 - c1 < 1e-10 * cost0 || small {
+            break;
+        }
+    }
+    Ok((st, iterations, start_cost))
+}
+
+/// Fits the units' positions, the reference's rotation and a common delay (module doc) on
+/// calibrated outputs `p` (the static fit applied: module `timing`'s `ArrayModel::calibrate`)
+/// of the layout `a` with the reference rate `reference` per sample (array frame up to the
+/// fitted rotation) and optional per-sample offsets of the units (s).
+pub fn fit_dynamic(
+    a: &ArrayLayout,
+    p: &[Vec<f64>],
+    reference: &[Vec3],
+    offsets: Option<&[Vec<f64>]>,
+    opts: &DynamicOptions,
+) -> Result<DynamicFit, ArrayError> {
+    let model = ArrayModel::new(a, None)?;
+    let units = model.units;
+    if units < 2 {
+        return Err(ArrayError::Degenerate(
+            "one unit: its position is absorbed by σ_L (a common translation)".into(),
+        ));
+    }
+    if p.len() != reference.len() || offsets.is_some_and(|o| o.len() != p.len()) {
+        return Err(ArrayError::Input(
+            "the dynamic fit needs one reference rate (and offset row) per sample".into(),
+        ));
+    }
+    if offsets.is_some_and(|o| o.iter().any(|r| r.len() != units)) {
+        return Err(ArrayError::Input(format!(
+            "the offsets need one value per unit ({units})"
+        )));
+    }
+    let np_pos = 3 * (units - 1);
+    let nr = if opts.fit_rotation { 3 } else { 0 };
+    let nd = usize::from(opts.fit_delay);
+    let np = np_pos + nr + nd;
+    if p.len() * (model.len() - 12) < 4 * np {
+        return Err(ArrayError::Input(format!(
+            "{} moving samples: too few for the dynamic fit of {np} parameters",
+            p.len()
+        )));
+    }
+    let prob = Problem {
+        model: &model,
+        base: a.layout.sensors().iter().map(|s| s.position()).collect(),
+        p,
+        reference,
+        offsets,
+    };
+    // Map from the reduced parameters to [Δr (3U), φ, τ].
+    let zb = zero_sum_basis(units);
+    let full = 3 * units + 4;
+    let mut map = DMatrix::zeros(full, np);
+    for u in 0..units {
+        for k in 0..units - 1 {
+            for a in 0..3 {
+                map[(3 * u + a, 3 * k + a)] = zb[(u, k)];
+            }
+        }
+    }
+    for i in 0..nr {
+        map[(3 * units + i, np_pos + i)] = 1.0;
+    }
+    if nd == 1 {
+        map[(3 * units + 3, np_pos + nr)] = 1.0;
+    }
+    let start = State {
+        shift: vec![Vec3::zeros(); units],
+        rot: Mat3::identity(),
+        delay: 0.0,
+    };
+    let ns = p.len();
+    // With offsets, the fit starts from the one without (the timing nuisances make the cost
+    // of a far start multimodal: measured on simulated arrays with 1-mm position errors).
+    // The reference's rotation and delay first, positions held (from a far start the joint
+    // cost can have a local minimum: seen on simulated draws whose rate keeps one direction).
+    let plain = prob.without_offsets();
+    let (start, it_a, start_cost) = if nr + nd > 0 {
+        let sub = map.columns(np_pos, nr + nd).into_owned();
+        solve(&plain, &sub, start, opts)?
+    } else {
+        (start, 0, f64::NAN)
+    };
+    let (st0, it0, cost_b) = solve(&plain, &map, start, opts)?;
+    let start_cost = if start_cost.is_nan() {
+        cost_b
+    } else {
+        start_cost
+    };
+    let it0 = it0 + it_a;
+    let (st, iterations) = if offsets.is_some() {
+        let (st, it, _) = solve(&prob, &map, st0, opts)?;
+        (st, it0 + it)
+    } else {
+        (st0, it0)
+    };
+    let evaluate_all = |st: &State, jac: bool| -> Option<Vec<SampleEval>> {
+        (0..ns).map(|n| prob.eval(st, n, jac)).collect()
+    };
+    let k_huber = huber_threshold(
+        &evaluate_all(&st, false).ok_or_else(rank_error)?,
+        opts.huber,
+    );
+    let evs = evaluate_all(&st, true).ok_or_else(|| {
+        ArrayError::Degenerate("a sample's H became rank-deficient in the fit".into())
+    })?;
+    let (mut sum, mut m_eq, mut down) = (0.0, 0usize, 0usize);
+    let mut a = DMatrix::zeros(np, np);
+    for ev in &evs {
+        let (_, w) = huber(ev.e.norm(), k_huber);
+        if w < 1.0 {
+            down += 1;
+        }
+        sum += w * ev.e.norm_squared();
+        m_eq += model.len() - ev.rank;
+        let j = ev.jac.as_ref().expect("requested") * &map;
+        a += (j.transpose() * &j) * w;
+    }
+    let s2 = sum / (m_eq.saturating_sub(np)).max(1) as f64;
+    let cov_r = a.clone().try_inverse().ok_or_else(|| {
+        ArrayError::Degenerate(
+            "the motion does not determine the positions (singular normal matrix)".into(),
+        )
+    })? * s2;
+    let cov = &map * cov_r * map.transpose();
+    let sd = |i: usize| cov[(i, i)].max(0.0).sqrt();
+    let end_cost = evs.iter().map(|e| e.e.norm_squared()).sum::<f64>() / ns as f64;
+    Ok(DynamicFit {
+        shift: st.shift.clone(),
+        shift_sigma: (0..units)
+            .map(|u| Vec3::new(sd(3 * u), sd(3 * u + 1), sd(3 * u + 2)))
+            .collect(),
+        rotation: nalgebra::Rotation3::from_matrix(&st.rot).scaled_axis(),
+        rotation_sigma: Vec3::new(sd(3 * units), sd(3 * units + 1), sd(3 * units + 2)),
+        delay: st.delay,
+        delay_sigma: sd(3 * units + 3),
+        cost: (start_cost, end_cost),
+        variance_factor: s2,
+        downweighted: down,
+        samples: ns,
+        iterations,
+    })
+}
+
+/// The layout with the fitted position changes applied to every sensor of each unit.
+pub fn apply_dynamic(a: &ArrayLayout, fit: &DynamicFit) -> Result<ArrayLayout, ArrayError> {
+    let unit = a.unit_index();
+    let sensors: Vec<kinematics::Sensor> = a
+        .layout
+        .sensors()
+        .iter()
+        .enumerate()
+        .map(|(j, s)| {
+            kinematics::Sensor::with_errors(
+                s.name(),
+                s.position() + fit.shift[unit[j]],
+                s.direction(),
+                s.bias(),
+                s.scale(),
+            )
+            .map_err(|e| ArrayError::Degenerate(e.to_string()))
+        })
+        .collect::<Result<_, _>>()?;
+    let mut out = a.clone();
+    out.layout =
+        kinematics::Layout::new(sensors).map_err(|e| ArrayError::Degenerate(e.to_string()))?;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// Truth, the layout with the true instrument, calibrated outputs, reference, offsets.
+    type Data = (
+        sim::SimArray,
+        ArrayLayout,
+        Vec<Vec<f64>>,
+        Vec<Vec3>,
+        Option<Vec<Vec<f64>>>,
+    );
+
+    fn problem_data(seed: u64, samples: usize, clocks: bool) -> Data {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let truth = sim::random_truth(&sim::mimu_array(0.03), 1e-3, clocks, &mut rng);
+        let (profile, w0) = sim::tumbling(seed);
+        let rec = sim::simulate(&truth, &profile, w0, samples, 0.016, &mut rng);
+        let a = sim::with_true_instrument(&truth);
+        let model = ArrayModel::new(&a, None).unwrap();
+        let p: Vec<Vec<f64>> = rec.rows.iter().map(|y| model.calibrate(y)).collect();
+        let offsets = truth.clocks.as_ref().map(|c| {
+            (0..samples)
+                .map(|n| crate::timing::offsets_at(c, |u, _| c[u].phase, n as f64))
+                .collect()
+        });
+        (truth, a, p, rec.reference, offsets)
+    }
+
+    #[test]
+    fn the_jacobian_is_the_derivative_of_the_projected_residual() {
+        // Independent route: central differences of the residual in every parameter, at a
+        // state away from zero, with and without timing offsets.
+        for clocks in [false, true] {
+            let (_, a, p, reference, offsets) = problem_data(3, 20, clocks);
+            let model = ArrayModel::new(&a, None).unwrap();
+            let prob = Problem {
+                model: &model,
+                base: a.layout.sensors().iter().map(|s| s.position()).collect(),
+                p: &p,
+                reference: &reference,
+                offsets: offsets.as_deref(),
+            };
+            let units = model.units;
+            let st = State {
+                shift: (0..units)
+                    .map(|u| Vec3::new(1e-4 * u as f64, -2e-4, 3e-4 * (u % 3) as f64))
+                    .collect(),
+                rot: *nalgebra::Rotation3::from_scaled_axis(Vec3::new(0.01, -0.005, 0.02)).matrix(),
+                delay: -1e-3,
+            };
+            for n in [0, 7, 19] {
+                let ev = prob.eval(&st, n, true).unwrap();
+                let jac = ev.jac.unwrap();
+                for c in 0..3 * units + 4 {
+                    // Steps: 1 µm for positions, 1 µrad, 10 ns (the residual is smooth at
+                    // these scales; central differences err by O(h²)).
+                    let h = if c < 3 * units + 3 { 1e-6 } else { 1e-8 };
+                    let shifted = |sign: f64| {
+                        let mut s = st.clone();
+                        if c < 3 * units {
+                            s.shift[c / 3][c % 3] += sign * h;
+                        } else if c < 3 * units + 3 {
+                            let phi = Vec3::ith(c - 3 * units, sign * h);
+                            s.rot = *nalgebra::Rotation3::from_scaled_axis(phi).matrix() * st.rot;
+                        } else {
+                            s.delay += sign * h;
+                        }
+                        prob.eval(&s, n, false).unwrap().e
+                    };
+                    let fd = (shifted(1.0) - shifted(-1.0)) / (2.0 * h);
+                    let col = jac.column(c);
+                    let scale = fd.norm().max(col.norm()).max(1e-3);
+                    assert!(
+                        (&fd - col).norm() < 1e-5 * scale,
+                        "clocks {clocks}, sample {n}, column {c}: {} vs {}",
+                        fd.norm(),
+                        col.norm()
+                    );
+                }
+            }
+        }
+    }
+
+    /// Normalised errors `(fit − truth)/σ` of one simulated draw, per class: positions (in the
+    /// centroid gauge), rotation, delay.
+    fn draw(seed: u64, samples: usize, clocks: bool) -> [Vec<f64>; 3] {
+        let (truth, a, p, reference, offsets) = problem_data(seed, samples, clocks);
+        let fit = fit_dynamic(
+            &a,
+            &p,
+            &reference,
+            offsets.as_deref(),
+            &DynamicOptions::default(),
+        )
+        .unwrap();
+        let units = a.units();
+        let shift: Vec<Vec3> = units
+            .iter()
+            .map(|(_, m)| truth.position[m[0]] - a.layout.sensors()[m[0]].position())
+            .collect();
+        let mean = shift.iter().sum::<Vec3>() / units.len() as f64;
+        let mut z = [Vec::new(), Vec::new(), Vec::new()];
+        for u in 0..units.len() {
+            for c in 0..3 {
+                z[0].push((fit.shift[u][c] - (shift[u][c] - mean[c])) / fit.shift_sigma[u][c]);
+            }
+        }
+        // Rotation error as a left increment: exp([e]×) = R̂ Rᵀ.
+        let rot = *nalgebra::Rotation3::from_scaled_axis(fit.rotation).matrix();
+        let e = nalgebra::Rotation3::from_matrix(&(rot * truth.rotation.transpose())).scaled_axis();
+        for c in 0..3 {
+            z[1].push(e[c] / fit.rotation_sigma[c]);
+        }
+        z[2].push((fit.delay - truth.delay) / fit.delay_sigma);
+        z
+    }
+
+    /// Per class (positions, rotation, delay): mean z², share within 1σ, largest |z|.
+    fn monte_carlo(draws: u64, samples: usize, clocks: bool) -> [(f64, f64, f64); 3] {
+        let seed = sim::seed();
+        let mut all: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+        for d in 0..draws {
+            let z = draw(seed.wrapping_add(d), samples, clocks);
+            let worst = z.iter().flatten().fold(0.0f64, |a, b| a.max(b.abs()));
+            if worst > 6.0 {
+                eprintln!("draw seed {}: largest |z| {worst:.1}", seed.wrapping_add(d));
+            }
+            for k in 0..3 {
+                all[k].extend(&z[k]);
+            }
+        }
+        let stats = all.map(|v| {
+            let ms = v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64;
+            let within = v.iter().filter(|x| x.abs() <= 1.0).count() as f64 / v.len() as f64;
+            (ms, within, v.iter().fold(0.0f64, |a, b| a.max(b.abs())))
+        });
+        eprintln!(
+            "seed {seed}, {draws} draws, clocks {clocks}: (mean z², within 1σ, max |z|) of \
+             positions, rotation, delay: {stats:.3?}"
+        );
+        stats
+    }
+
+    /// The simulated MIMU4444BT-like array (8 triads, true gains given, 1-mm position
+    /// errors, reference rotated by 0.5° and delayed by −0.5 ms, units on their own 1-kHz
+    /// clocks read every 16 ms, noise 0.03 m/s²) is recovered within the reported 1-σ. Six
+    /// draws of 400 samples: 144 position z's (mean z² has a sampling 1-σ of ≈ 0.12, the
+    /// window [0.5, 2] is 4σ wide below and 8σ above for the correlations within a draw),
+    /// 18 rotation and 6 delay z's pooled with them; a failed convergence shows as a |z| far
+    /// beyond 6 (z > 6 has probability 2·10⁻⁹ per value).
+    #[test]
+    fn positions_rotation_and_delay_are_recovered_within_their_sigmas() {
+        let [pos, rot, del] = monte_carlo(6, 400, true);
+        assert!((0.5..2.0).contains(&pos.0), "positions: mean z² {}", pos.0);
+        assert!(pos.1 > 0.5, "positions: {} within 1σ", pos.1);
+        let pooled = (144.0 * pos.0 + 18.0 * rot.0 + 6.0 * del.0) / 168.0;
+        assert!((0.5..2.0).contains(&pooled), "pooled mean z² {pooled}");
+        for (name, c) in [("positions", pos), ("rotation", rot), ("delay", del)] {
+            assert!(c.2 < 6.0, "{name}: largest |z| {}", c.2);
+        }
+    }
+
+    /// The Monte Carlo of docs/real-data.md: 200 draws each with and without clocks
+    /// (`cargo test --release -p arrays -- --ignored monte_carlo_200`). 4800 position, 600
+    /// rotation and 200 delay z's per case: mean z² within [0.8, 1.25] (sampling 1-σ 0.02,
+    /// 0.06, 0.1), at least 60 % within 1σ.
+    #[test]
+    #[ignore = "200 draws: about a minute in release"]
+    fn monte_carlo_200_draws_of_the_dynamic_fit() {
+        for clocks in [false, true] {
+            let s = monte_carlo(200, 400, clocks);
+            for (name, c) in ["positions", "rotation", "delay"].iter().zip(s) {
+                assert!((0.8..1.25).contains(&c.0), "{name}: mean z² {}", c.0);
+                assert!(c.1 > 0.6, "{name}: {} within 1σ", c.1);
+            }
+        }
+    }
+}
