@@ -89,6 +89,8 @@ pub struct DynamicFit {
     pub samples: usize,
     /// Iterations used.
     pub iterations: usize,
+    /// Covariance of `[Δr_1 … Δr_U, θ, τ]` (`3U + 4` square; rank `3U + 1`: the gauge).
+    pub covariance: DMatrix<f64>,
 }
 
 /// The state of the fit.
@@ -488,6 +490,7 @@ pub fn fit_dynamic(
         downweighted: down,
         samples: ns,
         iterations,
+        covariance: cov,
     })
 }
 
@@ -605,7 +608,7 @@ mod tests {
 
     /// Normalised errors `(fit − truth)/σ` of one simulated draw, per class: positions (in the
     /// centroid gauge), rotation, delay.
-    fn draw(seed: u64, samples: usize, clocks: bool) -> [Vec<f64>; 3] {
+    fn draw(seed: u64, samples: usize, clocks: bool) -> ([Vec<f64>; 3], f64) {
         let (truth, a, p, reference, offsets) = problem_data(seed, samples, clocks);
         let fit = fit_dynamic(
             &a,
@@ -634,15 +637,35 @@ mod tests {
             z[1].push(e[c] / fit.rotation_sigma[c]);
         }
         z[2].push((fit.delay - truth.delay) / fit.delay_sigma);
-        z
+        // χ² of the whole error with the full covariance (pseudo-inverse: the gauge).
+        let mut err = DVector::zeros(3 * units.len() + 4);
+        for u in 0..units.len() {
+            for c in 0..3 {
+                err[3 * u + c] = fit.shift[u][c] - (shift[u][c] - mean[c]);
+            }
+        }
+        for c in 0..3 {
+            err[3 * units.len() + c] = e[c];
+        }
+        err[3 * units.len() + 3] = fit.delay - truth.delay;
+        let pinv = fit
+            .covariance
+            .clone()
+            .pseudo_inverse(1e-9 * fit.covariance.norm())
+            .unwrap();
+        let chi2 = (err.transpose() * pinv * &err)[0];
+        (z, chi2)
     }
 
     /// Per class (positions, rotation, delay): mean z², share within 1σ, largest |z|.
-    fn monte_carlo(draws: u64, samples: usize, clocks: bool) -> [(f64, f64, f64); 3] {
+    /// And the pooled χ² per degree of freedom (`3U + 1` per draw).
+    fn monte_carlo(draws: u64, samples: usize, clocks: bool) -> ([(f64, f64, f64); 3], f64) {
         let seed = sim::seed();
         let mut all: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+        let mut chi2 = 0.0;
         for d in 0..draws {
-            let z = draw(seed.wrapping_add(d), samples, clocks);
+            let (z, c2) = draw(seed.wrapping_add(d), samples, clocks);
+            chi2 += c2;
             let worst = z.iter().flatten().fold(0.0f64, |a, b| a.max(b.abs()));
             if worst > 6.0 {
                 eprintln!("draw seed {}: largest |z| {worst:.1}", seed.wrapping_add(d));
@@ -656,28 +679,26 @@ mod tests {
             let within = v.iter().filter(|x| x.abs() <= 1.0).count() as f64 / v.len() as f64;
             (ms, within, v.iter().fold(0.0f64, |a, b| a.max(b.abs())))
         });
+        let chi2 = chi2 / (25 * draws) as f64;
         eprintln!(
             "seed {seed}, {draws} draws, clocks {clocks}: (mean z², within 1σ, max |z|) of \
-             positions, rotation, delay: {stats:.3?}"
+             positions, rotation, delay: {stats:.3?}; χ²/dof {chi2:.3}"
         );
-        stats
+        (stats, chi2)
     }
 
     /// The simulated MIMU4444BT-like array (8 triads, true gains given, 1-mm position
     /// errors, reference rotated by 0.5° and delayed by −0.5 ms, units on their own 1-kHz
-    /// clocks read every 16 ms, noise 0.03 m/s²) is recovered within the reported 1-σ. Six
-    /// draws of 400 samples: 144 position z's (mean z² has a sampling 1-σ of ≈ 0.12, the
-    /// window [0.5, 2] is 4σ wide below and 8σ above for the correlations within a draw),
-    /// 18 rotation and 6 delay z's pooled with them; a failed convergence shows as a |z| far
-    /// beyond 6 (z > 6 has probability 2·10⁻⁹ per value).
+    /// clocks read every 16 ms, noise 0.03 m/s²) is recovered within the reported covariance.
+    /// Eight draws of 400 samples: the errors' χ² with the full covariance has 8 × 25
+    /// degrees of freedom, so χ²/dof has a sampling 1-σ of 0.1 (whatever the correlations
+    /// between parameters): the window [0.6, 1.5] is 4σ below and 5σ above. A failed
+    /// convergence shows as a |z| beyond 6 (probability 2·10⁻⁹ per value).
     #[test]
     fn positions_rotation_and_delay_are_recovered_within_their_sigmas() {
-        let [pos, rot, del] = monte_carlo(6, 400, true);
-        assert!((0.5..2.0).contains(&pos.0), "positions: mean z² {}", pos.0);
-        assert!(pos.1 > 0.5, "positions: {} within 1σ", pos.1);
-        let pooled = (144.0 * pos.0 + 18.0 * rot.0 + 6.0 * del.0) / 168.0;
-        assert!((0.5..2.0).contains(&pooled), "pooled mean z² {pooled}");
-        for (name, c) in [("positions", pos), ("rotation", rot), ("delay", del)] {
+        let (classes, chi2) = monte_carlo(8, 400, true);
+        assert!((0.6..1.5).contains(&chi2), "χ²/dof {chi2}");
+        for (name, c) in ["positions", "rotation", "delay"].iter().zip(classes) {
             assert!(c.2 < 6.0, "{name}: largest |z| {}", c.2);
         }
     }
@@ -685,12 +706,14 @@ mod tests {
     /// The Monte Carlo of docs/real-data.md: 200 draws each with and without clocks
     /// (`cargo test --release -p arrays -- --ignored monte_carlo_200`). 4800 position, 600
     /// rotation and 200 delay z's per case: mean z² within [0.8, 1.25] (sampling 1-σ 0.02,
-    /// 0.06, 0.1), at least 60 % within 1σ.
+    /// 0.06, 0.1, more with the correlations within a draw), at least 60 % within 1σ, and
+    /// χ²/dof of 5000 degrees of freedom within [0.9, 1.1] (sampling 1-σ 0.02).
     #[test]
     #[ignore = "200 draws: about a minute in release"]
     fn monte_carlo_200_draws_of_the_dynamic_fit() {
         for clocks in [false, true] {
-            let s = monte_carlo(200, 400, clocks);
+            let (s, chi2) = monte_carlo(200, 400, clocks);
+            assert!((0.9..1.1).contains(&chi2), "χ²/dof {chi2}");
             for (name, c) in ["positions", "rotation", "delay"].iter().zip(s) {
                 assert!((0.8..1.25).contains(&c.0), "{name}: mean z² {}", c.0);
                 assert!(c.1 > 0.6, "{name}: {} within 1σ", c.1);
