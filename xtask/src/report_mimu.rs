@@ -22,11 +22,13 @@ const USAGE: &str = "usage: cargo xtask report-mimu [--data FILE] [--estimator N
 struct Args {
     data: PathBuf,
     opts: RecordOptions,
+    clock_study: bool,
 }
 
 fn parse(args: &[String]) -> Result<Args> {
     let mut data = crate::root().join("crates/arrays/tests/data/exp_1_excerpt.bin");
     let mut opts = RecordOptions::default();
+    let mut clock_study = false;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -35,10 +37,15 @@ fn parse(args: &[String]) -> Result<Args> {
                 opts.estimator = Some(it.next().context("--estimator needs a name")?.clone())
             }
             "--smoothed" => opts.smoothed = true,
+            "--clock-study" => clock_study = true,
             _ => bail!(USAGE),
         }
     }
-    Ok(Args { data, opts })
+    Ok(Args {
+        data,
+        opts,
+        clock_study,
+    })
 }
 
 /// Per-sample, per-IMU offsets from the gyroscopes (REALDATA.md's diagnostic): each gyro's
@@ -86,7 +93,11 @@ fn gyro_offsets(rec: &arrays::mimu::MimuRecording, t: &[f64]) -> Vec<Vec<f64>> {
 
 /// Runs the report.
 pub fn run(args: &[String]) -> Result<()> {
-    let Args { data: path, opts } = parse(args)?;
+    let Args {
+        data: path,
+        opts,
+        clock_study: study,
+    } = parse(args)?;
     let rec = arrays::mimu::read_mimu4444bt(&path)?;
     let imp = arrays::import::from_mimu(&rec)?;
     let reference = imp
@@ -133,6 +144,21 @@ pub fn run(args: &[String]) -> Result<()> {
         &CalibrateOptions {
             until: Some(until),
             timing: false,
+            dynamic: false,
+            ..CalibrateOptions::default()
+        },
+    )?;
+    if study {
+        return clock_study(&rec, &imp, &statics.layout, until);
+    }
+    let moved = calibrate_array(
+        &imp.layout,
+        t,
+        &imp.rows,
+        Some(reference),
+        &CalibrateOptions {
+            until: Some(until),
+            timing: false,
             ..CalibrateOptions::default()
         },
     )?;
@@ -146,10 +172,60 @@ pub fn run(args: &[String]) -> Result<()> {
             ..CalibrateOptions::default()
         },
     )?;
-    for n in statics.notes.iter().chain(timed.notes.iter().skip(2)) {
+    for n in statics
+        .notes
+        .iter()
+        .chain(moved.notes.iter().skip(2))
+        .chain(timed.notes.iter().skip(2))
+    {
         println!("- {n}");
     }
     let gyro_table = gyro_offsets(&rec, t);
+    let end = t.partition_point(|&x| x < until);
+    let (gyro_moved, gyro_fit) = arrays::calibrate::dynamic_calibration(
+        &statics.layout,
+        &t[..end],
+        &imp.rows[..end],
+        reference,
+        &statics.still,
+        Some(&gyro_table[..end]),
+        &arrays::dynamic::DynamicOptions::default(),
+    )?;
+    println!(
+        "- dynamic fit with the gyro offsets on {} samples: cost {:.1} → {:.1}, reference \
+         rotation {:.3}°, delay {:.3} ms",
+        gyro_fit.samples,
+        gyro_fit.cost.0,
+        gyro_fit.cost.1,
+        gyro_fit.rotation.norm().to_degrees(),
+        gyro_fit.delay * 1e3
+    );
+    let shifts = |f: &arrays::dynamic::DynamicFit| -> String {
+        f.shift
+            .iter()
+            .zip(&f.shift_sigma)
+            .map(|(d, s)| {
+                format!(
+                    "({:+.2}, {:+.2}, {:+.2}) ± {:.2}",
+                    d.x * 1e3,
+                    d.y * 1e3,
+                    d.z * 1e3,
+                    s.max() * 1e3
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    if let Some(f) = &moved.dynamic {
+        println!("- position changes (mm), no timing: {}", shifts(f));
+    }
+    if let Some(f) = &timed.dynamic {
+        println!("- position changes (mm), with the clocks: {}", shifts(f));
+    }
+    println!(
+        "- position changes (mm), with the gyro offsets: {}",
+        shifts(&gyro_fit)
+    );
     if let Some(fit) = &timed.clocks {
         // The beats found against the fundamental of each unit's gyro offsets (diagnostic).
         let dyn_idx: Vec<usize> = (0..t.len())
@@ -190,25 +266,50 @@ pub fn run(args: &[String]) -> Result<()> {
         .map(|c| Timing::Clocks(c.clocks.clone()))
         .unwrap_or(Timing::None);
     let gyro_offsets = Timing::Table(t.clone(), gyro_table);
+    let map = |f: Option<&arrays::dynamic::DynamicFit>| f.map(|f| (f.rotation, f.delay));
+    // The clocks on the static layout (the clocks are estimated before the dynamic fit).
+    let mut clocked = statics.layout.clone();
+    clocked.clock = timed.layout.clock.clone();
     let rows = [
-        ("nominal", &imp.layout, Timing::None),
+        ("nominal", &imp.layout, Timing::None, None),
         (
             "+ static gain matrix and bias per triad",
             &statics.layout,
             Timing::None,
+            None,
         ),
         (
-            "+ per-IMU clocks from the accelerometers alone",
+            "+ positions, reference rotation and delay (dynamic fit)",
+            &moved.layout,
+            Timing::None,
+            map(moved.dynamic.as_ref()),
+        ),
+        (
+            "static + per-IMU clocks from the accelerometers alone",
+            &clocked,
+            clocks.clone(),
+            None,
+        ),
+        (
+            "static + dynamic fit + per-IMU clocks from the accelerometers alone",
             &timed.layout,
             clocks,
+            map(timed.dynamic.as_ref()),
         ),
         (
-            "+ per-sample offsets from the gyros (diagnostic)",
+            "static + per-sample offsets from the gyros (diagnostic)",
             &statics.layout,
+            gyro_offsets.clone(),
+            None,
+        ),
+        (
+            "static + dynamic fit + per-sample offsets from the gyros (diagnostic)",
+            &gyro_moved,
             gyro_offsets,
+            Some((gyro_fit.rotation, gyro_fit.delay)),
         ),
     ];
-    for (label, layout, timing) in rows {
+    for (label, layout, timing, calibrated) in rows {
         let rr = reconstruct_record(layout, t, &imp.rows, &timing, &opts)?;
         if let Some(tn) = rr.tuning {
             eprintln!(
@@ -225,13 +326,18 @@ pub fn run(args: &[String]) -> Result<()> {
             .zip(&rr.motion)
             .map(|(&x, m)| (x, m.ang_rate, m.ang_accel))
             .collect();
-        for fit in [false, true] {
+        let mut modes = vec![(false, None), (true, None)];
+        if calibrated.is_some() {
+            modes.push((false, calibrated));
+        }
+        for (fit, reference_map) in modes {
             let e = evaluate(
                 &est,
                 reference,
                 &EvalOptions {
                     from,
                     fit_reference: fit,
+                    reference_map,
                     ..EvalOptions::default()
                 },
                 None,
@@ -240,7 +346,13 @@ pub fn run(args: &[String]) -> Result<()> {
                 "| {label} | {} | {} | {:.3} | {:.3} | {:.1} % | {:.2} % |",
                 if fit {
                     format!(
-                        "rotation {:.2}°, delay {:.2} ms",
+                        "fitted: rotation {:.2}°, delay {:.2} ms",
+                        e.rotation.norm().to_degrees(),
+                        1e3 * e.delay
+                    )
+                } else if reference_map.is_some() {
+                    format!(
+                        "calibrated: rotation {:.2}°, delay {:.2} ms",
                         e.rotation.norm().to_degrees(),
                         1e3 * e.delay
                     )
@@ -253,6 +365,109 @@ pub fn run(args: &[String]) -> Result<()> {
                 100.0 * e.relative_fast,
                 100.0 * e.sign_agreement
             );
+        }
+    }
+    Ok(())
+}
+
+/// Periodogram peaks of each unit's squared pattern, from the accelerometers' window patterns
+/// and from the gyro offsets' normalised patterns (the diagnostic's truth).
+fn clock_study(
+    rec: &arrays::mimu::MimuRecording,
+    imp: &arrays::import::Imported,
+    layout: &arrays::layout::ArrayLayout,
+    until: f64,
+) -> Result<()> {
+    use arrays::timing::{WINDOW, WindowPattern, coefficient, window_patterns};
+    let t = &imp.t;
+    let end = t.partition_point(|&x| x < until);
+    let base = reconstruct_record(
+        layout,
+        &t[..end],
+        &imp.rows[..end],
+        &Timing::None,
+        &RecordOptions::default(),
+    )?;
+    let model = arrays::timing::ArrayModel::new(layout, None)?;
+    let p: Vec<Vec<f64>> = imp.rows[..end].iter().map(|y| model.calibrate(y)).collect();
+    let omega: Vec<Vec3> = base.motion.iter().map(|m| m.ang_rate).collect();
+    let index = arrays::estimator::host_index(&t[..end]);
+    let pats = window_patterns(&model, &p, &omega, &index);
+    let mean_w = pats.iter().map(|p| p.weight).sum::<f64>() / pats.len() as f64;
+    let moving: Vec<WindowPattern> = pats
+        .iter()
+        .filter(|p| p.weight >= 0.1 * mean_w)
+        .cloned()
+        .collect();
+    let uniform: Vec<WindowPattern> = moving
+        .iter()
+        .map(|p| WindowPattern::new(p.center, p.pattern.clone(), 1.0, Some(p.metric.clone())))
+        .collect();
+    let gyro = gyro_offsets(rec, t);
+    let gyro_pats: Vec<WindowPattern> = moving
+        .iter()
+        .filter_map(|p| {
+            let i = index.partition_point(|&x| x < p.center);
+            let mut d: Vec<f64> =
+                (i.saturating_sub(2)..(i + 2).min(end)).fold(vec![0.0; 8], |mut acc, k| {
+                    acc.iter_mut().zip(&gyro[k]).for_each(|(a, g)| *a += g);
+                    acc
+                });
+            let m = d.iter().sum::<f64>() / 8.0;
+            d.iter_mut().for_each(|v| *v -= m);
+            let nrm = d.iter().map(|v| v * v).sum::<f64>().sqrt();
+            (nrm > 0.0).then(|| {
+                d.iter_mut().for_each(|v| *v /= nrm);
+                WindowPattern::new(p.center, d, 1.0, None)
+            })
+        })
+        .collect();
+    // Agreement of the accelerometer patterns with the gyro ones.
+    let mut cosines: Vec<f64> = Vec::new();
+    for (a, g) in moving.iter().zip(&gyro_pats) {
+        if a.center == g.center {
+            cosines.push(
+                a.pattern
+                    .iter()
+                    .zip(&g.pattern)
+                    .map(|(x, y)| x * y)
+                    .sum::<f64>()
+                    .abs(),
+            );
+        }
+    }
+    println!(
+        "{} moving windows of {WINDOW}; median |cos| with the gyro patterns {:.3}",
+        moving.len(),
+        arrays::evaluate::quantile(&cosines, 0.5)
+    );
+    let span = moving[moving.len() - 1].center - moving[0].center;
+    let df = 0.25 / span;
+    let nf = (0.5 / WINDOW as f64 / df) as usize;
+    for (name, set) in [
+        ("weighted", &moving),
+        ("uniform", &uniform),
+        ("gyro", &gyro_pats),
+    ] {
+        println!("{name}:");
+        for k in 0..8 {
+            let power: Vec<f64> = (1..nf)
+                .map(|i| {
+                    let (re, im) = coefficient(set, k, i as f64 * df);
+                    re * re + im * im
+                })
+                .collect();
+            let mut peaks: Vec<(usize, f64)> = (1..power.len() - 1)
+                .filter(|&i| power[i] >= power[i - 1] && power[i] >= power[i + 1])
+                .map(|i| (i, power[i]))
+                .collect();
+            peaks.sort_by(|a, b| b.1.total_cmp(&a.1));
+            let top: Vec<String> = peaks
+                .iter()
+                .take(5)
+                .map(|&(i, pw)| format!("{:.4} ({:.2})", (i + 1) as f64 * df, pw / peaks[0].1))
+                .collect();
+            println!("  imu{}: {}", k + 1, top.join(", "));
         }
     }
     Ok(())

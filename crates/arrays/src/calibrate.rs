@@ -1,14 +1,13 @@
 //! The array calibration of a record: still intervals → per-axis gains and biases (module
-//! `statics`) → the units' clocks from the accelerometers alone (module `timing`), every
-//! parameter with its 1-σ, and a held-out check.
-//!
-//! Positions are kept at their nominal values: on the MIMU4444BT recording a position and
-//! gyro-frame fit moves the held-out error by 1 % (REALDATA.md: 2.23 → 2.20 rad/s) against
-//! the 4× of the timing, and is not implemented here (see docs/real-data.md).
+//! `statics`) → the units' clocks from the accelerometers alone (module `timing`) → with a
+//! rate reference, the units' positions, the reference's rotation and a common delay from the
+//! moving part (module `dynamic`, with the clocks' offsets as nuisances), every parameter with
+//! its 1-σ, and a held-out check.
 
 use kinematics::{Layout, Sensor, Vec3};
 
 use crate::ArrayError;
+use crate::dynamic::{DynamicFit, DynamicOptions, apply_dynamic, fit_dynamic};
 use crate::estimator::{RecordOptions, Timing, reconstruct_record};
 use crate::evaluate::{EvalOptions, Evaluation, Reference, evaluate};
 use crate::layout::ArrayLayout;
@@ -30,6 +29,11 @@ pub struct CalibrateOptions {
     pub nominal_period: f64,
     /// Gap between the calibration part and the held-out part, s.
     pub gap: f64,
+    /// Fit positions, the reference's rotation and delay from the moving part (needs a
+    /// reference).
+    pub dynamic: bool,
+    /// Options of the dynamic fit.
+    pub dynamic_options: DynamicOptions,
 }
 
 impl Default for CalibrateOptions {
@@ -41,6 +45,8 @@ impl Default for CalibrateOptions {
             timing: true,
             nominal_period: 1e-3,
             gap: 1.0,
+            dynamic: true,
+            dynamic_options: DynamicOptions::default(),
         }
     }
 }
@@ -69,8 +75,12 @@ pub struct ArrayCalibration {
     pub statics: StaticFit,
     /// Still intervals used, as times `[start, end)`.
     pub poses: Vec<(f64, f64)>,
+    /// The same as sample indices `[start, end)`.
+    pub still: Vec<(usize, usize)>,
     /// The clocks, when estimated.
     pub clocks: Option<ClockFit>,
+    /// The dynamic fit, when done.
+    pub dynamic: Option<DynamicFit>,
     /// Every parameter with its 1-σ.
     pub params: Vec<Param>,
     /// Held-out evaluation against the reference, when there is one and a held-out part.
@@ -230,6 +240,82 @@ pub fn calibrate_array(
         });
         clocks = Some(fit);
     }
+    // Positions, reference rotation and delay from the moving part.
+    let mut dynamic = None;
+    if opts.dynamic
+        && let Some(r) = reference
+    {
+        let offsets = clocks.as_ref().map(|c| {
+            let index = crate::estimator::host_index(&t[..end]);
+            index
+                .iter()
+                .map(|&k| crate::timing::offsets_at(&c.clocks, |u, x| c.track.phase(u, x), k))
+                .collect::<Vec<Vec<f64>>>()
+        });
+        let (lay, fit) = dynamic_calibration(
+            &layout,
+            &t[..end],
+            &rows[..end],
+            r,
+            &iv,
+            offsets.as_deref(),
+            &opts.dynamic_options,
+        )?;
+        notes.push(format!(
+            "dynamic fit on {} moving samples{}: cost per sample {:.1} → {:.1}, {} of them \
+             down-weighted (Huber); reference rotation {:.3}° and delay {:.3} ms",
+            fit.samples,
+            if offsets.is_some() {
+                " with the clocks' offsets"
+            } else {
+                ""
+            },
+            fit.cost.0,
+            fit.cost.1,
+            fit.downweighted,
+            fit.rotation.norm().to_degrees(),
+            fit.delay * 1e3
+        ));
+        for ((name, _), (d, s)) in layout
+            .units()
+            .iter()
+            .zip(fit.shift.iter().zip(&fit.shift_sigma))
+        {
+            for (c, axis) in ["position_dx", "position_dy", "position_dz"]
+                .iter()
+                .enumerate()
+            {
+                params.push(Param {
+                    owner: name.clone(),
+                    name: (*axis).into(),
+                    value: d[c],
+                    sigma: s[c],
+                    unit: "m",
+                });
+            }
+        }
+        for (c, axis) in ["rotation_x", "rotation_y", "rotation_z"]
+            .iter()
+            .enumerate()
+        {
+            params.push(Param {
+                owner: "reference".into(),
+                name: (*axis).into(),
+                value: fit.rotation[c],
+                sigma: fit.rotation_sigma[c],
+                unit: "rad",
+            });
+        }
+        params.push(Param {
+            owner: "reference".into(),
+            name: "delay".into(),
+            value: fit.delay,
+            sigma: fit.delay_sigma,
+            unit: "s",
+        });
+        layout = lay;
+        dynamic = Some(fit);
+    }
     // Held-out check.
     let mut held_out = None;
     let mut held_out_static = None;
@@ -303,12 +389,77 @@ pub fn calibrate_array(
         layout,
         statics,
         poses: iv.iter().map(|&(x, y)| (t[x], t[y - 1])).collect(),
+        still: iv.clone(),
         clocks,
+        dynamic,
         params,
         held_out,
         held_out_static,
         notes,
     })
+}
+
+/// Moving samples for the dynamic fit: outside the still intervals `still` (indices), the
+/// reference matched and unsaturated with `|Ω_ref| >` [`DYNAMIC_MIN_RATE`]; at most
+/// [`DYNAMIC_SAMPLES`], evenly spread.
+pub fn moving_samples(
+    t: &[f64],
+    reference: &Reference,
+    still: &[(usize, usize)],
+) -> Vec<(usize, Vec3)> {
+    let mut out = Vec::new();
+    for (i, &x) in t.iter().enumerate() {
+        if still.iter().any(|&(a, b)| (a..b).contains(&i)) {
+            continue;
+        }
+        let k = reference.t.partition_point(|&y| y < x);
+        if k >= reference.t.len() || (reference.t[k] - x).abs() > 1e-6 {
+            continue;
+        }
+        if reference.saturated[k] || reference.rate[k].norm() <= DYNAMIC_MIN_RATE {
+            continue;
+        }
+        out.push((i, reference.rate[k]));
+    }
+    if out.len() > DYNAMIC_SAMPLES {
+        let step = out.len() as f64 / DYNAMIC_SAMPLES as f64;
+        out = (0..DYNAMIC_SAMPLES)
+            .map(|k| out[(k as f64 * step) as usize])
+            .collect();
+    }
+    out
+}
+
+/// `|Ω_ref|` (rad/s) above which a sample serves the dynamic fit (slower ones carry little
+/// about positions: the centripetal term grows as `|Ω|²`).
+pub const DYNAMIC_MIN_RATE: f64 = 2.0;
+/// The most samples of the dynamic fit (evenly spread over the moving part).
+pub const DYNAMIC_SAMPLES: usize = 4000;
+
+/// The dynamic fit (module `dynamic`) of the layout `a` (statics applied) on the record `t`,
+/// `rows` with the rate `reference`, on the moving samples ([`moving_samples`]; `still` are the
+/// still intervals), with optional per-sample offsets of the units (one row per sample of
+/// the record); returns the layout with the positions moved, and the fit.
+pub fn dynamic_calibration(
+    a: &ArrayLayout,
+    t: &[f64],
+    rows: &[Vec<f64>],
+    reference: &Reference,
+    still: &[(usize, usize)],
+    offsets: Option<&[Vec<f64>]>,
+    opts: &DynamicOptions,
+) -> Result<(ArrayLayout, DynamicFit), ArrayError> {
+    let pick = moving_samples(t, reference, still);
+    let model = crate::timing::ArrayModel::new(a, None)?;
+    let p: Vec<Vec<f64>> = pick
+        .iter()
+        .map(|(i, _)| model.calibrate(&rows[*i]))
+        .collect();
+    let rate: Vec<Vec3> = pick.iter().map(|(_, w)| *w).collect();
+    let off: Option<Vec<Vec<f64>>> =
+        offsets.map(|o| pick.iter().map(|(i, _)| o[*i].clone()).collect());
+    let fit = fit_dynamic(a, &p, &rate, off.as_deref(), opts)?;
+    Ok((apply_dynamic(a, &fit)?, fit))
 }
 
 /// 1-σ of a tracked phase: the scatter of its block values about the straight line through

@@ -170,6 +170,9 @@ pub struct EvalOptions {
     pub fast: f64,
     /// Fit the reference's rotation and delay.
     pub fit_reference: bool,
+    /// A known rotation vector `θ` (rad) and delay `τ` (s) of the reference (from a
+    /// calibration, module `dynamic`), applied when the reference is not fitted.
+    pub reference_map: Option<(Vec3, f64)>,
 }
 
 impl Default for EvalOptions {
@@ -179,6 +182,7 @@ impl Default for EvalOptions {
             until: f64::INFINITY,
             fast: 5.0,
             fit_reference: true,
+            reference_map: None,
         }
     }
 }
@@ -271,7 +275,10 @@ pub fn evaluate(
     let fast: Vec<usize> = (0..pairs.len())
         .filter(|&i| pairs[i].3.norm() > opts.fast)
         .collect();
-    let (mut theta, mut tau) = (Vec3::zeros(), 0.0);
+    let (mut theta, mut tau) = match (opts.fit_reference, opts.reference_map) {
+        (false, Some(m)) => m,
+        _ => (Vec3::zeros(), 0.0),
+    };
     if opts.fit_reference && fast.len() >= 20 {
         for _ in 0..6 {
             let r = rotation(&theta);

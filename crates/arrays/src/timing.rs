@@ -324,7 +324,8 @@ pub fn offsets_at(clocks: &[ClockModel], phase: impl Fn(usize, f64) -> f64, n: f
     ages.iter().map(|a| mean - a).collect()
 }
 
-/// The normalised offset pattern of one window and its weight (see the module doc, step 2).
+/// The normalised offset pattern of one window, its weight and its metric (see the module
+/// doc, step 2).
 #[derive(Clone, Debug)]
 pub struct WindowPattern {
     /// Host sample index of the window's centre.
@@ -333,6 +334,40 @@ pub struct WindowPattern {
     pub pattern: Vec<f64>,
     /// The weighted cost the pattern explains.
     pub weight: f64,
+    /// `G = AᵀA` (`U×U`, row-major): the curvature of the window's cost in the offsets at
+    /// the fitted per-sample rates. Units the data barely separate (two triads at nearly the
+    /// same position see nearly the same field) have a weak direction in `G`, along which the
+    /// fitted pattern is noise; the match ([`pattern_match`]) measures in `G`.
+    pub metric: Vec<f64>,
+    /// `G d`.
+    gd: Vec<f64>,
+    /// `dᵀ G d`.
+    dgd: f64,
+}
+
+impl WindowPattern {
+    /// A pattern with its metric (`None`: the centring projector `I − 11ᵀ/U`, under which
+    /// the match is the plain squared cosine).
+    pub fn new(center: f64, pattern: Vec<f64>, weight: f64, metric: Option<Vec<f64>>) -> Self {
+        let u = pattern.len();
+        let metric = metric.unwrap_or_else(|| {
+            (0..u * u)
+                .map(|i| f64::from(u8::from(i / u == i % u)) - 1.0 / u as f64)
+                .collect()
+        });
+        let gd: Vec<f64> = (0..u)
+            .map(|r| (0..u).map(|c| metric[r * u + c] * pattern[c]).sum())
+            .collect();
+        let dgd = gd.iter().zip(&pattern).map(|(a, b)| a * b).sum();
+        Self {
+            center,
+            pattern,
+            weight,
+            metric,
+            gd,
+            dgd,
+        }
+    }
 }
 
 /// Patterns of consecutive windows of [`WINDOW`] samples over calibrated outputs `p` with
@@ -369,6 +404,7 @@ pub fn window_patterns(
         }
         let mut delta = prev.clone();
         let mut explained = 0.0;
+        let mut metric = Vec::new();
         for _ in 0..8 {
             // z per sample for fixed δ: min |P r − P D_δ H z|².
             let mut a = DMatrix::zeros(WINDOW * n, u);
@@ -394,6 +430,8 @@ pub fn window_patterns(
                 rhs.rows_mut(w * n, n).copy_from(r);
             }
             explained = base - left;
+            let g = a.transpose() * &a;
+            metric = (0..u * u).map(|i| g[(i / u, i % u)]).collect();
             let Ok(sol) = a.svd(true, true).solve(&rhs, 1e-9) else {
                 break;
             };
@@ -408,11 +446,12 @@ pub fn window_patterns(
             }
             delta = next;
         }
-        out.push(WindowPattern {
-            center: (index[start] + index[start + WINDOW - 1]) / 2.0,
-            pattern: delta.clone(),
-            weight: explained.max(0.0),
-        });
+        out.push(WindowPattern::new(
+            (index[start] + index[start + WINDOW - 1]) / 2.0,
+            delta.clone(),
+            explained.max(0.0),
+            (metric.len() == u * u).then_some(metric),
+        ));
         prev = delta;
     }
     out
@@ -430,7 +469,7 @@ fn center_normalise(v: &mut [f64]) -> bool {
 }
 
 /// The weighted Fourier coefficient of `d_u² − mean` at `freq` (cycles per host sample).
-fn coefficient(patterns: &[WindowPattern], u: usize, freq: f64) -> (f64, f64) {
+pub fn coefficient(patterns: &[WindowPattern], u: usize, freq: f64) -> (f64, f64) {
     let wsum: f64 = patterns.iter().map(|p| p.weight).sum();
     if wsum <= 0.0 {
         return (0.0, 0.0);
@@ -772,38 +811,53 @@ pub fn estimate_clocks(
 /// Nyquist of `1/(2·WINDOW)`).
 pub const MAX_BEAT: f64 = 0.1;
 
-/// Per window, what the units other than `k` contribute to the match of a pattern `d` with the
-/// model offsets `δ̂_v = mean f − f_v`, `f_v = frac(φ_v + s_v n)`: `Σ_{v≠k} d_v f_v`,
-/// `Σ_{v≠k} f_v²`, `Σ_{v≠k} f_v`.
+/// Per window, what the units other than `k` contribute to the match of a pattern `d` with
+/// the model offsets `δ̂ = f̄ − f` (`f_v = frac(φ_v + s_v n)`): `Σ_{v≠k} f_v (Gd)_v`,
+/// `Σ_{v,w≠k} f_v G_vw f_w` and `Σ_{v≠k} G_kv f_v`. `G1 = 0` (a common shift of the offsets
+/// is a common `σ̇_L`, projected out), so the centring of `δ̂` drops out of every product.
 fn others(p: &WindowPattern, beats: &[f64], phases: &[f64], k: usize) -> (f64, f64, f64) {
-    let (mut d, mut q, mut s) = (0.0, 0.0, 0.0);
-    for v in 0..beats.len() {
+    let u = beats.len();
+    let f: Vec<f64> = (0..u)
+        .map(|v| {
+            if v == k {
+                0.0
+            } else {
+                let x = phases[v] + beats[v] * p.center;
+                x - x.floor()
+            }
+        })
+        .collect();
+    let (mut fg, mut ff, mut gk) = (0.0, 0.0, 0.0);
+    for v in 0..u {
         if v == k {
             continue;
         }
-        let x = phases[v] + beats[v] * p.center;
-        let f = x - x.floor();
-        d += p.pattern[v] * f;
-        q += f * f;
-        s += f;
+        fg += f[v] * p.gd[v];
+        let row = &p.metric[v * u..(v + 1) * u];
+        ff += f[v] * row.iter().zip(&f).map(|(g, x)| g * x).sum::<f64>();
+        gk += p.metric[k * u + v] * f[v];
     }
-    (d, q, s)
+    (fg, ff, gk)
 }
 
-/// The squared cosine between a window's pattern and the model offsets when unit `k` reads
-/// `f` (with [`others`] `o`): `Σd = 0` makes `d·δ̂ = −Σ d_v f_v`, and
-/// `|δ̂|² = Σ f_v² − (Σ f_v)²/U`.
-fn cos2(o: (f64, f64, f64), dk: f64, f: f64, units: f64) -> f64 {
-    let num = o.0 + dk * f;
-    let den = o.1 + f * f - (o.2 + f).powi(2) / units;
-    if den > 1e-12 { num * num / den } else { 0.0 }
+/// The squared cosine in the metric `G` between a window's pattern `d` and the model offsets
+/// when unit `k` reads `f` (with [`others`] `o`): `(δ̂ᵀGd)² / (δ̂ᵀGδ̂ · dᵀGd)`, the share of
+/// the window's explainable timing cost that the model's offsets explain.
+fn cos2(o: (f64, f64, f64), p: &WindowPattern, k: usize, f: f64) -> f64 {
+    let u = p.pattern.len();
+    let num = o.0 + f * p.gd[k];
+    let den = (o.1 + 2.0 * f * o.2 + p.metric[k * u + k] * f * f) * p.dgd;
+    if den > 1e-12 * p.dgd.abs().max(1e-300) && den > 0.0 {
+        num * num / den
+    } else {
+        0.0
+    }
 }
 
 /// The weighted mean squared cosine between the window patterns and the offsets of clocks with
 /// signed `beats` and `phases` (at host sample 0): 1 when every pattern is the model's (the
 /// period `T` and the global sign do not enter).
 pub fn pattern_match(patterns: &[WindowPattern], beats: &[f64], phases: &[f64]) -> f64 {
-    let units = beats.len() as f64;
     let wsum: f64 = patterns.iter().map(|p| p.weight).sum();
     if wsum <= 0.0 {
         return 0.0;
@@ -813,7 +867,7 @@ pub fn pattern_match(patterns: &[WindowPattern], beats: &[f64], phases: &[f64]) 
         .map(|p| {
             let o = others(p, beats, phases, 0);
             let x = phases[0] + beats[0] * p.center;
-            p.weight * cos2(o, p.pattern[0], x - x.floor(), units)
+            p.weight * cos2(o, p, 0, x - x.floor())
         })
         .sum::<f64>()
         / wsum
@@ -828,7 +882,6 @@ fn best_for_unit(
     beat_grid: &[f64],
     phase_grid: &[f64],
 ) -> (f64, f64, f64) {
-    let units = beats.len() as f64;
     let o: Vec<(f64, f64, f64)> = patterns
         .iter()
         .map(|p| others(p, beats, phases, k))
@@ -839,7 +892,7 @@ fn best_for_unit(
             let mut score = 0.0;
             for (p, oi) in patterns.iter().zip(&o) {
                 let x = ph + s * p.center;
-                score += p.weight * cos2(*oi, p.pattern[k], x - x.floor(), units);
+                score += p.weight * cos2(*oi, p, k, x - x.floor());
             }
             if score > best.0 {
                 best = (score, s, ph);
@@ -971,11 +1024,7 @@ mod tests {
                 for v in &mut d {
                     *v += noise * rng.sample::<f64, _>(rand_distr::StandardNormal);
                 }
-                center_normalise(&mut d).then_some(WindowPattern {
-                    center: n,
-                    pattern: d,
-                    weight: 1.0,
-                })
+                center_normalise(&mut d).then(|| WindowPattern::new(n, d, 1.0, None))
             })
             .collect()
     }
