@@ -12,7 +12,7 @@ use crate::estimator::{RecordOptions, Timing, reconstruct_record};
 use crate::evaluate::{EvalOptions, Evaluation, Reference, evaluate};
 use crate::layout::ArrayLayout;
 use crate::statics::{StaticFit, StillOptions, static_fit, still_intervals};
-use crate::timing::{ClockFit, estimate_clocks};
+use crate::timing::ClockFit;
 
 /// Options of [`calibrate_array`].
 #[derive(Clone, Debug, PartialEq)]
@@ -201,7 +201,14 @@ pub fn calibrate_array(
         let omega: Vec<Vec3> = base.motion.iter().map(|m| m.ang_rate).collect();
         let accel: Vec<Vec3> = base.motion.iter().map(|m| m.ang_accel).collect();
         let index = crate::estimator::host_index(seg_t);
-        let fit = estimate_clocks(&model, &p, &omega, &accel, &index, opts.nominal_period)?;
+        let _ = (&accel, opts.nominal_period);
+        let fit = crate::clocks::estimate_clocks_ls(
+            &model,
+            &p,
+            &omega,
+            &index,
+            crate::estimator::host_step(seg_t),
+        )?;
         notes.push(format!(
             "clocks from the accelerometers (after t = {:.1} s the record moves): period {:.4} ms, \
              model cost per sample {:.2} → {:.2}",

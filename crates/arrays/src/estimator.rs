@@ -28,9 +28,7 @@ use recon::{Options, ReconError};
 
 use crate::ArrayError;
 use crate::layout::{ArrayLayout, ClockModel};
-use crate::timing::{
-    ArrayModel, PhaseTrack, offsets_at, solve_sample, track_phases_fit, window_patterns,
-};
+use crate::timing::{ArrayModel, PhaseTrack, offsets_at, solve_sample};
 
 /// Below this `|Ω|` (rad/s) the sign of a segment is decided anew.
 pub const SIGN_FLOOR: f64 = 1.0;
@@ -158,6 +156,16 @@ pub fn tune_recursive(
 /// The name of the step-1 estimator for `a` when none is named: `engine`'s default.
 pub fn default_estimator(a: &ArrayLayout) -> &'static str {
     engine::default_name(&a.layout)
+}
+
+/// The host period: the median step of the time stamps (s; 1 with fewer than two).
+pub fn host_step(t: &[f64]) -> f64 {
+    if t.len() < 2 {
+        return 1.0;
+    }
+    let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    d.sort_by(f64::total_cmp);
+    d[d.len() / 2]
 }
 
 /// Host sample number of each time stamp: `(t − t₀)/Δt` with the median step.
@@ -316,10 +324,10 @@ pub fn reconstruct_record(
                     clocks.len()
                 )));
             }
-            let patterns = window_patterns(&model, &p, &omega, &index);
+            let stats = crate::clocks::sample_statistics(&model, &p, &omega, &index, host_step(t));
             let beats: Vec<f64> = clocks.iter().map(|c| c.beat).collect();
             let fallback: Vec<f64> = clocks.iter().map(|c| c.phase).collect();
-            let track = track_phases_fit(&patterns, &beats, &fallback);
+            let track = crate::clocks::track_phases(&stats, &beats, &fallback);
             let off = index
                 .iter()
                 .map(|&k| offsets_at(clocks, |u, x| track.phase(u, x), k))

@@ -31,6 +31,7 @@
 //! ```
 
 pub mod calibrate;
+pub mod clocks;
 pub mod dynamic;
 pub mod estimator;
 pub mod evaluate;

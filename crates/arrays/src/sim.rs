@@ -138,6 +138,14 @@ pub fn tumbling(seed: u64) -> (MotionProfile, Vec3) {
     )
 }
 
+/// A hand-tumbling motion as strong as the MIMU4444BT recording's (|Ω̇| of about 900 rad/s²).
+pub fn violent(seed: u64) -> (MotionProfile, Vec3) {
+    (
+        MotionProfile::random_sines(seed, 3, 20.0, 900.0, 2.5),
+        Vec3::new(15.0, -10.0, 8.0),
+    )
+}
+
 /// `samples` host samples every `dt` of the motion read by `truth` (each unit at its own
 /// sampling instant `t_n − a_u(n)`), with white noise, and the reference.
 pub fn simulate(
