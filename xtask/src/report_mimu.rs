@@ -392,6 +392,74 @@ fn clock_study(
     let p: Vec<Vec<f64>> = imp.rows[..end].iter().map(|y| model.calibrate(y)).collect();
     let omega: Vec<Vec3> = base.motion.iter().map(|m| m.ang_rate).collect();
     let index = arrays::estimator::host_index(&t[..end]);
+    {
+        // The least-squares route's statistics against the gyro offsets.
+        let dt = arrays::estimator::host_step(&t[..end]);
+        let from = t.partition_point(|&x| x < 495.0);
+        let stats = arrays::clocks::sample_statistics(
+            &model,
+            &p[from..],
+            &omega[from..],
+            &index[from..],
+            dt,
+        );
+        let gyro = gyro_offsets(rec, t);
+        let (mut fb, mut ff) = (0.0, 0.0);
+        let mut corr = [(0.0, 0.0, 0.0); 8];
+        for s in &stats {
+            let i = s.n.round() as usize;
+            let d: Vec<f64> = gyro[i].iter().map(|v| v / dt).collect();
+            if d.iter().all(|v| *v == 0.0) {
+                continue;
+            }
+            for r in 0..8 {
+                fb += d[r] * s.b[r];
+                ff += d[r] * (0..8).map(|c| s.f[r * 8 + c] * d[c]).sum::<f64>();
+            }
+            let fm = nalgebra::DMatrix::from_row_slice(8, 8, &s.f);
+            if let Ok(x) = fm
+                .svd(true, true)
+                .solve(&nalgebra::DVector::from_column_slice(&s.b), 1e-9)
+            {
+                for k in 0..8 {
+                    corr[k].0 += x[k] * d[k];
+                    corr[k].1 += x[k] * x[k];
+                    corr[k].2 += d[k] * d[k];
+                }
+            }
+        }
+        println!(
+            "{} samples with statistics; gyro offsets: cost change {:.1} per sample (−2δ·b + δᵀFδ), \
+             best scale {:.3}",
+            stats.len(),
+            (-2.0 * fb + ff) / stats.len() as f64,
+            fb / ff
+        );
+        let c: Vec<String> = corr
+            .iter()
+            .map(|(a, b, c)| format!("{:.2}", a / (b * c).sqrt()))
+            .collect();
+        println!(
+            "correlation of per-sample LS offsets with the gyro offsets: {}",
+            c.join(", ")
+        );
+        let fit = arrays::clocks::estimate_clocks_ls(
+            &model,
+            &p[from..],
+            &omega[from..],
+            &index[from..],
+            dt,
+        )?;
+        println!(
+            "LS clocks: explained per sample {:.1}, period {:.4} ms; beats {:?}",
+            -fit.cost.1,
+            fit.clocks[0].period * 1e3,
+            fit.clocks
+                .iter()
+                .map(|c| (c.beat * 1e4).round() / 1e4)
+                .collect::<Vec<_>>()
+        );
+    }
     let pats = window_patterns(&model, &p, &omega, &index);
     let mean_w = pats.iter().map(|p| p.weight).sum::<f64>() / pats.len() as f64;
     let moving: Vec<WindowPattern> = pats

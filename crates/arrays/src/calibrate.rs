@@ -34,6 +34,9 @@ pub struct CalibrateOptions {
     pub dynamic: bool,
     /// Options of the dynamic fit.
     pub dynamic_options: DynamicOptions,
+    /// Estimate the clocks by the least-squares route of module `clocks` (timing rates by
+    /// central differences) instead of the window patterns of module `timing`.
+    pub clocks_from_differences: bool,
 }
 
 impl Default for CalibrateOptions {
@@ -47,6 +50,7 @@ impl Default for CalibrateOptions {
             gap: 1.0,
             dynamic: true,
             dynamic_options: DynamicOptions::default(),
+            clocks_from_differences: false,
         }
     }
 }
@@ -184,36 +188,76 @@ pub fn calibrate_array(
             unit: "m/s²",
         });
     }
+    let moving = reference.map_or(0, |r| moving_samples(&t[..end], r, &iv).len());
+    let dynamic_ok = opts.dynamic && moving >= DYNAMIC_MIN_SAMPLES;
+    // The clocks are estimated on the layout with the positions of a first dynamic fit
+    // (without offsets): a position error leaves a misfit that grows with the motion like
+    // the timing signal, and the window patterns would absorb it.
+    let clock_layout = match reference {
+        Some(r) if opts.timing && dynamic_ok => {
+            dynamic_calibration(
+                &layout,
+                &t[..end],
+                &rows[..end],
+                r,
+                &iv,
+                None,
+                &opts.dynamic_options,
+            )?
+            .0
+        }
+        _ => layout.clone(),
+    };
     let mut clocks = None;
     if opts.timing {
         let dyn_from = iv.last().map_or(0, |&(_, b)| b).min(end);
         let seg_t = &t[..end];
         let seg = &rows[..end];
         let base = reconstruct_record(
-            &layout,
+            &clock_layout,
             seg_t,
             seg,
             &Timing::None,
             &RecordOptions::default(),
         )?;
-        let model = crate::timing::ArrayModel::new(&layout, None)?;
+        let model = crate::timing::ArrayModel::new(&clock_layout, None)?;
         let p: Vec<Vec<f64>> = seg.iter().map(|y| model.calibrate(y)).collect();
         let omega: Vec<Vec3> = base.motion.iter().map(|m| m.ang_rate).collect();
         let accel: Vec<Vec3> = base.motion.iter().map(|m| m.ang_accel).collect();
         let index = crate::estimator::host_index(seg_t);
-        let _ = (&accel, opts.nominal_period);
-        let fit = crate::clocks::estimate_clocks_ls(
-            &model,
-            &p,
-            &omega,
-            &index,
-            crate::estimator::host_step(seg_t),
-        )?;
+        // The moving part only: the beat grid's step is a quarter cycle over the span, and
+        // the still poses carry no timing signal.
+        let from = if end - dyn_from >= 500 { dyn_from } else { 0 };
+        let fit = if opts.clocks_from_differences {
+            crate::clocks::estimate_clocks_ls(
+                &model,
+                &p[from..],
+                &omega[from..],
+                &index[from..],
+                crate::estimator::host_step(seg_t),
+            )?
+        } else {
+            crate::timing::estimate_clocks(
+                &model,
+                &p[from..],
+                &omega[from..],
+                &accel[from..],
+                &index[from..],
+                opts.nominal_period,
+            )?
+        };
         notes.push(format!(
-            "clocks from the accelerometers (after t = {:.1} s the record moves): period {:.4} ms, \
+            "clocks from the accelerometers ({}, on t = {:.1}–{:.1} s): period {:.4} ms ± {:.4}, \
              model cost per sample {:.2} → {:.2}",
-            t[dyn_from],
+            if opts.clocks_from_differences {
+                "least squares with differenced rates"
+            } else {
+                "window patterns"
+            },
+            t[from],
+            t[end - 1],
             fit.clocks[0].period * 1e3,
+            fit.period_sigma * 1e3,
             fit.cost.0,
             fit.cost.1
         ));
@@ -249,9 +293,14 @@ pub fn calibrate_array(
     }
     // Positions, reference rotation and delay from the moving part.
     let mut dynamic = None;
-    if opts.dynamic
-        && let Some(r) = reference
-    {
+    if opts.dynamic && reference.is_some() && moving < DYNAMIC_MIN_SAMPLES {
+        notes.push(format!(
+            "no dynamic fit: {moving} moving samples before t = {:.1} s (at least \
+             {DYNAMIC_MIN_SAMPLES} with |Ω_ref| > {DYNAMIC_MIN_RATE} rad/s); positions nominal",
+            t[end - 1]
+        ));
+    }
+    if dynamic_ok && let Some(r) = reference {
         let offsets = clocks.as_ref().map(|c| {
             let index = crate::estimator::host_index(&t[..end]);
             index
@@ -440,6 +489,8 @@ pub fn moving_samples(
 /// `|Ω_ref|` (rad/s) above which a sample serves the dynamic fit (slower ones carry little
 /// about positions: the centripetal term grows as `|Ω|²`).
 pub const DYNAMIC_MIN_RATE: f64 = 2.0;
+/// The fewest moving samples for the dynamic fit (below, the positions stay nominal).
+pub const DYNAMIC_MIN_SAMPLES: usize = 100;
 /// The most samples of the dynamic fit (evenly spread over the moving part).
 pub const DYNAMIC_SAMPLES: usize = 4000;
 

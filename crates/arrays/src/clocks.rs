@@ -434,6 +434,7 @@ pub fn estimate_clocks_ls(
         track,
         beat_sigma: vec![0.25 / span.max(1.0); u],
         period_sigma,
+        // Relative to the no-timing cost: the timing cost explained per informative sample.
         cost: (0.0, -score / stats.len() as f64),
     })
 }

@@ -65,6 +65,9 @@ pub struct RecordOptions {
     /// The result is the step-1 estimator's own output (on the timing-corrected data, step 4,
     /// when there are offsets) instead of the per-sample solve with the step-1 sign (step 3).
     pub smoothed: bool,
+    /// Track the clocks' phases by the least-squares route of module `clocks` (rates by
+    /// central differences) instead of the window patterns of module `timing`.
+    pub track_by_differences: bool,
 }
 
 /// A reconstructed record.

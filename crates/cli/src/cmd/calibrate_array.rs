@@ -1,8 +1,10 @@
 //! `gyrofree calibrate-array --layout L --data D [--reference R] [--until T] -o CAL.csv`:
 //! the array calibration of `arrays::calibrate` — per-axis gain rows (a 3×3 gain/misalignment
 //! matrix per triad) and biases from the still intervals, and the units' sampling clocks from
-//! the accelerometers alone — written as a calibrated array layout, every parameter with its
-//! 1-σ on stdout (and in `--params P` as CSV), and a held-out check at the end.
+//! the accelerometers alone, then with a reference the units' positions, the reference's
+//! rotation and a common delay from the moving part (`arrays::dynamic`) — written as a
+//! calibrated array layout, every parameter with its 1-σ on stdout (and in `--params P` as
+//! CSV), and a held-out check at the end.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -28,7 +30,8 @@ pub struct Args {
     /// The sensor data.
     #[arg(long)]
     pub data: PathBuf,
-    /// A reference rate (only to find still intervals and for the held-out check).
+    /// A reference rate (to find still intervals, for the dynamic fit of positions and for
+    /// the held-out check).
     #[arg(long)]
     pub reference: Option<PathBuf>,
     /// Calibrate on samples before this time (s); the rest, after a 1-s gap, is held out.
@@ -40,6 +43,9 @@ pub struct Args {
     /// Do not estimate the units' sampling clocks.
     #[arg(long)]
     pub no_timing: bool,
+    /// Keep the positions nominal (no dynamic fit with the reference).
+    #[arg(long)]
+    pub no_dynamic: bool,
     /// Nominal period of the units' own sampling clocks, s (the search starts there).
     #[arg(long, default_value_t = 1e-3, value_parser = crate::args::parse_positive)]
     pub clock_period: f64,
@@ -72,6 +78,7 @@ pub fn run(args: &Args) -> CliResult {
         until: args.until,
         gravity: args.gravity,
         timing: !args.no_timing,
+        dynamic: !args.no_dynamic,
         nominal_period: args.clock_period,
         ..CalibrateOptions::default()
     };
