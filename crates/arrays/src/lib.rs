@@ -15,6 +15,10 @@
 //!   the last term uses `Ω̇` of the previous iterate. `δ_u(n) = mean_v a_v(n) − a_u(n)` with
 //!   the sawtooth age `a_u(n) = T·frac(φ_u + s_u n)` of [`layout::ClockModel`]; the beats,
 //!   phases and the period are estimated from the accelerometers alone.
+//! - **Dynamic fit** ([`dynamic`]): with a rate reference, the units' positions, the
+//!   reference's rotation and a common delay, every sample's nuisances projected out.
+//! - **Clocks by least squares** ([`clocks`]): a second route to the clocks, with the timing
+//!   rates from central differences (exact on smooth simulated motion).
 //! - **Reconstruction** ([`estimator`]): the default estimator of `engine` (the RTS smoother)
 //!   decides the sign of `Ω` from the dynamics, with its noise and jerk density taken from the
 //!   record's fast samples; the per-sample model (timing-aware with offsets) gives the value.

@@ -29,10 +29,11 @@
 //!    starts the beat `|s_u|`.
 //! 4. The signed beats and the phases of all units by the direct match of the model to the
 //!    patterns ([`fit_pattern_clocks`]: the weighted mean squared cosine between each pattern
-//!    and the model offsets, coordinate sweeps on grids); the period `T` (which the normalised
-//!    patterns do not see) by a golden-section search of the model cost on the most excited
-//!    samples; the global sign (not observable to first order) by the cost with the
-//!    second-order term.
+//!    and the model offsets in the window's metric `G`, coordinate sweeps on grids); the
+//!    period `T` and the global sign together (neither is observable to first order:
+//!    scaling the offsets leaves the span of the timing columns unchanged) by a
+//!    golden-section search per sign of the model cost with the second-order term on the
+//!    most excited samples.
 //! 5. The phases drift: they are tracked per block of [`BLOCK`] samples by the same match
 //!    ([`track_phases_fit`]).
 //! 6. `Ω` is solved again with the offsets.
@@ -740,45 +741,54 @@ pub fn estimate_clocks(
             model, p, omega, ang_accel, index, &pick, &clocks, &track, second,
         )
     };
-    let best_signs = 1.0;
-    // Period by golden section on [0.2, 3]·nominal.
-    let (mut a, mut b) = (0.2 * nominal_period, 3.0 * nominal_period);
-    let g = (5f64.sqrt() - 1.0) / 2.0;
-    let mut x1 = b - g * (b - a);
-    let mut x2 = a + g * (b - a);
-    let mut f1 = cost_of(best_signs, x1, false);
-    let mut f2 = cost_of(best_signs, x2, false);
-    for _ in 0..30 {
-        if f1 < f2 {
-            b = x2;
-            x2 = x1;
-            f2 = f1;
-            x1 = b - g * (b - a);
-            f1 = cost_of(best_signs, x1, false);
-        } else {
-            a = x1;
-            x1 = x2;
-            f1 = f2;
-            x2 = a + g * (b - a);
-            f2 = cost_of(best_signs, x2, false);
+    // The first-order cost does not see the period: scaling every offset scales the timing
+    // columns, whose span (with σ̇_L, Ω̈ free) is unchanged. Only the second-order term
+    // `δ·2ΩᵀMΩ̇` sees the scale and the sign of the offsets, so the period and the global
+    // sign are chosen together on the cost with it: a golden section on [0.2, 3]·nominal per
+    // sign, the lower of the two.
+    let golden = |sign: f64| -> (f64, f64) {
+        let (mut a, mut b) = (0.2 * nominal_period, 3.0 * nominal_period);
+        let g = (5f64.sqrt() - 1.0) / 2.0;
+        let mut x1 = b - g * (b - a);
+        let mut x2 = a + g * (b - a);
+        let mut f1 = cost_of(sign, x1, true);
+        let mut f2 = cost_of(sign, x2, true);
+        for _ in 0..30 {
+            if f1 < f2 {
+                b = x2;
+                x2 = x1;
+                f2 = f1;
+                x1 = b - g * (b - a);
+                f1 = cost_of(sign, x1, true);
+            } else {
+                a = x1;
+                x1 = x2;
+                f1 = f2;
+                x2 = a + g * (b - a);
+                f2 = cost_of(sign, x2, true);
+            }
         }
-    }
-    let period = 0.5 * (a + b);
+        let period = 0.5 * (a + b);
+        (cost_of(sign, period, true), period)
+    };
+    let (keep, p_keep) = golden(1.0);
+    let (flip, p_flip) = golden(-1.0);
+    let (sign, period) = if flip < keep {
+        (-1.0, p_flip)
+    } else {
+        (1.0, p_keep)
+    };
     // Curvature of the cost in T for its 1-σ (the cost is a χ² sum per sample when weighted).
     let h = 0.05 * period;
-    let c0 = cost_of(best_signs, period, false);
-    let cp = cost_of(best_signs, period + h, false);
-    let cm = cost_of(best_signs, period - h, false);
+    let c0 = cost_of(sign, period, true);
+    let cp = cost_of(sign, period + h, true);
+    let cm = cost_of(sign, period - h, true);
     let curv = (cp - 2.0 * c0 + cm) / (h * h) * pick.len() as f64;
     let period_sigma = if curv > 0.0 {
         (2.0 / curv).sqrt()
     } else {
         f64::INFINITY
     };
-    // Global sign by the cost with the second-order term.
-    let keep = cost_of(1.0, period, true);
-    let flip = cost_of(-1.0, period, true);
-    let sign = if flip < keep { -1.0 } else { 1.0 };
     let mut track = base_track.clone();
     track
         .phase
