@@ -247,12 +247,24 @@ pub fn run(args: &[String]) -> Result<()> {
                 }
                 f += 5e-5;
             }
+            // Correlation of the clock model's offsets with the gyro offsets on the moving
+            // calibration samples.
+            let (mut xy, mut xx, mut yy) = (0.0, 0.0, 0.0);
+            for &i in dyn_idx.iter().filter(|&&i| t[i] < until) {
+                let d =
+                    arrays::timing::offsets_at(&fit.clocks, |u, x| fit.track.phase(u, x), index[i]);
+                xy += d[k] * gyro_table[i][k];
+                xx += d[k] * d[k];
+                yy += gyro_table[i][k] * gyro_table[i][k];
+            }
             println!(
-                "- imu{}: beat {:+.5} cycles/sample (gyro offsets' fundamental {:.5}), phase {:.3}",
+                "- imu{}: beat {:+.5} cycles/sample (gyro offsets' fundamental {:.5}), phase {:.3}, \
+                 offsets' correlation with the gyros' {:+.2}",
                 k + 1,
                 c.beat,
                 best.0,
-                c.phase
+                c.phase,
+                xy / (xx * yy).sqrt()
             );
         }
     }

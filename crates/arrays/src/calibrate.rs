@@ -37,6 +37,8 @@ pub struct CalibrateOptions {
     /// Estimate the clocks by the least-squares route of module `clocks` (timing rates by
     /// central differences) instead of the window patterns of module `timing`.
     pub clocks_from_differences: bool,
+    /// Fit the clocks' period (window-pattern route) instead of keeping `nominal_period`.
+    pub fit_period: bool,
 }
 
 impl Default for CalibrateOptions {
@@ -51,6 +53,7 @@ impl Default for CalibrateOptions {
             dynamic: true,
             dynamic_options: DynamicOptions::default(),
             clocks_from_differences: false,
+            fit_period: false,
         }
     }
 }
@@ -244,6 +247,7 @@ pub fn calibrate_array(
                 &accel[from..],
                 &index[from..],
                 opts.nominal_period,
+                opts.fit_period,
             )?
         };
         notes.push(format!(

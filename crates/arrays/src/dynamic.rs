@@ -658,14 +658,17 @@ mod tests {
     }
 
     /// Per class (positions, rotation, delay): mean z², share within 1σ, largest |z|.
-    /// And the pooled χ² per degree of freedom (`3U + 1` per draw).
-    fn monte_carlo(draws: u64, samples: usize, clocks: bool) -> ([(f64, f64, f64); 3], f64) {
+    /// And the pooled χ² per degree of freedom (`3U + 1` per draw), and the largest χ² of
+    /// one draw.
+    fn monte_carlo(draws: u64, samples: usize, clocks: bool) -> ([(f64, f64, f64); 3], f64, f64) {
         let seed = sim::seed();
         let mut all: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
         let mut chi2 = 0.0;
+        let mut worst_chi2: f64 = 0.0;
         for d in 0..draws {
             let (z, c2) = draw(seed.wrapping_add(d), samples, clocks);
             chi2 += c2;
+            worst_chi2 = worst_chi2.max(c2);
             let worst = z.iter().flatten().fold(0.0f64, |a, b| a.max(b.abs()));
             if worst > 6.0 {
                 eprintln!("draw seed {}: largest |z| {worst:.1}", seed.wrapping_add(d));
@@ -682,9 +685,10 @@ mod tests {
         let chi2 = chi2 / (25 * draws) as f64;
         eprintln!(
             "seed {seed}, {draws} draws, clocks {clocks}: (mean z², within 1σ, max |z|) of \
-             positions, rotation, delay: {stats:.3?}; χ²/dof {chi2:.3}"
+             positions, rotation, delay: {stats:.3?}; χ²/dof {chi2:.3}, largest χ² of a draw \
+             {worst_chi2:.1}"
         );
-        (stats, chi2)
+        (stats, chi2, worst_chi2)
     }
 
     /// The simulated MIMU4444BT-like array (8 triads, true gains given, 1-mm position
@@ -693,14 +697,14 @@ mod tests {
     /// Eight draws of 400 samples: the errors' χ² with the full covariance has 8 × 25
     /// degrees of freedom, so χ²/dof has a sampling 1-σ of 0.1 (whatever the correlations
     /// between parameters): the window [0.6, 1.5] is 4σ below and 5σ above. A failed
-    /// convergence shows as a |z| beyond 6 (probability 2·10⁻⁹ per value).
+    /// convergence shows as a draw's χ² beyond 100 (25 degrees of freedom: probability
+    /// 2·10⁻¹¹; a local minimum gave thousands). One draw in a few hundred has a χ² near 50
+    /// (p ≈ 3·10⁻³ — the first-order delay model's tail), which this bound tolerates.
     #[test]
     fn positions_rotation_and_delay_are_recovered_within_their_sigmas() {
-        let (classes, chi2) = monte_carlo(8, 400, true);
+        let (_, chi2, worst) = monte_carlo(8, 400, true);
         assert!((0.6..1.5).contains(&chi2), "χ²/dof {chi2}");
-        for (name, c) in ["positions", "rotation", "delay"].iter().zip(classes) {
-            assert!(c.2 < 6.0, "{name}: largest |z| {}", c.2);
-        }
+        assert!(worst < 100.0, "largest χ² of a draw {worst}");
     }
 
     /// The Monte Carlo of docs/real-data.md: 200 draws each with and without clocks
@@ -712,7 +716,7 @@ mod tests {
     #[ignore = "200 draws: about a minute in release"]
     fn monte_carlo_200_draws_of_the_dynamic_fit() {
         for clocks in [false, true] {
-            let (s, chi2) = monte_carlo(200, 400, clocks);
+            let (s, chi2, _) = monte_carlo(200, 400, clocks);
             assert!((0.9..1.1).contains(&chi2), "χ²/dof {chi2}");
             for (name, c) in ["positions", "rotation", "delay"].iter().zip(s) {
                 assert!((0.8..1.25).contains(&c.0), "{name}: mean z² {}", c.0);

@@ -647,6 +647,7 @@ pub fn estimate_clocks(
     ang_accel: &[Vec3],
     index: &[f64],
     nominal_period: f64,
+    fit_period: bool,
 ) -> Result<ClockFit, ArrayError> {
     let u = model.units;
     if u < 2 {
@@ -771,8 +772,18 @@ pub fn estimate_clocks(
         let period = 0.5 * (a + b);
         (cost_of(sign, period, true), period)
     };
-    let (keep, p_keep) = golden(1.0);
-    let (flip, p_flip) = golden(-1.0);
+    let (keep, p_keep, flip, p_flip) = if fit_period {
+        let (k, pk) = golden(1.0);
+        let (f, pf) = golden(-1.0);
+        (k, pk, f, pf)
+    } else {
+        (
+            cost_of(1.0, nominal_period, true),
+            nominal_period,
+            cost_of(-1.0, nominal_period, true),
+            nominal_period,
+        )
+    };
     let (sign, period) = if flip < keep {
         (-1.0, p_flip)
     } else {
@@ -784,7 +795,10 @@ pub fn estimate_clocks(
     let cp = cost_of(sign, period + h, true);
     let cm = cost_of(sign, period - h, true);
     let curv = (cp - 2.0 * c0 + cm) / (h * h) * pick.len() as f64;
-    let period_sigma = if curv > 0.0 {
+    // A period held at its nominal value has no 1-σ of its own (0).
+    let period_sigma = if !fit_period {
+        0.0
+    } else if curv > 0.0 {
         (2.0 / curv).sqrt()
     } else {
         f64::INFINITY

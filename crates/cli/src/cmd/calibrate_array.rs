@@ -46,7 +46,7 @@ pub struct Args {
     /// Keep the positions nominal (no dynamic fit with the reference).
     #[arg(long)]
     pub no_dynamic: bool,
-    /// Nominal period of the units' own sampling clocks, s (the search starts there).
+    /// Period of the units' own sampling clocks, s (held: the accelerometers determine it poorly).
     #[arg(long, default_value_t = 1e-3, value_parser = crate::args::parse_positive)]
     pub clock_period: f64,
     /// Also write every parameter with its 1-σ as CSV here.
