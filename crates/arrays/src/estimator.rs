@@ -327,10 +327,16 @@ pub fn reconstruct_record(
                     clocks.len()
                 )));
             }
-            let stats = crate::clocks::sample_statistics(&model, &p, &omega, &index, host_step(t));
             let beats: Vec<f64> = clocks.iter().map(|c| c.beat).collect();
             let fallback: Vec<f64> = clocks.iter().map(|c| c.phase).collect();
-            let track = crate::clocks::track_phases(&stats, &beats, &fallback);
+            let track = if opts.track_by_differences {
+                let stats =
+                    crate::clocks::sample_statistics(&model, &p, &omega, &index, host_step(t));
+                crate::clocks::track_phases(&stats, &beats, &fallback)
+            } else {
+                let patterns = crate::timing::window_patterns(&model, &p, &omega, &index);
+                crate::timing::track_phases_fit(&patterns, &beats, &fallback)
+            };
             let off = index
                 .iter()
                 .map(|&k| offsets_at(clocks, |u, x| track.phase(u, x), k))
