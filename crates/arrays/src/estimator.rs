@@ -68,6 +68,9 @@ pub struct RecordOptions {
     /// Track the clocks' phases by the least-squares route of module `clocks` (rates by
     /// central differences) instead of the window patterns of module `timing`.
     pub track_by_differences: bool,
+    /// Track the phases once (on the no-timing `Ω`) instead of twice (the second time on the
+    /// timing-aware `Ω` of the first track).
+    pub single_track: bool,
 }
 
 /// A reconstructed record.
@@ -335,7 +338,32 @@ pub fn reconstruct_record(
                 crate::clocks::track_phases(&stats, &beats, &fallback)
             } else {
                 let patterns = crate::timing::window_patterns(&model, &p, &omega, &index);
-                crate::timing::track_phases_fit(&patterns, &beats, &fallback)
+                let track = crate::timing::track_phases_fit(&patterns, &beats, &fallback);
+                if opts.single_track {
+                    track
+                } else {
+                    // Once more with the timing-aware Ω (the no-timing Ω absorbed part of the
+                    // timing signal into its own error), from the first track's phases.
+                    let limit = |w: &Vec3| BRANCH_JUMP * w.norm().max(SIGN_FLOOR);
+                    let w2: Vec<Vec3> = (0..n)
+                        .map(|i| {
+                            let d = offsets_at(clocks, |u, x| track.phase(u, x), index[i]);
+                            solve_sample(&model, &p[i], Some(&d), Some(ang_accel[i]), omega[i])
+                                .map(|f| {
+                                    if f.motion.ang_rate.dot(&omega[i]) < 0.0 {
+                                        -f.motion.ang_rate
+                                    } else {
+                                        f.motion.ang_rate
+                                    }
+                                })
+                                .filter(|w| (w - omega[i]).norm() <= limit(&omega[i]))
+                                .unwrap_or(omega[i])
+                        })
+                        .collect();
+                    let start: Vec<f64> = (0..beats.len()).map(|u| track.phase(u, 0.0)).collect();
+                    let patterns = crate::timing::window_patterns(&model, &p, &w2, &index);
+                    crate::timing::track_phases_fit(&patterns, &beats, &start)
+                }
             };
             let off = index
                 .iter()
