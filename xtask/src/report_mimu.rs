@@ -17,18 +17,20 @@ use arrays::evaluate::{EvalOptions, evaluate};
 use kinematics::Vec3;
 
 const USAGE: &str = "usage: cargo xtask report-mimu [--data FILE] [--estimator NAME] \
-                     [--smoothed]";
+                     [--smoothed] [--clock-study] [--perturb]";
 
 struct Args {
     data: PathBuf,
     opts: RecordOptions,
     clock_study: bool,
+    perturb: bool,
 }
 
 fn parse(args: &[String]) -> Result<Args> {
     let mut data = crate::root().join("crates/arrays/tests/data/exp_1_excerpt.bin");
     let mut opts = RecordOptions::default();
     let mut clock_study = false;
+    let mut perturb = false;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -38,6 +40,7 @@ fn parse(args: &[String]) -> Result<Args> {
             }
             "--smoothed" => opts.smoothed = true,
             "--clock-study" => clock_study = true,
+            "--perturb" => perturb = true,
             _ => bail!(USAGE),
         }
     }
@@ -45,6 +48,7 @@ fn parse(args: &[String]) -> Result<Args> {
         data,
         opts,
         clock_study,
+        perturb,
     })
 }
 
@@ -97,9 +101,24 @@ pub fn run(args: &[String]) -> Result<()> {
         data: path,
         opts,
         clock_study: study,
+        perturb,
     } = parse(args)?;
     let rec = arrays::mimu::read_mimu4444bt(&path)?;
-    let imp = arrays::import::from_mimu(&rec)?;
+    let mut imp = arrays::import::from_mimu(&rec)?;
+    if perturb {
+        // Rounding-sized changes of the input (1e-12 relative, a fixed pseudo-random pattern):
+        // only the clocks are estimated and printed, to compare with a run without.
+        let mut state: u64 = 0x9e37_79b9_7f4a_7c15;
+        for row in &mut imp.rows {
+            for v in row.iter_mut() {
+                state = state
+                    .wrapping_mul(6_364_136_223_846_793_005)
+                    .wrapping_add(1);
+                let u = (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+                *v *= 1.0 + 2e-12 * u;
+            }
+        }
+    }
     let reference = imp
         .reference
         .as_ref()
@@ -150,6 +169,32 @@ pub fn run(args: &[String]) -> Result<()> {
     )?;
     if study {
         return clock_study(&rec, &imp, &statics.layout, until);
+    }
+    if perturb {
+        let timed = calibrate_array(
+            &imp.layout,
+            t,
+            &imp.rows,
+            Some(reference),
+            &CalibrateOptions {
+                until: Some(until),
+                ..CalibrateOptions::default()
+            },
+        )?;
+        for (k, c) in timed
+            .clocks
+            .iter()
+            .flat_map(|f| f.clocks.iter())
+            .enumerate()
+        {
+            println!(
+                "- imu{}: beat {:+.5}, phase {:.4} (perturbed input)",
+                k + 1,
+                c.beat,
+                c.phase
+            );
+        }
+        return Ok(());
     }
     let moved = calibrate_array(
         &imp.layout,
