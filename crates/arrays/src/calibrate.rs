@@ -265,6 +265,24 @@ pub fn calibrate_array(
             fit.cost.0,
             fit.cost.1
         ));
+        // The phases on the calibration record tracked as on any record (twice, the second
+        // time on the timing-aware Ω): the offsets the dynamic fit then uses.
+        let mut fit = fit;
+        if !opts.clocks_from_differences {
+            let rec = reconstruct_record(
+                &clock_layout,
+                seg_t,
+                seg,
+                &Timing::Clocks(fit.clocks.clone()),
+                &RecordOptions::default(),
+            )?;
+            if let Some(track) = rec.track {
+                for (k, c) in fit.clocks.iter_mut().enumerate() {
+                    c.phase = track.phase(k, 0.0);
+                }
+                fit.track = track;
+            }
+        }
         let units = layout.units();
         for (k, (name, members)) in units.iter().enumerate() {
             let c = fit.clocks[k];
