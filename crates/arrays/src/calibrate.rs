@@ -1,19 +1,18 @@
 //! The array calibration of a record: still intervals → per-axis gains and biases (module
-//! `statics`) → the units' clocks from the accelerometers alone (module `timing`), every
-//! parameter with its 1-σ, and a held-out check.
-//!
-//! Positions are kept at their nominal values: on the MIMU4444BT recording a position and
-//! gyro-frame fit moves the held-out error by 1 % (REALDATA.md: 2.23 → 2.20 rad/s) against
-//! the 4× of the timing, and is not implemented here (see docs/real-data.md).
+//! `statics`) → the units' clocks from the accelerometers alone (module `timing`) → with a
+//! rate reference, the units' positions, the reference's rotation and a common delay from the
+//! moving part (module `dynamic`, with the clocks' offsets as nuisances), every parameter with
+//! its 1-σ, and a held-out check.
 
 use kinematics::{Layout, Sensor, Vec3};
 
 use crate::ArrayError;
+use crate::dynamic::{DynamicFit, DynamicOptions, apply_dynamic, fit_dynamic};
 use crate::estimator::{RecordOptions, Timing, reconstruct_record};
 use crate::evaluate::{EvalOptions, Evaluation, Reference, evaluate};
 use crate::layout::ArrayLayout;
 use crate::statics::{StaticFit, StillOptions, static_fit, still_intervals};
-use crate::timing::{ClockFit, estimate_clocks};
+use crate::timing::ClockFit;
 
 /// Options of [`calibrate_array`].
 #[derive(Clone, Debug, PartialEq)]
@@ -30,6 +29,16 @@ pub struct CalibrateOptions {
     pub nominal_period: f64,
     /// Gap between the calibration part and the held-out part, s.
     pub gap: f64,
+    /// Fit positions, the reference's rotation and delay from the moving part (needs a
+    /// reference).
+    pub dynamic: bool,
+    /// Options of the dynamic fit.
+    pub dynamic_options: DynamicOptions,
+    /// Estimate the clocks by the least-squares route of module `clocks` (timing rates by
+    /// central differences) instead of the window patterns of module `timing`.
+    pub clocks_from_differences: bool,
+    /// Fit the clocks' period (window-pattern route) instead of keeping `nominal_period`.
+    pub fit_period: bool,
 }
 
 impl Default for CalibrateOptions {
@@ -41,6 +50,10 @@ impl Default for CalibrateOptions {
             timing: true,
             nominal_period: 1e-3,
             gap: 1.0,
+            dynamic: true,
+            dynamic_options: DynamicOptions::default(),
+            clocks_from_differences: false,
+            fit_period: false,
         }
     }
 }
@@ -69,8 +82,12 @@ pub struct ArrayCalibration {
     pub statics: StaticFit,
     /// Still intervals used, as times `[start, end)`.
     pub poses: Vec<(f64, f64)>,
+    /// The same as sample indices `[start, end)`.
+    pub still: Vec<(usize, usize)>,
     /// The clocks, when estimated.
     pub clocks: Option<ClockFit>,
+    /// The dynamic fit, when done.
+    pub dynamic: Option<DynamicFit>,
     /// Every parameter with its 1-σ.
     pub params: Vec<Param>,
     /// Held-out evaluation against the reference, when there is one and a held-out part.
@@ -174,32 +191,98 @@ pub fn calibrate_array(
             unit: "m/s²",
         });
     }
+    let moving = reference.map_or(0, |r| moving_samples(&t[..end], r, &iv).len());
+    let dynamic_ok = opts.dynamic && moving >= DYNAMIC_MIN_SAMPLES;
+    // The clocks are estimated on the layout with the positions of a first dynamic fit
+    // (without offsets): a position error leaves a misfit that grows with the motion like
+    // the timing signal, and the window patterns would absorb it.
+    let clock_layout = match reference {
+        Some(r) if opts.timing && dynamic_ok => {
+            dynamic_calibration(
+                &layout,
+                &t[..end],
+                &rows[..end],
+                r,
+                &iv,
+                None,
+                &opts.dynamic_options,
+            )?
+            .0
+        }
+        _ => layout.clone(),
+    };
     let mut clocks = None;
     if opts.timing {
         let dyn_from = iv.last().map_or(0, |&(_, b)| b).min(end);
         let seg_t = &t[..end];
         let seg = &rows[..end];
         let base = reconstruct_record(
-            &layout,
+            &clock_layout,
             seg_t,
             seg,
             &Timing::None,
             &RecordOptions::default(),
         )?;
-        let model = crate::timing::ArrayModel::new(&layout, None)?;
+        let model = crate::timing::ArrayModel::new(&clock_layout, None)?;
         let p: Vec<Vec<f64>> = seg.iter().map(|y| model.calibrate(y)).collect();
         let omega: Vec<Vec3> = base.motion.iter().map(|m| m.ang_rate).collect();
         let accel: Vec<Vec3> = base.motion.iter().map(|m| m.ang_accel).collect();
         let index = crate::estimator::host_index(seg_t);
-        let fit = estimate_clocks(&model, &p, &omega, &accel, &index, opts.nominal_period)?;
+        // The moving part only: the beat grid's step is a quarter cycle over the span, and
+        // the still poses carry no timing signal.
+        let from = if end - dyn_from >= 500 { dyn_from } else { 0 };
+        let fit = if opts.clocks_from_differences {
+            crate::clocks::estimate_clocks_ls(
+                &model,
+                &p[from..],
+                &omega[from..],
+                &index[from..],
+                crate::estimator::host_step(seg_t),
+            )?
+        } else {
+            crate::timing::estimate_clocks(
+                &model,
+                &p[from..],
+                &omega[from..],
+                &accel[from..],
+                &index[from..],
+                opts.nominal_period,
+                opts.fit_period,
+            )?
+        };
         notes.push(format!(
-            "clocks from the accelerometers (after t = {:.1} s the record moves): period {:.4} ms, \
+            "clocks from the accelerometers ({}, on t = {:.1}–{:.1} s): period {:.4} ms ± {:.4}, \
              model cost per sample {:.2} → {:.2}",
-            t[dyn_from],
+            if opts.clocks_from_differences {
+                "least squares with differenced rates"
+            } else {
+                "window patterns"
+            },
+            t[from],
+            t[end - 1],
             fit.clocks[0].period * 1e3,
+            fit.period_sigma * 1e3,
             fit.cost.0,
             fit.cost.1
         ));
+        // The phases on the calibration record tracked as on any record (twice, the second
+        // time on the timing-aware Ω): the offsets the dynamic fit then uses.
+        let mut fit = fit;
+        if !opts.clocks_from_differences {
+            let rec = reconstruct_record(
+                &clock_layout,
+                seg_t,
+                seg,
+                &Timing::Clocks(fit.clocks.clone()),
+                &RecordOptions::default(),
+            )?;
+            if let Some(track) = rec.track {
+                for (k, c) in fit.clocks.iter_mut().enumerate() {
+                    c.phase = track.phase(k, 0.0);
+                }
+                fit.track = track;
+            }
+        }
         let units = layout.units();
         for (k, (name, members)) in units.iter().enumerate() {
             let c = fit.clocks[k];
@@ -229,6 +312,87 @@ pub fn calibrate_array(
             unit: "s",
         });
         clocks = Some(fit);
+    }
+    // Positions, reference rotation and delay from the moving part.
+    let mut dynamic = None;
+    if opts.dynamic && reference.is_some() && moving < DYNAMIC_MIN_SAMPLES {
+        notes.push(format!(
+            "no dynamic fit: {moving} moving samples before t = {:.1} s (at least \
+             {DYNAMIC_MIN_SAMPLES} with |Ω_ref| > {DYNAMIC_MIN_RATE} rad/s); positions nominal",
+            t[end - 1]
+        ));
+    }
+    if dynamic_ok && let Some(r) = reference {
+        let offsets = clocks.as_ref().map(|c| {
+            let index = crate::estimator::host_index(&t[..end]);
+            index
+                .iter()
+                .map(|&k| crate::timing::offsets_at(&c.clocks, |u, x| c.track.phase(u, x), k))
+                .collect::<Vec<Vec<f64>>>()
+        });
+        let (lay, fit) = dynamic_calibration(
+            &layout,
+            &t[..end],
+            &rows[..end],
+            r,
+            &iv,
+            offsets.as_deref(),
+            &opts.dynamic_options,
+        )?;
+        notes.push(format!(
+            "dynamic fit on {} moving samples{}: cost per sample {:.1} → {:.1}, {} of them \
+             down-weighted (Huber); reference rotation {:.3}° and delay {:.3} ms",
+            fit.samples,
+            if offsets.is_some() {
+                " with the clocks' offsets"
+            } else {
+                ""
+            },
+            fit.cost.0,
+            fit.cost.1,
+            fit.downweighted,
+            fit.rotation.norm().to_degrees(),
+            fit.delay * 1e3
+        ));
+        for ((name, _), (d, s)) in layout
+            .units()
+            .iter()
+            .zip(fit.shift.iter().zip(&fit.shift_sigma))
+        {
+            for (c, axis) in ["position_dx", "position_dy", "position_dz"]
+                .iter()
+                .enumerate()
+            {
+                params.push(Param {
+                    owner: name.clone(),
+                    name: (*axis).into(),
+                    value: d[c],
+                    sigma: s[c],
+                    unit: "m",
+                });
+            }
+        }
+        for (c, axis) in ["rotation_x", "rotation_y", "rotation_z"]
+            .iter()
+            .enumerate()
+        {
+            params.push(Param {
+                owner: "reference".into(),
+                name: (*axis).into(),
+                value: fit.rotation[c],
+                sigma: fit.rotation_sigma[c],
+                unit: "rad",
+            });
+        }
+        params.push(Param {
+            owner: "reference".into(),
+            name: "delay".into(),
+            value: fit.delay,
+            sigma: fit.delay_sigma,
+            unit: "s",
+        });
+        layout = lay;
+        dynamic = Some(fit);
     }
     // Held-out check.
     let mut held_out = None;
@@ -303,12 +467,79 @@ pub fn calibrate_array(
         layout,
         statics,
         poses: iv.iter().map(|&(x, y)| (t[x], t[y - 1])).collect(),
+        still: iv.clone(),
         clocks,
+        dynamic,
         params,
         held_out,
         held_out_static,
         notes,
     })
+}
+
+/// Moving samples for the dynamic fit: outside the still intervals `still` (indices), the
+/// reference matched and unsaturated with `|Ω_ref| >` [`DYNAMIC_MIN_RATE`]; at most
+/// [`DYNAMIC_SAMPLES`], evenly spread.
+pub fn moving_samples(
+    t: &[f64],
+    reference: &Reference,
+    still: &[(usize, usize)],
+) -> Vec<(usize, Vec3)> {
+    let mut out = Vec::new();
+    for (i, &x) in t.iter().enumerate() {
+        if still.iter().any(|&(a, b)| (a..b).contains(&i)) {
+            continue;
+        }
+        let k = reference.t.partition_point(|&y| y < x);
+        if k >= reference.t.len() || (reference.t[k] - x).abs() > 1e-6 {
+            continue;
+        }
+        if reference.saturated[k] || reference.rate[k].norm() <= DYNAMIC_MIN_RATE {
+            continue;
+        }
+        out.push((i, reference.rate[k]));
+    }
+    if out.len() > DYNAMIC_SAMPLES {
+        let step = out.len() as f64 / DYNAMIC_SAMPLES as f64;
+        out = (0..DYNAMIC_SAMPLES)
+            .map(|k| out[(k as f64 * step) as usize])
+            .collect();
+    }
+    out
+}
+
+/// `|Ω_ref|` (rad/s) above which a sample serves the dynamic fit (slower ones carry little
+/// about positions: the centripetal term grows as `|Ω|²`).
+pub const DYNAMIC_MIN_RATE: f64 = 2.0;
+/// The fewest moving samples for the dynamic fit (below, the positions stay nominal).
+pub const DYNAMIC_MIN_SAMPLES: usize = 100;
+/// The most samples of the dynamic fit (evenly spread over the moving part).
+pub const DYNAMIC_SAMPLES: usize = 4000;
+
+/// The dynamic fit (module `dynamic`) of the layout `a` (statics applied) on the record `t`,
+/// `rows` with the rate `reference`, on the moving samples ([`moving_samples`]; `still` are the
+/// still intervals), with optional per-sample offsets of the units (one row per sample of
+/// the record); returns the layout with the positions moved, and the fit.
+pub fn dynamic_calibration(
+    a: &ArrayLayout,
+    t: &[f64],
+    rows: &[Vec<f64>],
+    reference: &Reference,
+    still: &[(usize, usize)],
+    offsets: Option<&[Vec<f64>]>,
+    opts: &DynamicOptions,
+) -> Result<(ArrayLayout, DynamicFit), ArrayError> {
+    let pick = moving_samples(t, reference, still);
+    let model = crate::timing::ArrayModel::new(a, None)?;
+    let p: Vec<Vec<f64>> = pick
+        .iter()
+        .map(|(i, _)| model.calibrate(&rows[*i]))
+        .collect();
+    let rate: Vec<Vec3> = pick.iter().map(|(_, w)| *w).collect();
+    let off: Option<Vec<Vec<f64>>> =
+        offsets.map(|o| pick.iter().map(|(i, _)| o[*i].clone()).collect());
+    let fit = fit_dynamic(a, &p, &rate, off.as_deref(), opts)?;
+    Ok((apply_dynamic(a, &fit)?, fit))
 }
 
 /// 1-σ of a tracked phase: the scatter of its block values about the straight line through

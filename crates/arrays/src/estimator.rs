@@ -28,9 +28,7 @@ use recon::{Options, ReconError};
 
 use crate::ArrayError;
 use crate::layout::{ArrayLayout, ClockModel};
-use crate::timing::{
-    ArrayModel, PhaseTrack, offsets_at, solve_sample, track_phases_fit, window_patterns,
-};
+use crate::timing::{ArrayModel, PhaseTrack, offsets_at, solve_sample};
 
 /// Below this `|Ω|` (rad/s) the sign of a segment is decided anew.
 pub const SIGN_FLOOR: f64 = 1.0;
@@ -67,6 +65,12 @@ pub struct RecordOptions {
     /// The result is the step-1 estimator's own output (on the timing-corrected data, step 4,
     /// when there are offsets) instead of the per-sample solve with the step-1 sign (step 3).
     pub smoothed: bool,
+    /// Track the clocks' phases by the least-squares route of module `clocks` (rates by
+    /// central differences) instead of the window patterns of module `timing`.
+    pub track_by_differences: bool,
+    /// Track the phases once (on the no-timing `Ω`) instead of twice (the second time on the
+    /// timing-aware `Ω` of the first track).
+    pub single_track: bool,
 }
 
 /// A reconstructed record.
@@ -158,6 +162,16 @@ pub fn tune_recursive(
 /// The name of the step-1 estimator for `a` when none is named: `engine`'s default.
 pub fn default_estimator(a: &ArrayLayout) -> &'static str {
     engine::default_name(&a.layout)
+}
+
+/// The host period: the median step of the time stamps (s; 1 with fewer than two).
+pub fn host_step(t: &[f64]) -> f64 {
+    if t.len() < 2 {
+        return 1.0;
+    }
+    let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    d.sort_by(f64::total_cmp);
+    d[d.len() / 2]
 }
 
 /// Host sample number of each time stamp: `(t − t₀)/Δt` with the median step.
@@ -316,10 +330,41 @@ pub fn reconstruct_record(
                     clocks.len()
                 )));
             }
-            let patterns = window_patterns(&model, &p, &omega, &index);
             let beats: Vec<f64> = clocks.iter().map(|c| c.beat).collect();
             let fallback: Vec<f64> = clocks.iter().map(|c| c.phase).collect();
-            let track = track_phases_fit(&patterns, &beats, &fallback);
+            let track = if opts.track_by_differences {
+                let stats =
+                    crate::clocks::sample_statistics(&model, &p, &omega, &index, host_step(t));
+                crate::clocks::track_phases(&stats, &beats, &fallback)
+            } else {
+                let patterns = crate::timing::window_patterns(&model, &p, &omega, &index);
+                let track = crate::timing::track_phases_fit(&patterns, &beats, &fallback);
+                if opts.single_track {
+                    track
+                } else {
+                    // Once more with the timing-aware Ω (the no-timing Ω absorbed part of the
+                    // timing signal into its own error), from the first track's phases.
+                    let limit = |w: &Vec3| BRANCH_JUMP * w.norm().max(SIGN_FLOOR);
+                    let w2: Vec<Vec3> = (0..n)
+                        .map(|i| {
+                            let d = offsets_at(clocks, |u, x| track.phase(u, x), index[i]);
+                            solve_sample(&model, &p[i], Some(&d), Some(ang_accel[i]), omega[i])
+                                .map(|f| {
+                                    if f.motion.ang_rate.dot(&omega[i]) < 0.0 {
+                                        -f.motion.ang_rate
+                                    } else {
+                                        f.motion.ang_rate
+                                    }
+                                })
+                                .filter(|w| (w - omega[i]).norm() <= limit(&omega[i]))
+                                .unwrap_or(omega[i])
+                        })
+                        .collect();
+                    let start: Vec<f64> = (0..beats.len()).map(|u| track.phase(u, 0.0)).collect();
+                    let patterns = crate::timing::window_patterns(&model, &p, &w2, &index);
+                    crate::timing::track_phases_fit(&patterns, &beats, &start)
+                }
+            };
             let off = index
                 .iter()
                 .map(|&k| offsets_at(clocks, |u, x| track.phase(u, x), k))
