@@ -28,7 +28,7 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::ArrayError;
 use crate::layout::ClockModel;
-use crate::timing::{ArrayModel, BLOCK, ClockFit, MAX_BEAT, PhaseTrack};
+use crate::timing::{ArrayModel, BLOCK, ClockFit, MAX_BEAT, PhaseTrack, coordinate_sweeps};
 
 /// The timing statistics of one sample (module doc).
 #[derive(Clone, Debug)]
@@ -221,25 +221,11 @@ pub fn fit_clocks(stats: &[SampleStats], start: &[f64]) -> (Vec<f64>, Vec<f64>, 
     }
     let span = (stats[stats.len() - 1].n - stats[0].n).max(1.0);
     let step = 0.25 / span;
-    let m = (MAX_BEAT / step).ceil() as i64;
-    let coarse: Vec<f64> = (-m..=m).map(|i| i as f64 * step).collect();
+    let best = |b: &[f64], p: &[f64], k: usize, bg: &[f64], pg: &[f64]| {
+        best_for_unit(stats, b, p, k, bg, pg)
+    };
+    coordinate_sweeps(&mut beats, &mut phases, step, 1e-9, &best);
     let phase32: Vec<f64> = (0..32).map(|i| i as f64 / 32.0).collect();
-    let mut score = f64::NEG_INFINITY;
-    for _sweep in 0..4 {
-        let before = score;
-        for k in 0..units {
-            let (_, s, ph) = best_for_unit(stats, &beats, &phases, k, &coarse, &phase32);
-            let fine_b: Vec<f64> = (-8..=8).map(|i| s + i as f64 * step / 8.0).collect();
-            let fine_p: Vec<f64> = (-8..=8).map(|i| ph + i as f64 / 256.0).collect();
-            let (sc, s, ph) = best_for_unit(stats, &beats, &phases, k, &fine_b, &fine_p);
-            beats[k] = s;
-            phases[k] = ph - ph.floor();
-            score = sc;
-        }
-        if score <= before * (1.0 + 1e-9) {
-            break;
-        }
-    }
     // Discrete moves the sweeps cannot make one unit at a time: a unit's beat negated, and a
     // pair's beats swapped and negated (`(s_i, s_j) → (−s_j, −s_i)`: two triads at the same
     // x, y are seen mostly through the sum of their offsets, which such a pair nearly
@@ -259,7 +245,7 @@ pub fn fit_clocks(stats: &[SampleStats], start: &[f64]) -> (Vec<f64>, Vec<f64>, 
             }
         }
     };
-    score = total(&beats, &phases);
+    let mut score = total(&beats, &phases);
     for _round in 0..4 {
         let mut improved = false;
         let mut moves: Vec<Vec<(usize, usize)>> = (0..units).map(|k| vec![(k, k)]).collect();

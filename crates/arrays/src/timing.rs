@@ -941,31 +941,53 @@ pub fn fit_pattern_clocks(patterns: &[WindowPattern], start: &[f64]) -> (Vec<f64
     }
     let span = (patterns[patterns.len() - 1].center - patterns[0].center).max(1.0);
     let step = 0.25 / span;
-    let m = (MAX_BEAT / step).ceil() as i64;
-    let coarse: Vec<f64> = (-m..=m).map(|i| i as f64 * step).collect();
-    let phase32: Vec<f64> = (0..32).map(|i| i as f64 / 32.0).collect();
     // Start: the units spread (a common zero would make δ̂ vanish).
     for (k, ph) in phases.iter_mut().enumerate() {
         *ph = k as f64 / units as f64;
     }
+    coordinate_sweeps(&mut beats, &mut phases, step, 1e-6, &|b, p, k, bg, pg| {
+        best_for_unit(patterns, b, p, k, bg, pg)
+    });
+    let m = pattern_match(patterns, &beats, &phases);
+    (beats, phases, m)
+}
+
+/// The best `(score, beat, phase)` of unit `k` over a grid of beats and phases, the other
+/// units held at `beats`, `phases`.
+pub(crate) type UnitSearch<'a> =
+    dyn Fn(&[f64], &[f64], usize, &[f64], &[f64]) -> (f64, f64, f64) + 'a;
+
+/// Coordinate sweeps over the units (at most four): each unit on the full grid of signed beats
+/// in `±`[`MAX_BEAT`] at `step` and 32 phases, then on a grid eight times finer around the
+/// best, by `best`; stops when a sweep raises the score by less than `tol` (relative). Returns
+/// the last score.
+pub(crate) fn coordinate_sweeps(
+    beats: &mut [f64],
+    phases: &mut [f64],
+    step: f64,
+    tol: f64,
+    best: &UnitSearch<'_>,
+) -> f64 {
+    let m = (MAX_BEAT / step).ceil() as i64;
+    let coarse: Vec<f64> = (-m..=m).map(|i| i as f64 * step).collect();
+    let phase32: Vec<f64> = (0..32).map(|i| i as f64 / 32.0).collect();
     let mut score = f64::NEG_INFINITY;
     for _sweep in 0..4 {
         let before = score;
-        for k in 0..units {
-            let (_, s, ph) = best_for_unit(patterns, &beats, &phases, k, &coarse, &phase32);
+        for k in 0..beats.len() {
+            let (_, s, ph) = best(beats, phases, k, &coarse, &phase32);
             let fine_b: Vec<f64> = (-8..=8).map(|i| s + i as f64 * step / 8.0).collect();
             let fine_p: Vec<f64> = (-8..=8).map(|i| ph + i as f64 / 256.0).collect();
-            let (sc, s, ph) = best_for_unit(patterns, &beats, &phases, k, &fine_b, &fine_p);
+            let (sc, s, ph) = best(beats, phases, k, &fine_b, &fine_p);
             beats[k] = s;
             phases[k] = ph - ph.floor();
             score = sc;
         }
-        if score <= before * (1.0 + 1e-6) {
+        if score <= before * (1.0 + tol) {
             break;
         }
     }
-    let m = pattern_match(patterns, &beats, &phases);
-    (beats, phases, m)
+    score
 }
 
 /// Tracks the phases of clocks with fixed signed `beats` on the window patterns: at block
