@@ -89,15 +89,5 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>) {
 }
 
 fn main() {
-    if cpu_clock::cpu_clock() {
-        let mut c = Criterion::default()
-            .with_measurement(cpu_clock::ThreadCpu::default())
-            .configure_from_args();
-        bench(&mut c);
-        c.final_summary();
-    } else {
-        let mut c = Criterion::default().configure_from_args();
-        bench(&mut c);
-        c.final_summary();
-    }
+    cpu_clock::run_bench(bench, bench);
 }

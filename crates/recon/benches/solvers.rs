@@ -68,15 +68,5 @@ fn solvers<M: Measurement + 'static>(c: &mut Criterion<M>) {
 }
 
 fn main() {
-    if cpu_clock::cpu_clock() {
-        let mut c = Criterion::default()
-            .with_measurement(cpu_clock::ThreadCpu::default())
-            .configure_from_args();
-        solvers(&mut c);
-        c.final_summary();
-    } else {
-        let mut c = Criterion::default().configure_from_args();
-        solvers(&mut c);
-        c.final_summary();
-    }
+    cpu_clock::run_bench(solvers, solvers);
 }

@@ -43,3 +43,23 @@ impl Measurement for ThreadCpu {
 pub fn cpu_clock() -> bool {
     std::env::var("BENCH_CLOCK").is_ok_and(|v| v == "cpu")
 }
+
+/// The `main` of a bench that honours `BENCH_CLOCK`: `cpu` (the bench under [`ThreadCpu`])
+/// when [`cpu_clock`] asks for it, else `wall` (wall time); then criterion's final summary.
+/// Pass the bench's generic function twice: `run_bench(bench, bench)`.
+pub fn run_bench(
+    wall: impl FnOnce(&mut criterion::Criterion<WallTime>),
+    cpu: impl FnOnce(&mut criterion::Criterion<ThreadCpu>),
+) {
+    if cpu_clock() {
+        let mut c = criterion::Criterion::default()
+            .with_measurement(ThreadCpu::default())
+            .configure_from_args();
+        cpu(&mut c);
+        c.final_summary();
+    } else {
+        let mut c = criterion::Criterion::default().configure_from_args();
+        wall(&mut c);
+        c.final_summary();
+    }
+}
