@@ -155,32 +155,28 @@ pub fn run(args: &[String]) -> Result<()> {
         "- dynamic phase t = {d0:.1}–{d1:.1} s; calibration on t < {until:.1} s, evaluation on \
          t ≥ {from:.1} s\n"
     );
-    let statics = calibrate_array(
-        &imp.layout,
-        t,
-        &imp.rows,
-        Some(reference),
-        &CalibrateOptions {
-            until: Some(until),
-            timing: false,
-            dynamic: false,
-            ..CalibrateOptions::default()
-        },
-    )?;
-    if study {
-        return clock_study(&rec, &imp, &statics.layout, until);
-    }
-    if perturb {
-        let timed = calibrate_array(
+    // Calibration on t < until with the reference, with or without the timing and the
+    // dynamic fit (the rows of the table differ by these two only).
+    let calibrate = |timing: bool, dynamic: bool| {
+        calibrate_array(
             &imp.layout,
             t,
             &imp.rows,
             Some(reference),
             &CalibrateOptions {
                 until: Some(until),
+                timing,
+                dynamic,
                 ..CalibrateOptions::default()
             },
-        )?;
+        )
+    };
+    let statics = calibrate(false, false)?;
+    if study {
+        return clock_study(&rec, &imp, &statics.layout, until);
+    }
+    if perturb {
+        let timed = calibrate(true, true)?;
         for (k, c) in timed
             .clocks
             .iter()
@@ -196,27 +192,8 @@ pub fn run(args: &[String]) -> Result<()> {
         }
         return Ok(());
     }
-    let moved = calibrate_array(
-        &imp.layout,
-        t,
-        &imp.rows,
-        Some(reference),
-        &CalibrateOptions {
-            until: Some(until),
-            timing: false,
-            ..CalibrateOptions::default()
-        },
-    )?;
-    let timed = calibrate_array(
-        &imp.layout,
-        t,
-        &imp.rows,
-        Some(reference),
-        &CalibrateOptions {
-            until: Some(until),
-            ..CalibrateOptions::default()
-        },
-    )?;
+    let moved = calibrate(false, true)?;
+    let timed = calibrate(true, true)?;
     for n in statics
         .notes
         .iter()
