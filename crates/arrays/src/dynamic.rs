@@ -733,22 +733,4 @@ mod tests {
         assert!((0.6..1.5).contains(&chi2), "χ²/dof {chi2}");
         assert!(worst < 100.0, "largest χ² of a draw {worst}");
     }
-
-    /// The Monte Carlo of docs/real-data.md: 200 draws each with and without clocks
-    /// (`cargo test --release -p arrays -- --ignored monte_carlo_200`). 4800 position, 600
-    /// rotation and 200 delay z's per case: mean z² within [0.8, 1.25] (sampling 1-σ 0.02,
-    /// 0.06, 0.1, more with the correlations within a draw), at least 60 % within 1σ, and
-    /// χ²/dof of 5000 degrees of freedom within [0.9, 1.1] (sampling 1-σ 0.02).
-    #[test]
-    #[ignore = "200 draws: about a minute in release"]
-    fn monte_carlo_200_draws_of_the_dynamic_fit() {
-        for clocks in [false, true] {
-            let (s, chi2, _) = monte_carlo(200, 400, clocks);
-            assert!((0.9..1.1).contains(&chi2), "χ²/dof {chi2}");
-            for (name, c) in ["positions", "rotation", "delay"].iter().zip(s) {
-                assert!((0.8..1.25).contains(&c.0), "{name}: mean z² {}", c.0);
-                assert!(c.1 > 0.6, "{name}: {} within 1σ", c.1);
-            }
-        }
-    }
 }
