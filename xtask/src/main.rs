@@ -10,12 +10,15 @@
 //! - `report-filter`: the recursive estimators (filter, smoother) against the per-sample
 //!   solvers and the bounds (docs/filtering.md).
 //! - `report-mimu`: the real MIMU4444BT recording, step by step (a thin call of crate `arrays`).
+//! - `mc-array [--draws N] [--seed S]`: Monte Carlo of the array's dynamic fit against its
+//!   reported 1-σ (simulated arrays; non-zero exit outside the bounds).
 //! - `bench-e2e`: `reconstruct` end to end against the NumPy script, and batches.
 //! - `fuzz [--seconds N] [--asan] [TARGET...]`: the cargo-fuzz targets of `fuzz/` (see
 //!   `docs/reliability.md`).
 
 mod bench_e2e;
 mod fuzz;
+mod mc_array;
 mod report_calib;
 mod report_filter;
 mod report_mimu;
@@ -154,10 +157,11 @@ fn main() -> Result<()> {
         "report-noise" => report_noise::run(&rest),
         "report-mounting" => report_mounting::run(&rest),
         "report-mimu" => report_mimu::run(&rest),
+        "mc-array" => mc_array::run(&rest),
         "bench-e2e" => bench_e2e::run(&rest),
         "fuzz" => fuzz::run(&root(), &rest),
         _ => bail!(
-            "usage: cargo xtask <ci|tidy|report-calib|report-noise|report-mounting|report-filter|report-mimu|bench-e2e|fuzz> [args]"
+            "usage: cargo xtask <ci|tidy|report-calib|report-noise|report-mounting|report-filter|report-mimu|mc-array|bench-e2e|fuzz> [args]"
         ),
     }
 }

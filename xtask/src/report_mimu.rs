@@ -17,13 +17,14 @@ use arrays::evaluate::{EvalOptions, evaluate};
 use kinematics::Vec3;
 
 const USAGE: &str = "usage: cargo xtask report-mimu [--data FILE] [--estimator NAME] \
-                     [--smoothed] [--clock-study] [--perturb]";
+                     [--smoothed] [--clock-study] [--perturb] [--selfcal]";
 
 struct Args {
     data: PathBuf,
     opts: RecordOptions,
     clock_study: bool,
     perturb: bool,
+    selfcal: bool,
 }
 
 fn parse(args: &[String]) -> Result<Args> {
@@ -31,6 +32,7 @@ fn parse(args: &[String]) -> Result<Args> {
     let mut opts = RecordOptions::default();
     let mut clock_study = false;
     let mut perturb = false;
+    let mut selfcal = false;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -41,6 +43,7 @@ fn parse(args: &[String]) -> Result<Args> {
             "--smoothed" => opts.smoothed = true,
             "--clock-study" => clock_study = true,
             "--perturb" => perturb = true,
+            "--selfcal" => selfcal = true,
             _ => bail!(USAGE),
         }
     }
@@ -49,6 +52,7 @@ fn parse(args: &[String]) -> Result<Args> {
         opts,
         clock_study,
         perturb,
+        selfcal,
     })
 }
 
@@ -102,6 +106,7 @@ pub fn run(args: &[String]) -> Result<()> {
         opts,
         clock_study: study,
         perturb,
+        selfcal,
     } = parse(args)?;
     let rec = arrays::mimu::read_mimu4444bt(&path)?;
     let mut imp = arrays::import::from_mimu(&rec)?;
@@ -133,6 +138,9 @@ pub fn run(args: &[String]) -> Result<()> {
     let (d0, d1) = (t[first] - 1.0, t[last] + 1.0);
     let until = 0.5 * (d0 + d1);
     let from = until + 1.0;
+    if selfcal {
+        return selfcal_rows(&imp, until, from, &opts);
+    }
     println!(
         "# gyrofree against the MIMU4444BT recording `{}`\n",
         path.display()
@@ -570,6 +578,148 @@ fn clock_study(
                 .map(|&(i, pw)| format!("{:.4} ({:.2})", (i + 1) as f64 * df, pw / peaks[0].1))
                 .collect();
             println!("  imu{}: {}", k + 1, top.join(", "));
+        }
+    }
+    Ok(())
+}
+
+/// `--selfcal`: the positions self-calibrated from the accelerometers alone (`calibrate_array`
+/// without a reference, `CalibrateOptions::self_calibrate`), against those of the
+/// gyro-referenced dynamic fit, and the held-out rows with them (without and with the clocks
+/// estimated on the self-calibrated layout).
+fn selfcal_rows(
+    imp: &arrays::import::Imported,
+    until: f64,
+    from: f64,
+    opts: &RecordOptions,
+) -> Result<()> {
+    let t = &imp.t;
+    let reference = imp
+        .reference
+        .as_ref()
+        .context("the import has a reference")?;
+    let with_gyro = calibrate_array(
+        &imp.layout,
+        t,
+        &imp.rows,
+        Some(reference),
+        &CalibrateOptions {
+            until: Some(until),
+            timing: false,
+            ..CalibrateOptions::default()
+        },
+    )?;
+    let dynamic = with_gyro.dynamic.as_ref().context("the dynamic fit ran")?;
+    let own = |timing: bool| {
+        calibrate_array(
+            &imp.layout,
+            t,
+            &imp.rows,
+            None,
+            &CalibrateOptions {
+                until: Some(until),
+                timing,
+                self_calibrate: true,
+                ..CalibrateOptions::default()
+            },
+        )
+    };
+    let plain = own(false)?;
+    let timed = own(true)?;
+    let fit = plain.selfcal.as_ref().context("the self-calibration ran")?;
+    for n in &timed.notes {
+        println!("- {n}");
+    }
+    let mm = |v: &Vec3| format!("({:+.2}, {:+.2}, {:+.2})", v.x * 1e3, v.y * 1e3, v.z * 1e3);
+    let mut d2 = 0.0;
+    for (u, ((a, s), b)) in fit
+        .shift
+        .iter()
+        .zip(&fit.shift_sigma)
+        .zip(&dynamic.shift)
+        .enumerate()
+    {
+        d2 += (a - b).norm_squared();
+        println!(
+            "- imu{}: self-calibrated {} ± {:.3} mm, gyro-referenced {} mm",
+            u + 1,
+            mm(a),
+            s.max() * 1e3,
+            mm(b)
+        );
+    }
+    println!(
+        "- RMS difference per component {:.3} mm; self-calibrated scale {:.4} ± {:.4}, jerk \
+         density {:.3e} rad²/s⁵, variance factor {:.1}, {} samples, {} iterations",
+        (d2 / (3 * fit.shift.len()) as f64).sqrt() * 1e3,
+        fit.scale.0,
+        fit.scale.1,
+        fit.jerk,
+        fit.variance_factor,
+        fit.samples,
+        fit.iterations
+    );
+    println!(
+        "\n| model of the array | reference fit | n (abs(Ω) > 5) | median abs(ΔΩ) rad/s | 90 % | \
+         relative | sign |\n|---|---|---|---|---|---|---|"
+    );
+    let clocks = timed
+        .clocks
+        .as_ref()
+        .map(|c| Timing::Clocks(c.clocks.clone()))
+        .unwrap_or(Timing::None);
+    let rows = [
+        (
+            "static + gyro-referenced dynamic fit (positions only used)",
+            &with_gyro.layout,
+            Timing::None,
+        ),
+        (
+            "static + self-calibrated positions (no reference)",
+            &plain.layout,
+            Timing::None,
+        ),
+        (
+            "static + self-calibrated positions + clocks from the accelerometers alone",
+            &timed.layout,
+            clocks,
+        ),
+    ];
+    for (label, layout, timing) in rows {
+        let rr = reconstruct_record(layout, t, &imp.rows, &timing, opts)?;
+        let est: Vec<(f64, Vec3, Vec3)> = t
+            .iter()
+            .zip(&rr.motion)
+            .map(|(&x, m)| (x, m.ang_rate, m.ang_accel))
+            .collect();
+        for fit_reference in [false, true] {
+            let e = evaluate(
+                &est,
+                reference,
+                &EvalOptions {
+                    from,
+                    fit_reference,
+                    ..EvalOptions::default()
+                },
+                None,
+            )?;
+            println!(
+                "| {label} | {} | {} | {:.3} | {:.3} | {:.1} % | {:.2} % |",
+                if fit_reference {
+                    format!(
+                        "fitted: rotation {:.2}°, delay {:.2} ms",
+                        e.rotation.norm().to_degrees(),
+                        1e3 * e.delay
+                    )
+                } else {
+                    "none".into()
+                },
+                e.fast_samples,
+                e.median_fast,
+                e.p90_fast,
+                100.0 * e.relative_fast,
+                100.0 * e.sign_agreement
+            );
         }
     }
     Ok(())

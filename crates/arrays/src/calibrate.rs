@@ -11,6 +11,7 @@ use crate::dynamic::{DynamicFit, DynamicOptions, apply_dynamic, fit_dynamic};
 use crate::estimator::{RecordOptions, Timing, reconstruct_record};
 use crate::evaluate::{EvalOptions, Evaluation, Reference, evaluate};
 use crate::layout::ArrayLayout;
+use crate::selfcal::{SelfCalFit, SelfCalOptions, self_calibration};
 use crate::statics::{StaticFit, StillOptions, static_fit, still_intervals};
 use crate::timing::ClockFit;
 
@@ -39,6 +40,11 @@ pub struct CalibrateOptions {
     pub clocks_from_differences: bool,
     /// Fit the clocks' period (window-pattern route) instead of keeping `nominal_period`.
     pub fit_period: bool,
+    /// Without a reference, fit the units' positions from the accelerometers alone (module
+    /// `selfcal`, on the moving part after the last still pose) before the clocks.
+    pub self_calibrate: bool,
+    /// Options of the self-calibration.
+    pub selfcal_options: SelfCalOptions,
 }
 
 impl Default for CalibrateOptions {
@@ -54,6 +60,8 @@ impl Default for CalibrateOptions {
             dynamic_options: DynamicOptions::default(),
             clocks_from_differences: false,
             fit_period: false,
+            self_calibrate: false,
+            selfcal_options: SelfCalOptions::default(),
         }
     }
 }
@@ -88,6 +96,8 @@ pub struct ArrayCalibration {
     pub clocks: Option<ClockFit>,
     /// The dynamic fit, when done.
     pub dynamic: Option<DynamicFit>,
+    /// The self-calibration of the positions (no reference), when done.
+    pub selfcal: Option<SelfCalFit>,
     /// Every parameter with its 1-σ.
     pub params: Vec<Param>,
     /// Held-out evaluation against the reference, when there is one and a held-out part.
@@ -196,6 +206,7 @@ pub fn calibrate_array(
     // The clocks are estimated on the layout with the positions of a first dynamic fit
     // (without offsets): a position error leaves a misfit that grows with the motion like
     // the timing signal, and the window patterns would absorb it.
+    let mut selfcal = None;
     let clock_layout = match reference {
         Some(r) if opts.timing && dynamic_ok => {
             dynamic_calibration(
@@ -208,6 +219,26 @@ pub fn calibrate_array(
                 &opts.dynamic_options,
             )?
             .0
+        }
+        None if opts.self_calibrate => {
+            let (lay, fit) =
+                self_calibration(&layout, &t[..end], &rows[..end], &iv, &opts.selfcal_options)?;
+            notes.push(format!(
+                "self-calibration of the positions on {} moving samples (no reference): \
+                 −log L per sample {:.2} → {:.2}, scale {:.4} ± {:.4}, jerk density {:.3e} \
+                 rad²/s⁵, variance factor {:.2}",
+                fit.samples,
+                fit.cost.0,
+                fit.cost.1,
+                fit.scale.0,
+                fit.scale.1,
+                fit.jerk,
+                fit.variance_factor
+            ));
+            push_positions(&mut params, &lay, &fit.shift, &fit.shift_sigma);
+            layout = lay.clone();
+            selfcal = Some(fit);
+            lay
         }
         _ => layout.clone(),
     };
@@ -470,11 +501,30 @@ pub fn calibrate_array(
         still: iv.clone(),
         clocks,
         dynamic,
+        selfcal,
         params,
         held_out,
         held_out_static,
         notes,
     })
+}
+
+/// The position changes per unit with their 1-σ as parameters.
+fn push_positions(params: &mut Vec<Param>, a: &ArrayLayout, shift: &[Vec3], sigma: &[Vec3]) {
+    for ((name, _), (d, s)) in a.units().iter().zip(shift.iter().zip(sigma)) {
+        for (c, axis) in ["position_dx", "position_dy", "position_dz"]
+            .iter()
+            .enumerate()
+        {
+            params.push(Param {
+                owner: name.clone(),
+                name: (*axis).into(),
+                value: d[c],
+                sigma: s[c],
+                unit: "m",
+            });
+        }
+    }
 }
 
 /// Moving samples for the dynamic fit: outside the still intervals `still` (indices), the

@@ -523,40 +523,13 @@ pub fn apply_dynamic(a: &ArrayLayout, fit: &DynamicFit) -> Result<ArrayLayout, A
 mod tests {
     use super::*;
     use crate::sim;
-    use rand::SeedableRng;
-    use rand_chacha::ChaCha8Rng;
-
-    /// Truth, the layout with the true instrument, calibrated outputs, reference, offsets.
-    type Data = (
-        sim::SimArray,
-        ArrayLayout,
-        Vec<Vec<f64>>,
-        Vec<Vec3>,
-        Option<Vec<Vec<f64>>>,
-    );
-
-    fn problem_data(seed: u64, samples: usize, clocks: bool) -> Data {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let truth = sim::random_truth(&sim::mimu_array(0.03), 1e-3, clocks, &mut rng);
-        let (profile, w0) = sim::tumbling(seed);
-        let rec = sim::simulate(&truth, &profile, w0, samples, 0.016, &mut rng);
-        let a = sim::with_true_instrument(&truth);
-        let model = ArrayModel::new(&a, None).unwrap();
-        let p: Vec<Vec<f64>> = rec.rows.iter().map(|y| model.calibrate(y)).collect();
-        let offsets = truth.clocks.as_ref().map(|c| {
-            (0..samples)
-                .map(|n| crate::timing::offsets_at(c, |u, _| c[u].phase, n as f64))
-                .collect()
-        });
-        (truth, a, p, rec.reference, offsets)
-    }
 
     #[test]
     fn the_jacobian_is_the_derivative_of_the_projected_residual() {
         // Independent route: central differences of the residual in every parameter, at a
         // state away from zero, with and without timing offsets.
         for clocks in [false, true] {
-            let (_, a, p, reference, offsets) = problem_data(3, 20, clocks);
+            let (_, a, p, reference, offsets) = sim::dynamic_problem(3, 20, clocks);
             let model = ArrayModel::new(&a, None).unwrap();
             let prob = Problem {
                 model: &model,
@@ -606,118 +579,6 @@ mod tests {
         }
     }
 
-    /// Normalised errors `(fit − truth)/σ` of one simulated draw, per class: positions (in the
-    /// centroid gauge), rotation, delay.
-    /// `None` when the fit itself flags the motion as not determining the reference's rotation
-    /// (a reported 1-σ above [`WELL_DETERMINED`]).
-    fn draw(seed: u64, samples: usize, clocks: bool) -> Option<([Vec<f64>; 3], f64)> {
-        let (truth, a, p, reference, offsets) = problem_data(seed, samples, clocks);
-        let fit = fit_dynamic(
-            &a,
-            &p,
-            &reference,
-            offsets.as_deref(),
-            &DynamicOptions::default(),
-        )
-        .unwrap();
-        let units = a.units();
-        let shift: Vec<Vec3> = units
-            .iter()
-            .map(|(_, m)| truth.position[m[0]] - a.layout.sensors()[m[0]].position())
-            .collect();
-        let mean = shift.iter().sum::<Vec3>() / units.len() as f64;
-        let mut z = [Vec::new(), Vec::new(), Vec::new()];
-        for u in 0..units.len() {
-            for c in 0..3 {
-                z[0].push((fit.shift[u][c] - (shift[u][c] - mean[c])) / fit.shift_sigma[u][c]);
-            }
-        }
-        // Rotation error as a left increment: exp([e]×) = R̂ Rᵀ.
-        let rot = *nalgebra::Rotation3::from_scaled_axis(fit.rotation).matrix();
-        let e = nalgebra::Rotation3::from_matrix(&(rot * truth.rotation.transpose())).scaled_axis();
-        for c in 0..3 {
-            z[1].push(e[c] / fit.rotation_sigma[c]);
-        }
-        z[2].push((fit.delay - truth.delay) / fit.delay_sigma);
-        // χ² of the whole error with the full covariance (pseudo-inverse: the gauge).
-        let mut err = DVector::zeros(3 * units.len() + 4);
-        for u in 0..units.len() {
-            for c in 0..3 {
-                err[3 * u + c] = fit.shift[u][c] - (shift[u][c] - mean[c]);
-            }
-        }
-        for c in 0..3 {
-            err[3 * units.len() + c] = e[c];
-        }
-        err[3 * units.len() + 3] = fit.delay - truth.delay;
-        // In correlation form (the parameters' scales differ by 10⁴), then the pseudo-inverse
-        // of the gauge-singular matrix.
-        let cov = &fit.covariance;
-        let d: Vec<f64> = (0..cov.nrows())
-            .map(|i| {
-                let v = cov[(i, i)];
-                if v > 0.0 { 1.0 / v.sqrt() } else { 0.0 }
-            })
-            .collect();
-        let corr = DMatrix::from_fn(cov.nrows(), cov.ncols(), |i, j| cov[(i, j)] * d[i] * d[j]);
-        let pinv = corr.pseudo_inverse(1e-9).unwrap();
-        let w = DVector::from_fn(err.len(), |i, _| err[i] * d[i]);
-        let chi2 = (w.transpose() * pinv * &w)[0];
-        (fit.rotation_sigma.max() < WELL_DETERMINED).then_some((z, chi2))
-    }
-
-    /// The largest reported rotation 1-σ of a draw counted in the Monte Carlo, rad (0.1°,
-    /// twelve times the typical 0.008°). On one simulated draw in 400 the motion leaves a
-    /// rotation axis poorly determined: the fit reports 0.46° and misses by 3.4° (a local
-    /// minimum along the weak direction), which the linearised 1-σ cannot describe.
-    const WELL_DETERMINED: f64 = 0.1 * std::f64::consts::PI / 180.0;
-
-    /// Per class (positions, rotation, delay): mean z², share within 1σ, largest |z|.
-    /// And the pooled χ² per degree of freedom (`3U + 1` per draw), and the largest χ² of
-    /// one draw.
-    fn monte_carlo(draws: u64, samples: usize, clocks: bool) -> ([(f64, f64, f64); 3], f64, f64) {
-        let seed = sim::seed();
-        let mut all: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
-        let mut chi2 = 0.0;
-        let mut worst_chi2: f64 = 0.0;
-        let mut flagged = 0u64;
-        for d in 0..draws {
-            let Some((z, c2)) = draw(seed.wrapping_add(d), samples, clocks) else {
-                eprintln!(
-                    "draw seed {}: flagged (rotation poorly determined)",
-                    seed.wrapping_add(d)
-                );
-                flagged += 1;
-                continue;
-            };
-            chi2 += c2;
-            worst_chi2 = worst_chi2.max(c2);
-            let worst = z.iter().flatten().fold(0.0f64, |a, b| a.max(b.abs()));
-            if worst > 6.0 {
-                eprintln!("draw seed {}: largest |z| {worst:.1}", seed.wrapping_add(d));
-            }
-            for k in 0..3 {
-                all[k].extend(&z[k]);
-            }
-        }
-        let stats = all.map(|v| {
-            let ms = v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64;
-            let within = v.iter().filter(|x| x.abs() <= 1.0).count() as f64 / v.len() as f64;
-            (ms, within, v.iter().fold(0.0f64, |a, b| a.max(b.abs())))
-        });
-        let chi2 = chi2 / (25 * (draws - flagged).max(1)) as f64;
-        eprintln!(
-            "seed {seed}, {draws} draws, clocks {clocks}: (mean z², within 1σ, max |z|) of \
-             positions, rotation, delay: {stats:.3?}; χ²/dof {chi2:.3}, largest χ² of a draw \
-             {worst_chi2:.1}; {flagged} draws flagged"
-        );
-        assert!(
-            flagged <= 1 + draws / 50,
-            "{flagged} of {draws} draws flagged"
-        );
-        (stats, chi2, worst_chi2)
-    }
-
     /// The simulated MIMU4444BT-like array (8 triads, true gains given, 1-mm position
     /// errors, reference rotated by 0.5° and delayed by −0.5 ms, units on their own 1-kHz
     /// clocks read every 16 ms, noise 0.03 m/s²) is recovered within the reported covariance.
@@ -726,11 +587,26 @@ mod tests {
     /// between parameters): the window [0.6, 1.5] is 4σ below and 5σ above. A failed
     /// convergence shows as a draw's χ² beyond 100 (25 degrees of freedom: probability
     /// 2·10⁻¹¹; a local minimum gave thousands). Draws whose fit flags the rotation as poorly
-    /// determined ([`WELL_DETERMINED`]) are left out and counted: at most one of eight.
+    /// determined ([`sim::WELL_DETERMINED`]) are left out and counted: at most one of eight;
+    /// a draw the fit refuses fails the test. The 200-draw run with the statistics per group
+    /// is `cargo xtask mc-array`.
     #[test]
     fn positions_rotation_and_delay_are_recovered_within_their_sigmas() {
-        let (_, chi2, worst) = monte_carlo(8, 400, true);
-        assert!((0.6..1.5).contains(&chi2), "χ²/dof {chi2}");
-        assert!(worst < 100.0, "largest χ² of a draw {worst}");
+        let mc = sim::dynamic_monte_carlo(sim::seed(), 8, 400, true);
+        eprintln!("{mc:?}");
+        assert!(mc.failed.is_empty(), "draws refused: {:?}", mc.failed);
+        assert!(mc.flagged.len() <= 1, "draws flagged: {:?}", mc.flagged);
+        let chi2 = mc.chi2.0 / mc.chi2.1 as f64;
+        assert!(
+            (0.6..1.5).contains(&chi2),
+            "χ²/dof {chi2} (seed {})",
+            mc.seed
+        );
+        assert!(
+            mc.worst.0 < 100.0,
+            "largest χ² of a draw {} (seed {})",
+            mc.worst.0,
+            mc.worst.1
+        );
     }
 }

@@ -42,8 +42,9 @@ pub mod evaluate;
 pub mod import;
 pub mod layout;
 pub mod mimu;
-#[cfg(test)]
-pub(crate) mod sim;
+pub mod selfcal;
+#[cfg(any(test, feature = "sim"))]
+pub mod sim;
 pub mod statics;
 pub mod timing;
 

@@ -223,3 +223,324 @@ pub fn with_true_instrument(truth: &SimArray) -> ArrayLayout {
     a.layout = kinematics::Layout::new(sensors).expect("names");
     a
 }
+
+/// A simulated problem of the dynamic fit: the truth, the layout with the true instrument
+/// (positions nominal), calibrated outputs, the reference and the units' true offsets.
+pub type DynamicProblem = (
+    SimArray,
+    ArrayLayout,
+    Vec<Vec<f64>>,
+    Vec<Vec3>,
+    Option<Vec<Vec<f64>>>,
+);
+
+/// The MIMU4444BT-like problem of the dynamic fit's Monte Carlo, drawn from `seed`: per-triad
+/// gain matrices, 1-mm position errors, the reference rotated by 0.5° and delayed by
+/// −0.5 ms, units on their own 1-kHz clocks read every 16 ms (when `clocks`), noise
+/// 0.03 m/s², `samples` samples of [`tumbling`] motion at 62.5 Hz.
+pub fn dynamic_problem(seed: u64, samples: usize, clocks: bool) -> DynamicProblem {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let truth = random_truth(&mimu_array(0.03), 1e-3, clocks, &mut rng);
+    let (profile, w0) = tumbling(seed);
+    let rec = simulate(&truth, &profile, w0, samples, 0.016, &mut rng);
+    let a = with_true_instrument(&truth);
+    let model = crate::timing::ArrayModel::new(&a, None).expect("a valid simulated layout");
+    let p: Vec<Vec<f64>> = rec.rows.iter().map(|y| model.calibrate(y)).collect();
+    let offsets = truth.clocks.as_ref().map(|c| {
+        (0..samples)
+            .map(|n| crate::timing::offsets_at(c, |u, _| c[u].phase, n as f64))
+            .collect()
+    });
+    (truth, a, p, rec.reference, offsets)
+}
+
+/// The parameter groups of the dynamic fit, in the order of [`DynamicDraw::z`].
+pub const DYNAMIC_GROUPS: [&str; 3] = ["positions", "rotation", "delay"];
+
+/// The largest reported rotation 1-σ of a draw counted in the Monte Carlo, rad (0.1°, twelve
+/// times the typical 0.008°). On about one simulated draw in 400 the motion leaves a rotation
+/// axis poorly determined: the fit reports 0.46° and misses by 3.4° (a local minimum along the
+/// weak direction), which the linearised 1-σ cannot describe; such draws are counted apart.
+pub const WELL_DETERMINED: f64 = 0.1 * std::f64::consts::PI / 180.0;
+
+/// One draw of the dynamic fit's Monte Carlo.
+#[derive(Clone, Debug)]
+pub struct DynamicDraw {
+    /// The seed.
+    pub seed: u64,
+    /// Normalised errors `(fit − truth)/σ` per group ([`DYNAMIC_GROUPS`]): positions in the
+    /// centroid gauge (3 per unit), rotation (3, left increments), delay (1).
+    pub z: [Vec<f64>; 3],
+    /// Per group, the χ² of its errors with its block of the reported covariance and its
+    /// degrees of freedom (positions `3U − 3`: the gauge; rotation 3; delay 1).
+    pub group_chi2: [(f64, usize); 3],
+    /// The χ² of all errors with the full reported covariance, and its degrees of freedom
+    /// (`3U + 1`).
+    pub chi2: (f64, usize),
+    /// Largest reported rotation 1-σ, rad.
+    pub rotation_sigma: f64,
+}
+
+impl DynamicDraw {
+    /// Whether the fit flags the draw as poorly determined ([`WELL_DETERMINED`]).
+    pub fn flagged(&self) -> bool {
+        self.rotation_sigma.partial_cmp(&WELL_DETERMINED) != Some(std::cmp::Ordering::Less)
+    }
+}
+
+/// `eᵀ C⁺ e` and the rank of `C` (gauge-singular), in correlation form: the parameters'
+/// scales differ by 10⁴, so the pseudo-inverse's relative tolerance is applied to the
+/// correlation matrix (an absolute tolerance on the covariance had zeroed a draw's χ²).
+pub fn chi2_of(err: &[f64], cov: &nalgebra::DMatrix<f64>) -> (f64, usize) {
+    use nalgebra::{DMatrix, DVector};
+    let k = err.len();
+    let d: Vec<f64> = (0..k)
+        .map(|i| {
+            let v = cov[(i, i)];
+            if v > 0.0 { 1.0 / v.sqrt() } else { 0.0 }
+        })
+        .collect();
+    let corr = DMatrix::from_fn(k, k, |i, j| cov[(i, j)] * d[i] * d[j]);
+    let svd = corr.clone().svd(false, false);
+    let max = svd.singular_values.max();
+    let rank = svd
+        .singular_values
+        .iter()
+        .filter(|&&s| s > 1e-9 * max)
+        .count();
+    let Ok(pinv) = corr.pseudo_inverse(1e-9 * max) else {
+        return (f64::NAN, rank);
+    };
+    let w = DVector::from_fn(k, |i, _| err[i] * d[i]);
+    ((w.transpose() * pinv * &w)[0], rank)
+}
+
+/// One draw of the dynamic fit's Monte Carlo ([`dynamic_problem`], default options); an
+/// error when the fit refuses the draw.
+pub fn dynamic_draw(
+    seed: u64,
+    samples: usize,
+    clocks: bool,
+) -> Result<DynamicDraw, crate::ArrayError> {
+    use crate::dynamic::{DynamicOptions, fit_dynamic};
+    let (truth, a, p, reference, offsets) = dynamic_problem(seed, samples, clocks);
+    let fit = fit_dynamic(
+        &a,
+        &p,
+        &reference,
+        offsets.as_deref(),
+        &DynamicOptions::default(),
+    )?;
+    let units = a.units();
+    let nu = units.len();
+    let shift: Vec<Vec3> = units
+        .iter()
+        .map(|(_, m)| truth.position[m[0]] - a.layout.sensors()[m[0]].position())
+        .collect();
+    let mean = shift.iter().sum::<Vec3>() / nu as f64;
+    let mut err = vec![0.0; 3 * nu + 4];
+    let mut sigma = vec![0.0; 3 * nu + 4];
+    for u in 0..nu {
+        for c in 0..3 {
+            err[3 * u + c] = fit.shift[u][c] - (shift[u][c] - mean[c]);
+            sigma[3 * u + c] = fit.shift_sigma[u][c];
+        }
+    }
+    // Rotation error as a left increment: exp([e]×) = R̂ Rᵀ.
+    let rot = *nalgebra::Rotation3::from_scaled_axis(fit.rotation).matrix();
+    let e = nalgebra::Rotation3::from_matrix(&(rot * truth.rotation.transpose())).scaled_axis();
+    for c in 0..3 {
+        err[3 * nu + c] = e[c];
+        sigma[3 * nu + c] = fit.rotation_sigma[c];
+    }
+    err[3 * nu + 3] = fit.delay - truth.delay;
+    sigma[3 * nu + 3] = fit.delay_sigma;
+    let ranges = [0..3 * nu, 3 * nu..3 * nu + 3, 3 * nu + 3..3 * nu + 4];
+    let z = ranges
+        .clone()
+        .map(|r| r.map(|i| err[i] / sigma[i]).collect::<Vec<f64>>());
+    let group_chi2 = ranges.map(|r| {
+        let block = fit
+            .covariance
+            .view((r.start, r.start), (r.len(), r.len()))
+            .into_owned();
+        chi2_of(&err[r], &block)
+    });
+    Ok(DynamicDraw {
+        seed,
+        z,
+        group_chi2,
+        chi2: chi2_of(&err, &fit.covariance),
+        rotation_sigma: fit.rotation_sigma.max(),
+    })
+}
+
+/// Per group of a Monte Carlo: mean z², share within 1σ, largest |z|, and the pooled χ² and
+/// its degrees of freedom.
+#[derive(Clone, Debug, Default)]
+pub struct GroupSummary {
+    /// Mean of z² over the group's parameters and the counted draws.
+    pub mean_z2: f64,
+    /// Share of `|z| ≤ 1`.
+    pub within: f64,
+    /// Largest `|z|`.
+    pub max_z: f64,
+    /// Pooled χ² of the group (each draw with its block of the covariance).
+    pub chi2: f64,
+    /// Its degrees of freedom.
+    pub dof: usize,
+}
+
+/// The summary of a Monte Carlo of the dynamic fit.
+#[derive(Clone, Debug)]
+pub struct DynamicSummary {
+    /// First seed (draw `d` uses `seed + d`).
+    pub seed: u64,
+    /// Draws run.
+    pub draws: usize,
+    /// Clocks simulated (and their offsets given to the fit).
+    pub clocks: bool,
+    /// Per group ([`DYNAMIC_GROUPS`]).
+    pub groups: [GroupSummary; 3],
+    /// Pooled χ² of all parameters with the full covariance, and its degrees of freedom.
+    pub chi2: (f64, usize),
+    /// Largest χ² of one draw (full covariance) and its seed.
+    pub worst: (f64, u64),
+    /// Seeds of the draws the fit flags as poorly determined (left out of the statistics).
+    pub flagged: Vec<u64>,
+    /// Seeds of the draws the fit refused, with the message (left out, counted).
+    pub failed: Vec<(u64, String)>,
+}
+
+/// Pools the draws `seed, seed + 1, …` (`draws` of them) of [`dynamic_draw`].
+pub fn dynamic_monte_carlo(
+    seed: u64,
+    draws: usize,
+    samples: usize,
+    clocks: bool,
+) -> DynamicSummary {
+    let mut out = DynamicSummary {
+        seed,
+        draws,
+        clocks,
+        groups: Default::default(),
+        chi2: (0.0, 0),
+        worst: (0.0, seed),
+        flagged: Vec::new(),
+        failed: Vec::new(),
+    };
+    let mut all: [Vec<f64>; 3] = Default::default();
+    for d in 0..draws as u64 {
+        let s = seed.wrapping_add(d);
+        let draw = match dynamic_draw(s, samples, clocks) {
+            Ok(x) => x,
+            Err(e) => {
+                out.failed.push((s, e.to_string()));
+                continue;
+            }
+        };
+        if draw.flagged() {
+            out.flagged.push(s);
+            continue;
+        }
+        for k in 0..3 {
+            all[k].extend(&draw.z[k]);
+            out.groups[k].chi2 += draw.group_chi2[k].0;
+            out.groups[k].dof += draw.group_chi2[k].1;
+        }
+        out.chi2.0 += draw.chi2.0;
+        out.chi2.1 += draw.chi2.1;
+        if draw.chi2.0 > out.worst.0 {
+            out.worst = (draw.chi2.0, s);
+        }
+    }
+    for (g, v) in out.groups.iter_mut().zip(&all) {
+        let n = v.len().max(1) as f64;
+        g.mean_z2 = v.iter().map(|x| x * x).sum::<f64>() / n;
+        g.within = v.iter().filter(|x| x.abs() <= 1.0).count() as f64 / n;
+        g.max_z = v.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+    }
+    out
+}
+
+/// The quantile of `χ²_ν / ν` at the standard normal quantile `z` (Wilson–Hilferty: `(χ²/ν)^{1/3}`
+/// is nearly normal with mean `1 − 2/(9ν)` and variance `2/(9ν)`; relative error below 10⁻³
+/// for `ν ≥ 20` at `|z| ≤ 3.3`).
+pub fn chi2_ratio_quantile(nu: usize, z: f64) -> f64 {
+    let v = 2.0 / (9.0 * nu.max(1) as f64);
+    (1.0 - v + z * v.sqrt()).powi(3)
+}
+
+/// One draw of the self-calibration's Monte Carlo (module `selfcal`).
+#[derive(Clone, Debug)]
+pub struct SelfCalDraw {
+    /// The seed.
+    pub seed: u64,
+    /// Normalised errors of the position changes (centroid gauge), 3 per unit.
+    pub z: Vec<f64>,
+    /// χ² of the errors with the reported covariance and its rank (`3U − 3`).
+    pub chi2: (f64, usize),
+    /// The fitted scale's error over its 1-σ (true scale from the true positions).
+    pub scale_z: f64,
+    /// The fitted variance factor.
+    pub variance_factor: f64,
+}
+
+/// A self-calibration draw: the MIMU4444BT-like array of [`random_truth`] (1-mm position
+/// errors, true gains given, no clocks, noise 0.03 m/s²), `samples` samples of [`tumbling`]
+/// motion every `dt`, the start rates from the default estimator on the nominal positions.
+pub fn selfcal_draw(seed: u64, samples: usize, dt: f64) -> Result<SelfCalDraw, crate::ArrayError> {
+    use crate::estimator::{RecordOptions, Timing, reconstruct_record};
+    use crate::selfcal::{SelfCalOptions, self_calibrate};
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let truth = random_truth(&mimu_array(0.03), 1e-3, false, &mut rng);
+    let (profile, w0) = tumbling(seed);
+    let rec = simulate(&truth, &profile, w0, samples, dt, &mut rng);
+    let a = with_true_instrument(&truth);
+    let model = crate::timing::ArrayModel::new(&a, None)?;
+    let p: Vec<Vec<f64>> = rec.rows.iter().map(|y| model.calibrate(y)).collect();
+    let base = reconstruct_record(
+        &a,
+        &rec.t,
+        &rec.rows,
+        &Timing::None,
+        &RecordOptions::default(),
+    )?;
+    let start: Vec<Vec3> = base.motion.iter().map(|m| m.ang_rate).collect();
+    let fit = self_calibrate(&a, &rec.t, &p, &start, &SelfCalOptions::default())?;
+    let units = a.units();
+    let nu = units.len();
+    let pos: Vec<Vec3> = units.iter().map(|(_, m)| truth.position[m[0]]).collect();
+    let nominal: Vec<Vec3> = units
+        .iter()
+        .map(|(_, m)| a.layout.sensors()[m[0]].position())
+        .collect();
+    let shift: Vec<Vec3> = pos.iter().zip(&nominal).map(|(t, n)| t - n).collect();
+    let mean = shift.iter().sum::<Vec3>() / nu as f64;
+    let err: Vec<f64> = (0..3 * nu)
+        .map(|i| fit.shift[i / 3][i % 3] - (shift[i / 3][i % 3] - mean[i % 3]))
+        .collect();
+    let z = (0..3 * nu)
+        .map(|i| err[i] / fit.shift_sigma[i / 3][i % 3])
+        .collect();
+    // The true scale by the same functional as the fit's (`SelfCalFit::scale`).
+    let c = nominal.iter().sum::<Vec3>() / nu as f64;
+    let rho: Vec<Vec3> = nominal.iter().map(|r| r - c).collect();
+    let norm2: f64 = rho.iter().map(Vec3::norm_squared).sum();
+    let true_scale = 1.0
+        + rho
+            .iter()
+            .zip(&shift)
+            .map(|(r, s)| r.dot(&(s - mean)))
+            .sum::<f64>()
+            / norm2;
+    Ok(SelfCalDraw {
+        seed,
+        z,
+        chi2: chi2_of(&err, &fit.covariance),
+        scale_z: (fit.scale.0 - true_scale) / fit.scale.1,
+        variance_factor: fit.variance_factor,
+    })
+}

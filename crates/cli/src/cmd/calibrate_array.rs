@@ -46,6 +46,10 @@ pub struct Args {
     /// Keep the positions nominal (no dynamic fit with the reference).
     #[arg(long)]
     pub no_dynamic: bool,
+    /// Without --reference: fit the units' positions from the accelerometers alone
+    /// (self-calibration, `arrays::selfcal`) before the clocks.
+    #[arg(long, conflicts_with = "reference")]
+    pub self_calibrate: bool,
     /// Period of the units' own sampling clocks, s (held: the accelerometers determine it poorly).
     #[arg(long, default_value_t = 1e-3, value_parser = crate::args::parse_positive)]
     pub clock_period: f64,
@@ -80,6 +84,7 @@ pub fn run(args: &Args) -> CliResult {
         timing: !args.no_timing,
         dynamic: !args.no_dynamic,
         nominal_period: args.clock_period,
+        self_calibrate: args.self_calibrate,
         ..CalibrateOptions::default()
     };
     let cal = calibrate_array(&layout, &data.t, &data.rows, reference.as_ref(), &opts)

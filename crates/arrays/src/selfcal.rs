@@ -1,0 +1,775 @@
+//! Positions of the units from moving data without a rate reference: self-calibration from the
+//! accelerometers alone, by the prediction-error method on the state-space model of
+//! `recon::kalman`.
+//!
+//! # Why the dynamics are needed
+//! Per sample, with `σ_L`, `Ω̇` and `Ω` free, the geometry's scale is not observable: axis `j`
+//! reads `p_j = s_j·σ_L + (r_j × s_j)·Ω̇ + Ωᵀ M_j(r_j) Ω`, linear in `r_j`, so `r → c r`,
+//! `Ω̇ → Ω̇/c`, `Ω → Ω/√c` leaves every output unchanged. Only `Ω̇ = dΩ/dt` ties the two
+//! scalings together (`dΩ/dt` scales as `1/√c`, `Ω̇` as `1/c`), so the positions must be
+//! estimated through a model of the motion over time (Carlsson et al. 2021 estimate the
+//! trajectory and the sensor parameters jointly, by block-coordinate descent between the two;
+//! here the trajectory is integrated out by the Kalman filter instead, which keeps the
+//! likelihood's volume term and so does not favour a larger array).
+//!
+//! # The model
+//! With the directions `s_j`, gains and biases known (the static fit), the calibrated outputs
+//! `p_n` (weights `w_j = k_j/σ_j`) are projected onto an orthonormal basis `Z` (`N × m`,
+//! `m = N − 3`) of the left null space of `diag(w) S`, as in `recon::kalman::model`:
+//!
+//! ```text
+//! z_n = Zᵀ diag(w) p_n = G(r) Ω̇_n + h(Ω_n; r) + v_n,     v_n ~ N(0, λ I_m),
+//! G_ℓ(r) = Σ_j Z_jℓ w_j (r_j × s_j),   h_ℓ = Ωᵀ A_ℓ(r) Ω,   A_ℓ(r) = Σ_j Z_jℓ w_j M_j(r_j).
+//! ```
+//!
+//! `σ_L` drops out exactly, and `z_n` does not depend on the positions (only `G`, `A` do, and
+//! linearly). A common translation of all units changes neither `G` nor `A` (`Zᵀ diag(w) S =
+//! 0`): **the gauge** is the centroid of the units, held at the nominal one (the fitted
+//! changes `Δr_u` have zero mean, a zero-sum basis of `3(U − 1)` coordinates). The state
+//! `x = (Ω, Ω̇)` follows the white-jerk process of `recon::kalman`:
+//! `x_{n+1} = F x_n + w_n`, `F = [[I, Δt I], [0, I]]`, `Q = q [[Δt³/3, Δt²/2], [Δt²/2, Δt]] ⊗ I₃`.
+//!
+//! # The estimator
+//! The parameters `β = (η, log q, log λ)` (`η` the zero-sum coordinates of `Δr`) maximise the
+//! innovation likelihood of the iterated extended Kalman filter (prediction-error method):
+//!
+//! ```text
+//! −log L(β) = ½ Σ_n [ν_nᵀ S_n⁻¹ ν_n + log det S_n] + const,
+//! ν_n = z_n − h(x_n^i) − H_n (x_n⁻ − x_n^i),   S_n = H_n P_n⁻ H_nᵀ + λ I,
+//! ```
+//!
+//! `H_n = [2(A_ℓΩ)ᵀ, G_ℓᵀ]` at the last iterate `x^i` of a fixed number of Gauss–Newton
+//! updates ([`SelfCalOptions::filter_iterations`]; fixed so that `−log L` is a smooth function
+//! of `β`). The filter starts from the first sample of a given trajectory (the per-sample
+//! solution on the nominal layout) with the covariance [`SelfCalOptions::start_sigma`].
+//! It is minimised by Fisher scoring with Levenberg–Marquardt damping: the gradient by
+//! central differences of `−log L`, the Fisher information of the Gaussian innovations
+//!
+//! ```text
+//! I_ab = Σ_n [∂_aνᵀ S⁻¹ ∂_bν + ½ tr(S⁻¹ ∂_aS S⁻¹ ∂_bS)]
+//! ```
+//!
+//! with the sensitivities `∂ν`, `∂S` by central differences of `2 dim β` filters run in lockstep
+//! with the nominal one (no derivative of the data: only of the model in `β`).
+//!
+//! # Uncertainties
+//! `Cov(β) = I⁻¹` at the optimum, mapped to `Δr`. The innovations are white and Gaussian only
+//! when the process model holds; a smooth simulated motion is not a white-jerk process, and a
+//! real array's misfit is correlated from sample to sample, so there the 1-σ are those of the
+//! model, checked against a Monte Carlo on simulated arrays in the tests.
+//! [`SelfCalFit::scale`] summarises the weak direction: the least-squares scale factor of the
+//! fitted geometry about the nominal one.
+
+use kinematics::{Mat3, Vec3, quadratic_form};
+use nalgebra::{DMatrix, DVector, Matrix6, SymmetricEigen, Vector6};
+
+use crate::ArrayError;
+use crate::layout::ArrayLayout;
+use crate::timing::ArrayModel;
+
+/// Options of [`self_calibrate`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SelfCalOptions {
+    /// Fisher-scoring iterations at most.
+    pub iterations: usize,
+    /// Gauss–Newton updates per sample in the filter.
+    pub filter_iterations: usize,
+    /// 1-σ of the start state about the given first sample, in units of the variance factor
+    /// (physical when the weights are the noise): `Ω` (rad/s), `Ω̇` (rad/s²). Diffuse by
+    /// default: the first update is the per-sample solution nearest the start.
+    pub start_sigma: (f64, f64),
+    /// Samples at the start whose innovations do not enter the likelihood (it is
+    /// conditioned on them: the diffuse start's transient).
+    pub burn_in: usize,
+    /// Most samples used (the first ones of the record given).
+    pub max_samples: usize,
+}
+
+impl Default for SelfCalOptions {
+    fn default() -> Self {
+        Self {
+            iterations: 30,
+            filter_iterations: 3,
+            start_sigma: (1e3, 1e5),
+            burn_in: 20,
+            max_samples: 4000,
+        }
+    }
+}
+
+/// The result of [`self_calibrate`].
+#[derive(Clone, Debug)]
+pub struct SelfCalFit {
+    /// Position change per unit (order of [`ArrayLayout::units`]), m; their mean is zero.
+    pub shift: Vec<Vec3>,
+    /// 1-σ of each component of [`SelfCalFit::shift`], m.
+    pub shift_sigma: Vec<Vec3>,
+    /// Covariance of `[Δr_1 … Δr_U]` (`3U` square, rank `3U − 3`: the gauge).
+    pub covariance: DMatrix<f64>,
+    /// Fitted jerk density `q`, rad²/s⁵.
+    pub jerk: f64,
+    /// Fitted variance factor `λ` of the projected outputs (1 when the weights are the noise
+    /// and the model fits).
+    pub variance_factor: f64,
+    /// Scale of the fitted geometry about the nominal one (`1 + Σ ρ_u·Δr_u / Σ |ρ_u|²`, `ρ_u`
+    /// the nominal positions about their centroid), and its 1-σ.
+    pub scale: (f64, f64),
+    /// `−log L` per sample at the start and at the end.
+    pub cost: (f64, f64),
+    /// Samples used.
+    pub samples: usize,
+    /// Scoring iterations used.
+    pub iterations: usize,
+}
+
+/// The projection and the geometry (fixed across `β`).
+struct Geometry {
+    /// `Zᵀ diag(w)`, `m × N`.
+    zw: DMatrix<f64>,
+    dir: Vec<Vec3>,
+    base: Vec<Vec3>,
+    unit: Vec<usize>,
+    units: usize,
+    /// Zero-sum basis, `U × (U − 1)`.
+    basis: DMatrix<f64>,
+}
+
+/// The model at one `β`.
+struct Params {
+    g: Vec<Vec3>,
+    a: Vec<Mat3>,
+    /// The jerk density relative to the variance factor, `q̃ = q/λ`.
+    q: f64,
+}
+
+impl Geometry {
+    fn new(model: &ArrayModel, base: Vec<Vec3>) -> Result<Self, ArrayError> {
+        let n = model.dir.len();
+        let sw = DMatrix::from_fn(n, 3, |j, i| model.weight[j] * model.dir[j][i]);
+        let sts = sw.transpose() * &sw;
+        let inv = sts.try_inverse().ok_or_else(|| {
+            ArrayError::Degenerate("the sensitive directions do not span space".into())
+        })?;
+        let proj = DMatrix::identity(n, n) - &sw * inv * sw.transpose();
+        let eig = SymmetricEigen::new(proj);
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&i, &j| eig.eigenvalues[j].total_cmp(&eig.eigenvalues[i]));
+        let m = n - 3;
+        let zw = DMatrix::from_fn(m, n, |l, j| {
+            eig.eigenvectors[(j, order[l])] * model.weight[j]
+        });
+        let units = model.units;
+        Ok(Self {
+            zw,
+            dir: model.dir.clone(),
+            base,
+            unit: model.unit.clone(),
+            units,
+            basis: zero_sum_basis(units),
+        })
+    }
+
+    fn m(&self) -> usize {
+        self.zw.nrows()
+    }
+
+    /// Number of position coordinates `3(U − 1)`.
+    fn np(&self) -> usize {
+        3 * (self.units - 1)
+    }
+
+    fn shifts(&self, eta: &[f64]) -> Vec<Vec3> {
+        (0..self.units)
+            .map(|u| {
+                let mut s = Vec3::zeros();
+                for k in 0..self.units - 1 {
+                    for a in 0..3 {
+                        s[a] += self.basis[(u, k)] * eta[3 * k + a];
+                    }
+                }
+                s
+            })
+            .collect()
+    }
+
+    fn params(&self, beta: &[f64]) -> Params {
+        let np = self.np();
+        let shift = self.shifts(&beta[..np]);
+        let m = self.m();
+        let mut g = vec![Vec3::zeros(); m];
+        let mut a = vec![Mat3::zeros(); m];
+        for j in 0..self.dir.len() {
+            let r = self.base[j] + shift[self.unit[j]];
+            let c = r.cross(&self.dir[j]);
+            let q = quadratic_form(&r, &self.dir[j]);
+            for l in 0..m {
+                let z = self.zw[(l, j)];
+                g[l] += c * z;
+                a[l] += q * z;
+            }
+        }
+        Params {
+            g,
+            a,
+            q: beta[np].exp(),
+        }
+    }
+}
+
+/// An orthonormal basis (`U × (U−1)`) of the vectors of `R^U` with zero sum.
+fn zero_sum_basis(u: usize) -> DMatrix<f64> {
+    let c = DMatrix::from_fn(u, u, |i, j| f64::from(u8::from(i == j)) - 1.0 / u as f64);
+    let eig = SymmetricEigen::new(c);
+    let mut idx: Vec<usize> = (0..u).collect();
+    idx.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    DMatrix::from_fn(u, u - 1, |i, k| eig.eigenvectors[(i, idx[k])])
+}
+
+/// One filter's state.
+#[derive(Clone)]
+struct Filter {
+    x: Vector6<f64>,
+    p: Matrix6<f64>,
+}
+
+/// The innovation of one update (in units of the variance factor `λ`): `ν`, what `S̃ = H P̃⁻
+/// Hᵀ + I` is made of, `νᵀS̃⁻¹ν` and `log det S̃`.
+struct Innovation {
+    nu: DVector<f64>,
+    h: DMatrix<f64>,
+    prior_p: Matrix6<f64>,
+    quad: f64,
+    logdet: f64,
+}
+
+impl Innovation {
+    /// `S̃ = H P̃⁻ Hᵀ + I`.
+    fn s(&self) -> DMatrix<f64> {
+        let hp = &self.h * DMatrix::from_fn(6, 6, |i, k| self.prior_p[(i, k)]);
+        let mut s = hp * self.h.transpose();
+        for l in 0..s.nrows() {
+            s[(l, l)] += 1.0;
+        }
+        s
+    }
+}
+
+impl Filter {
+    /// Predicts over `dt` (unless `None`: the first sample) and updates with `z` by
+    /// `iterations` Gauss–Newton steps on the posterior, in information form (6 × 6 only;
+    /// covariances in units of `λ`): with `A = P̃⁻¹ + HᵀH`, the step is `A⁻¹Hᵀν`, `P̃⁺ = A⁻¹`,
+    /// `νᵀS̃⁻¹ν = νᵀν − νᵀHA⁻¹Hᵀν` (Woodbury) and `log det S̃ = log det P̃⁻ + log det A`.
+    fn step(
+        &mut self,
+        par: &Params,
+        z: &DVector<f64>,
+        dt: Option<f64>,
+        iterations: usize,
+    ) -> Option<Innovation> {
+        if let Some(dt) = dt {
+            let mut f = Matrix6::identity();
+            for i in 0..3 {
+                f[(i, 3 + i)] = dt;
+            }
+            let mut q = Matrix6::zeros();
+            for i in 0..3 {
+                q[(i, i)] = par.q * dt.powi(3) / 3.0;
+                q[(i, 3 + i)] = par.q * dt * dt / 2.0;
+                q[(3 + i, i)] = par.q * dt * dt / 2.0;
+                q[(3 + i, 3 + i)] = par.q * dt;
+            }
+            self.x = f * self.x;
+            self.p = f * self.p * f.transpose() + q;
+            self.p = (self.p + self.p.transpose()) * 0.5;
+        }
+        let m = par.g.len();
+        let pc = self.p.cholesky()?;
+        let pinv = pc.inverse();
+        let logdet_p: f64 = 2.0 * pc.l().diagonal().iter().map(|v| v.ln()).sum::<f64>();
+        let prior = self.x;
+        let mut xi = prior;
+        let mut last = None;
+        for _ in 0..iterations.max(1) {
+            let w = Vec3::new(xi[0], xi[1], xi[2]);
+            let wd = Vec3::new(xi[3], xi[4], xi[5]);
+            let mut h = DMatrix::zeros(m, 6);
+            let mut nu = DVector::zeros(m);
+            let dx = prior - xi;
+            let mut hth = Matrix6::zeros();
+            let mut htn = Vector6::zeros();
+            for l in 0..m {
+                let aw = par.a[l] * w;
+                let row = Vector6::new(
+                    2.0 * aw.x,
+                    2.0 * aw.y,
+                    2.0 * aw.z,
+                    par.g[l].x,
+                    par.g[l].y,
+                    par.g[l].z,
+                );
+                let v = z[l] - w.dot(&aw) - par.g[l].dot(&wd) - row.dot(&dx);
+                for c in 0..6 {
+                    h[(l, c)] = row[c];
+                }
+                nu[l] = v;
+                hth += row * row.transpose();
+                htn += row * v;
+            }
+            let a = pinv + hth;
+            let ac = a.cholesky()?;
+            let sol = ac.solve(&htn);
+            xi = prior + sol;
+            last = Some((h, nu, ac, htn, sol));
+        }
+        let (h, nu, ac, htn, sol) = last?;
+        let logdet_a: f64 = 2.0 * ac.l().diagonal().iter().map(|v| v.ln()).sum::<f64>();
+        let quad = nu.norm_squared() - htn.dot(&sol);
+        let logdet = logdet_p + logdet_a;
+        let prior_p = self.p;
+        let mut p = ac.inverse();
+        p = (p + p.transpose()) * 0.5;
+        self.p = p;
+        self.x = xi;
+        if !(quad.is_finite() && logdet.is_finite() && self.x.iter().all(|v| v.is_finite())) {
+            return None;
+        }
+        Some(Innovation {
+            nu,
+            h,
+            prior_p,
+            quad,
+            logdet,
+        })
+    }
+}
+
+/// The data of the fit.
+struct Problem<'a> {
+    geom: Geometry,
+    z: Vec<DVector<f64>>,
+    t: &'a [f64],
+    x0: Vector6<f64>,
+    p0: Matrix6<f64>,
+    iterations: usize,
+    burn_in: usize,
+}
+
+impl Problem<'_> {
+    fn dt(&self, n: usize) -> Option<f64> {
+        (n > 0).then(|| self.t[n] - self.t[n - 1])
+    }
+
+    fn start(&self) -> Filter {
+        Filter {
+            x: self.x0,
+            p: self.p0,
+        }
+    }
+
+    /// `(Σ νᵀS̃⁻¹ν, Σ log det S̃)` of the filter at `β`.
+    fn sums(&self, beta: &[f64]) -> Option<(f64, f64)> {
+        let par = self.geom.params(beta);
+        let mut f = self.start();
+        let (mut quad, mut logdet) = (0.0, 0.0);
+        for (n, z) in self.z.iter().enumerate() {
+            let e = f.step(&par, z, self.dt(n), self.iterations)?;
+            if n >= self.burn_in {
+                quad += e.quad;
+                logdet += e.logdet;
+            }
+        }
+        Some((quad, logdet))
+    }
+
+    /// The concentrated `−log L` from the sums: `½[nm(1 + log λ̂) + Σ log det S̃]`, `λ̂ =
+    /// Σ νᵀS̃⁻¹ν/(nm)`.
+    fn concentrated(&self, (quad, logdet): (f64, f64)) -> f64 {
+        let nm = self.counted() as f64;
+        0.5 * (nm * (1.0 + (quad / nm).ln()) + logdet)
+    }
+
+    /// The number of projected equations in the likelihood.
+    fn counted(&self) -> usize {
+        (self.z.len() - self.burn_in) * self.geom.m()
+    }
+
+    /// The concentrated `−log L(β)`.
+    fn cost(&self, beta: &[f64]) -> Option<f64> {
+        self.sums(beta).map(|s| self.concentrated(s))
+    }
+
+    /// The concentrated `−log L`, its gradient (central differences with steps `h`), the
+    /// profile Fisher information of the innovations and `λ̂`, from `2 dim β + 1` filters run
+    /// in lockstep. With `λ` as a parameter, `S = λS̃` and `ν` does not depend on it, so the
+    /// Fisher information of `(β, log λ)` is `I_ab = Σ[∂νᵀS̃⁻¹∂ν/λ + ½tr(S̃⁻¹∂S̃ S̃⁻¹∂S̃)]`,
+    /// `I_aλ = ½Σtr(S̃⁻¹∂_aS̃)`, `I_λλ = nm/2`; the profile information is its Schur
+    /// complement `I_ab − I_aλI_bλ/I_λλ`.
+    fn scored(&self, beta: &[f64], h: &[f64]) -> Option<(f64, DVector<f64>, DMatrix<f64>, f64)> {
+        let k = beta.len();
+        let mut pars = vec![self.geom.params(beta)];
+        for a in 0..k {
+            for sign in [1.0, -1.0] {
+                let mut b = beta.to_vec();
+                b[a] += sign * h[a];
+                pars.push(self.geom.params(&b));
+            }
+        }
+        let mut filters = vec![self.start(); pars.len()];
+        let mut sums = vec![(0.0, 0.0); pars.len()];
+        let mut info_nu: DMatrix<f64> = DMatrix::zeros(k, k);
+        let mut info_s: DMatrix<f64> = DMatrix::zeros(k, k);
+        let mut cross: DVector<f64> = DVector::zeros(k);
+        for (n, z) in self.z.iter().enumerate() {
+            let mut inn = Vec::with_capacity(pars.len());
+            for (i, (f, par)) in filters.iter_mut().zip(&pars).enumerate() {
+                let e = f.step(par, z, self.dt(n), self.iterations)?;
+                if n >= self.burn_in {
+                    sums[i].0 += e.quad;
+                    sums[i].1 += e.logdet;
+                }
+                inn.push(e);
+            }
+            if n < self.burn_in {
+                continue;
+            }
+            let ss: Vec<DMatrix<f64>> = inn.iter().map(Innovation::s).collect();
+            let sinv = ss[0].clone().cholesky()?.inverse();
+            let mut dnu = Vec::with_capacity(k);
+            let mut sinv_ds = Vec::with_capacity(k);
+            for a in 0..k {
+                let (p, mi) = (&inn[1 + 2 * a], &inn[2 + 2 * a]);
+                let s = 0.5 / h[a];
+                dnu.push((&p.nu - &mi.nu) * s);
+                sinv_ds.push(&sinv * ((&ss[1 + 2 * a] - &ss[2 + 2 * a]) * s));
+            }
+            let sinv_dnu: Vec<DVector<f64>> = dnu.iter().map(|d| &sinv * d).collect();
+            for a in 0..k {
+                cross[a] += 0.5 * sinv_ds[a].trace();
+                for b in 0..=a {
+                    let mut tr = 0.0;
+                    let (xa, xb) = (&sinv_ds[a], &sinv_ds[b]);
+                    for i in 0..xa.nrows() {
+                        for j in 0..xa.ncols() {
+                            tr += xa[(i, j)] * xb[(j, i)];
+                        }
+                    }
+                    let v = dnu[a].dot(&sinv_dnu[b]);
+                    info_nu[(a, b)] += v;
+                    info_s[(a, b)] += 0.5 * tr;
+                    if a != b {
+                        info_nu[(b, a)] += v;
+                        info_s[(b, a)] += 0.5 * tr;
+                    }
+                }
+            }
+        }
+        let nm = self.counted() as f64;
+        let lambda = sums[0].0 / nm;
+        let info = info_nu / lambda + info_s - &cross * cross.transpose() / (0.5 * nm);
+        let costs: Vec<f64> = sums.iter().map(|s| self.concentrated(*s)).collect();
+        let grad = DVector::from_fn(k, |a, _| (costs[1 + 2 * a] - costs[2 + 2 * a]) * 0.5 / h[a]);
+        Some((costs[0], grad, info, lambda))
+    }
+}
+
+fn filter_error() -> ArrayError {
+    ArrayError::Degenerate(
+        "the self-calibration filter failed (non-finite state or innovation covariance)".into(),
+    )
+}
+
+/// Self-calibrates the units' positions of `a` (statics applied, positions nominal) from the
+/// calibrated outputs `p` (module `timing`'s `ArrayModel::calibrate`) of a contiguous moving
+/// record at times `t`, with the start rates `start` (`Ω` per sample, e.g. the default
+/// estimator's on the nominal layout; `Ω̇` follows by least squares): the first sample starts
+/// the filter, all of them the jerk density and the variance factor. The model and the estimator are in
+/// the module doc.
+pub fn self_calibrate(
+    a: &ArrayLayout,
+    t: &[f64],
+    p: &[Vec<f64>],
+    start: &[Vec3],
+    opts: &SelfCalOptions,
+) -> Result<SelfCalFit, ArrayError> {
+    let model = ArrayModel::new(a, None)?;
+    let units = model.units;
+    if units < 3 {
+        return Err(ArrayError::Degenerate(format!(
+            "{units} units: the self-calibration needs at least three positions"
+        )));
+    }
+    if p.len() != t.len() || start.len() != t.len() {
+        return Err(ArrayError::Input(
+            "the self-calibration needs one time, output row and start state per sample".into(),
+        ));
+    }
+    let ns = t.len().min(opts.max_samples);
+    let geom = Geometry::new(
+        &model,
+        a.layout.sensors().iter().map(|s| s.position()).collect(),
+    )?;
+    let np = geom.np();
+    let m = geom.m();
+    if ns * m < 20 * (np + 1) || ns < 50 + opts.burn_in {
+        return Err(ArrayError::Input(format!(
+            "{ns} samples: too few for the self-calibration of {} parameters",
+            np + 1
+        )));
+    }
+    if p[..ns]
+        .iter()
+        .any(|r| r.len() != model.len() || r.iter().any(|v| !v.is_finite()))
+        || start[..ns].iter().any(|w| !w.iter().all(|v| v.is_finite()))
+    {
+        return Err(ArrayError::Input(
+            "the self-calibration needs finite outputs (one per sensor) and start states".into(),
+        ));
+    }
+    let t = &t[..ns];
+    if t.windows(2)
+        .any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+    {
+        return Err(ArrayError::Input(
+            "the self-calibration needs increasing times".into(),
+        ));
+    }
+    let z: Vec<DVector<f64>> = p[..ns]
+        .iter()
+        .map(|r| &geom.zw * DVector::from_column_slice(r))
+        .collect();
+    // Start values, from the start rates `Ω_n` with `Ω̇_n` by least squares per sample
+    // (nominal geometry): q = mean |ΔΩ̇|²/(3Δt) (white jerk: each axis's increment has
+    // variance qΔt), λ = the median squared projected residual per equation (robust to the
+    // start's wrong samples).
+    let mut beta = vec![0.0; np + 1];
+    let par0 = geom.params(&beta);
+    let gtg = par0
+        .g
+        .iter()
+        .fold(Mat3::zeros(), |acc, g| acc + g * g.transpose());
+    let gtg_inv = gtg.try_inverse().ok_or_else(|| {
+        ArrayError::Degenerate("the lever arms do not determine Ω̇ (GᵀG singular)".into())
+    })?;
+    let mut res2 = Vec::with_capacity(ns);
+    let accel: Vec<Vec3> = (0..ns)
+        .map(|n| {
+            let w = start[n];
+            let rhs: Vec<f64> = (0..m).map(|l| z[n][l] - w.dot(&(par0.a[l] * w))).collect();
+            let gr = (0..m).fold(Vec3::zeros(), |acc, l| acc + par0.g[l] * rhs[l]);
+            let d = gtg_inv * gr;
+            res2.push(
+                (0..m)
+                    .map(|l| (rhs[l] - par0.g[l].dot(&d)).powi(2))
+                    .sum::<f64>(),
+            );
+            d
+        })
+        .collect();
+    let dts: f64 = (t[ns - 1] - t[0]) / (ns - 1) as f64;
+    let q0 = accel
+        .windows(2)
+        .map(|w| (w[1] - w[0]).norm_squared())
+        .sum::<f64>()
+        / ((ns - 1) as f64 * 3.0 * dts);
+    res2.sort_by(f64::total_cmp);
+    let lam0 = res2[ns / 2] / (m - 3) as f64;
+    let lam0 = lam0.max(1e-12);
+    beta[np] = (q0 / lam0).max(1e-12).ln();
+    let (s_w, s_d) = opts.start_sigma;
+    let (w0, d0) = (start[0], accel[0]);
+    let prob = Problem {
+        geom,
+        z,
+        t,
+        x0: Vector6::new(w0.x, w0.y, w0.z, d0.x, d0.y, d0.z),
+        p0: Matrix6::from_diagonal(&Vector6::new(
+            s_w * s_w,
+            s_w * s_w,
+            s_w * s_w,
+            s_d * s_d,
+            s_d * s_d,
+            s_d * s_d,
+        )),
+        iterations: opts.filter_iterations,
+        burn_in: opts.burn_in,
+    };
+    // Steps of the central differences: 1 µm for positions (the array spans tens of mm; the
+    // 1-σ are tens of µm and more), 10⁻⁴ in log q̃.
+    let mut h = vec![1e-6; np + 1];
+    h[np] = 1e-4;
+    let start_cost = prob.cost(&beta).ok_or_else(filter_error)?;
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    let (mut cost, mut grad, mut info, mut lam) =
+        prob.scored(&beta, &h).ok_or_else(filter_error)?;
+    for it in 0..opts.iterations {
+        iterations = it + 1;
+        let mut accepted = None;
+        for _ in 0..12 {
+            let mut a = info.clone();
+            for i in 0..a.nrows() {
+                a[(i, i)] += lambda * info[(i, i)].max(1e-300);
+            }
+            let Some(step) = a.cholesky().map(|c| c.solve(&(-&grad))) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let cand: Vec<f64> = beta.iter().zip(step.iter()).map(|(b, s)| b + s).collect();
+            match prob.cost(&cand) {
+                Some(c1) if c1 < cost => {
+                    accepted = Some((cand, c1, step));
+                    lambda = (lambda * 0.3).max(1e-9);
+                    break;
+                }
+                _ => lambda *= 10.0,
+            }
+        }
+        let Some((cand, c1, step)) = accepted else {
+            break;
+        };
+        let decrease = cost - c1;
+        beta = cand;
+        // Converged when the decrease and the predicted one (½ stepᵀ I step) are far below
+        // one unit of log-likelihood (the 1-σ of the parameters are at a change of ½: a
+        // change of 10⁻³ is a step of 0.04σ).
+        let predicted = 0.5 * step.dot(&(&info * &step));
+        (cost, grad, info, lam) = prob.scored(&beta, &h).ok_or_else(filter_error)?;
+        if predicted < 1e-3 && decrease < 1e-3 {
+            break;
+        }
+    }
+    let cov_b = info.clone().try_inverse().ok_or_else(|| {
+        ArrayError::Degenerate(
+            "the motion does not determine the positions (singular Fisher information)".into(),
+        )
+    })?;
+    let geom = &prob.geom;
+    let shift = geom.shifts(&beta[..np]);
+    // Δr = B η (per component): the covariance of all 3U shifts.
+    let mut map = DMatrix::zeros(3 * units, np);
+    for u in 0..units {
+        for k in 0..units - 1 {
+            for c in 0..3 {
+                map[(3 * u + c, 3 * k + c)] = geom.basis[(u, k)];
+            }
+        }
+    }
+    let cov_eta = cov_b.view((0, 0), (np, np)).into_owned();
+    let cov = &map * cov_eta * map.transpose();
+    let sd = |i: usize| cov[(i, i)].max(0.0).sqrt();
+    // Scale: least-squares c − 1 = Σ ρ·Δr / Σ|ρ|² over the units (a linear functional).
+    let unit_pos: Vec<Vec3> = (0..units)
+        .map(|u| {
+            let j = (0..geom.unit.len())
+                .find(|&j| geom.unit[j] == u)
+                .expect("every unit has a sensor");
+            geom.base[j]
+        })
+        .collect();
+    let centroid = unit_pos.iter().sum::<Vec3>() / units as f64;
+    let rho: Vec<Vec3> = unit_pos.iter().map(|r| r - centroid).collect();
+    let norm2: f64 = rho.iter().map(Vec3::norm_squared).sum();
+    let l = DVector::from_fn(3 * units, |i, _| rho[i / 3][i % 3] / norm2);
+    let scale = 1.0 + (0..units).map(|u| rho[u].dot(&shift[u])).sum::<f64>() / norm2;
+    let scale_sd = (l.transpose() * &cov * &l)[0].max(0.0).sqrt();
+    Ok(SelfCalFit {
+        shift_sigma: (0..units)
+            .map(|u| Vec3::new(sd(3 * u), sd(3 * u + 1), sd(3 * u + 2)))
+            .collect(),
+        shift,
+        covariance: cov,
+        jerk: beta[np].exp() * lam,
+        variance_factor: lam,
+        scale: (scale, scale_sd),
+        cost: (start_cost / ns as f64, cost / ns as f64),
+        samples: ns,
+        iterations,
+    })
+}
+
+/// The self-calibration of a record's moving part (the samples after the last still
+/// interval of `still`, at most [`SelfCalOptions::max_samples`]) on the layout `a` (statics
+/// applied): the start trajectory from the default estimator on `a` (module `estimator`),
+/// then [`self_calibrate`]; returns the layout with the positions moved, and the fit.
+pub fn self_calibration(
+    a: &ArrayLayout,
+    t: &[f64],
+    rows: &[Vec<f64>],
+    still: &[(usize, usize)],
+    opts: &SelfCalOptions,
+) -> Result<(ArrayLayout, SelfCalFit), ArrayError> {
+    use crate::estimator::{RecordOptions, Timing, reconstruct_record};
+    let from = still.last().map_or(0, |&(_, b)| b).min(t.len());
+    let to = t.len().min(from + opts.max_samples);
+    if to - from < 100 {
+        return Err(ArrayError::Input(format!(
+            "{} moving samples after the last still pose: too few for the self-calibration",
+            to - from
+        )));
+    }
+    let (t, rows) = (&t[from..to], &rows[from..to]);
+    let base = reconstruct_record(a, t, rows, &Timing::None, &RecordOptions::default())?;
+    let start: Vec<Vec3> = base.motion.iter().map(|m| m.ang_rate).collect();
+    let model = ArrayModel::new(a, None)?;
+    let p: Vec<Vec<f64>> = rows.iter().map(|y| model.calibrate(y)).collect();
+    let fit = self_calibrate(a, t, &p, &start, opts)?;
+    Ok((apply_self_calibration(a, &fit)?, fit))
+}
+
+/// The layout with the self-calibrated position changes applied to every sensor of each unit.
+pub fn apply_self_calibration(
+    a: &ArrayLayout,
+    fit: &SelfCalFit,
+) -> Result<ArrayLayout, ArrayError> {
+    let unit = a.unit_index();
+    let sensors: Vec<kinematics::Sensor> = a
+        .layout
+        .sensors()
+        .iter()
+        .enumerate()
+        .map(|(j, s)| {
+            kinematics::Sensor::with_errors(
+                s.name(),
+                s.position() + fit.shift[unit[j]],
+                s.direction(),
+                s.bias(),
+                s.scale(),
+            )
+            .map_err(|e| ArrayError::Degenerate(e.to_string()))
+        })
+        .collect::<Result<_, _>>()?;
+    let mut out = a.clone();
+    out.layout =
+        kinematics::Layout::new(sensors).map_err(|e| ArrayError::Degenerate(e.to_string()))?;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::sim;
+
+    /// A simulated MIMU4444BT-like array (true gains given, 1-mm position errors, no clocks,
+    /// noise 0.03 m/s²) tumbling at up to 300 rad/s², 500 samples at 200 Hz: the positions
+    /// are recovered within the reported covariance: χ² of the 21 gauge-free errors below
+    /// 46.8 (`χ²_21` at 10⁻³), and the variance factor near 1 (the weights are the noise; its
+    /// sampling 1-σ is `√(2/(480·21))` = 0.014, the process model's misfit adds to it). The
+    /// Monte Carlo over many draws is `cargo xtask mc-array --selfcal N`.
+    #[test]
+    fn positions_are_recovered_without_a_reference() {
+        let seed = sim::seed();
+        let d = sim::selfcal_draw(seed, 500, 0.005).unwrap();
+        eprintln!("seed {seed}: {d:?}");
+        assert!(
+            d.chi2.0 < 46.8,
+            "χ² {} of {} (seed {seed})",
+            d.chi2.0,
+            d.chi2.1
+        );
+        assert_eq!(d.chi2.1, 21);
+        assert!(
+            (0.8..1.25).contains(&d.variance_factor),
+            "variance factor {} (seed {seed})",
+            d.variance_factor
+        );
+    }
+}

@@ -1,0 +1,256 @@
+//! `cargo xtask mc-array [--draws N] [--seed S] [--samples N]`: the Monte Carlo of the array's
+//! dynamic fit (`arrays::dynamic`) on simulated MIMU4444BT-like arrays (`arrays::sim`), with
+//! and without the units' clocks: per parameter group (positions, reference rotation, delay)
+//! the mean z², the share within 1σ and the pooled χ² per degree of freedom, the χ² of all
+//! parameters with the full reported covariance, and the draws the fit flags as poorly
+//! determined. Exits non-zero when a statistic is outside its bound (below).
+//!
+//! # The bounds
+//! With the reported covariance right and the errors Gaussian, a draw's χ² of a group with its
+//! block of the covariance is `χ²_k` (`k` its rank: 21 positions after the gauge, 3 rotation, 1
+//! delay; 25 for all), and the pooled χ² of `D` independent draws is `χ²_{Dk}`: whatever the
+//! correlations between the parameters, `χ²/ν` has mean 1 and its quantiles are known
+//! (Wilson–Hilferty). The check asks that the reported 1-σ be right to 5 % (χ²/ν within
+//! [0.9, 1.1]: the fit is linearised, the timing and delay models first order) up to the
+//! sampling of `χ²_ν` at a two-sided probability of 10⁻³ (`z = 3.29`): χ²/ν in
+//! `[0.9 q_ν(−3.29), 1.1 q_ν(+3.29)]`; for 200 draws [0.86, 1.15] for the positions (ν = 4200),
+//! [0.77, 1.29] for the rotation (600) and [0.61, 1.50] for the delay (200).
+//! The share within 1σ is 0.6827 for a normal z; the z's of one draw may be correlated, so its
+//! sampling variance is at most `p(1 − p)/D` (fully correlated within a draw): the bound is
+//! `0.6827 ± (0.024 + 3.29 √(p(1 − p)/D))`, the 0.024 being what a 5 % error of the 1-σ moves it.
+//! The mean z² is printed, not bounded (its sampling spread depends on the correlations; the
+//! group χ² is the test of the same thing). At most `1 + D/50` draws may be flagged (the
+//! rate seen is one in 400: with `D = 200` six or more flagged has probability 10⁻⁴), and a
+//! draw the fit refuses fails the check.
+
+use anyhow::{Context, Result, bail};
+use arrays::sim::{self, DYNAMIC_GROUPS, DynamicSummary};
+
+/// The standard normal quantile of a two-sided probability of 10⁻³.
+const Z: f64 = 3.29;
+/// The relative error allowed in the reported variances (χ²/ν within `1 ± TOL`).
+const TOL: f64 = 0.1;
+/// `P(|z| ≤ 1)` of a standard normal.
+const WITHIN: f64 = 0.682_689_5;
+
+struct Args {
+    draws: usize,
+    seed: u64,
+    samples: usize,
+    selfcal: usize,
+}
+
+fn parse(args: &[String]) -> Result<Args> {
+    let (mut draws, mut seed, mut samples, mut selfcal) = (200usize, 1u64, 400usize, 0usize);
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        let v = it.next().with_context(|| format!("{a} needs a value"))?;
+        match a.as_str() {
+            "--draws" => draws = v.parse().context("--draws")?,
+            "--seed" => seed = v.parse().context("--seed")?,
+            "--samples" => samples = v.parse().context("--samples")?,
+            "--selfcal" => selfcal = v.parse().context("--selfcal")?,
+            other => bail!("unknown argument {other} (use --draws, --seed, --samples, --selfcal)"),
+        }
+    }
+    if draws < 20 || samples < 100 || (selfcal > 0 && selfcal < 10) {
+        bail!(
+            "need --draws ≥ 20 (the χ² bounds assume ν ≥ 20), --samples ≥ 100 and --selfcal 0 \
+             or ≥ 10"
+        );
+    }
+    Ok(Args {
+        draws,
+        seed,
+        samples,
+        selfcal,
+    })
+}
+
+/// The bound of χ²/ν with `nu` degrees of freedom.
+fn chi2_bounds(nu: usize) -> (f64, f64) {
+    (
+        (1.0 - TOL) * sim::chi2_ratio_quantile(nu, -Z),
+        (1.0 + TOL) * sim::chi2_ratio_quantile(nu, Z),
+    )
+}
+
+/// Prints one case and returns its failed checks.
+fn report(mc: &DynamicSummary, samples: usize) -> Vec<String> {
+    let counted = mc.draws - mc.flagged.len() - mc.failed.len();
+    println!(
+        "\n## {} draws from seed {}, {} samples each, clocks {}: {counted} counted",
+        mc.draws,
+        mc.seed,
+        samples,
+        if mc.clocks {
+            "simulated and given"
+        } else {
+            "none"
+        }
+    );
+    println!(
+        "\n| group | mean z² | within 1σ (bound) | χ²/ν | ν | bound of χ²/ν | largest abs(z) |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    let mut bad = Vec::new();
+    // A 1-σ off by TOL/2 moves the share by 2φ(1)·TOL/2 (φ(1) = 0.242).
+    let half = 2.0 * 0.242 * TOL / 2.0 + Z * (WITHIN * (1.0 - WITHIN) / counted as f64).sqrt();
+    for (name, g) in DYNAMIC_GROUPS.iter().zip(&mc.groups) {
+        let r = g.chi2 / g.dof.max(1) as f64;
+        let (lo, hi) = chi2_bounds(g.dof);
+        println!(
+            "| {name} | {:.3} | {:.1} % ({:.1}–{:.1} %) | {r:.3} | {} | {lo:.3}–{hi:.3} | {:.2} |",
+            g.mean_z2,
+            100.0 * g.within,
+            100.0 * (WITHIN - half),
+            100.0 * (WITHIN + half),
+            g.dof,
+            g.max_z
+        );
+        if !(lo..=hi).contains(&r) {
+            bad.push(format!("{name}: χ²/ν {r:.3} outside [{lo:.3}, {hi:.3}]"));
+        }
+        if (g.within - WITHIN).abs() > half {
+            bad.push(format!(
+                "{name}: {:.1} % within 1σ, outside {:.1} ± {:.1} %",
+                100.0 * g.within,
+                100.0 * WITHIN,
+                100.0 * half
+            ));
+        }
+    }
+    let r = mc.chi2.0 / mc.chi2.1.max(1) as f64;
+    let (lo, hi) = chi2_bounds(mc.chi2.1);
+    println!(
+        "| all (full covariance) | | | {r:.3} | {} | {lo:.3}–{hi:.3} | |",
+        mc.chi2.1
+    );
+    if !(lo..=hi).contains(&r) {
+        bad.push(format!("all: χ²/ν {r:.3} outside [{lo:.3}, {hi:.3}]"));
+    }
+    println!(
+        "\nLargest χ² of one draw: {:.1} (seed {}; 25 degrees of freedom).",
+        mc.worst.0, mc.worst.1
+    );
+    println!(
+        "Flagged as poorly determined (reported rotation 1-σ above 0.1°): {} {:?} (at most {}).",
+        mc.flagged.len(),
+        mc.flagged,
+        1 + mc.draws / 50
+    );
+    if mc.flagged.len() > 1 + mc.draws / 50 {
+        bad.push(format!("{} draws flagged", mc.flagged.len()));
+    }
+    for (s, e) in &mc.failed {
+        println!("Refused by the fit: seed {s}: {e}");
+        bad.push(format!("seed {s} refused: {e}"));
+    }
+    bad
+}
+
+/// Runs the Monte Carlo with its command-line arguments.
+pub fn run(args: &[String]) -> Result<()> {
+    let Args {
+        draws,
+        seed,
+        samples,
+        selfcal,
+    } = parse(args)?;
+    println!(
+        "# Monte Carlo of the dynamic fit (arrays::dynamic) on simulated MIMU4444BT-like arrays"
+    );
+    let mut bad = Vec::new();
+    for clocks in [false, true] {
+        let mc = sim::dynamic_monte_carlo(seed, draws, samples, clocks);
+        for b in report(&mc, samples) {
+            bad.push(format!("clocks {clocks}: {b}"));
+        }
+    }
+    if selfcal > 0 {
+        bad.extend(self_calibration(seed, selfcal));
+    }
+    if bad.is_empty() {
+        println!("\nAll statistics within their bounds.");
+        Ok(())
+    } else {
+        bail!(
+            "the reported 1-σ do not describe the scatter:\n  {}",
+            bad.join("\n  ")
+        )
+    }
+}
+
+/// The self-calibration's Monte Carlo (`arrays::selfcal`, `sim::selfcal_draw`: no clocks, 500
+/// samples at 200 Hz): the pooled χ² of the 21 gauge-free position errors per draw with the
+/// reported covariance, bounded as the dynamic fit's; the share within 1σ; the scale's z.
+fn self_calibration(seed: u64, draws: usize) -> Vec<String> {
+    let mut bad = Vec::new();
+    let (mut chi2, mut nu, mut z2, mut within, mut nz) = (0.0, 0usize, 0.0, 0usize, 0usize);
+    let (mut scale2, mut lam, mut counted) = (0.0, 0.0, 0usize);
+    for d in 0..draws as u64 {
+        let s = seed.wrapping_add(d);
+        match sim::selfcal_draw(s, 500, 0.005) {
+            Ok(x) => {
+                chi2 += x.chi2.0;
+                nu += x.chi2.1;
+                for v in &x.z {
+                    z2 += v * v;
+                    within += usize::from(v.abs() <= 1.0);
+                    nz += 1;
+                }
+                scale2 += x.scale_z * x.scale_z;
+                lam += x.variance_factor;
+                counted += 1;
+                eprintln!(
+                    "self-calibration seed {s}: χ² {:.1} ({}), scale z {:+.2}, variance factor \
+                     {:.3}",
+                    x.chi2.0, x.chi2.1, x.scale_z, x.variance_factor
+                );
+            }
+            Err(e) => bad.push(format!("self-calibration seed {s} refused: {e}")),
+        }
+    }
+    let r = chi2 / nu.max(1) as f64;
+    let (lo, hi) = chi2_bounds(nu);
+    let share = within as f64 / nz.max(1) as f64;
+    let half =
+        2.0 * 0.242 * TOL / 2.0 + Z * (WITHIN * (1.0 - WITHIN) / counted.max(1) as f64).sqrt();
+    println!(
+        "\n## Self-calibration without a reference (arrays::selfcal): {counted} of {draws} draws \
+         from seed {seed}, 500 samples at 200 Hz, no clocks\n"
+    );
+    println!("| group | mean z² | within 1σ (bound) | χ²/ν | ν | bound of χ²/ν |");
+    println!("|---|---|---|---|---|---|");
+    println!(
+        "| positions | {:.3} | {:.1} % ({:.1}–{:.1} %) | {r:.3} | {nu} | {lo:.3}–{hi:.3} |",
+        z2 / nz.max(1) as f64,
+        100.0 * share,
+        100.0 * (WITHIN - half),
+        100.0 * (WITHIN + half)
+    );
+    let s2 = scale2 / counted.max(1) as f64;
+    let (slo, shi) = chi2_bounds(counted);
+    println!("| scale (one per draw) | {s2:.3} | | {s2:.3} | {counted} | {slo:.3}–{shi:.3} |");
+    println!(
+        "\nMean variance factor {:.3} (1 when the weights are the noise and the model fits).",
+        lam / counted.max(1) as f64
+    );
+    if !(lo..=hi).contains(&r) {
+        bad.push(format!(
+            "self-calibration: χ²/ν {r:.3} outside [{lo:.3}, {hi:.3}]"
+        ));
+    }
+    if (share - WITHIN).abs() > half {
+        bad.push(format!(
+            "self-calibration: {:.1} % within 1σ",
+            100.0 * share
+        ));
+    }
+    if !(slo..=shi).contains(&s2) {
+        bad.push(format!(
+            "self-calibration: scale mean z² {s2:.3} outside [{slo:.3}, {shi:.3}]"
+        ));
+    }
+    bad
+}
