@@ -187,7 +187,7 @@ pub fn run(args: &[String]) -> Result<()> {
 fn self_calibration(seed: u64, draws: usize) -> Vec<String> {
     let mut bad = Vec::new();
     let (mut chi2, mut nu, mut z2, mut within, mut nz) = (0.0, 0usize, 0.0, 0usize, 0usize);
-    let (mut scale2, mut lam, mut counted) = (0.0, 0.0, 0usize);
+    let (mut scale1, mut scale2, mut lam, mut counted) = (0.0, 0.0, 0.0, 0usize);
     for d in 0..draws as u64 {
         let s = seed.wrapping_add(d);
         match sim::selfcal_draw(s, 500, 0.005) {
@@ -199,6 +199,7 @@ fn self_calibration(seed: u64, draws: usize) -> Vec<String> {
                     within += usize::from(v.abs() <= 1.0);
                     nz += 1;
                 }
+                scale1 += x.scale_z;
                 scale2 += x.scale_z * x.scale_z;
                 lam += x.variance_factor;
                 counted += 1;
@@ -232,10 +233,19 @@ fn self_calibration(seed: u64, draws: usize) -> Vec<String> {
     let s2 = scale2 / counted.max(1) as f64;
     let (slo, shi) = chi2_bounds(counted);
     println!("| scale (one per draw) | {s2:.3} | | {s2:.3} | {counted} | {slo:.3}–{shi:.3} |");
+    // The scale's mean z: a bias shows there first (sampling 1-σ 1/√D).
+    let s1 = scale1 / counted.max(1) as f64;
+    let s1_bound = Z / (counted.max(1) as f64).sqrt();
     println!(
-        "\nMean variance factor {:.3} (1 when the weights are the noise and the model fits).",
+        "\nMean z of the scale {s1:+.3} (bound ±{s1_bound:.3}); mean variance factor {:.3} (1 \
+         when the weights are the noise and the model fits).",
         lam / counted.max(1) as f64
     );
+    if s1.abs() > s1_bound {
+        bad.push(format!(
+            "self-calibration: the scale's mean z {s1:+.3} beyond ±{s1_bound:.3} (a bias)"
+        ));
+    }
     if !(lo..=hi).contains(&r) {
         bad.push(format!(
             "self-calibration: χ²/ν {r:.3} outside [{lo:.3}, {hi:.3}]"

@@ -610,7 +610,7 @@ fn selfcal_rows(
         },
     )?;
     let dynamic = with_gyro.dynamic.as_ref().context("the dynamic fit ran")?;
-    let own = |timing: bool| {
+    let own = |timing: bool, fix_scale: bool| {
         calibrate_array(
             &imp.layout,
             t,
@@ -620,54 +620,35 @@ fn selfcal_rows(
                 until: Some(until),
                 timing,
                 self_calibrate: true,
+                selfcal_options: arrays::selfcal::SelfCalOptions {
+                    fix_scale,
+                    ..Default::default()
+                },
                 ..CalibrateOptions::default()
             },
         )
     };
-    let plain = own(false)?;
-    let timed = own(true)?;
-    let fit = plain.selfcal.as_ref().context("the self-calibration ran")?;
-    for n in &timed.notes {
+    let plain = own(false, false)?;
+    let timed = own(true, false)?;
+    let shape = own(false, true)?;
+    let shape_timed = own(true, true)?;
+    for n in timed.notes.iter().chain(shape_timed.notes.iter().skip(2)) {
         println!("- {n}");
     }
-    let mm = |v: &Vec3| format!("({:+.2}, {:+.2}, {:+.2})", v.x * 1e3, v.y * 1e3, v.z * 1e3);
-    let mut d2 = 0.0;
-    for (u, ((a, s), b)) in fit
-        .shift
-        .iter()
-        .zip(&fit.shift_sigma)
-        .zip(&dynamic.shift)
-        .enumerate()
-    {
-        d2 += (a - b).norm_squared();
-        println!(
-            "- imu{}: self-calibrated {} ± {:.3} mm, gyro-referenced {} mm",
-            u + 1,
-            mm(a),
-            s.max() * 1e3,
-            mm(b)
-        );
+    for (what, cal) in [("free scale", &plain), ("scale held", &shape)] {
+        let fit = cal.selfcal.as_ref().context("the self-calibration ran")?;
+        selfcal_positions(what, fit, dynamic);
     }
-    println!(
-        "- RMS difference per component {:.3} mm; self-calibrated scale {:.4} ± {:.4}, jerk \
-         density {:.3e} rad²/s⁵, variance factor {:.1}, {} samples, {} iterations",
-        (d2 / (3 * fit.shift.len()) as f64).sqrt() * 1e3,
-        fit.scale.0,
-        fit.scale.1,
-        fit.jerk,
-        fit.variance_factor,
-        fit.samples,
-        fit.iterations
-    );
     println!(
         "\n| model of the array | reference fit | n (abs(Ω) > 5) | median abs(ΔΩ) rad/s | 90 % | \
          relative | sign |\n|---|---|---|---|---|---|---|"
     );
-    let clocks = timed
-        .clocks
-        .as_ref()
-        .map(|c| Timing::Clocks(c.clocks.clone()))
-        .unwrap_or(Timing::None);
+    let clocks = |c: &arrays::calibrate::ArrayCalibration| {
+        c.clocks
+            .as_ref()
+            .map(|c| Timing::Clocks(c.clocks.clone()))
+            .unwrap_or(Timing::None)
+    };
     let rows = [
         (
             "static + gyro-referenced dynamic fit (positions only used)",
@@ -682,11 +663,73 @@ fn selfcal_rows(
         (
             "static + self-calibrated positions + clocks from the accelerometers alone",
             &timed.layout,
-            clocks,
+            clocks(&timed),
+        ),
+        (
+            "static + self-calibrated shape, scale held (no reference)",
+            &shape.layout,
+            Timing::None,
+        ),
+        (
+            "static + self-calibrated shape, scale held + clocks from the accelerometers alone",
+            &shape_timed.layout,
+            clocks(&shape_timed),
         ),
     ];
+    selfcal_table(imp, from, opts, &rows)
+}
+
+/// The self-calibrated position changes against the gyro-referenced ones.
+fn selfcal_positions(
+    what: &str,
+    fit: &arrays::selfcal::SelfCalFit,
+    dynamic: &arrays::dynamic::DynamicFit,
+) {
+    let mm = |v: &Vec3| format!("({:+.2}, {:+.2}, {:+.2})", v.x * 1e3, v.y * 1e3, v.z * 1e3);
+    let mut d2 = 0.0;
+    for (u, ((a, s), b)) in fit
+        .shift
+        .iter()
+        .zip(&fit.shift_sigma)
+        .zip(&dynamic.shift)
+        .enumerate()
+    {
+        d2 += (a - b).norm_squared();
+        println!(
+            "- imu{} ({what}): self-calibrated {} ± {:.3} mm, gyro-referenced {} mm",
+            u + 1,
+            mm(a),
+            s.max() * 1e3,
+            mm(b)
+        );
+    }
+    println!(
+        "- {what}: RMS difference per component {:.3} mm; self-calibrated scale {:.4} ± {:.4}, \
+         jerk density {:.3e} rad²/s⁵, variance factor {:.1}, {} samples, {} iterations",
+        (d2 / (3 * fit.shift.len()) as f64).sqrt() * 1e3,
+        fit.scale.0,
+        fit.scale.1,
+        fit.jerk,
+        fit.variance_factor,
+        fit.samples,
+        fit.iterations
+    );
+}
+
+/// The held-out rows of `--selfcal`.
+fn selfcal_table(
+    imp: &arrays::import::Imported,
+    from: f64,
+    opts: &RecordOptions,
+    rows: &[(&str, &arrays::layout::ArrayLayout, Timing)],
+) -> Result<()> {
+    let t = &imp.t;
+    let reference = imp
+        .reference
+        .as_ref()
+        .context("the import has a reference")?;
     for (label, layout, timing) in rows {
-        let rr = reconstruct_record(layout, t, &imp.rows, &timing, opts)?;
+        let rr = reconstruct_record(layout, t, &imp.rows, timing, opts)?;
         let est: Vec<(f64, Vec3, Vec3)> = t
             .iter()
             .zip(&rr.motion)

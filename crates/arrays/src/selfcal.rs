@@ -30,35 +30,55 @@
 //! `x_{n+1} = F x_n + w_n`, `F = [[I, Δt I], [0, I]]`, `Q = q [[Δt³/3, Δt²/2], [Δt²/2, Δt]] ⊗ I₃`.
 //!
 //! # The estimator
-//! The parameters `β = (η, log q, log λ)` (`η` the zero-sum coordinates of `Δr`) maximise the
-//! innovation likelihood of the iterated extended Kalman filter (prediction-error method):
+//! The parameters `β = (η, log q̃)` (`η` the zero-sum coordinates of `Δr`, `q̃ = q/λ`)
+//! maximise the innovation likelihood of the iterated extended Kalman filter (prediction-error
+//! method). With every covariance in units of `λ` (`P̃ = P/λ`, `S̃ = S/λ`, as
+//! `recon::kalman` does when the noise is unknown) the filter does not depend on `λ`, which
+//! is then concentrated out in closed form:
 //!
 //! ```text
-//! −log L(β) = ½ Σ_n [ν_nᵀ S_n⁻¹ ν_n + log det S_n] + const,
-//! ν_n = z_n − h(x_n^i) − H_n (x_n⁻ − x_n^i),   S_n = H_n P_n⁻ H_nᵀ + λ I,
+//! −log L(β, λ) = ½ Σ_n [ν_nᵀ S̃_n⁻¹ ν_n / λ + m log λ + log det S̃_n] + const,
+//! λ̂ = Σ_n ν_nᵀ S̃_n⁻¹ ν_n / (n m),   −log L_c(β) = ½ [n m (1 + log λ̂) + Σ_n log det S̃_n],
+//! ν_n = z_n − h(x_n^i) − H_n (x_n⁻ − x_n^i),   S̃_n = H_n P̃_n⁻ H_nᵀ + I,
 //! ```
 //!
 //! `H_n = [2(A_ℓΩ)ᵀ, G_ℓᵀ]` at the last iterate `x^i` of a fixed number of Gauss–Newton
-//! updates ([`SelfCalOptions::filter_iterations`]; fixed so that `−log L` is a smooth function
-//! of `β`). The filter starts from the first sample of a given trajectory (the per-sample
-//! solution on the nominal layout) with the covariance [`SelfCalOptions::start_sigma`].
-//! It is minimised by Fisher scoring with Levenberg–Marquardt damping: the gradient by
-//! central differences of `−log L`, the Fisher information of the Gaussian innovations
+//! updates ([`SelfCalOptions::filter_iterations`]; fixed so that `−log L_c` is a smooth
+//! function of `β`), done in information form (6 × 6: `A = P̃⁻¹ + HᵀH`, `νᵀS̃⁻¹ν = νᵀν −
+//! νᵀHA⁻¹Hᵀν`, `log det S̃ = log det P̃⁻ + log det A`). The filter starts diffuse at the first
+//! sample of a given rate trajectory (the default estimator's on the nominal layout: it
+//! gives the branch and the sign), and the likelihood is conditioned on the first
+//! [`SelfCalOptions::burn_in`] samples. It is minimised by Fisher scoring with
+//! Levenberg–Marquardt damping: the gradient by central differences of `−log L_c`, and the
+//! profile Fisher information of the Gaussian innovations — with `λ` as a parameter (`S =
+//! λS̃`, `ν` independent of it)
 //!
 //! ```text
-//! I_ab = Σ_n [∂_aνᵀ S⁻¹ ∂_bν + ½ tr(S⁻¹ ∂_aS S⁻¹ ∂_bS)]
+//! I_ab = Σ_n [∂_aνᵀ S̃⁻¹ ∂_bν / λ + ½ tr(S̃⁻¹ ∂_aS̃ S̃⁻¹ ∂_bS̃)],  I_aλ = ½ Σ_n tr(S̃⁻¹ ∂_aS̃),
+//! I_λλ = n m / 2,   I_c = I_ββ − I_βλ I_λβ / I_λλ,
 //! ```
 //!
-//! with the sensitivities `∂ν`, `∂S` by central differences of `2 dim β` filters run in lockstep
-//! with the nominal one (no derivative of the data: only of the model in `β`).
+//! with the sensitivities `∂ν`, `∂S̃` by central differences of `2 dim β` filters run in
+//! lockstep with the nominal one (derivatives of the model in `β` only, none of the data).
+//! Concentrating `λ` matters: with `λ` a parameter, scoring moves `log λ` by at most one per
+//! iteration from a far start (the misfit of the nominal positions is thousands of times the
+//! noise on a fast simulated motion).
 //!
 //! # Uncertainties
-//! `Cov(β) = I⁻¹` at the optimum, mapped to `Δr`. The innovations are white and Gaussian only
+//! `Cov(β) = I_c⁻¹` at the optimum, mapped to `Δr`. The innovations are white and Gaussian only
 //! when the process model holds; a smooth simulated motion is not a white-jerk process, and a
 //! real array's misfit is correlated from sample to sample, so there the 1-σ are those of the
 //! model, checked against a Monte Carlo on simulated arrays in the tests.
 //! [`SelfCalFit::scale`] summarises the weak direction: the least-squares scale factor of the
 //! fitted geometry about the nominal one.
+//!
+//! # Limits
+//! The model has no sampling-time offsets: `calibrate_array` self-calibrates first and then
+//! estimates the units' clocks on the self-calibrated layout (as it does on the layout of a
+//! first dynamic fit when there is a reference), so on a real array the timing misfit enters
+//! the positions. The per-triad rotations stay those of the static fit. The scale is only as
+//! well determined as the motion obeys the white-jerk model at the sampling rate: at 62.5 Hz
+//! with hand motion above the Nyquist frequency it may be weak.
 
 use kinematics::{Mat3, Vec3, quadratic_form};
 use nalgebra::{DMatrix, DVector, Matrix6, SymmetricEigen, Vector6};
@@ -83,16 +103,21 @@ pub struct SelfCalOptions {
     pub burn_in: usize,
     /// Most samples used (the first ones of the record given).
     pub max_samples: usize,
+    /// Hold the array's scale at the nominal one (`Σ ρ_u·Δr_u = 0`, `ρ_u` the nominal positions
+    /// about their centroid): then only the shape is fitted, which the per-sample model
+    /// determines without the dynamics.
+    pub fix_scale: bool,
 }
 
 impl Default for SelfCalOptions {
     fn default() -> Self {
         Self {
-            iterations: 30,
+            iterations: 50,
             filter_iterations: 3,
             start_sigma: (1e3, 1e5),
             burn_in: 20,
             max_samples: 4000,
+            fix_scale: false,
         }
     }
 }
@@ -130,8 +155,11 @@ struct Geometry {
     base: Vec<Vec3>,
     unit: Vec<usize>,
     units: usize,
-    /// Zero-sum basis, `U × (U − 1)`.
-    basis: DMatrix<f64>,
+    /// Orthonormal basis of the allowed shifts `[Δr_1 … Δr_U]` (`3U × np`): zero mean per
+    /// component, and no change of scale when the scale is held.
+    map: DMatrix<f64>,
+    /// The nominal unit positions about their centroid, `3U` (the scale direction).
+    rho: DVector<f64>,
 }
 
 /// The model at one `β`.
@@ -143,7 +171,7 @@ struct Params {
 }
 
 impl Geometry {
-    fn new(model: &ArrayModel, base: Vec<Vec3>) -> Result<Self, ArrayError> {
+    fn new(model: &ArrayModel, base: Vec<Vec3>, fix_scale: bool) -> Result<Self, ArrayError> {
         let n = model.dir.len();
         let sw = DMatrix::from_fn(n, 3, |j, i| model.weight[j] * model.dir[j][i]);
         let sts = sw.transpose() * &sw;
@@ -159,13 +187,49 @@ impl Geometry {
             eig.eigenvectors[(j, order[l])] * model.weight[j]
         });
         let units = model.units;
+        let zb = zero_sum_basis(units);
+        let mut map = DMatrix::zeros(3 * units, 3 * (units - 1));
+        for u in 0..units {
+            for k in 0..units - 1 {
+                for c in 0..3 {
+                    map[(3 * u + c, 3 * k + c)] = zb[(u, k)];
+                }
+            }
+        }
+        let mut rho = DVector::zeros(3 * units);
+        for u in 0..units {
+            let j = (0..model.unit.len())
+                .find(|&j| model.unit[j] == u)
+                .ok_or_else(|| ArrayError::Degenerate(format!("unit {u} has no sensor")))?;
+            for c in 0..3 {
+                rho[3 * u + c] = base[j][c];
+            }
+        }
+        for c in 0..3 {
+            let mean = (0..units).map(|u| rho[3 * u + c]).sum::<f64>() / units as f64;
+            for u in 0..units {
+                rho[3 * u + c] -= mean;
+            }
+        }
+        if fix_scale {
+            // The zero-sum shifts orthogonal to ρ (ρ has zero sum, so it lies in their span).
+            let r = &rho / rho.norm();
+            let projected = &map - &r * (r.transpose() * &map);
+            let svd = projected.svd(true, false);
+            let u = svd.u.expect("requested");
+            let mut idx: Vec<usize> = (0..svd.singular_values.len()).collect();
+            idx.sort_by(|&a, &b| svd.singular_values[b].total_cmp(&svd.singular_values[a]));
+            let k = 3 * (units - 1) - 1;
+            map = DMatrix::from_fn(3 * units, k, |i, c| u[(i, idx[c])]);
+        }
         Ok(Self {
             zw,
             dir: model.dir.clone(),
             base,
             unit: model.unit.clone(),
             units,
-            basis: zero_sum_basis(units),
+            map,
+            rho,
         })
     }
 
@@ -173,22 +237,15 @@ impl Geometry {
         self.zw.nrows()
     }
 
-    /// Number of position coordinates `3(U − 1)`.
+    /// Number of position coordinates (`3(U − 1)`, one fewer with the scale held).
     fn np(&self) -> usize {
-        3 * (self.units - 1)
+        self.map.ncols()
     }
 
     fn shifts(&self, eta: &[f64]) -> Vec<Vec3> {
+        let d = &self.map * DVector::from_column_slice(eta);
         (0..self.units)
-            .map(|u| {
-                let mut s = Vec3::zeros();
-                for k in 0..self.units - 1 {
-                    for a in 0..3 {
-                        s[a] += self.basis[(u, k)] * eta[3 * k + a];
-                    }
-                }
-                s
-            })
+            .map(|u| Vec3::new(d[3 * u], d[3 * u + 1], d[3 * u + 2]))
             .collect()
     }
 
@@ -507,6 +564,7 @@ pub fn self_calibrate(
     let geom = Geometry::new(
         &model,
         a.layout.sensors().iter().map(|s| s.position()).collect(),
+        opts.fix_scale,
     )?;
     let np = geom.np();
     let m = geom.m();
@@ -645,32 +703,15 @@ pub fn self_calibrate(
     })?;
     let geom = &prob.geom;
     let shift = geom.shifts(&beta[..np]);
-    // Δr = B η (per component): the covariance of all 3U shifts.
-    let mut map = DMatrix::zeros(3 * units, np);
-    for u in 0..units {
-        for k in 0..units - 1 {
-            for c in 0..3 {
-                map[(3 * u + c, 3 * k + c)] = geom.basis[(u, k)];
-            }
-        }
-    }
+    // Δr = B η: the covariance of all 3U shifts.
+    let map = &geom.map;
     let cov_eta = cov_b.view((0, 0), (np, np)).into_owned();
-    let cov = &map * cov_eta * map.transpose();
+    let cov = map * cov_eta * map.transpose();
     let sd = |i: usize| cov[(i, i)].max(0.0).sqrt();
     // Scale: least-squares c − 1 = Σ ρ·Δr / Σ|ρ|² over the units (a linear functional).
-    let unit_pos: Vec<Vec3> = (0..units)
-        .map(|u| {
-            let j = (0..geom.unit.len())
-                .find(|&j| geom.unit[j] == u)
-                .expect("every unit has a sensor");
-            geom.base[j]
-        })
-        .collect();
-    let centroid = unit_pos.iter().sum::<Vec3>() / units as f64;
-    let rho: Vec<Vec3> = unit_pos.iter().map(|r| r - centroid).collect();
-    let norm2: f64 = rho.iter().map(Vec3::norm_squared).sum();
-    let l = DVector::from_fn(3 * units, |i, _| rho[i / 3][i % 3] / norm2);
-    let scale = 1.0 + (0..units).map(|u| rho[u].dot(&shift[u])).sum::<f64>() / norm2;
+    let l = &geom.rho / geom.rho.norm_squared();
+    let d = DVector::from_fn(3 * units, |i, _| shift[i / 3][i % 3]);
+    let scale = 1.0 + l.dot(&d);
     let scale_sd = (l.transpose() * &cov * &l)[0].max(0.0).sqrt();
     Ok(SelfCalFit {
         shift_sigma: (0..units)
