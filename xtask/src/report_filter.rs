@@ -25,7 +25,10 @@
 //!   bound on every layout; for reference, the same ratio for the per-sample maximum-likelihood
 //!   refinement started from the true Ω at every sample (the local minimum of the true basin,
 //!   which no per-sample estimate can be expected to beat), and the share of samples where
-//!   `auto` reports another minimum than that one (the branch jumps).
+//!   `auto` reports another minimum than that one (the branch jumps). With `--draws D` each
+//!   layout is run on D noise draws of the same motion (the first one the smooth table's) and
+//!   the ratios pool the D × `--samples` samples (sum of squared errors over sum of bounds);
+//!   the smallest and largest single-draw ratio are printed beside them.
 //! - **speed**: CPU seconds (from /proc/self/stat) of the filter and the smoother at N = 12 on
 //!   200 000 samples with q, σ and the initial rate given, and with nothing given.
 //! - `--memory K`: streams K generated samples (N = 12) through the smoother, the output
@@ -33,7 +36,8 @@
 //!   `/usr/bin/time -v` for the independent figure.
 //!
 //! Flags: `--layouts L` (default 3), `--samples K` (default 2500), `--pulses P` (default 3),
-//! `--runs R` (process-model runs, default 12), `--starts S` (default 200), `--only TABLE`,
+//! `--runs R` (process-model runs, default 12), `--starts S` (default 200), `--draws D`
+//! (noise draws per layout of the auto table, default 1), `--only TABLE`,
 //! `--out FILE`.
 
 use anyhow::{Context, Result, bail};
@@ -44,8 +48,9 @@ use recon::kalman::{Filter, KalmanOptions, Mat6, Model, PosteriorCrb, Prior, Smo
 use recon::{Estimator, Options, Output, PerSample};
 use simgen::SensorNoise;
 
-/// One pulse: its peak |Ω| and, per method, (peak error, mean squared error).
-type PulseRow = (f64, Vec<Option<(f64, f64)>>);
+/// One pulse: its peak |Ω| and, per method, (peak error, mean squared error, reported 1-σ of
+/// the peak: NaN for the per-sample solvers).
+type PulseRow = (f64, Vec<Option<(f64, f64, f64)>>);
 
 const SIZES: [usize; 6] = [7, 8, 9, 10, 12, 16];
 const METHODS: [&str; 4] = ["smoother", "filter", "ml", "auto"];
@@ -57,6 +62,7 @@ struct Config {
     pulses: usize,
     runs: usize,
     starts: usize,
+    draws: usize,
     only: Option<String>,
     memory: Option<usize>,
     out: Option<String>,
@@ -69,6 +75,7 @@ fn parse(args: &[String]) -> Result<Config> {
         pulses: 3,
         runs: 12,
         starts: 200,
+        draws: 1,
         only: None,
         memory: None,
         out: None,
@@ -82,18 +89,20 @@ fn parse(args: &[String]) -> Result<Config> {
             "--pulses" => c.pulses = val()?.parse().context("--pulses")?,
             "--runs" => c.runs = val()?.parse().context("--runs")?,
             "--starts" => c.starts = val()?.parse().context("--starts")?,
+            "--draws" => c.draws = val()?.parse().context("--draws")?,
             "--only" => c.only = Some(val()?.clone()),
             "--memory" => c.memory = Some(val()?.parse().context("--memory")?),
             "--out" => c.out = Some(val()?.clone()),
             _ => bail!(
                 "unknown flag {a}; usage: cargo xtask report-filter [--layouts L] [--samples K] \
-                 [--pulses P] [--runs R] [--starts S] [--only smooth|impact|process|sign|auto|speed] \
+                 [--pulses P] [--runs R] [--starts S] [--draws D] [--only smooth|impact|process|sign|auto|speed] \
                  [--memory K] [--out FILE]"
             ),
         }
     }
-    if c.layouts < 1 || c.samples < 100 || c.pulses < 1 || c.runs < 1 || c.starts < 1 {
-        bail!("need --layouts ≥ 1, --samples ≥ 100, --pulses, --runs, --starts ≥ 1");
+    if c.layouts < 1 || c.samples < 100 || c.pulses < 1 || c.runs < 1 || c.starts < 1 || c.draws < 1
+    {
+        bail!("need --layouts ≥ 1, --samples ≥ 100, --pulses, --runs, --starts, --draws ≥ 1");
     }
     Ok(c)
 }
@@ -243,7 +252,11 @@ fn impact_table(c: &Config, md: &mut String) {
     md.push_str(&format!(
         "### Impact pulses (`HeadImpact::random`, σ = {SIGMA} m/s², {} pulses per N)\n\n\
          Error of the peak |Ω| (rad/s, mean over pulses) / RMS |ΔΩ| (rad/s). `smoother`, \
-         `filter`: no option; `ml`, `auto`: true initial rate (0) and σ.\n\n| N | peak |Ω| | {} |\n|---|---|{}\n",
+         `filter`: no option; `ml`, `auto`: true initial rate (0) and σ. Last column: the \
+         pulses on which the default (`smoother`) has a larger peak error than `ml`, and of \
+         those the ones where the excess is more than twice the smoother's reported 1-σ of \
+         |Ω| at its peak (the peak's own uncertainty).\n\n\
+         | N | peak |Ω| | {} | smoother worse than ml |\n|---|---|{}---|\n",
         c.pulses,
         METHODS.join(" | "),
         "---|".repeat(METHODS.len())
@@ -264,17 +277,30 @@ fn impact_table(c: &Config, md: &mut String) {
                     .map(|m| {
                         let mut est = build(m, &layout, &rec).ok()?;
                         let out = drive(est.as_mut(), &rec, &ys)?;
-                        let p = out
+                        let top = out
                             .iter()
-                            .map(|o| o.motion.ang_rate.norm())
-                            .fold(0.0, f64::max);
+                            .max_by(|a, b| {
+                                a.motion
+                                    .ang_rate
+                                    .norm()
+                                    .total_cmp(&b.motion.ang_rate.norm())
+                            })
+                            .expect("a record");
+                        let p = top.motion.ang_rate.norm();
+                        // The reported 1-σ of |Ω| at the peak (the smoother's and filter's
+                        // diagnostic columns; correlations between components neglected).
+                        let u = top.motion.ang_rate / p.max(f64::MIN_POSITIVE);
+                        let sd = match top.diag.get(..3) {
+                            Some(d) => (0..3).map(|i| (u[i] * d[i]).powi(2)).sum::<f64>().sqrt(),
+                            None => f64::NAN,
+                        };
                         let mse = out
                             .iter()
                             .zip(&rec)
                             .map(|(o, (_, t))| (o.motion.ang_rate - t.ang_rate).norm_squared())
                             .sum::<f64>()
                             / out.len() as f64;
-                        Some(((p - peak).abs(), mse))
+                        Some(((p - peak).abs(), mse, sd))
                     })
                     .collect();
                 (peak, per)
@@ -283,7 +309,7 @@ fn impact_table(c: &Config, md: &mut String) {
         let peak = rows.iter().map(|r| r.0).sum::<f64>() / rows.len() as f64;
         let mut line = format!("| {n} | {peak:.1} |");
         for mi in 0..METHODS.len() {
-            let per: Vec<(f64, f64)> = rows.iter().filter_map(|r| r.1[mi]).collect();
+            let per: Vec<(f64, f64, f64)> = rows.iter().filter_map(|r| r.1[mi]).collect();
             if per.len() < rows.len() {
                 line.push_str(" — |");
                 continue;
@@ -291,6 +317,40 @@ fn impact_table(c: &Config, md: &mut String) {
             let pe = per.iter().map(|p| p.0).sum::<f64>() / per.len() as f64;
             let rms = (per.iter().map(|p| p.1).sum::<f64>() / per.len() as f64).sqrt();
             line.push_str(&format!(" {} / {} |", cell(Some(pe)), cell(Some(rms))));
+        }
+        // Per pulse: the smoother (METHODS[0]) against ml (METHODS[2]).
+        let pairs: Vec<(f64, f64, f64)> = rows
+            .iter()
+            .filter_map(|r| Some((r.1[0]?.0, r.1[2]?.0, r.1[0]?.2)))
+            .collect();
+        for (l, r) in rows.iter().enumerate() {
+            if let (Some(s), Some(m)) = (r.1[0], r.1[2])
+                && s.0 > m.0
+            {
+                eprintln!(
+                    "impact N = {n}, seed {}: peak error smoother {:.3e} > ml {:.3e} rad/s \
+                     (smoother's 1-σ at its peak {:.3e}; RMS {:.3e} / {:.3e})",
+                    5000 + 100 * n as u64 + l as u64,
+                    s.0,
+                    m.0,
+                    s.2,
+                    s.1.sqrt(),
+                    m.1.sqrt()
+                );
+            }
+        }
+        if pairs.is_empty() {
+            line.push_str(" — |");
+        } else {
+            let worse = pairs.iter().filter(|(s, m, _)| s > m).count();
+            let beyond = pairs
+                .iter()
+                .filter(|(s, m, sd)| (s - m).is_nan() || sd.is_nan() || s - m > 2.0 * sd)
+                .count();
+            line.push_str(&format!(
+                " {worse} of {} ({beyond} by more than twice its 1-σ) |",
+                pairs.len()
+            ));
         }
         md.push_str(&line);
         md.push('\n');
@@ -395,7 +455,7 @@ fn process_table(c: &Config, md: &mut String) {
 fn sign_table(c: &Config, md: &mut String) {
     md.push_str(&format!(
         "### Sign without an initial rate ({} random starts per N; smoother, no option, σ = \
-         {SIGMA} m/s², 1000 samples)\n\n| N | right sign | failed runs |\n|---|---|---|\n",
+         {SIGMA} m/s², 1000 samples)\n\n| N | right sign | failed runs | seeds of the wrong signs |\n|---|---|---|---|\n",
         c.starts
     ));
     for n in [9usize, 10, 12, 16, 7, 8] {
@@ -415,10 +475,19 @@ fn sign_table(c: &Config, md: &mut String) {
             .collect();
         let right = res.iter().filter(|r| **r == Some(true)).count();
         let failed = res.iter().filter(|r| r.is_none()).count();
+        let wrong: Vec<String> = (0..c.starts)
+            .filter(|&k| res[k] == Some(false))
+            .map(|k| (20_000 + 1000 * n as u64 + k as u64).to_string())
+            .collect();
         md.push_str(&format!(
-            "| {n} | {right} of {} ({:.1} %) | {failed} |\n",
+            "| {n} | {right} of {} ({:.1} %) | {failed} | {} |\n",
             c.starts,
-            100.0 * right as f64 / c.starts as f64
+            100.0 * right as f64 / c.starts as f64,
+            if wrong.is_empty() {
+                "—".to_string()
+            } else {
+                wrong.join(", ")
+            }
         ));
         eprintln!("sign N = {n} done");
     }
@@ -427,27 +496,44 @@ fn sign_table(c: &Config, md: &mut String) {
 
 fn auto_table(c: &Config, md: &mut String) {
     let n = 10usize;
+    let spread = c.draws > 1;
     md.push_str(&format!(
-        "### `auto` at N = {n} against the per-sample CRB (σ = {SIGMA} m/s², {} samples, the \
+        "### `auto` at N = {n} against the per-sample CRB (σ = {SIGMA} m/s², {} samples{}, the \
          layouts and motions of the smooth table, true initial rate and σ given)\n\n\
-         | layout | mean |ΔΩ|² / mean CRB | samples with |ΔΩ|² > 10× CRB | ≤ 1.1 | ML from the \
-         true Ω: mean |ΔΩ|² / mean CRB | samples off that minimum |\n|---|---|---|---|---|---|\n",
-        c.samples
+         | layout | mean |ΔΩ|² / mean CRB |{} samples with |ΔΩ|² > 10× CRB | ≤ 1.1 | ML from the \
+         true Ω: mean |ΔΩ|² / mean CRB | samples off that minimum |\n|---|---|{}---|---|---|---|\n",
+        c.samples,
+        if spread {
+            format!(" × {} noise draws, pooled", c.draws)
+        } else {
+            String::new()
+        },
+        if spread {
+            " single draws (min–max) |"
+        } else {
+            ""
+        },
+        if spread { "---|" } else { "" },
     ));
-    let rows: Vec<Option<(f64, f64, f64, f64)>> = (0..c.layouts)
+    // Per draw: (Σ|ΔΩ|², Σ|ΔΩ_ML|², ΣCRB, samples, far, off).
+    type Sums = (f64, f64, f64, f64, f64, f64);
+    let jobs: Vec<(usize, usize)> = (0..c.layouts)
+        .flat_map(|l| (0..c.draws).map(move |d| (l, d)))
+        .collect();
+    let sums: Vec<Option<Sums>> = jobs
         .into_par_iter()
-        .map(|l| {
+        .map(|(l, d)| {
             let seed = 1000 * n as u64 + l as u64;
             let layout = simgen::random_layout(n, 0.3, seed);
             let rec = smooth(seed, c.samples);
-            let ys = noisy(&layout, &rec, seed);
+            // The first draw is the smooth table's noise; the others are further streams.
+            let ys = noisy(&layout, &rec, seed + 1_000_003 * d as u64);
             let crb = CrbModel::uniform(&layout, SIGMA).ok()?;
             let mut est = build("auto", &layout, &rec).ok()?;
             let out = drive(est.as_mut(), &rec, &ys)?;
             let proj = recon::Projection::new(&layout, Some(&vec![SIGMA; n])).ok()?;
             let ropts = recon::ml::RefineOptions::default();
-            let (mut se, mut so, mut bound, mut k, mut far, mut off) =
-                (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+            let mut s: Sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
             for ((o, (_, t)), y) in out.iter().zip(&rec).zip(&ys) {
                 let e2 = (o.motion.ang_rate - t.ang_rate).norm_squared();
                 let b = crb.rate_bound(&t.ang_rate).powi(2);
@@ -456,43 +542,64 @@ fn auto_table(c: &Config, md: &mut String) {
                     .motion
                     .ang_rate;
                 if b.is_finite() {
-                    se += if e2.is_finite() { e2 } else { f64::INFINITY };
-                    so += (ml - t.ang_rate).norm_squared();
-                    bound += b;
-                    k += 1.0;
+                    s.0 += if e2.is_finite() { e2 } else { f64::INFINITY };
+                    s.1 += (ml - t.ang_rate).norm_squared();
+                    s.2 += b;
+                    s.3 += 1.0;
                     if e2.is_nan() || e2 > 10.0 * b {
-                        far += 1.0;
+                        s.4 += 1.0;
                     }
-                    let d = (o.motion.ang_rate - ml).norm();
-                    if d.is_nan() || d > 1e-6 * t.ang_rate.norm().max(1.0) {
-                        off += 1.0;
+                    let dd = (o.motion.ang_rate - ml).norm();
+                    if dd.is_nan() || dd > 1e-6 * t.ang_rate.norm().max(1.0) {
+                        s.5 += 1.0;
                     }
                 }
             }
-            Some((se / bound, far / k, so / bound, off / k))
+            Some(s)
         })
         .collect();
     let mut met = 0;
-    for (l, r) in rows.iter().enumerate() {
-        match r {
-            Some((ratio, far, oracle, off)) => {
-                let ok = *ratio <= 1.1;
-                met += usize::from(ok);
-                md.push_str(&format!(
-                    "| {l} | {} | {:.2} % | {} | {} | {:.2} % |\n",
-                    cell(Some(*ratio)),
-                    100.0 * far,
-                    if ok { "yes" } else { "no" },
-                    cell(Some(*oracle)),
-                    100.0 * off
-                ));
-            }
-            None => md.push_str(&format!("| {l} | failed | — | no | — | — |\n")),
-        }
+    for (l, per) in sums.chunks(c.draws).enumerate() {
+        let Some(per) = per.iter().copied().collect::<Option<Vec<Sums>>>() else {
+            md.push_str(&format!(
+                "| {l} | failed |{} — | no | — | — |\n",
+                if spread { " — |" } else { "" }
+            ));
+            continue;
+        };
+        let tot = per.iter().fold((0.0, 0.0, 0.0, 0.0, 0.0, 0.0), |a, s| {
+            (
+                a.0 + s.0,
+                a.1 + s.1,
+                a.2 + s.2,
+                a.3 + s.3,
+                a.4 + s.4,
+                a.5 + s.5,
+            )
+        });
+        let ratio = tot.0 / tot.2;
+        let ok = ratio <= 1.1;
+        met += usize::from(ok);
+        let range = if spread {
+            let r: Vec<f64> = per.iter().map(|s| s.0 / s.2).collect();
+            let lo = r.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = r.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            format!(" {}–{} |", cell(Some(lo)), cell(Some(hi)))
+        } else {
+            String::new()
+        };
+        md.push_str(&format!(
+            "| {l} | {} |{range} {:.2} % | {} | {} | {:.2} % |\n",
+            cell(Some(ratio)),
+            100.0 * tot.4 / tot.3,
+            if ok { "yes" } else { "no" },
+            cell(Some(tot.1 / tot.2)),
+            100.0 * tot.5 / tot.3
+        ));
     }
     md.push_str(&format!(
         "\n{met} of {} layouts within 1.1× the bound.\n\n",
-        rows.len()
+        c.layouts
     ));
     eprintln!("auto N = {n} done");
 }

@@ -19,7 +19,11 @@
 //!   sensors are weighted alike and the common variance `λ` is estimated by maximum likelihood
 //!   from the innovations: scaling `R`, `Q` and `P₀` by `λ` leaves the estimates unchanged, so
 //!   for each jerk-to-noise ratio `q̃ = q/λ` the likelihood is maximal at `λ̂ = Σ c_k / (n m)`
-//!   (`c_k` the normalised innovation squared of the iterated update, `m = N − 3`).
+//!   (`c_k` the normalised innovation squared of the iterated update, `m = N − 3`), but never
+//!   above a bound from the record itself ([`noise_bound`]: four times the median squared fourth
+//!   difference of the projected outputs over its white-noise value): a ratio whose filter
+//!   cannot follow the motion inflates `λ̂` (by 200× on an impact pulse at N = 9, where the
+//!   likelihood then preferred such a ratio), and there the likelihood is taken at the bound.
 //! - **Jerk density `q`**: `jerk` when given; otherwise the maximum of the (Laplace) innovation
 //!   likelihood `Σ [c_k/λ + m log λ + log det S_k]` in the dimensionless ratio
 //!   `ρ = q̃ τ tr(GᵀG)/3`, `log10 ρ ∈ [−14, 10]`: a coarse grid (steps of 10²) with both signs on
@@ -188,6 +192,9 @@ struct Setup {
     opts: KalmanOptions,
     /// Largest given noise level (m/s²), for the branch tolerance.
     sigma_max: Option<f64>,
+    /// Upper bound on the noise variance `λ` from the data's differences ([`noise_bound`]),
+    /// set by the tuning when the noise is not given.
+    lambda_bound: Option<f64>,
 }
 
 impl Setup {
@@ -256,6 +263,7 @@ impl Setup {
                 .noise
                 .as_ref()
                 .map(|v| v.iter().copied().fold(0.0, f64::max)),
+            lambda_bound: None,
         })
     }
 
@@ -555,8 +563,15 @@ fn score(
     match fixed {
         Some(l) => (c.ll_cost / l + nm * l.ln() + c.ll_logdet, l),
         None => {
+            // The likelihood's maximum over λ ≤ the bound of the data's differences: at a
+            // ratio whose filter cannot follow the motion the concentrated λ̂ grows past what
+            // the noise can be, and its score is then taken at the bound (continuous where
+            // λ̂ meets it; never lower than the concentrated score).
             let l = (c.ll_cost / nm).max(f64::MIN_POSITIVE);
-            (nm * l.ln() + c.ll_logdet + nm, l)
+            match setup.lambda_bound {
+                Some(b) if l > b => (c.ll_cost / b + nm * b.ln() + c.ll_logdet, b),
+                _ => (nm * l.ln() + c.ll_logdet + nm, l),
+            }
         }
     }
 }
@@ -598,6 +613,64 @@ fn scores(
     })
 }
 
+/// The fourth-difference stencil of [`noise_bound`] (the sum of its squares is 70).
+const DIFF4: [f64; 5] = [1.0, -4.0, 6.0, -4.0, 1.0];
+/// The median of χ² with one degree of freedom.
+const MEDIAN_CHI2_1: f64 = 0.454_936_423_119_572_8;
+/// The likelihood's `λ` may be at most this multiple of [`noise_bound`]'s estimate (a noise
+/// level twice the differences'): far above the estimate's own scatter, far below the
+/// inflation of a filter that cannot follow the motion (tens to hundreds).
+const BOUND_FACTOR: f64 = 4.0;
+/// The bound is never below this fraction of the mean squared projected output: a noise
+/// amplitude below 10⁻⁶ of the data's RMS is, for the bound, none at all. On exact data the
+/// filter's misfit at the top of the grid (2·10⁻¹⁵ of the mean square on the test records)
+/// exceeds the motion's own fourth differences, and a bound there would pull `q` off the top
+/// of the grid, where the smoother is exact.
+const NOISE_FREE: f64 = 1e-12;
+
+/// An upper bound on the noise variance `λ` of the projected outputs, from the record alone:
+/// the median over the projected outputs and the samples of the squared fourth difference
+/// `z_k − 4z_{k−1} + 6z_{k−2} − 4z_{k−3} + z_{k−4}` (five evenly spaced samples with no gap
+/// between them), divided by `70 · 0.4549` (the stencil's sum of squares times the median of
+/// χ²₁). White noise of variance `λ` gives `λ`; motion adds its own fourth difference, so the
+/// estimate errs upward unless the record is sampled well above its bandwidth, where it is
+/// `λ` itself (a 10-ms haversine at 10 kHz: the motion's fourth difference is below 0.2 of
+/// the noise's; 500 Hz smooth motion: far below), and the median ignores the few samples of
+/// a shock. The bound is [`BOUND_FACTOR`] times that estimate, at least [`NOISE_FREE`] of the
+/// mean squared output. `None` with fewer than 50 differences.
+fn noise_bound(window: &[Sample]) -> Option<f64> {
+    let m = window.first()?.red.z.len();
+    let mut sq = Vec::with_capacity(window.len() * m);
+    for w in window.windows(DIFF4.len()) {
+        let h = w[1].t - w[0].t;
+        let even = h > 0.0
+            && w.windows(2)
+                .all(|p| ((p[1].t - p[0].t) - h).abs() <= 1e-3 * h)
+            && !w[1..].iter().any(|s| s.gap);
+        if !even {
+            continue;
+        }
+        for l in 0..m {
+            let d: f64 = w.iter().zip(DIFF4).map(|(s, c)| c * s.red.z[l]).sum();
+            sq.push(d * d);
+        }
+    }
+    if sq.len() < 50 {
+        return None;
+    }
+    let mid = sq.len() / 2;
+    let (_, med, _) = sq.select_nth_unstable_by(mid, f64::total_cmp);
+    let norm: f64 = DIFF4.iter().map(|c| c * c).sum();
+    let l = *med / (norm * MEDIAN_CHI2_1);
+    let mean_sq = window
+        .iter()
+        .map(|s| s.red.z.iter().map(|v| v * v).sum::<f64>())
+        .sum::<f64>()
+        / (window.len() * m) as f64;
+    let b = (BOUND_FACTOR * l).max(NOISE_FREE * mean_sq);
+    (b.is_finite() && b > 0.0).then_some(b)
+}
+
 fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
     let name = setup.name;
     let tau = if window.len() > 1 {
@@ -624,6 +697,7 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
     let q_of = |e: f64| 10f64.powf(e) / (tau * s_a);
     let known = setup.model.known_noise();
     let fixed = if known { Some(1.0) } else { None };
+    setup.lambda_bound = if known { None } else { noise_bound(window) };
     let mut lines = Vec::new();
     // Several hypotheses (more than one pair of branches, or the batch minima for N = 7, 8):
     // keep the best pair by runs over the short window at three ratios.
@@ -881,8 +955,20 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
     } else {
         lines.push(format!(
             "{name}: noise σ = {:.4e} m/s² (every sensor alike), estimated by maximum likelihood \
-             from the innovations (no --noise-sigma, no noise column in the layout)",
-            lambda.sqrt()
+             from the innovations{} (no --noise-sigma, no noise column in the layout)",
+            lambda.sqrt(),
+            match setup.lambda_bound {
+                Some(b) if lambda >= b => format!(
+                    ", at its bound from the record's fourth differences ({:.4e} m/s²: the \
+                     chosen q does not explain the data to the noise level)",
+                    b.sqrt()
+                ),
+                Some(b) => format!(
+                    " (bound from the record's fourth differences: {:.4e} m/s²)",
+                    b.sqrt()
+                ),
+                None => String::new(),
+            }
         ));
     }
     if let Some((margin, over)) = margin {
@@ -1464,6 +1550,77 @@ impl Estimator for Smoother {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn samples(z: impl Fn(usize) -> Vec<f64>, n: usize, dt: f64) -> Vec<Sample> {
+        (0..n)
+            .map(|k| Sample {
+                t: k as f64 * dt,
+                y: Vec::new(),
+                red: Reduced {
+                    z: z(k),
+                    d: Vec3::zeros(),
+                },
+                gap: false,
+            })
+            .collect()
+    }
+
+    /// The bound of pure white noise is `BOUND_FACTOR` times its variance to within the
+    /// median's scatter (6 000 correlated differences: a few per cent; 10 % allowed); a slow
+    /// signal on top leaves it there; a shock on 3 % of the samples moves it by less than
+    /// 15 % (the median of the rest shifts by about the shock's share); a gap is skipped; too
+    /// few samples give none.
+    #[test]
+    fn the_noise_bound_is_the_noise_and_errs_upward() {
+        use rand::{RngExt, SeedableRng};
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let sigma = 0.02;
+        let noise: Vec<Vec<f64>> = (0..2000)
+            .map(|_| {
+                (0..3)
+                    .map(|_| {
+                        let (u, v): (f64, f64) = (r.random_range(1e-12..1.0), r.random());
+                        sigma * (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+                    })
+                    .collect()
+            })
+            .collect();
+        let lambda = sigma * sigma;
+        let white = noise_bound(&samples(|k| noise[k].clone(), 2000, 1e-3)).unwrap();
+        assert!(
+            (white / (BOUND_FACTOR * lambda) - 1.0).abs() < 0.1,
+            "{white:e}"
+        );
+        let slow = |k: usize| 5.0 * (k as f64 * 1e-3 * 3.0).sin();
+        let with_motion = noise_bound(&samples(
+            |k| noise[k].iter().map(|v| v + slow(k)).collect(),
+            2000,
+            1e-3,
+        ))
+        .unwrap();
+        assert!((with_motion / white - 1.0).abs() < 0.01, "{with_motion:e}");
+        let shocked = noise_bound(&samples(
+            |k| {
+                let hit = if (1000..1060).contains(&k) { 40.0 } else { 0.0 };
+                noise[k]
+                    .iter()
+                    .map(|v| v + hit * (k as f64).sin())
+                    .collect()
+            },
+            2000,
+            1e-3,
+        ))
+        .unwrap();
+        assert!(shocked >= white && shocked < 1.15 * white, "{shocked:e}");
+        let mut gapped = samples(|k| noise[k].clone(), 2000, 1e-3);
+        for s in &mut gapped[1000..] {
+            s.t += 5.0;
+            s.red.z.iter_mut().for_each(|v| *v += 1e3);
+        }
+        let g = noise_bound(&gapped).unwrap();
+        assert!((g / white - 1.0).abs() < 0.02, "{g:e}");
+        assert!(noise_bound(&samples(|k| noise[k].clone(), 10, 1e-3)).is_none());
+    }
 
     /// The tuning's scores computed together (split over two threads on a machine with two
     /// cores) are bit for bit the scores computed one after the other on the one setup, on a

@@ -336,3 +336,38 @@ fn smoother_streaming_end_equals_finish() {
     assert_eq!(whole.len(), rec.len());
     assert_eq!(whole, streamed);
 }
+
+/// Head-impact pulses at N = 9 with nothing given (noise level, q and start from the data):
+/// the peak |Ω| within 0.02 rad/s (about 20 times the smoother's reported 1-σ at the peak,
+/// 1–2·10⁻³ rad/s) and the RMS error below 0.1 rad/s. Seeds 5901 and 5902 are the pulses on
+/// which the likelihood once chose a jerk density the filter could not follow the pulse with
+/// (`log10 ρ` = −4 and −14 instead of 5–6) and inflated the noise level 14-fold to explain the
+/// misfit: peak errors of 4.3 rad/s, RMS 13 rad/s. The noise bound from the record's fourth
+/// differences rules that out.
+#[test]
+fn impact_pulses_at_n9_with_nothing_given() {
+    for seed in [5900u64, 5901, 5902, 5903] {
+        let layout = simgen::random_layout(9, 0.1, seed);
+        let hit = simgen::impact::HeadImpact::random(seed);
+        let r = hit.generate().unwrap();
+        let rec: Vec<(f64, Motion)> = r.t.into_iter().zip(r.motion).collect();
+        let mut s = Smoother::new(&layout, &KalmanOptions::default()).unwrap();
+        let out = run(&mut s, &layout, &rec, 0.01, seed);
+        let peak = rec.iter().map(|r| r.1.ang_rate.norm()).fold(0.0, f64::max);
+        let got = out
+            .iter()
+            .map(|o| o.motion.ang_rate.norm())
+            .fold(0.0, f64::max);
+        let rms = (out
+            .iter()
+            .zip(&rec)
+            .map(|(o, (_, m))| (o.motion.ang_rate - m.ang_rate).norm_squared())
+            .sum::<f64>()
+            / out.len() as f64)
+            .sqrt();
+        assert!(
+            (got - peak).abs() < 0.02 && rms < 0.1,
+            "seed {seed}: peak {got} against {peak}, RMS {rms}"
+        );
+    }
+}
