@@ -28,7 +28,8 @@
 //!   `auto` reports another minimum than that one (the branch jumps). With `--draws D` each
 //!   layout is run on D noise draws of the same motion (the first one the smooth table's) and
 //!   the ratios pool the D × `--samples` samples (sum of squared errors over sum of bounds);
-//!   the smallest and largest single-draw ratio are printed beside them.
+//!   the smallest and largest single-draw ratio are printed beside them, and the ML's squared
+//!   error is split into squared bias (unbiased from the D draws of each sample) and scatter.
 //! - **speed**: CPU seconds (from /proc/self/stat) of the filter and the smoother at N = 12 on
 //!   200 000 samples with q, σ and the initial rate given, and with nothing given.
 //! - `--memory K`: streams K generated samples (N = 12) through the smoother, the output
@@ -501,7 +502,7 @@ fn auto_table(c: &Config, md: &mut String) {
         "### `auto` at N = {n} against the per-sample CRB (σ = {SIGMA} m/s², {} samples{}, the \
          layouts and motions of the smooth table, true initial rate and σ given)\n\n\
          | layout | mean |ΔΩ|² / mean CRB |{} samples with |ΔΩ|² > 10× CRB | ≤ 1.1 | ML from the \
-         true Ω: mean |ΔΩ|² / mean CRB | samples off that minimum |\n|---|---|{}---|---|---|---|\n",
+         true Ω: mean |ΔΩ|² / mean CRB |{} samples off that minimum |\n|---|---|{}---|---|---|{}---|\n",
         c.samples,
         if spread {
             format!(" × {} noise draws, pooled", c.draws)
@@ -513,6 +514,12 @@ fn auto_table(c: &Config, md: &mut String) {
         } else {
             ""
         },
+        if spread {
+            " that ML's squared bias / scatter (× mean CRB) |"
+        } else {
+            ""
+        },
+        if spread { "---|" } else { "" },
         if spread { "---|" } else { "" },
     ));
     // Per draw: (Σ|ΔΩ|², Σ|ΔΩ_ML|², ΣCRB, samples, far, off).
@@ -520,7 +527,8 @@ fn auto_table(c: &Config, md: &mut String) {
     let jobs: Vec<(usize, usize)> = (0..c.layouts)
         .flat_map(|l| (0..c.draws).map(move |d| (l, d)))
         .collect();
-    let sums: Vec<Option<Sums>> = jobs
+    // With the ML's error at each sample (NaN where the bound is infinite), for its bias.
+    let sums: Vec<Option<(Sums, Vec<Vec3>)>> = jobs
         .into_par_iter()
         .map(|(l, d)| {
             let seed = 1000 * n as u64 + l as u64;
@@ -534,6 +542,7 @@ fn auto_table(c: &Config, md: &mut String) {
             let proj = recon::Projection::new(&layout, Some(&vec![SIGMA; n])).ok()?;
             let ropts = recon::ml::RefineOptions::default();
             let mut s: Sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+            let mut errs = Vec::with_capacity(rec.len());
             for ((o, (_, t)), y) in out.iter().zip(&rec).zip(&ys) {
                 let e2 = (o.motion.ang_rate - t.ang_rate).norm_squared();
                 let b = crb.rate_bound(&t.ang_rate).powi(2);
@@ -541,6 +550,11 @@ fn auto_table(c: &Config, md: &mut String) {
                     .ok()?
                     .motion
                     .ang_rate;
+                errs.push(if b.is_finite() {
+                    ml - t.ang_rate
+                } else {
+                    Vec3::repeat(f64::NAN)
+                });
                 if b.is_finite() {
                     s.0 += if e2.is_finite() { e2 } else { f64::INFINITY };
                     s.1 += (ml - t.ang_rate).norm_squared();
@@ -555,18 +569,24 @@ fn auto_table(c: &Config, md: &mut String) {
                     }
                 }
             }
-            Some(s)
+            Some((s, errs))
         })
         .collect();
     let mut met = 0;
     for (l, per) in sums.chunks(c.draws).enumerate() {
-        let Some(per) = per.iter().copied().collect::<Option<Vec<Sums>>>() else {
+        let Some(per) = per
+            .iter()
+            .cloned()
+            .collect::<Option<Vec<(Sums, Vec<Vec3>)>>>()
+        else {
             md.push_str(&format!(
-                "| {l} | failed |{} — | no | — | — |\n",
+                "| {l} | failed |{} — | no | — |{} — |\n",
+                if spread { " — |" } else { "" },
                 if spread { " — |" } else { "" }
             ));
             continue;
         };
+        let (per, errs): (Vec<Sums>, Vec<Vec<Vec3>>) = per.into_iter().unzip();
         let tot = per.iter().fold((0.0, 0.0, 0.0, 0.0, 0.0, 0.0), |a, s| {
             (
                 a.0 + s.0,
@@ -588,8 +608,33 @@ fn auto_table(c: &Config, md: &mut String) {
         } else {
             String::new()
         };
+        // The ML's squared bias, unbiased from the D draws of each sample: D|ē|² − s², s² the
+        // sample variance over the draws; the scatter is the rest of its squared error.
+        let split = if spread {
+            let dn = c.draws as f64;
+            let mut bias = 0.0;
+            for k in 0..errs[0].len() {
+                if !errs[0][k].x.is_finite() {
+                    continue;
+                }
+                let mean = errs.iter().fold(Vec3::zeros(), |a, e| a + e[k]) / dn;
+                let s2 = errs
+                    .iter()
+                    .map(|e| (e[k] - mean).norm_squared())
+                    .sum::<f64>()
+                    / (dn - 1.0);
+                bias += dn * mean.norm_squared() - s2;
+            }
+            format!(
+                " {} / {} |",
+                cell(Some(bias / tot.2)),
+                cell(Some((tot.1 - bias) / tot.2))
+            )
+        } else {
+            String::new()
+        };
         md.push_str(&format!(
-            "| {l} | {} |{range} {:.2} % | {} | {} | {:.2} % |\n",
+            "| {l} | {} |{range} {:.2} % | {} | {} |{split} {:.2} % |\n",
             cell(Some(ratio)),
             100.0 * tot.4 / tot.3,
             if ok { "yes" } else { "no" },
