@@ -30,6 +30,8 @@
 //!   the ratios pool the D × `--samples` samples (sum of squared errors over sum of bounds);
 //!   the smallest and largest single-draw ratio are printed beside them, and the ML's squared
 //!   error is split into squared bias (unbiased from the D draws of each sample) and scatter.
+//!   Then `--starts` random N = 10 records against the bounds of `recon::auto`'s property
+//!   test (which covers N = 11, 12).
 //! - **speed**: CPU seconds (from /proc/self/stat) of the filter and the smoother at N = 12 on
 //!   200 000 samples with q, σ and the initial rate given, and with nothing given.
 //! - `--memory K`: streams K generated samples (N = 12) through the smoother, the output
@@ -647,6 +649,69 @@ fn auto_table(c: &Config, md: &mut String) {
         c.layouts
     ));
     eprintln!("auto N = {n} done");
+    auto_random_records(c, md);
+}
+
+/// `auto` at N = 10 on `--starts` random (layout, motion, noise) records of 1000 samples
+/// against the per-sample minimum of the true basin (the refinement started from the true
+/// `Ω`): how many break the bounds of the N = 11, 12 property test of `recon::auto` (squared
+/// error above 1.2× the true basin's, or more than 20 samples elsewhere), and how many by far
+/// (above 10×).
+fn auto_random_records(c: &Config, md: &mut String) {
+    let n = 10usize;
+    let samples = 1000;
+    let res: Vec<Option<(f64, usize)>> = (0..c.starts)
+        .into_par_iter()
+        .map(|k| {
+            let seed = 30_000 + k as u64;
+            let layout = simgen::random_layout(n, 0.3, seed);
+            let rec = smooth(seed + 500_000, samples);
+            let ys = noisy(&layout, &rec, seed);
+            let mut est = build("auto", &layout, &rec).ok()?;
+            let out = drive(est.as_mut(), &rec, &ys)?;
+            let proj = recon::Projection::new(&layout, Some(&vec![SIGMA; n])).ok()?;
+            let ropts = recon::ml::RefineOptions::default();
+            let (mut se, mut so, mut off) = (0.0, 0.0, 0usize);
+            for ((o, (_, t)), y) in out.iter().zip(&rec).zip(&ys) {
+                let ml = recon::ml::refine(&proj, y, t.ang_rate, &ropts)
+                    .ok()?
+                    .motion
+                    .ang_rate;
+                se += (o.motion.ang_rate - t.ang_rate).norm_squared();
+                so += (ml - t.ang_rate).norm_squared();
+                if (o.motion.ang_rate - ml).norm() > 1e-6 * t.ang_rate.norm().max(1.0) {
+                    off += 1;
+                }
+            }
+            Some((se / so, off))
+        })
+        .collect();
+    let failed = res.iter().filter(|r| r.is_none()).count();
+    let broke: Vec<(usize, f64, usize)> = res
+        .iter()
+        .enumerate()
+        .filter_map(|(k, r)| r.map(|(q, off)| (k, q, off)))
+        .filter(|&(_, q, off)| q.is_nan() || q > 1.2 || off > 20)
+        .collect();
+    let far = broke.iter().filter(|b| b.1.is_nan() || b.1 > 10.0).count();
+    let list: Vec<String> = broke
+        .iter()
+        .map(|(k, q, off)| format!("{} ({q:.3}×, {off} samples)", 30_000 + k))
+        .collect();
+    md.push_str(&format!(
+        "`auto` at N = {n} on {} random records ({samples} samples, σ = {SIGMA} m/s², true \
+         initial rate and σ; layout seed 30000 + k, motion seed 530000 + k): {} break a bound \
+         of the N = 11, 12 property test (squared error above 1.2× the true basin's minimum, or \
+         more than 20 samples elsewhere), {far} of them above 10×; {failed} failed to run.{}\n\n",
+        c.starts,
+        broke.len(),
+        if list.is_empty() {
+            String::new()
+        } else {
+            format!(" Layout seeds: {}.", list.join(", "))
+        }
+    ));
+    eprintln!("auto N = {n}, random records done");
 }
 
 /// CPU seconds used by this process so far (user + system, from /proc/self/stat).
