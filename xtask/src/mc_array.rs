@@ -190,7 +190,7 @@ fn self_calibration(seed: u64, draws: usize) -> Vec<String> {
     let (mut scale1, mut scale2, mut lam, mut counted) = (0.0, 0.0, 0.0, 0usize);
     for d in 0..draws as u64 {
         let s = seed.wrapping_add(d);
-        match sim::selfcal_draw(s, 500, 0.005) {
+        match sim::selfcal_draw(s, 500, 0.005, false) {
             Ok(x) => {
                 chi2 += x.chi2.0;
                 nu += x.chi2.1;

@@ -798,7 +798,7 @@ mod tests {
     #[test]
     fn positions_are_recovered_without_a_reference() {
         let seed = sim::seed();
-        let d = sim::selfcal_draw(seed, 500, 0.005).unwrap();
+        let d = sim::selfcal_draw(seed, 500, 0.005, false).unwrap();
         eprintln!("seed {seed}: {d:?}");
         assert!(
             d.chi2.0 < 46.8,
@@ -812,5 +812,16 @@ mod tests {
             "variance factor {} (seed {seed})",
             d.variance_factor
         );
+    }
+
+    /// With the scale held (and the true array of the nominal scale) the shape is fitted: the
+    /// errors have a χ² of 20 degrees of freedom below 45.3 (its 10⁻³ point).
+    #[test]
+    fn the_shape_is_recovered_with_the_scale_held() {
+        let seed = sim::seed();
+        let d = sim::selfcal_draw(seed, 500, 0.005, true).unwrap();
+        eprintln!("seed {seed}: {d:?}");
+        assert_eq!(d.chi2.1, 20);
+        assert!(d.chi2.0 < 45.3, "χ² {} (seed {seed})", d.chi2.0);
     }
 }

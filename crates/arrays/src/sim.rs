@@ -479,9 +479,11 @@ pub struct SelfCalDraw {
     pub seed: u64,
     /// Normalised errors of the position changes (centroid gauge), 3 per unit.
     pub z: Vec<f64>,
-    /// χ² of the errors with the reported covariance and its rank (`3U − 3`).
+    /// χ² of the errors with the reported covariance and its rank (`3U − 3`, one fewer with
+    /// the scale held).
     pub chi2: (f64, usize),
-    /// The fitted scale's error over its 1-σ (true scale from the true positions).
+    /// The fitted scale's error over its 1-σ (true scale from the true positions; 0 with the
+    /// scale held).
     pub scale_z: f64,
     /// The fitted variance factor.
     pub variance_factor: f64,
@@ -490,12 +492,49 @@ pub struct SelfCalDraw {
 /// A self-calibration draw: the MIMU4444BT-like array of [`random_truth`] (1-mm position
 /// errors, true gains given, no clocks, noise 0.03 m/s²), `samples` samples of [`tumbling`]
 /// motion every `dt`, the start rates from the default estimator on the nominal positions.
-pub fn selfcal_draw(seed: u64, samples: usize, dt: f64) -> Result<SelfCalDraw, crate::ArrayError> {
+/// With `fix_scale` the true array has the nominal scale (the scale component of its random
+/// shifts removed) and the fit holds it (`SelfCalOptions::fix_scale`).
+pub fn selfcal_draw(
+    seed: u64,
+    samples: usize,
+    dt: f64,
+    fix_scale: bool,
+) -> Result<SelfCalDraw, crate::ArrayError> {
     use crate::estimator::{RecordOptions, Timing, reconstruct_record};
     use crate::selfcal::{SelfCalOptions, self_calibrate};
     use rand::SeedableRng;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let truth = random_truth(&mimu_array(0.03), 1e-3, false, &mut rng);
+    let mut truth = random_truth(&mimu_array(0.03), 1e-3, false, &mut rng);
+    let nominal_units = truth.nominal.units();
+    let unit_of = truth.nominal.unit_index();
+    let nominal_pos: Vec<Vec3> = truth
+        .nominal
+        .layout
+        .sensors()
+        .iter()
+        .map(|s| s.position())
+        .collect();
+    if fix_scale {
+        // A true array of the nominal scale (what holding it assumes): the true shifts'
+        // scale component removed, `Δr_u − (c − 1) ρ_u`.
+        let nu = nominal_units.len();
+        let at = |u: usize| nominal_units[u].1[0];
+        let c = (0..nu).map(|u| nominal_pos[at(u)]).sum::<Vec3>() / nu as f64;
+        let mean = (0..nu)
+            .map(|u| truth.position[at(u)] - nominal_pos[at(u)])
+            .sum::<Vec3>()
+            / nu as f64;
+        let (mut num, mut den) = (0.0, 0.0);
+        for u in 0..nu {
+            let rho = nominal_pos[at(u)] - c;
+            num += rho.dot(&(truth.position[at(u)] - nominal_pos[at(u)] - mean));
+            den += rho.norm_squared();
+        }
+        for (j, p) in truth.position.iter_mut().enumerate() {
+            let rho = nominal_pos[nominal_units[unit_of[j]].1[0]] - c;
+            *p -= rho * (num / den);
+        }
+    }
     let (profile, w0) = tumbling(seed);
     let rec = simulate(&truth, &profile, w0, samples, dt, &mut rng);
     let a = with_true_instrument(&truth);
@@ -509,7 +548,11 @@ pub fn selfcal_draw(seed: u64, samples: usize, dt: f64) -> Result<SelfCalDraw, c
         &RecordOptions::default(),
     )?;
     let start: Vec<Vec3> = base.motion.iter().map(|m| m.ang_rate).collect();
-    let fit = self_calibrate(&a, &rec.t, &p, &start, &SelfCalOptions::default())?;
+    let opts = SelfCalOptions {
+        fix_scale,
+        ..SelfCalOptions::default()
+    };
+    let fit = self_calibrate(&a, &rec.t, &p, &start, &opts)?;
     let units = a.units();
     let nu = units.len();
     let pos: Vec<Vec3> = units.iter().map(|(_, m)| truth.position[m[0]]).collect();
@@ -519,13 +562,6 @@ pub fn selfcal_draw(seed: u64, samples: usize, dt: f64) -> Result<SelfCalDraw, c
         .collect();
     let shift: Vec<Vec3> = pos.iter().zip(&nominal).map(|(t, n)| t - n).collect();
     let mean = shift.iter().sum::<Vec3>() / nu as f64;
-    let err: Vec<f64> = (0..3 * nu)
-        .map(|i| fit.shift[i / 3][i % 3] - (shift[i / 3][i % 3] - mean[i % 3]))
-        .collect();
-    let z = (0..3 * nu)
-        .map(|i| err[i] / fit.shift_sigma[i / 3][i % 3])
-        .collect();
-    // The true scale by the same functional as the fit's (`SelfCalFit::scale`).
     let c = nominal.iter().sum::<Vec3>() / nu as f64;
     let rho: Vec<Vec3> = nominal.iter().map(|r| r - c).collect();
     let norm2: f64 = rho.iter().map(Vec3::norm_squared).sum();
@@ -536,11 +572,22 @@ pub fn selfcal_draw(seed: u64, samples: usize, dt: f64) -> Result<SelfCalDraw, c
             .map(|(r, s)| r.dot(&(s - mean)))
             .sum::<f64>()
             / norm2;
+    // The truth in the fit's gauge (zero mean).
+    let err: Vec<f64> = (0..3 * nu)
+        .map(|i| fit.shift[i / 3][i % 3] - (shift[i / 3][i % 3] - mean[i % 3]))
+        .collect();
+    let z = (0..3 * nu)
+        .map(|i| err[i] / fit.shift_sigma[i / 3][i % 3])
+        .collect();
     Ok(SelfCalDraw {
         seed,
         z,
         chi2: chi2_of(&err, &fit.covariance),
-        scale_z: (fit.scale.0 - true_scale) / fit.scale.1,
+        scale_z: if fix_scale {
+            0.0
+        } else {
+            (fit.scale.0 - true_scale) / fit.scale.1
+        },
         variance_factor: fit.variance_factor,
     })
 }
