@@ -1,4 +1,4 @@
-//! `cargo xtask mc-array [--draws N] [--seed S] [--samples N]`: the Monte Carlo of the array's
+//! `cargo xtask mc-array [--draws N] [--seed S] [--samples N] [--selfcal N]`: the Monte Carlo of the array's
 //! dynamic fit (`arrays::dynamic`) on simulated MIMU4444BT-like arrays (`arrays::sim`), with
 //! and without the units' clocks: per parameter group (positions, reference rotation, delay)
 //! the mean z², the share within 1σ and the pooled χ² per degree of freedom, the χ² of all
@@ -13,15 +13,20 @@
 //! (Wilson–Hilferty). The check asks that the reported 1-σ be right to 5 % (χ²/ν within
 //! [0.9, 1.1]: the fit is linearised, the timing and delay models first order) up to the
 //! sampling of `χ²_ν` at a two-sided probability of 10⁻³ (`z = 3.29`): χ²/ν in
-//! `[0.9 q_ν(−3.29), 1.1 q_ν(+3.29)]`; for 200 draws [0.86, 1.15] for the positions (ν = 4200),
-//! [0.77, 1.29] for the rotation (600) and [0.61, 1.50] for the delay (200).
+//! `[0.9 q_ν(−3.29), 1.1 q_ν(+3.29)]`; for 200 draws [0.837, 1.181] for the positions (ν = 4200),
+//! [0.739, 1.321] for the rotation (600), [0.633, 1.499] for the delay (200) and [0.842, 1.174]
+//! for all 25 parameters (5000).
 //! The share within 1σ is 0.6827 for a normal z; the z's of one draw may be correlated, so its
 //! sampling variance is at most `p(1 − p)/D` (fully correlated within a draw): the bound is
 //! `0.6827 ± (0.024 + 3.29 √(p(1 − p)/D))`, the 0.024 being what a 5 % error of the 1-σ moves it.
 //! The mean z² is printed, not bounded (its sampling spread depends on the correlations; the
 //! group χ² is the test of the same thing). At most `1 + D/50` draws may be flagged (the
-//! rate seen is one in 400: with `D = 200` six or more flagged has probability 10⁻⁴), and a
-//! draw the fit refuses fails the check.
+//! rate seen is one in 400: with `D = 200` six or more flagged has probability about 10⁻⁵),
+//! and a draw the fit refuses fails the check.
+//!
+//! `--selfcal N` adds `N` draws of the self-calibration without a reference (`arrays::selfcal`):
+//! the positions' pooled χ² and share within 1σ with the same bounds, the scale's z (mean z²
+//! bounded as a χ² of `N` degrees of freedom, and its mean within `±3.29/√N`: a bias).
 
 use anyhow::{Context, Result, bail};
 use arrays::sim::{self, DYNAMIC_GROUPS, DynamicSummary};
