@@ -17,13 +17,14 @@ use arrays::evaluate::{EvalOptions, evaluate};
 use kinematics::Vec3;
 
 const USAGE: &str = "usage: cargo xtask report-mimu [--data FILE] [--estimator NAME] \
-                     [--smoothed] [--clock-study] [--perturb]";
+                     [--smoothed] [--clock-study] [--perturb] [--gap-study]";
 
 struct Args {
     data: PathBuf,
     opts: RecordOptions,
     clock_study: bool,
     perturb: bool,
+    gap_study: bool,
 }
 
 fn parse(args: &[String]) -> Result<Args> {
@@ -31,6 +32,7 @@ fn parse(args: &[String]) -> Result<Args> {
     let mut opts = RecordOptions::default();
     let mut clock_study = false;
     let mut perturb = false;
+    let mut gap_study = false;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -41,6 +43,7 @@ fn parse(args: &[String]) -> Result<Args> {
             "--smoothed" => opts.smoothed = true,
             "--clock-study" => clock_study = true,
             "--perturb" => perturb = true,
+            "--gap-study" => gap_study = true,
             _ => bail!(USAGE),
         }
     }
@@ -49,13 +52,15 @@ fn parse(args: &[String]) -> Result<Args> {
         opts,
         clock_study,
         perturb,
+        gap_study,
     })
 }
 
-/// Per-sample, per-IMU offsets from the gyroscopes (REALDATA.md's diagnostic): each gyro's
-/// residual after an affine fit to the mean of the eight, projected on `Ω̇` (central
-/// differences of the mean), is `δ_i(n)`; samples with `|Ω̇| < 300 rad/s²` get no offset.
-/// Relative to the mean of the IMUs.
+/// Per-sample, per-IMU offsets from the gyroscopes, the older derivation (kept for
+/// `--clock-study` and as the "current" row of `--gap-study`): each gyro's residual after an
+/// affine fit to the mean of the eight, projected on `Ω̇` from central differences of the
+/// 62.5-Hz mean gyro; samples with `|Ω̇| < 300 rad/s²` get no offset. Relative to the mean of
+/// the IMUs. [`gyro_offsets_with`] projects on the accelerometers' `Ω̇` instead (the table's).
 fn gyro_offsets(rec: &arrays::mimu::MimuRecording, t: &[f64]) -> Vec<Vec<f64>> {
     let n = rec.packets;
     let units = arrays::mimu::IMUS;
@@ -102,6 +107,7 @@ pub fn run(args: &[String]) -> Result<()> {
         opts,
         clock_study: study,
         perturb,
+        gap_study: gap,
     } = parse(args)?;
     let rec = arrays::mimu::read_mimu4444bt(&path)?;
     let mut imp = arrays::import::from_mimu(&rec)?;
@@ -175,6 +181,9 @@ pub fn run(args: &[String]) -> Result<()> {
     if study {
         return clock_study(&rec, &imp, &statics.layout, until);
     }
+    if gap {
+        return gap_study(&rec, &imp, &statics, until, from);
+    }
     if perturb {
         let timed = calibrate(true, true)?;
         for (k, c) in timed
@@ -202,7 +211,17 @@ pub fn run(args: &[String]) -> Result<()> {
     {
         println!("- {n}");
     }
-    let gyro_table = gyro_offsets(&rec, t);
+    // The gyro offsets projected on the accelerometers' Ω̇ (of the static layout's default
+    // reconstruction without timing): the 62.5-Hz gyro's own differences are poor there.
+    let base = reconstruct_record(
+        &statics.layout,
+        t,
+        &imp.rows,
+        &Timing::None,
+        &RecordOptions::default(),
+    )?;
+    let accel0: Vec<Vec3> = base.motion.iter().map(|m| m.ang_accel).collect();
+    let gyro_table = gyro_offsets_with(&rec, &accel0, &reference.saturated, 0.0);
     let end = t.partition_point(|&x| x < until);
     let (gyro_moved, gyro_fit) = arrays::calibrate::dynamic_calibration(
         &statics.layout,
@@ -571,6 +590,556 @@ fn clock_study(
                 .collect();
             println!("  imu{}: {}", k + 1, top.join(", "));
         }
+    }
+    Ok(())
+}
+
+/// Per-sample, per-IMU offsets from the gyroscopes (the diagnostic of the table): each gyro's
+/// residual after an affine fit to the mean of the eight (on the moving, unsaturated samples,
+/// `|Ω| > 2 rad/s`), projected on the accelerometers' `Ω̇` (`accel`, per sample) where
+/// `|Ω̇| > floor`, is `δ_i(n)` (to first order the gyro read `Ω(t + δ_i) ≈ Ω + δ_iΩ̇`);
+/// saturated samples get none. Relative to the mean of the IMUs. On exp_1.bin this takes the
+/// held-out median of the dynamic-fit row from 0.705 to 0.607 rad/s against the gyro's own
+/// differences ([`gyro_offsets`]; `--gap-study`).
+fn gyro_offsets_with(
+    rec: &arrays::mimu::MimuRecording,
+    accel: &[Vec3],
+    saturated: &[bool],
+    floor: f64,
+) -> Vec<Vec<f64>> {
+    let n = rec.packets;
+    let units = arrays::mimu::IMUS;
+    let mean: Vec<Vec3> = (0..n).map(|i| rec.mean_gyro(i)).collect();
+    let fit_idx: Vec<usize> = (0..n)
+        .filter(|&i| mean[i].norm() > 2.0 && !saturated[i])
+        .collect();
+    let mut table = vec![vec![0.0; units]; n];
+    for k in 0..units {
+        let mut ata = nalgebra::Matrix4::<f64>::zeros();
+        let mut atb = nalgebra::Matrix4x3::<f64>::zeros();
+        for &i in &fit_idx {
+            let x = nalgebra::Vector4::new(mean[i].x, mean[i].y, mean[i].z, 1.0);
+            ata += x * x.transpose();
+            atb += x * rec.gyro[i][k].transpose();
+        }
+        let Some(inv) = ata.try_inverse() else {
+            return table;
+        };
+        let fit = inv * atb;
+        for i in 0..n {
+            let d = accel[i];
+            if d.norm() <= floor || saturated[i] {
+                continue;
+            }
+            let x = nalgebra::Vector4::new(mean[i].x, mean[i].y, mean[i].z, 1.0);
+            let e = rec.gyro[i][k] - fit.transpose() * x;
+            table[i][k] = e.dot(&d) / d.norm_squared();
+        }
+    }
+    for row in &mut table {
+        let m = row.iter().sum::<f64>() / units as f64;
+        row.iter_mut().for_each(|v| *v -= m);
+    }
+    table
+}
+
+/// `--gap-study`: where the held-out error goes, by variants of one step at a time. Every
+/// variant solves the held-out samples per sample from the same start (the default
+/// reconstruction of the static layout without timing: its sign and value) and is scored
+/// with the reference fitted on the held-out part and with the calibrated map.
+pub(crate) fn gap_study(
+    rec: &arrays::mimu::MimuRecording,
+    imp: &arrays::import::Imported,
+    statics: &arrays::calibrate::ArrayCalibration,
+    until: f64,
+    from: f64,
+) -> Result<()> {
+    use arrays::dynamic::DynamicOptions;
+    use arrays::layout::ArrayLayout;
+    use arrays::timing::{ArrayModel, solve_sample};
+    let t = &imp.t;
+    let rows = &imp.rows;
+    let reference = imp.reference.as_ref().context("a reference")?;
+    let end = t.partition_point(|&x| x < until);
+    let k0 = t.partition_point(|&x| x < from - 0.1);
+    let base = reconstruct_record(
+        &statics.layout,
+        t,
+        rows,
+        &Timing::None,
+        &RecordOptions::default(),
+    )?;
+    let omega0: Vec<Vec3> = base.motion.iter().map(|m| m.ang_rate).collect();
+    let accel0: Vec<Vec3> = base.motion.iter().map(|m| m.ang_accel).collect();
+    let b0 = (omega0.clone(), accel0.clone());
+    #[derive(Clone, Copy)]
+    struct Solve {
+        passes: usize,
+        second: bool,
+        oracle: bool,
+        track: bool,
+        keep_jumps: bool,
+    }
+    let default_solve = Solve {
+        passes: 2,
+        second: true,
+        oracle: false,
+        track: false,
+        keep_jumps: false,
+    };
+    let score = |label: &str,
+                 layout: &ArrayLayout,
+                 table: Option<&[Vec<f64>]>,
+                 how: Solve,
+                 map: Option<(Vec3, f64)>,
+                 s0: &(Vec<Vec3>, Vec<Vec3>)|
+     -> Result<()> {
+        let model = ArrayModel::new(layout, None)?;
+        let mut est = Vec::with_capacity(t.len() - k0);
+        let (mut jumps, mut fast_jumps) = (0, 0);
+        let solve_from = |i: usize, p: &[f64], start0: Vec3| -> Option<arrays::timing::SampleFit> {
+            let delta = table.map(|tb| tb[i].as_slice());
+            let (mut start, mut acc) = (start0, s0.1[i]);
+            let mut fit = None;
+            for _ in 0..how.passes {
+                match solve_sample(&model, p, delta, how.second.then_some(acc), start) {
+                    Some(f) => {
+                        start = f.motion.ang_rate;
+                        acc = f.motion.ang_accel;
+                        fit = Some(f);
+                    }
+                    None => break,
+                }
+            }
+            fit
+        };
+        let mut prev: Option<(f64, Vec3, Vec3)> = None;
+        let mut oracle_far = 0;
+        for i in k0..t.len() {
+            let p = model.calibrate(&rows[i]);
+            let start = if how.oracle {
+                reference.rate[i]
+            } else {
+                s0.0[i]
+            };
+            let mut fit = solve_from(i, &p, start);
+            if how.track
+                && let Some((tp, wp, ap)) = prev
+            {
+                let guess = wp + ap * (t[i] - tp);
+                if let Some(g) = solve_from(i, &p, guess)
+                    && fit.is_none_or(|f| g.cost < f.cost)
+                {
+                    fit = Some(g);
+                }
+            }
+            let (mut w, mut a) = fit
+                .map(|f| (f.motion.ang_rate, f.motion.ang_accel))
+                .unwrap_or((s0.0[i], s0.1[i]));
+            if w.dot(&s0.0[i]) < 0.0 {
+                w = -w;
+            }
+            if (w - s0.0[i]).norm() > 0.5 * s0.0[i].norm().max(1.0) {
+                if how.oracle {
+                    oracle_far += usize::from(reference.rate[i].norm() > 5.0);
+                } else {
+                    jumps += 1;
+                    fast_jumps += usize::from(reference.rate[i].norm() > 5.0);
+                    if !how.keep_jumps {
+                        w = s0.0[i];
+                        a = s0.1[i];
+                    }
+                }
+            }
+            prev = Some((t[i], w, a));
+            est.push((t[i], w, a));
+        }
+        if how.oracle {
+            eprintln!("{label}: {oracle_far} fast samples far from the start");
+        }
+        {
+            // Wrong signs: (t, |Ω_ref|, cos(Ω̂, Ω_ref), cos(start, Ω_ref)).
+            let mut bad = Vec::new();
+            for (k, &(ti, w, _)) in est.iter().enumerate() {
+                let i = k0 + k;
+                let g = reference.rate[i];
+                if ti >= from && !reference.saturated[i] && g.norm() > 5.0 && w.dot(&g) < 0.0 {
+                    bad.push(format!(
+                        "{ti:.2}:{:.0}:{:+.2}:{:+.2}",
+                        g.norm(),
+                        w.dot(&g) / (w.norm() * g.norm()),
+                        s0.0[i].dot(&g) / (s0.0[i].norm() * g.norm())
+                    ));
+                }
+            }
+            eprintln!("{label}: wrong sign {}", bad.join(" "));
+        }
+        let mut line = format!("| {label} |");
+        for (fit, m) in [(true, None), (false, map)] {
+            if !fit && m.is_none() {
+                line += " – |";
+                continue;
+            }
+            let e = evaluate(
+                &est,
+                reference,
+                &EvalOptions {
+                    from,
+                    fit_reference: fit,
+                    reference_map: m,
+                    ..EvalOptions::default()
+                },
+                None,
+            )?;
+            line += &format!(
+                " {:.3} / {:.3} / {:.2} % ({:.2}°, {:.2} ms) |",
+                e.median_fast,
+                e.p90_fast,
+                100.0 * e.sign_agreement,
+                e.rotation.norm().to_degrees(),
+                e.delay * 1e3
+            );
+        }
+        println!("{line} {jumps} ({fast_jumps} fast) |");
+        Ok(())
+    };
+    let dynfit = |layout: &ArrayLayout,
+                  table: Option<&[Vec<f64>]>,
+                  opts: &DynamicOptions|
+     -> Result<(ArrayLayout, Option<(Vec3, f64)>)> {
+        let (lay, fit) = arrays::calibrate::dynamic_calibration(
+            layout,
+            &t[..end],
+            &rows[..end],
+            reference,
+            &statics.still,
+            table.map(|tb| &tb[..end]),
+            opts,
+        )?;
+        eprintln!(
+            "dynamic fit: {} samples, cost {:.1} → {:.1}, rotation {:.3}°, delay {:.3} ms, {} \
+             down-weighted",
+            fit.samples,
+            fit.cost.0,
+            fit.cost.1,
+            fit.rotation.norm().to_degrees(),
+            fit.delay * 1e3,
+            fit.downweighted
+        );
+        Ok((lay, Some((fit.rotation, fit.delay))))
+    };
+    println!(
+        "| variant | fitted: median / 90 % / sign (rotation, delay) | calibrated map | jumps |\n\
+         |---|---|---|---|"
+    );
+    let dopt = DynamicOptions::default();
+    let st = &statics.layout;
+    // The start and sign from the smoother run again on the timing-corrected data.
+    let resmoothed = |layout: &ArrayLayout, table: &[Vec<f64>]| -> Result<(Vec<Vec3>, Vec<Vec3>)> {
+        let r = reconstruct_record(
+            layout,
+            t,
+            rows,
+            &Timing::Table(t.clone(), table.to_vec()),
+            &RecordOptions {
+                smoothed: true,
+                ..RecordOptions::default()
+            },
+        )?;
+        Ok((
+            r.motion.iter().map(|m| m.ang_rate).collect(),
+            r.motion.iter().map(|m| m.ang_accel).collect(),
+        ))
+    };
+    score("static, no timing", st, None, default_solve, None, &b0)?;
+    let table_a = gyro_offsets(rec, t);
+    score(
+        "static, gyro offsets (current)",
+        st,
+        Some(&table_a),
+        default_solve,
+        None,
+        &b0,
+    )?;
+    let (lay_a, map_a) = dynfit(st, Some(&table_a), &dopt)?;
+    score(
+        "dynamic fit, gyro offsets (current)",
+        &lay_a,
+        Some(&table_a),
+        default_solve,
+        map_a,
+        &b0,
+    )?;
+    for floor in [300.0, 100.0, 0.0] {
+        let tb = gyro_offsets_with(rec, &accel0, &reference.saturated, floor);
+        score(
+            &format!("static, gyro offsets on the accelerometers' Ω̇ (|Ω̇| > {floor})"),
+            st,
+            Some(&tb),
+            default_solve,
+            None,
+            &b0,
+        )?;
+        let (lay, map) = dynfit(st, Some(&tb), &dopt)?;
+        score(
+            &format!("dynamic fit, gyro offsets on the accelerometers' Ω̇ (|Ω̇| > {floor})"),
+            &lay,
+            Some(&tb),
+            default_solve,
+            map,
+            &b0,
+        )?;
+    }
+    let table_b = gyro_offsets_with(rec, &accel0, &reference.saturated, 0.0);
+    let (lay_b, map_b) = dynfit(st, Some(&table_b), &dopt)?;
+    // Weights: equal per axis instead of the noise column.
+    let mut equal = st.clone();
+    equal.noise = None;
+    score(
+        "equal weights, static, gyro offsets on Ω̇",
+        &equal,
+        Some(&table_b),
+        default_solve,
+        None,
+        &b0,
+    )?;
+    let (lay_e, map_e) = dynfit(&equal, Some(&table_b), &dopt)?;
+    score(
+        "equal weights, dynamic fit, gyro offsets on Ω̇",
+        &lay_e,
+        Some(&table_b),
+        default_solve,
+        map_e,
+        &b0,
+    )?;
+    // The library's reconstruction, old and new rules.
+    let full = |label: &str,
+                layout: &ArrayLayout,
+                timing: &Timing,
+                o: &RecordOptions,
+                map: Option<(Vec3, f64)>|
+     -> Result<()> {
+        let r = reconstruct_record(layout, t, rows, timing, o)?;
+        let est: Vec<(f64, Vec3, Vec3)> = t
+            .iter()
+            .zip(&r.motion)
+            .map(|(&x, m)| (x, m.ang_rate, m.ang_accel))
+            .collect();
+        let mut line = format!("| {label} (reconstruct_record) |");
+        for (fit, m) in [(true, None), (false, map)] {
+            let e = evaluate(
+                &est,
+                reference,
+                &EvalOptions {
+                    from,
+                    fit_reference: fit,
+                    reference_map: m,
+                    ..EvalOptions::default()
+                },
+                None,
+            )?;
+            line += &format!(
+                " {:.3} / {:.3} / {:.2} % ({:.2}°, {:.2} ms) |",
+                e.median_fast,
+                e.p90_fast,
+                100.0 * e.sign_agreement,
+                e.rotation.norm().to_degrees(),
+                e.delay * 1e3
+            );
+        }
+        println!("{line} {} |", r.jumps);
+        let mut bad = Vec::new();
+        for (i, &(ti, w, _)) in est.iter().enumerate() {
+            let g = reference.rate[i];
+            if ti >= from && !reference.saturated[i] && g.norm() > 5.0 && w.dot(&g) < 0.0 {
+                let amax = rows[i].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                bad.push(format!(
+                    "{ti:.2}:{:.0}:{:+.2}:{amax:.0}",
+                    g.norm(),
+                    w.dot(&g) / (w.norm() * g.norm())
+                ));
+            }
+        }
+        eprintln!("{label}: wrong sign {}", bad.join(" "));
+        Ok(())
+    };
+    let tim_b = Timing::Table(t.clone(), table_b.clone());
+    let old = RecordOptions {
+        branch_fallback: true,
+        step1_sign: true,
+        ..RecordOptions::default()
+    };
+    {
+        let full_scale = 32767.0 * 9.80665 / 2048.0;
+        let clipped = (0..t.len())
+            .filter(|&i| t[i] >= from && rows[i].iter().any(|v| v.abs() >= 0.999 * full_scale))
+            .count();
+        let fast_clipped = (0..t.len())
+            .filter(|&i| {
+                t[i] >= from
+                    && reference.rate[i].norm() > 5.0
+                    && !reference.saturated[i]
+                    && rows[i].iter().any(|v| v.abs() >= 0.999 * full_scale)
+            })
+            .count();
+        eprintln!(
+            "held-out samples with an accelerometer axis at full scale: {clipped} ({fast_clipped} fast, unsaturated gyro)"
+        );
+    }
+    for (name, o) in [
+        ("new default", RecordOptions::default()),
+        ("old rules", old.clone()),
+        (
+            "branch fallback only",
+            RecordOptions {
+                branch_fallback: true,
+                ..RecordOptions::default()
+            },
+        ),
+        (
+            "step-1 sign only",
+            RecordOptions {
+                step1_sign: true,
+                ..RecordOptions::default()
+            },
+        ),
+    ] {
+        full(
+            &format!("dynamic fit, gyro offsets on Ω̇, {name}"),
+            &lay_b,
+            &tim_b,
+            &o,
+            map_b,
+        )?;
+    }
+    if std::env::var("GAP_CLOCKS").is_ok() {
+        let timed = calibrate_array(
+            &imp.layout,
+            t,
+            rows,
+            Some(reference),
+            &CalibrateOptions {
+                until: Some(until),
+                ..CalibrateOptions::default()
+            },
+        )?;
+        let clocks = Timing::Clocks(timed.clocks.as_ref().context("clocks")?.clocks.clone());
+        let map = timed.dynamic.as_ref().map(|f| (f.rotation, f.delay));
+        for (name, o) in [
+            ("new default", RecordOptions::default()),
+            ("old rules", old.clone()),
+        ] {
+            full(
+                &format!("dynamic fit + clocks, {name}"),
+                &timed.layout,
+                &clocks,
+                &o,
+                map,
+            )?;
+        }
+    }
+    let b2 = resmoothed(&lay_b, &table_b)?;
+    score(
+        "dynamic fit, gyro offsets on Ω̇, the smoother's own output on corrected data",
+        &lay_b,
+        None,
+        Solve {
+            passes: 0,
+            ..default_solve
+        },
+        map_b,
+        &b2,
+    )?;
+    score(
+        "dynamic fit, gyro offsets on Ω̇, started from the smoother on corrected data",
+        &lay_b,
+        Some(&table_b),
+        default_solve,
+        map_b,
+        &b2,
+    )?;
+    score(
+        "dynamic fit, gyro offsets on Ω̇, started from the smoother on corrected data, jumps kept",
+        &lay_b,
+        Some(&table_b),
+        Solve {
+            keep_jumps: true,
+            ..default_solve
+        },
+        map_b,
+        &b2,
+    )?;
+    for (name, how) in [
+        (
+            "1 pass",
+            Solve {
+                passes: 1,
+                ..default_solve
+            },
+        ),
+        (
+            "no second-order term",
+            Solve {
+                second: false,
+                ..default_solve
+            },
+        ),
+        (
+            "4 passes",
+            Solve {
+                passes: 4,
+                ..default_solve
+            },
+        ),
+        (
+            "started from the reference (oracle)",
+            Solve {
+                oracle: true,
+                ..default_solve
+            },
+        ),
+        (
+            "jumps kept",
+            Solve {
+                keep_jumps: true,
+                ..default_solve
+            },
+        ),
+        (
+            "tracked start",
+            Solve {
+                track: true,
+                ..default_solve
+            },
+        ),
+        (
+            "tracked start, jumps kept",
+            Solve {
+                track: true,
+                keep_jumps: true,
+                ..default_solve
+            },
+        ),
+    ] {
+        score(
+            &format!("dynamic fit, gyro offsets on Ω̇, {name}"),
+            &lay_b,
+            Some(&table_b),
+            how,
+            map_b,
+            &b0,
+        )?;
+    }
+    for huber in [1e9, 4.0] {
+        let (lay, map) = dynfit(st, Some(&table_b), &DynamicOptions { huber, ..dopt })?;
+        score(
+            &format!("dynamic fit (Huber {huber}), gyro offsets on Ω̇"),
+            &lay,
+            Some(&table_b),
+            default_solve,
+            map,
+            &b0,
+        )?;
     }
     Ok(())
 }

@@ -71,6 +71,14 @@ pub struct RecordOptions {
     /// Track the phases once (on the no-timing `Ω`) instead of twice (the second time on the
     /// timing-aware `Ω` of the first track).
     pub single_track: bool,
+    /// Keep the step-1 estimate where the per-sample refinement moves `Ω` by more than
+    /// [`BRANCH_JUMP`]`·|Ω|` (the older rule). By default the refinement is kept: on the
+    /// MIMU4444BT recording the step-1 estimate (no timing) is itself that far off on 6 % of
+    /// the fast held-out samples, where the refinement is right (docs/real-data.md).
+    pub branch_fallback: bool,
+    /// Keep the step-1 sign per sample instead of deciding the signs anew from the
+    /// continuity of the refined estimates ([`signs_by_continuity`]).
+    pub step1_sign: bool,
 }
 
 /// A reconstructed record.
@@ -237,6 +245,101 @@ pub fn signs_from_dynamics(
         start = end;
     }
     (segments, flipped)
+}
+
+/// The cost (χ² units) of a sample's sign against the step-1 sign in
+/// [`signs_by_continuity`]: the step-1 sign stands unless the dynamics of the refined
+/// estimates disagree by more than about 3σ (`Δχ² = 10`).
+pub const SIGN_PRIOR: f64 = 10.0;
+
+/// The process-noise part of the sign decision: the jerk density `q` (rad²/s⁵) from the fast
+/// samples' `Ω̇` (`q = mean |ΔΩ̇|²/(3Δt)`, as in [`tune_recursive`]), `None` without any.
+fn jerk_density(t: &[f64], omega: &[Vec3], ang_accel: &[Vec3]) -> Option<f64> {
+    let (mut sq, mut cnt) = (0.0, 0usize);
+    for i in 1..t.len() {
+        if omega[i].norm() > TUNE_FAST && omega[i - 1].norm() > TUNE_FAST {
+            sq += (ang_accel[i] - ang_accel[i - 1]).norm_squared() / (3.0 * (t[i] - t[i - 1]));
+            cnt += 1;
+        }
+    }
+    let q = sq / cnt.max(1) as f64;
+    (cnt > 0 && q > 0.0 && q.is_finite()).then_some(q)
+}
+
+/// Decides the sign of every sample of `omega` (per-sample estimates whose cost is even in
+/// `Ω`, with their `Ω̇`, which does not change sign) from the continuity of the estimates, with
+/// the signs of `prior` (the step-1 estimator's) as a prior; returns the samples flipped.
+///
+/// Exact minimum over the `2^n` sign choices `s_i` by dynamic programming along the record
+/// (two states per sample) of `Σ_i SIGN_PRIOR·[s_i Ω_i·prior_i < 0] + Σ_i |s_iΩ_i −
+/// s_{i−1}Ω_{i−1} − Δt(Ω̇_{i−1} + Ω̇_i)/2|² / σ²`: the trapezoidal step of a rate whose `Ω̇` is a
+/// random walk of density `q` errs by `σ² = qΔt³/12` per axis, `q` from the fast samples
+/// ([`jerk_density`]). Steps longer than twice the host period (gaps) carry no transition.
+/// Where the estimates are slow (`|Ω| < SIGN_FLOOR`) their transitions decide little and the
+/// prior rules.
+pub fn signs_by_continuity(
+    t: &[f64],
+    omega: &mut [Vec3],
+    ang_accel: &[Vec3],
+    prior: &[Vec3],
+) -> usize {
+    let n = omega.len();
+    if n < 2 {
+        return 0;
+    }
+    let Some(q) = jerk_density(t, omega, ang_accel) else {
+        return 0;
+    };
+    let step = host_step(t);
+    let unary = |i: usize, s: f64| -> f64 {
+        if s * omega[i].dot(&prior[i]) < 0.0 {
+            SIGN_PRIOR
+        } else {
+            0.0
+        }
+    };
+    // cost[i][k]: the least cost of samples 0..=i with s_i = SIGNS[k]; back[i][k]: s_{i−1}.
+    const SIGNS: [f64; 2] = [1.0, -1.0];
+    let mut cost = [unary(0, 1.0), unary(0, -1.0)];
+    let mut back = vec![[0u8; 2]; n];
+    for i in 1..n {
+        let dt = t[i] - t[i - 1];
+        let linked = dt > 0.0 && dt <= 2.0 * step;
+        let var = q * dt.powi(3) / 12.0;
+        let mut next = [0.0; 2];
+        for (k, &s) in SIGNS.iter().enumerate() {
+            let mut best = (f64::INFINITY, 0u8);
+            for (kp, &sp) in SIGNS.iter().enumerate() {
+                let trans = if linked {
+                    let d = omega[i] * s
+                        - omega[i - 1] * sp
+                        - (ang_accel[i - 1] + ang_accel[i]) * (0.5 * dt);
+                    d.norm_squared() / var
+                } else {
+                    0.0
+                };
+                let c = cost[kp] + trans;
+                if c < best.0 {
+                    best = (c, kp as u8);
+                }
+            }
+            next[k] = best.0 + unary(i, s);
+            back[i][k] = best.1;
+        }
+        // Keep the costs bounded (only their difference matters).
+        let m = next[0].min(next[1]);
+        cost = [next[0] - m, next[1] - m];
+    }
+    let mut k = usize::from(cost[1] < cost[0]);
+    let mut flipped = 0;
+    for i in (0..n).rev() {
+        if k == 1 {
+            omega[i] = -omega[i];
+            flipped += 1;
+        }
+        k = back[i][k] as usize;
+    }
+    flipped
 }
 
 fn interpolate_table(times: &[f64], rows: &[Vec<f64>], t: f64) -> Vec<f64> {
@@ -424,11 +527,14 @@ pub fn reconstruct_record(
         if f.motion.ang_rate.dot(&omega[i]) < 0.0 {
             f.motion.ang_rate = -f.motion.ang_rate;
         }
-        // A refinement that lands on another branch is not one: keep the step-1 estimate.
+        // A refinement far from the step-1 estimate: counted; with the older rule the step-1
+        // estimate is kept.
         if (f.motion.ang_rate - omega[i]).norm() > BRANCH_JUMP * omega[i].norm().max(SIGN_FLOOR) {
             jumps += 1;
-            f.motion = Motion::new(first[i].motion.accel, ang_accel[i], omega[i]);
-            f.cost = model.projected_cost(&p[i], &omega[i]);
+            if opts.branch_fallback || delta.is_none() {
+                f.motion = Motion::new(first[i].motion.accel, ang_accel[i], omega[i]);
+                f.cost = model.projected_cost(&p[i], &omega[i]);
+            }
         }
         if opts.smoothed
             && let Some(d) = delta
@@ -437,6 +543,14 @@ pub fn reconstruct_record(
         }
         motion.push(f.motion);
         cost.push(f.cost);
+    }
+    if !opts.smoothed && !opts.step1_sign && !offsets.is_empty() {
+        let mut w: Vec<Vec3> = motion.iter().map(|m| m.ang_rate).collect();
+        let a: Vec<Vec3> = motion.iter().map(|m| m.ang_accel).collect();
+        signs_by_continuity(t, &mut w, &a, &omega);
+        for (m, w) in motion.iter_mut().zip(&w) {
+            m.ang_rate = *w;
+        }
     }
     if opts.smoothed && !corrected.is_empty() {
         let ropts = if recursive {
@@ -651,6 +765,37 @@ impl Estimator for TimingEstimator {
 mod tests {
     use super::*;
     use kinematics::Vec3;
+
+    #[test]
+    fn the_continuity_rule_restores_a_run_of_wrong_signs() {
+        // The true Ω, Ω̇ of a simulated tumbling motion (|Ω| ~ 10–20 rad/s) sampled every
+        // 16 ms; the prior (a step-1 estimate) has three consecutive samples flipped, which
+        // the dynamics contradict by |2Ω|² / σ² ≫ SIGN_PRIOR. The rule must restore them and
+        // flip nothing else.
+        let (profile, w0) = crate::sim::tumbling(5);
+        let t: Vec<f64> = (0..400).map(|i| i as f64 * 0.016).collect();
+        let m: Vec<Motion> = t
+            .iter()
+            .map(|&x| crate::sim::motion_at(&profile, w0, x))
+            .collect();
+        let truth: Vec<Vec3> = m.iter().map(|m| m.ang_rate).collect();
+        let accel: Vec<Vec3> = m.iter().map(|m| m.ang_accel).collect();
+        let mut prior = truth.clone();
+        let fast: Vec<usize> = (100..300).filter(|&i| truth[i].norm() > 5.0).collect();
+        let k = fast[fast.len() / 2];
+        for w in &mut prior[k..k + 3] {
+            *w = -*w;
+        }
+        let mut omega = prior.clone();
+        let flipped = signs_by_continuity(&t, &mut omega, &accel, &prior);
+        assert_eq!(flipped, 3, "at {k}");
+        for i in 0..t.len() {
+            assert!(omega[i].dot(&truth[i]) > 0.0, "sample {i}");
+        }
+        // Without a contradiction nothing moves.
+        let mut same = truth.clone();
+        assert_eq!(signs_by_continuity(&t, &mut same, &accel, &truth), 0);
+    }
 
     #[test]
     fn the_default_estimator_gives_the_sign_on_a_simulated_array() {
