@@ -947,6 +947,24 @@ pub(crate) fn gap_study(
                 e.delay * 1e3
             );
         }
+        let cal = evaluate(
+            &est,
+            reference,
+            &EvalOptions {
+                from: 495.0,
+                until,
+                fit_reference: false,
+                reference_map: map,
+                ..EvalOptions::default()
+            },
+            None,
+        )?;
+        line += &format!(
+            " calibration part {:.3} / {:.3} / {:.2} % |",
+            cal.median_fast,
+            cal.p90_fast,
+            100.0 * cal.sign_agreement
+        );
         println!("{line} {} |", r.jumps);
         let mut bad = Vec::new();
         for (i, &(ti, w, _)) in est.iter().enumerate() {
@@ -1025,6 +1043,86 @@ pub(crate) fn gap_study(
         )?;
         let clocks = Timing::Clocks(timed.clocks.as_ref().context("clocks")?.clocks.clone());
         let map = timed.dynamic.as_ref().map(|f| (f.rotation, f.delay));
+        let cl = timed.clocks.as_ref().context("clocks")?.clocks.clone();
+        for (tracks, block) in [
+            (2, 250),
+            (2, 1000),
+            (3, 1000),
+            (2, 1500),
+            (2, 2000),
+            (3, 2000),
+            (2, 3000),
+        ] {
+            full(
+                &format!("dynamic fit + clocks, {tracks} tracks, block {block}"),
+                &timed.layout,
+                &clocks,
+                &RecordOptions {
+                    tracks: Some(tracks),
+                    block: Some(block),
+                    ..RecordOptions::default()
+                },
+                map,
+            )?;
+        }
+        if std::env::var("GAP_SKIP").is_ok() {
+            return Ok(());
+        }
+        {
+            // The clocks' beats with phases tracked on the gyro offsets' window patterns.
+            use arrays::timing::{WINDOW, WindowPattern, offsets_at, track_phases_fit};
+            let index = arrays::estimator::host_index(t);
+            let mut pats = Vec::new();
+            for start in (0..t.len().saturating_sub(WINDOW - 1)).step_by(WINDOW) {
+                let mut d = vec![0.0; cl.len()];
+                for i in start..start + WINDOW {
+                    d.iter_mut().zip(&table_b[i]).for_each(|(a, g)| *a += g);
+                }
+                let m = d.iter().sum::<f64>() / d.len() as f64;
+                d.iter_mut().for_each(|v| *v -= m);
+                let nrm = d.iter().map(|v| v * v).sum::<f64>().sqrt();
+                if nrm > 0.0 {
+                    d.iter_mut().for_each(|v| *v /= nrm);
+                    let c = (index[start] + index[start + WINDOW - 1]) / 2.0;
+                    pats.push(WindowPattern::new(c, d, 1.0, None));
+                }
+            }
+            let beats: Vec<f64> = cl.iter().map(|c| c.beat).collect();
+            let ph: Vec<f64> = cl.iter().map(|c| c.phase).collect();
+            let track = track_phases_fit(&pats, &beats, &ph);
+            let off: Vec<Vec<f64>> = index
+                .iter()
+                .map(|&k| offsets_at(&cl, |u, x| track.phase(u, x), k))
+                .collect();
+            // Scale of the gyro offsets against the model's (least squares).
+            let (mut xy, mut xx) = (0.0, 0.0);
+            for i in 0..t.len() {
+                if table_b[i].iter().any(|v| *v != 0.0) && reference.rate[i].norm() > 5.0 {
+                    for k in 0..cl.len() {
+                        xy += off[i][k] * table_b[i][k];
+                        xx += off[i][k] * off[i][k];
+                    }
+                }
+            }
+            eprintln!(
+                "gyro offsets against the gyro-tracked clock model: scale {:.3}",
+                xy / xx
+            );
+            full(
+                "clocks' beats, phases tracked on the gyro offsets",
+                &timed.layout,
+                &Timing::Table(t.clone(), off.clone()),
+                &RecordOptions::default(),
+                map,
+            )?;
+            full(
+                "clocks' beats, phases tracked on the gyro offsets, gyro-offset layout",
+                &lay_b,
+                &Timing::Table(t.clone(), off),
+                &RecordOptions::default(),
+                map_b,
+            )?;
+        }
         for (name, o) in [
             ("new default", RecordOptions::default()),
             ("old rules", old.clone()),

@@ -30,6 +30,15 @@ use crate::ArrayError;
 use crate::layout::{ArrayLayout, ClockModel};
 use crate::timing::{ArrayModel, PhaseTrack, offsets_at, solve_sample};
 
+/// Phase tracks of a record's clocks by default ([`RecordOptions::tracks`]).
+pub const TRACKS: usize = 2;
+/// Host samples per block of a record's phase tracking by default ([`RecordOptions::block`]):
+/// 24 s at 62.5 Hz. The phases of the MIMU4444BT drift slowly, and a longer block averages
+/// more windows: on exp_1.bin's calibration part (t = 495–545.6 s, the layout and clocks of
+/// `calibrate-array`) the median error of the fast samples is 0.748 rad/s with blocks of 250,
+/// 0.671 / 0.607 / 0.642 / 0.641 with 1000 / 1500 / 2000 / 3000 (`report-mimu --gap-study`);
+/// chosen there, not on the held-out part.
+pub const TRACK_BLOCK: usize = 1500;
 /// Below this `|Ω|` (rad/s) the sign of a segment is decided anew.
 pub const SIGN_FLOOR: f64 = 1.0;
 /// A per-sample refinement that moves `Ω` by more than this fraction of `|Ω|` (at least
@@ -71,6 +80,11 @@ pub struct RecordOptions {
     /// Track the phases once (on the no-timing `Ω`) instead of twice (the second time on the
     /// timing-aware `Ω` of the first track).
     pub single_track: bool,
+    /// How many times the phases are tracked, each on the timing-aware `Ω` of the previous
+    /// track (`None`: [`TRACKS`]; `single_track` means one).
+    pub tracks: Option<usize>,
+    /// Host samples per block of the phase tracking (`None`: [`TRACK_BLOCK`]).
+    pub block: Option<usize>,
     /// Keep the step-1 estimate where the per-sample refinement moves `Ω` by more than
     /// [`BRANCH_JUMP`]`·|Ω|` (the older rule). By default the refinement is kept: on the
     /// MIMU4444BT recording the step-1 estimate (no timing) is itself that far off on 6 % of
@@ -440,13 +454,18 @@ pub fn reconstruct_record(
                     crate::clocks::sample_statistics(&model, &p, &omega, &index, host_step(t));
                 crate::clocks::track_phases(&stats, &beats, &fallback)
             } else {
+                let block = opts.block.unwrap_or(TRACK_BLOCK);
                 let patterns = crate::timing::window_patterns(&model, &p, &omega, &index);
-                let track = crate::timing::track_phases_fit(&patterns, &beats, &fallback);
-                if opts.single_track {
-                    track
+                let mut track =
+                    crate::timing::track_phases_fit_with(&patterns, &beats, &fallback, block);
+                let tracks = if opts.single_track {
+                    1
                 } else {
+                    opts.tracks.unwrap_or(TRACKS).max(1)
+                };
+                for _ in 1..tracks {
                     // Once more with the timing-aware Ω (the no-timing Ω absorbed part of the
-                    // timing signal into its own error), from the first track's phases.
+                    // timing signal into its own error), from the previous track's phases.
                     let limit = |w: &Vec3| BRANCH_JUMP * w.norm().max(SIGN_FLOOR);
                     let w2: Vec<Vec3> = (0..n)
                         .map(|i| {
@@ -465,8 +484,9 @@ pub fn reconstruct_record(
                         .collect();
                     let start: Vec<f64> = (0..beats.len()).map(|u| track.phase(u, 0.0)).collect();
                     let patterns = crate::timing::window_patterns(&model, &p, &w2, &index);
-                    crate::timing::track_phases_fit(&patterns, &beats, &start)
+                    track = crate::timing::track_phases_fit_with(&patterns, &beats, &start, block);
                 }
+                track
             };
             let off = index
                 .iter()

@@ -996,6 +996,17 @@ pub(crate) fn coordinate_sweeps(
 /// previous block's), unwrapped. Blocks whose windows explain less than a tenth of the mean are
 /// bridged by interpolation; without any, `start` is held.
 pub fn track_phases_fit(patterns: &[WindowPattern], beats: &[f64], start: &[f64]) -> PhaseTrack {
+    track_phases_fit_with(patterns, beats, start, BLOCK)
+}
+
+/// [`track_phases_fit`] with blocks of `block` host samples (centres every `block`/2).
+pub fn track_phases_fit_with(
+    patterns: &[WindowPattern],
+    beats: &[f64],
+    start: &[f64],
+    block: usize,
+) -> PhaseTrack {
+    let block = block.max(2 * WINDOW);
     let u = beats.len();
     let held = || PhaseTrack {
         at: vec![0.0],
@@ -1008,7 +1019,7 @@ pub fn track_phases_fit(patterns: &[WindowPattern], beats: &[f64], start: &[f64]
     let last = patterns[patterns.len() - 1].center;
     let total: f64 = patterns.iter().map(|p| p.weight).sum();
     let per_sample = total / (last - first + WINDOW as f64);
-    let half = BLOCK as f64 / 2.0;
+    let half = block as f64 / 2.0;
     let mut at = Vec::new();
     let mut phase = vec![Vec::new(); u];
     let mut cur = start.to_vec();
@@ -1018,7 +1029,7 @@ pub fn track_phases_fit(patterns: &[WindowPattern], beats: &[f64], start: &[f64]
         let lo = patterns.partition_point(|p| p.center < c - half);
         let hi = patterns.partition_point(|p| p.center < c + half);
         let w: f64 = patterns[lo..hi].iter().map(|p| p.weight).sum();
-        if hi > lo && w >= 0.1 * per_sample * BLOCK as f64 {
+        if hi > lo && w >= 0.1 * per_sample * block as f64 {
             let block = &patterns[lo..hi];
             for sweep in 0..if at.is_empty() { 4 } else { 2 } {
                 for k in 0..u {
