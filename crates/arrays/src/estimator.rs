@@ -285,7 +285,8 @@ fn jerk_density(t: &[f64], omega: &[Vec3], ang_accel: &[Vec3]) -> Option<f64> {
 /// the signs of `prior` (the step-1 estimator's) as a prior; returns the samples flipped.
 ///
 /// Exact minimum over the `2^n` sign choices `s_i` by dynamic programming along the record
-/// (two states per sample) of `Σ_i SIGN_PRIOR·[s_i Ω_i·prior_i < 0] + Σ_i |s_iΩ_i −
+/// (two states per sample) of `Σ_i SIGN_PRIOR·|cos(Ω_i, prior_i)|·[s_i Ω_i·prior_i < 0] +
+/// Σ_i |s_iΩ_i −
 /// s_{i−1}Ω_{i−1} − Δt(Ω̇_{i−1} + Ω̇_i)/2|² / σ²`: the trapezoidal step of a rate whose `Ω̇` is a
 /// random walk of density `q` errs by `σ² = qΔt³/12` per axis, `q` from the fast samples
 /// ([`jerk_density`]). Steps longer than twice the host period (gaps) carry no transition.
@@ -305,9 +306,17 @@ pub fn signs_by_continuity(
         return 0;
     };
     let step = host_step(t);
+    // The prior's weight is the |cosine| between the estimate and the prior: a step-1
+    // estimate at right angles to the refined one says nothing about its sign.
     let unary = |i: usize, s: f64| -> f64 {
-        if s * omega[i].dot(&prior[i]) < 0.0 {
-            SIGN_PRIOR
+        let d = omega[i].dot(&prior[i]);
+        if s * d < 0.0 {
+            let nn = omega[i].norm() * prior[i].norm();
+            if nn > 0.0 {
+                SIGN_PRIOR * d.abs() / nn
+            } else {
+                0.0
+            }
         } else {
             0.0
         }

@@ -146,3 +146,133 @@ fn bad_inputs_are_one_sentence_and_exit_2() {
     );
     assert_eq!(out.status.code(), Some(2));
 }
+
+/// The value of `owner,parameter` in a `calibrate-array --params` CSV.
+fn param(text: &str, owner: &str, name: &str) -> f64 {
+    text.lines()
+        .find_map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c.len() >= 3 && c[0] == owner && c[1] == name).then(|| c[2].parse().unwrap())
+        })
+        .unwrap_or_else(|| panic!("no {owner},{name} in\n{text}"))
+}
+
+#[test]
+fn evaluate_applies_the_calibrated_reference_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let fx = fixture();
+    let ok = |out: &Output| {
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    ok(&gyrofree(
+        &["import", "mimu4444bt", fx.to_str().unwrap(), "--out", "imp"],
+        d,
+    ));
+    // The still poses and the first half of the excerpt's motion (t ≈ 192–202 s): the dynamic
+    // fit gives the reference's rotation and delay (no clocks: 5 s of motion are too few).
+    let out = gyrofree(
+        &[
+            "calibrate-array",
+            "--layout",
+            "imp/layout.csv",
+            "--data",
+            "imp/data.csv",
+            "--reference",
+            "imp/reference.csv",
+            "--until",
+            "197",
+            "--no-timing",
+            "-o",
+            "cal.csv",
+            "--params",
+            "params.csv",
+        ],
+        d,
+    );
+    ok(&out);
+    let params = std::fs::read_to_string(d.join("params.csv")).unwrap();
+    let rot = [
+        param(&params, "reference", "rotation_x"),
+        param(&params, "reference", "rotation_y"),
+        param(&params, "reference", "rotation_z"),
+    ];
+    let delay = param(&params, "reference", "delay");
+    let args = |map: Option<&str>, json: &str| -> Vec<String> {
+        let mut a: Vec<String> = [
+            "evaluate",
+            "--layout",
+            "cal.csv",
+            "--data",
+            "imp/data.csv",
+            "--reference",
+            "imp/reference.csv",
+            "--from",
+            "198",
+            "--json",
+            json,
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        if let Some(m) = map {
+            a.extend(["--reference-map".to_string(), m.to_string()]);
+        }
+        a
+    };
+    let run = |a: Vec<String>| {
+        let refs: Vec<&str> = a.iter().map(String::as_str).collect();
+        gyrofree(&refs, d)
+    };
+    let out = run(args(Some("params.csv"), "mapped.json"));
+    ok(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("reference map of the calibration"),
+        "{stdout}"
+    );
+    let j = std::fs::read_to_string(d.join("mapped.json")).unwrap();
+    // The map is applied as written, not fitted: the JSON carries the calibration's values
+    // (both printed in Rust's shortest round-trip form, so equal to the last bit).
+    let at = j.find("\"reference_rotation\": [").unwrap() + 23;
+    let got: Vec<f64> = j[at..at + j[at..].find(']').unwrap()]
+        .split(',')
+        .map(|v| v.trim().parse().unwrap())
+        .collect();
+    assert_eq!(got, rot.to_vec(), "{j}");
+    assert_eq!(json_number(&j, "reference_delay"), delay, "{j}");
+    // Against the fitted map on the same samples: a fit on the scored part can only lower the
+    // error it minimises (to first order), so the mapped median is not the lower by more than
+    // the fit's outlier rule allows; both are finite and sensible.
+    ok(&run(args(None, "fitted.json")));
+    let f = std::fs::read_to_string(d.join("fitted.json")).unwrap();
+    let (m_map, m_fit) = (
+        json_number(&j, "median_fast"),
+        json_number(&f, "median_fast"),
+    );
+    assert!(
+        m_map.is_finite() && m_fit.is_finite() && m_map > 0.0,
+        "{j}\n{f}"
+    );
+    assert_ne!(
+        json_number(&f, "reference_delay"),
+        delay,
+        "the fitted delay is the held-out part's own"
+    );
+    // A params file without the reference rows (a calibration without a dynamic fit) is an
+    // input error in one sentence.
+    std::fs::write(
+        d.join("static.csv"),
+        "owner,parameter,value,sigma,unit\nimu1_x,bias,0.1,0.01,m/s²\n",
+    )
+    .unwrap();
+    let out = run(args(Some("static.csv"), "x.json"));
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("no row 'reference,rotation_x'"), "{err}");
+    assert!(!d.join("x.json").exists());
+}

@@ -3,7 +3,9 @@
 //! `arrays::evaluate`): median, 90 % and relative error on `|Ω| > 5 rad/s`, sign agreement,
 //! saturated samples excluded, the Cramér–Rao bound with the noise measured in the stillest
 //! 2-s window of the data, and, unless `--no-fit-reference`, the reference's frame rotation and
-//! delay fitted (3 + 1 parameters, first order with the accelerometers' `Ω̇`) and printed.
+//! delay fitted (3 + 1 parameters, first order with the accelerometers' `Ω̇`) and printed;
+//! `--reference-map P` applies those of a calibration instead (`calibrate-array --params P`),
+//! so that nothing is fitted on the scored part.
 //!
 //! The reconstruction is the one of `arrays::estimator`: the default estimator (the RTS
 //! smoother, or `--solver NAME`) decides the sign of `Ω` from the dynamics, and the per-sample
@@ -56,6 +58,10 @@ pub struct Args {
     /// Compare with the reference as given (no rotation and delay fitted).
     #[arg(long)]
     pub no_fit_reference: bool,
+    /// Apply the reference's rotation and delay of a calibration (`calibrate-array --params`
+    /// CSV: rows `reference,rotation_x|y|z` and `reference,delay`) instead of fitting them.
+    #[arg(long, conflicts_with = "no_fit_reference")]
+    pub reference_map: Option<PathBuf>,
     /// The estimator that decides the sign (engine name; default: the default estimator, the
     /// smoother for N ≥ 7).
     #[arg(long)]
@@ -73,6 +79,64 @@ pub struct Args {
     /// Write omega.svg and error.svg into this folder.
     #[arg(long)]
     pub svg_dir: Option<PathBuf>,
+}
+
+/// The reference's rotation vector (rad) and delay (s) from a `calibrate-array --params` CSV.
+fn read_reference_map(path: &PathBuf) -> CliResult<(Vec3, f64)> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| bad_input(format!("cannot read {}: {e}", path.display())))?;
+    let name = path.display();
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
+    let Some((_, header)) = lines.next() else {
+        return Err(bad_input(format!("{name}: the file has no header")));
+    };
+    let header: Vec<&str> = header.split(',').map(str::trim).collect();
+    let col = |c: &str| {
+        header.iter().position(|h| *h == c).ok_or_else(|| {
+            bad_input(format!(
+                "{name}: no column '{c}' (a calibrate-array --params file has owner,parameter,value)"
+            ))
+        })
+    };
+    let (oc, pc, vc) = (col("owner")?, col("parameter")?, col("value")?);
+    let names = ["rotation_x", "rotation_y", "rotation_z", "delay"];
+    let mut found: [Option<f64>; 4] = [None; 4];
+    for (i, l) in lines {
+        let cells: Vec<&str> = l.split(',').map(str::trim).collect();
+        if cells.get(oc) != Some(&"reference") {
+            continue;
+        }
+        let Some(k) = cells
+            .get(pc)
+            .and_then(|p| names.iter().position(|n| n == p))
+        else {
+            continue;
+        };
+        let v = cells
+            .get(vc)
+            .and_then(|c| c.parse::<f64>().ok())
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| {
+                bad_input(format!(
+                    "{name}, line {}: the value of reference {} is not a finite number",
+                    i + 1,
+                    names[k]
+                ))
+            })?;
+        found[k] = Some(v);
+    }
+    let get = |k: usize| {
+        found[k].ok_or_else(|| {
+            bad_input(format!(
+                "{name}: no row 'reference,{}' (a calibration with a dynamic fit writes it)",
+                names[k]
+            ))
+        })
+    };
+    Ok((Vec3::new(get(0)?, get(1)?, get(2)?), get(3)?))
 }
 
 fn read_timing(path: &PathBuf, units: &[String]) -> CliResult<(Vec<f64>, Vec<Vec<f64>>)> {
@@ -141,6 +205,9 @@ pub fn run(args: &Args) -> CliResult {
     if let Some(t) = &args.timing {
         inputs.push(("--timing", t.as_path()));
     }
+    if let Some(m) = &args.reference_map {
+        inputs.push(("--reference-map", m.as_path()));
+    }
     let omega_svg = args.svg_dir.as_ref().map(|d| d.join("omega.svg"));
     let error_svg = args.svg_dir.as_ref().map(|d| d.join("error.svg"));
     let mut outputs = Vec::new();
@@ -155,6 +222,11 @@ pub fn run(args: &Args) -> CliResult {
     let layout = read_array_layout(&args.layout)?;
     let data = read_data(&args.data, &layout.layout, DataMatch::default())?;
     let reference = read_reference(&args.reference)?;
+    let reference_map = args
+        .reference_map
+        .as_ref()
+        .map(read_reference_map)
+        .transpose()?;
     let units: Vec<String> = layout.units().into_iter().map(|(u, _)| u).collect();
     let (timing, model) = match (&args.timing, args.no_clocks) {
         (Some(path), _) => {
@@ -196,7 +268,8 @@ pub fn run(args: &Args) -> CliResult {
         &EvalOptions {
             from: args.from.unwrap_or(f64::NEG_INFINITY),
             fast: args.fast,
-            fit_reference: !args.no_fit_reference,
+            fit_reference: !args.no_fit_reference && reference_map.is_none(),
+            reference_map,
             ..EvalOptions::default()
         },
         bound.as_ref().map(|f| f as &dyn Fn(&Vec3) -> f64),
@@ -247,7 +320,17 @@ pub fn run(args: &Args) -> CliResult {
         crb_text,
         f = args.fast
     );
-    if !args.no_fit_reference {
+    if let Some((r, d)) = reference_map {
+        println!(
+            "reference map of the calibration: rotation [{:.5}, {:.5}, {:.5}] rad ({:.3}°), \
+             delay {:.3} ms",
+            r.x,
+            r.y,
+            r.z,
+            r.norm().to_degrees(),
+            1e3 * d
+        );
+    } else if !args.no_fit_reference {
         println!(
             "reference fitted: rotation [{:.5}, {:.5}, {:.5}] rad ({:.3}°), delay {:.3} ms",
             ev.rotation.x,
