@@ -7,14 +7,19 @@
 //!    Another estimator may be named ([`RecordOptions::estimator`]); a per-sample one gets the
 //!    older sign rule ([`signs_from_dynamics`]).
 //! 2. The offsets: from the units' clocks (beat and period of the layout, phases tracked on
-//!    this record from the accelerometers, module `timing`) or from a given table.
+//!    this record from the accelerometers, module `timing`, in blocks of [`TRACK_BLOCK`]
+//!    samples, [`TRACKS`] times) or from a given table.
 //! 3. Every sample solved again per sample with its offsets (module `timing`; without offsets
 //!    `recon::ml`'s model) from the step-1 `Ω`, twice with offsets (the second pass with the
 //!    first pass's `Ω̇` in the second-order term), and given the step-1 sign (the projected
-//!    cost is even in `Ω`); a refinement that moves `Ω` by more than [`BRANCH_JUMP`]`·|Ω|` has
-//!    jumped to another branch and the step-1 estimate is kept. This is the result by default:
-//!    the sign from the dynamics, the value from the full per-sample model. It also gives the
-//!    timing terms `δ_u (s_j·σ̇_L + c_j·Ω̈) + δ_u·2ΩᵀM_jΩ̇` of every axis.
+//!    cost is even in `Ω`). Without offsets a refinement that moves `Ω` by more than
+//!    [`BRANCH_JUMP`]`·|Ω|` has jumped to another branch and the step-1 estimate is kept; with
+//!    offsets the refinement is kept (the no-timing step-1 estimate is itself that far off on
+//!    real records; [`RecordOptions::branch_fallback`] for the older rule), and the signs are
+//!    decided again by the continuity of the refined estimates with the step-1 sign as a
+//!    prior ([`signs_by_continuity`]). This is the result by default: the sign from the
+//!    dynamics, the value from the full per-sample model. It also gives the timing terms
+//!    `δ_u (s_j·σ̇_L + c_j·Ω̈) + δ_u·2ΩᵀM_jΩ̇` of every axis.
 //! 4. With [`RecordOptions::smoothed`] the step-1 estimator runs again on the data
 //!    with those timing terms subtracted, and its output is the result (the smoother then uses
 //!    all `N − 6` projected equations and the dynamics; the per-sample timing solve of step 3
@@ -285,13 +290,14 @@ fn jerk_density(t: &[f64], omega: &[Vec3], ang_accel: &[Vec3]) -> Option<f64> {
 /// the signs of `prior` (the step-1 estimator's) as a prior; returns the samples flipped.
 ///
 /// Exact minimum over the `2^n` sign choices `s_i` by dynamic programming along the record
-/// (two states per sample) of `Σ_i SIGN_PRIOR·|cos(Ω_i, prior_i)|·[s_i Ω_i·prior_i < 0] +
-/// Σ_i |s_iΩ_i −
-/// s_{i−1}Ω_{i−1} − Δt(Ω̇_{i−1} + Ω̇_i)/2|² / σ²`: the trapezoidal step of a rate whose `Ω̇` is a
-/// random walk of density `q` errs by `σ² = qΔt³/12` per axis, `q` from the fast samples
-/// ([`jerk_density`]). Steps longer than twice the host period (gaps) carry no transition.
-/// Where the estimates are slow (`|Ω| < SIGN_FLOOR`) their transitions decide little and the
-/// prior rules.
+/// (two states per sample) of
+/// `Σ_i SIGN_PRIOR·|cos(Ω_i, prior_i)|·[s_i Ω_i·prior_i < 0]
+///  + Σ_i |s_iΩ_i − s_{i−1}Ω_{i−1} − Δt(Ω̇_{i−1} + Ω̇_i)/2|² / σ²`:
+/// the trapezoidal step of a rate whose `Ω̇` is a random walk of density `q` errs by
+/// `σ² = qΔt³/12` per axis, `q = mean |ΔΩ̇|²/(3Δt)` over the fast samples (as in
+/// [`tune_recursive`]). Steps longer than twice the host period (gaps) carry no transition.
+/// Where the estimates are slow their transitions decide little and the prior rules; a prior
+/// at right angles to the estimate says nothing about its sign.
 pub fn signs_by_continuity(
     t: &[f64],
     omega: &mut [Vec3],
