@@ -291,8 +291,12 @@ fn jerk_density(t: &[f64], omega: &[Vec3], ang_accel: &[Vec3]) -> Option<f64> {
 ///
 /// Exact minimum over the `2^n` sign choices `s_i` by dynamic programming along the record
 /// (two states per sample) of
-/// `Σ_i SIGN_PRIOR·|cos(Ω_i, prior_i)|·[s_i Ω_i·prior_i < 0]
-///  + Σ_i |s_iΩ_i − s_{i−1}Ω_{i−1} − Δt(Ω̇_{i−1} + Ω̇_i)/2|² / σ²`:
+///
+/// ```text
+/// Σ_i SIGN_PRIOR·|cos(Ω_i, prior_i)|·[s_i Ω_i·prior_i < 0]
+///   + Σ_i |s_iΩ_i − s_{i−1}Ω_{i−1} − Δt(Ω̇_{i−1} + Ω̇_i)/2|² / σ²:
+/// ```
+///
 /// the trapezoidal step of a rate whose `Ω̇` is a random walk of density `q` errs by
 /// `σ² = qΔt³/12` per axis, `q = mean |ΔΩ̇|²/(3Δt)` over the fast samples (as in
 /// [`tune_recursive`]). Steps longer than twice the host period (gaps) carry no transition.
