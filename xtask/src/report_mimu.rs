@@ -1021,6 +1021,13 @@ pub(crate) fn gap_study(
                 ..RecordOptions::default()
             },
         ),
+        (
+            "no restart",
+            RecordOptions {
+                no_restart: true,
+                ..RecordOptions::default()
+            },
+        ),
     ] {
         full(
             &format!("dynamic fit, gyro offsets on Ω̇, {name}"),
@@ -1065,6 +1072,16 @@ pub(crate) fn gap_study(
                 map,
             )?;
         }
+        full(
+            "dynamic fit + clocks, no restart",
+            &timed.layout,
+            &clocks,
+            &RecordOptions {
+                no_restart: true,
+                ..RecordOptions::default()
+            },
+            map,
+        )?;
         if std::env::var("GAP_SKIP").is_ok() {
             return Ok(());
         }

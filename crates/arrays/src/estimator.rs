@@ -98,6 +98,9 @@ pub struct RecordOptions {
     /// Keep the step-1 sign per sample instead of deciding the signs anew from the
     /// continuity of the refined estimates ([`signs_by_continuity`]).
     pub step1_sign: bool,
+    /// Do not solve again the samples that the dynamics of their neighbours contradict
+    /// ([`restart_inconsistent`]).
+    pub no_restart: bool,
 }
 
 /// A reconstructed record.
@@ -375,6 +378,95 @@ pub fn signs_by_continuity(
     flipped
 }
 
+/// The χ² (6 degrees of freedom: two trapezoidal steps of 3) above which a refined sample
+/// contradicts its neighbours in [`restart_inconsistent`]: the 99.9 % point.
+pub const RESTART_CHI2: f64 = 22.5;
+
+/// One sample solved with offsets `delta` from `start`, twice (the second pass with the first
+/// pass's `Ω̇` in the second-order term), as in step 3 of the module doc.
+fn refine(
+    model: &ArrayModel,
+    p: &[f64],
+    delta: Option<&[f64]>,
+    ang_accel: Vec3,
+    start: Vec3,
+) -> Option<crate::timing::SampleFit> {
+    let (mut start, mut accel) = (start, ang_accel);
+    let mut fit = None;
+    for _ in 0..if delta.is_some() { 2 } else { 1 } {
+        match solve_sample(model, p, delta, Some(accel), start) {
+            Some(f) => {
+                start = f.motion.ang_rate;
+                accel = f.motion.ang_accel;
+                fit = Some(f);
+            }
+            None => break,
+        }
+    }
+    fit
+}
+
+/// Solves again, from its neighbours' predictions, every sample whose refined `Ω` the
+/// dynamics of its two neighbours contradict: the two trapezoidal steps
+/// `Ω_i − Ω_{i∓1} ∓ Δt(Ω̇_{i∓1} + Ω̇_i)/2` (each sign-free: the nearer of `±Ω_i`) exceed
+/// [`RESTART_CHI2`] with the error `σ² = qΔt³/12` of [`signs_by_continuity`]. The per-sample
+/// cost has several minima and the start (the step-1 estimate) can be far off; the
+/// minimum reached from a neighbour's prediction replaces the sample's when its cost is lower
+/// (the sample's own criterion decides, not the neighbours). Returns the samples replaced.
+fn restart_inconsistent(
+    model: &ArrayModel,
+    p: &[Vec<f64>],
+    offsets: &[Vec<f64>],
+    t: &[f64],
+    motion: &mut [Motion],
+    cost: &mut [f64],
+) -> usize {
+    let n = motion.len();
+    if n < 3 || offsets.len() != n {
+        return 0;
+    }
+    let w: Vec<Vec3> = motion.iter().map(|m| m.ang_rate).collect();
+    let a: Vec<Vec3> = motion.iter().map(|m| m.ang_accel).collect();
+    let Some(q) = jerk_density(t, &w, &a) else {
+        return 0;
+    };
+    let step = host_step(t);
+    let chi2 = |x: &Vec3, pred: &Vec3, dt: f64| -> f64 {
+        let var = q * dt.powi(3) / 12.0;
+        (x - pred).norm_squared().min((x + pred).norm_squared()) / var
+    };
+    let mut replaced = 0;
+    for i in 1..n - 1 {
+        let (d0, d1) = (t[i] - t[i - 1], t[i + 1] - t[i]);
+        if !(d0 > 0.0 && d0 <= 2.0 * step && d1 > 0.0 && d1 <= 2.0 * step) {
+            continue;
+        }
+        let fwd = w[i - 1] + (a[i - 1] + a[i]) * (0.5 * d0);
+        let bwd = w[i + 1] - (a[i] + a[i + 1]) * (0.5 * d1);
+        if chi2(&w[i], &fwd, d0) + chi2(&w[i], &bwd, d1) <= RESTART_CHI2 {
+            continue;
+        }
+        let mut best: Option<(crate::timing::SampleFit, Vec3)> = None;
+        for s in [fwd, bwd] {
+            if let Some(f) = refine(model, &p[i], Some(&offsets[i]), a[i], s)
+                && f.cost < cost[i]
+                && best.as_ref().is_none_or(|(b, _)| f.cost < b.cost)
+            {
+                best = Some((f, s));
+            }
+        }
+        if let Some((mut f, s)) = best {
+            if f.motion.ang_rate.dot(&s) < 0.0 {
+                f.motion.ang_rate = -f.motion.ang_rate;
+            }
+            motion[i] = f.motion;
+            cost[i] = f.cost;
+            replaced += 1;
+        }
+    }
+    replaced
+}
+
 fn interpolate_table(times: &[f64], rows: &[Vec<f64>], t: f64) -> Vec<f64> {
     if t <= times[0] {
         return rows[0].clone();
@@ -589,6 +681,16 @@ pub fn reconstruct_record(
         signs_by_continuity(t, &mut w, &a, &omega);
         for (m, w) in motion.iter_mut().zip(&w) {
             m.ang_rate = *w;
+        }
+        if !opts.no_restart
+            && restart_inconsistent(&model, &p, &offsets, t, &mut motion, &mut cost) > 0
+        {
+            let mut w: Vec<Vec3> = motion.iter().map(|m| m.ang_rate).collect();
+            let a: Vec<Vec3> = motion.iter().map(|m| m.ang_accel).collect();
+            signs_by_continuity(t, &mut w, &a, &omega);
+            for (m, w) in motion.iter_mut().zip(&w) {
+                m.ang_rate = *w;
+            }
         }
     }
     if opts.smoothed && !corrected.is_empty() {
@@ -834,6 +936,80 @@ mod tests {
         // Without a contradiction nothing moves.
         let mut same = truth.clone();
         assert_eq!(signs_by_continuity(&t, &mut same, &accel, &truth), 0);
+    }
+
+    #[test]
+    fn a_sample_the_neighbours_contradict_is_solved_again_from_their_prediction() {
+        // A simulated MIMU4444BT-like array on its own clocks (true gains, positions and
+        // offsets, noise 0.03 m/s²), tumbling at |Ω̇| ~ 900 rad/s²: every sample refined from
+        // the truth. One sample is then replaced by a wrong minimum (its Ω turned by 90°,
+        // with a cost above any) — as the start of a real record can leave it. The restart must
+        // flag it from its neighbours' dynamics and reach the sample's own minimum again from
+        // their prediction (the same minimum: to the solver's convergence, measured 9e-6 rad/s;
+        // the noise moves a sample's minimum by ~0.1 rad/s, so agreement within 1e-4 rad/s
+        // identifies it), and leave every other sample at its minimum.
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let truth = crate::sim::random_truth(&crate::sim::mimu_array(0.03), 0.0, true, &mut rng);
+        let (profile, w0) = crate::sim::violent(11);
+        let rec = crate::sim::simulate(&truth, &profile, w0, 300, 0.016, &mut rng);
+        let mut a = crate::sim::with_true_instrument(&truth);
+        a.layout = kinematics::Layout::new(
+            a.layout
+                .sensors()
+                .iter()
+                .enumerate()
+                .map(|(j, s)| {
+                    kinematics::Sensor::with_errors(
+                        s.name(),
+                        truth.position[j],
+                        s.direction(),
+                        s.bias(),
+                        s.scale(),
+                    )
+                    .unwrap()
+                })
+                .collect(),
+        )
+        .unwrap();
+        let model = ArrayModel::new(&a, None).unwrap();
+        let clocks = truth.clocks.clone().unwrap();
+        let offsets: Vec<Vec<f64>> = (0..rec.t.len())
+            .map(|n| offsets_at(&clocks, |u, _| clocks[u].phase, n as f64))
+            .collect();
+        let p: Vec<Vec<f64>> = rec.rows.iter().map(|y| model.calibrate(y)).collect();
+        let mut motion = Vec::new();
+        let mut cost = Vec::new();
+        for i in 0..rec.t.len() {
+            let truth_m = crate::sim::motion_at(&profile, w0, rec.t[i]);
+            let f = refine(
+                &model,
+                &p[i],
+                Some(&offsets[i]),
+                truth_m.ang_accel,
+                rec.truth[i],
+            )
+            .unwrap();
+            motion.push(f.motion);
+            cost.push(f.cost);
+        }
+        let good = motion.clone();
+        let k = (100..200)
+            .find(|&i| good[i].ang_rate.norm() > 15.0)
+            .expect("a fast sample");
+        let w = good[k].ang_rate;
+        let turned = w.cross(&Vec3::new(0.3, -0.5, 0.8)).normalize() * w.norm();
+        motion[k] = Motion::new(good[k].accel, good[k].ang_accel, turned);
+        cost[k] = 1e12;
+        let replaced = restart_inconsistent(&model, &p, &offsets, &rec.t, &mut motion, &mut cost);
+        assert!(replaced >= 1, "nothing replaced");
+        assert!(cost[k] < 1e12);
+        for i in 0..rec.t.len() {
+            let d = (motion[i].ang_rate - good[i].ang_rate)
+                .norm()
+                .min((motion[i].ang_rate + good[i].ang_rate).norm());
+            assert!(d < 1e-4, "sample {i} (corrupted {k}): {d}");
+        }
     }
 
     #[test]
