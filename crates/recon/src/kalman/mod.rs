@@ -959,12 +959,12 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
             lambda.sqrt(),
             match setup.lambda_bound {
                 Some(b) if lambda >= b => format!(
-                    ", at its bound from the record's fourth differences ({:.4e} m/s²: the \
+                    ", at its bound of {:.4e} m/s² from the record's fourth differences (the \
                      chosen q does not explain the data to the noise level)",
                     b.sqrt()
                 ),
                 Some(b) => format!(
-                    " (bound from the record's fourth differences: {:.4e} m/s²)",
+                    ", below its bound of {:.4e} m/s² from the record's fourth differences",
                     b.sqrt()
                 ),
                 None => String::new(),
