@@ -226,7 +226,7 @@ impl AutoSolver {
         }
         if let Some(track) = self.track {
             let next = |w: &Vec3| accel_and_jacobian(proj, &reduced, w);
-            let pred = track.predict(t, next);
+            let pred = track.predict(t, next, &proj.ang_accel_covariance());
             let (out, minima) = self.select(&reduced, &pred, estimate)?;
             let (meas, info) = self.associate(&out.motion, &minima);
             let proj = self.ml.as_ref().expect("N ≥ 10");
@@ -463,11 +463,22 @@ mod tests {
         motion_seed: u64,
         samples: usize,
     ) -> (f64, f64, usize) {
+        against_true_basin_with_noise(n, layout_seed, motion_seed, motion_seed, samples)
+    }
+
+    /// [`against_true_basin`] with the noise drawn from `noise_seed`.
+    fn against_true_basin_with_noise(
+        n: usize,
+        layout_seed: u64,
+        motion_seed: u64,
+        noise_seed: u64,
+        samples: usize,
+    ) -> (f64, f64, usize) {
         let sigma = 0.01;
         let layout = simgen::random_layout(n, 0.3, layout_seed);
         let rec = smooth(motion_seed, samples);
         let ms: Vec<Motion> = rec.iter().map(|r| r.1).collect();
-        let ys = simgen::sensor_outputs(&layout, &ms, SensorNoise::Gaussian { sigma }, motion_seed);
+        let ys = simgen::sensor_outputs(&layout, &ms, SensorNoise::Gaussian { sigma }, noise_seed);
         let opts = Options::new()
             .with_initial_rate(Some(rec[0].1.ang_rate))
             .with_noise(Some(vec![sigma; n]));
@@ -503,6 +514,21 @@ mod tests {
             assert!(se <= 1.02 * so, "layout {l}: {se} against {so}");
             assert!(off <= 3, "layout {l}: {off} samples off the true basin");
         }
+    }
+
+    /// The record of `cargo xtask report-filter --only auto` (random records, layout seed
+    /// 30103) on which the track's information grew without bound: its prediction propagation
+    /// contracted the error along one direction faster than the fading restored it, to 10²¹
+    /// times one sample's information, and the prediction, by then metres per second off, was
+    /// taken for exact. `auto` then jumped to a far minimum at sample 755 and to the mirror of
+    /// the true one at 804, and stayed there (9780× the true basin's squared error, 200 samples
+    /// elsewhere). With the noise of the back-substituted `Ω̇` in the prediction
+    /// ([`RateTrack::predict`]): no sample elsewhere.
+    #[test]
+    fn auto_keeps_a_sane_track_where_the_prediction_contracts() {
+        let (se, so, off) = against_true_basin_with_noise(10, 30_103, 530_103, 30_103, 1000);
+        assert!(se <= 1.02 * so, "{se} against {so}");
+        assert!(off <= 3, "{off} samples off the true basin");
     }
 
     proptest::proptest! {

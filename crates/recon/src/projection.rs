@@ -45,6 +45,9 @@ struct Split {
     condition: f64,
     bias: Vec<f64>,
     scale: Vec<f64>,
+    /// The `Ω̇` block of `(H_wᵀH_w)⁻¹`: the covariance of the back-substituted `Ω̇` at a
+    /// given `Ω`, per unit noise variance of the weighted outputs.
+    ang_accel_cov: Mat3,
 }
 
 impl Split {
@@ -117,6 +120,11 @@ impl Split {
             m,
             singular: std::array::from_fn(|i| s[i]),
             condition,
+            ang_accel_cov: Mat3::from_fn(|r, c| {
+                (0..6)
+                    .map(|i| v[(3 + r, i)] * v[(3 + c, i)] / (s[i] * s[i]))
+                    .sum()
+            }),
             bias: sensors.iter().map(|s| s.bias()).collect(),
             scale: sensors.iter().map(|s| s.scale()).collect(),
         };
@@ -251,6 +259,13 @@ impl Projection {
     /// The 2-norm condition number of the weighted `H`.
     pub fn condition(&self) -> f64 {
         self.split.condition
+    }
+
+    /// The covariance of the back-substituted `Ω̇` at a given `Ω` (the `Ω̇` block of
+    /// `(H_wᵀH_w)⁻¹`), per unit noise variance of the weighted outputs: in (rad/s²)² when the
+    /// noise levels are given, to be scaled by the noise variance otherwise.
+    pub fn ang_accel_covariance(&self) -> Mat3 {
+        self.split.ang_accel_cov
     }
 
     /// Calibrates and projects raw outputs `y` (layout order).

@@ -372,8 +372,10 @@ pub const FORGET: f64 = 0.95;
 ///
 /// - **prediction**: `Ω̄ = Ω̂_k + dt (f_k(Ω̂_k) + f_{k+1}(Ω̂_k + dt f_k(Ω̂_k)))/2` (the trapezoid
 ///   rule), its error propagated by `F = I + dt (D_k + D_{k+1})/2` with `D = ∂f/∂Ω` (an error of
-///   `Ω̂` is an error of every `Ω̇` derived from it), and the information faded by
-///   [`FORGET`] per sample for what the model leaves out: `Λ̄ = FORGET · F⁻ᵀ Λ_k F⁻¹`;
+///   `Ω̂` is an error of every `Ω̇` derived from it), the information faded by [`FORGET`] per
+///   sample for what the model leaves out, `Λ_F = FORGET · F⁻ᵀ Λ_k F⁻¹`, and the noise of the
+///   two back-substituted `Ω̇` added, `Λ̄ = (Λ_F⁻¹ + dt² C/2)⁻¹` (`C` the covariance of one
+///   sample's `Ω̇` at a given `Ω`);
 /// - **update** with the estimate reported at `k+1`: `Λ_{k+1} = Λ̄ + J`, `Ω̂_{k+1} =
 ///   Λ_{k+1}⁻¹ (Λ̄ Ω̄ + J Ω_{k+1})`.
 ///
@@ -416,15 +418,33 @@ impl RateTrack {
         self.omega + self.ang_accel * (t - self.t)
     }
 
-    /// The prediction at `t`; `next(Ω)` gives `f(Ω)` and `∂f/∂Ω` for the new sample's data.
-    pub fn predict(&self, t: f64, next: impl Fn(&Vec3) -> (Vec3, Mat3)) -> Prediction {
+    /// The prediction at `t`; `next(Ω)` gives `f(Ω)` and `∂f/∂Ω` for the new sample's data;
+    /// `noise` is the covariance of one sample's `f(Ω)` at a given `Ω` in the units of the
+    /// information (`Projection::ang_accel_covariance`).
+    pub fn predict(
+        &self,
+        t: f64,
+        next: impl Fn(&Vec3) -> (Vec3, Mat3),
+        noise: &Mat3,
+    ) -> Prediction {
         let dt = t - self.t;
         let (a1, d1) = next(&self.extrapolate(t));
         let omega = self.omega + (self.ang_accel + a1) * (dt / 2.0);
         let f = Mat3::identity() + (self.jacobian + d1) * (dt / 2.0);
-        let info = match f.try_inverse() {
+        let faded = match f.try_inverse() {
             Some(fi) => fi.transpose() * self.info * fi * FORGET,
             None => Mat3::zeros(),
+        };
+        // The noise of the two `Ω̇` of the trapezoid, `Q = dt² C / 2`:
+        // `Λ̄ = (Λ_F⁻¹ + Q)⁻¹ = Λ_F (I + Q Λ_F)⁻¹`, with no inverse of `Λ_F` (singular at
+        // `Ω = 0`). Without it a contracting `F` (an error of `Ω̂` that the back-substituted
+        // `Ω̇` partly undoes) grew `Λ̄` without bound: 10²¹ times one sample's information
+        // after a few hundred samples on a layout at N = 10, so that the prediction, far off by
+        // then, was taken for exact.
+        let q = noise * (dt * dt / 2.0);
+        let info = match (Mat3::identity() + q * faded).try_inverse() {
+            Some(m) => faded * m,
+            None => faded,
         };
         Prediction {
             omega,
