@@ -1082,6 +1082,60 @@ pub(crate) fn gap_study(
             },
             map,
         )?;
+        // The rows of the attribution measured along the way (blocks of 250, no restart).
+        let older = RecordOptions {
+            block: Some(250),
+            no_restart: true,
+            ..RecordOptions::default()
+        };
+        full(
+            "clocks on the layout of the dynamic fit with the gyro offsets",
+            &lay_b,
+            &clocks,
+            &RecordOptions::default(),
+            map_b,
+        )?;
+        for (name, o) in [
+            (
+                "block 250, no restart, single track",
+                RecordOptions {
+                    single_track: true,
+                    ..older.clone()
+                },
+            ),
+            (
+                "block 250, no restart, 3 tracks",
+                RecordOptions {
+                    tracks: Some(3),
+                    ..older.clone()
+                },
+            ),
+            ("block 250, no restart", older.clone()),
+        ] {
+            full(
+                &format!("dynamic fit + clocks, {name}"),
+                &timed.layout,
+                &clocks,
+                &o,
+                map,
+            )?;
+        }
+        for f in [0.7, 1.4] {
+            let scaled: Vec<arrays::layout::ClockModel> = cl
+                .iter()
+                .map(|c| arrays::layout::ClockModel {
+                    period: c.period * f,
+                    ..*c
+                })
+                .collect();
+            full(
+                &format!("dynamic fit + clocks, period ×{f}, block 250, no restart"),
+                &timed.layout,
+                &Timing::Clocks(scaled),
+                &older,
+                map,
+            )?;
+        }
         if std::env::var("GAP_SKIP").is_ok() {
             return Ok(());
         }
