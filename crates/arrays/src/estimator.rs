@@ -645,6 +645,14 @@ impl Estimator for TimingEstimator {
     fn report(&self) -> Vec<String> {
         self.notes.clone()
     }
+
+    /// The record is reconstructed whole at the end, as [`reconstruct_record`] does for
+    /// `evaluate`: its step-1 estimator re-acquires after a gap and the phase tracking counts
+    /// host samples, so a gap (between the still poses of a calibration recording, say) is no
+    /// reason to refuse the record.
+    fn gap(&mut self, _previous: f64, _t: f64) -> bool {
+        true
+    }
 }
 
 #[cfg(test)]

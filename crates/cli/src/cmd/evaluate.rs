@@ -75,7 +75,10 @@ pub struct Args {
     pub svg_dir: Option<PathBuf>,
 }
 
-fn read_timing(path: &PathBuf, units: &[String]) -> CliResult<(Vec<f64>, Vec<Vec<f64>>)> {
+pub(crate) fn read_timing(
+    path: &PathBuf,
+    units: &[String],
+) -> CliResult<(Vec<f64>, Vec<Vec<f64>>)> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| bad_input(format!("cannot read {}: {e}", path.display())))?;
     let name = path.display();

@@ -11,6 +11,15 @@
 //! registry's default) and is driven by `recon::Driver`, which owns the time, gap and
 //! finiteness checks.
 //!
+//! A layout with a sampling clock for every unit (the output of `calibrate-array`: columns
+//! `unit`, `clock_period`, `clock_beat`, `clock_phase`) is reconstructed timing-aware, as
+//! `evaluate` does (`arrays::estimator::TimingEstimator`): the units' per-sample offsets are
+//! tracked on the record itself from the accelerometers, and enter the per-sample model to first
+//! order; `--timing T` gives a per-sample table of offsets instead (`t` and one column per unit,
+//! s), `--no-clocks` ignores the clocks. The estimator holds the whole record; its diagnostic
+//! columns are `cost` (the projected cost of the sample) and `offset_spread` (the largest minus
+//! the smallest offset of the units at that sample, s).
+//!
 //! One file (`--data d.csv -o m.csv`) runs the threaded pipeline (`crate::pipeline`): reading,
 //! solving and writing overlap. Several files or folders (`--data a.csv b.csv dir/ --out-dir
 //! D`) run as a batch (`crate::batch`): files in parallel, each failure named, a summary line,
@@ -72,6 +81,21 @@ pub struct Args {
     /// No progress bar (it is shown only on a terminal, for inputs over 4 MB).
     #[arg(long, short = 'q')]
     pub quiet: bool,
+    /// Per-sample sampling-time offsets of the layout's units (t and one column per unit, s),
+    /// instead of the clocks the layout carries.
+    #[arg(long)]
+    pub timing: Option<PathBuf>,
+    /// Ignore the layout's clock columns (no sampling-time offsets).
+    #[arg(long, conflicts_with = "timing")]
+    pub no_clocks: bool,
+}
+
+/// The timing-aware route: the array layout, its units' timing and the options.
+struct TimingRoute {
+    layout: arrays::layout::ArrayLayout,
+    timing: arrays::estimator::Timing,
+    opts: arrays::estimator::RecordOptions,
+    what: String,
 }
 
 /// What every file of a run shares: the layout, the options, the solver's name.
@@ -80,10 +104,26 @@ struct Setup<'a> {
     layout: Layout,
     opts: Options,
     name: String,
+    timing: Option<TimingRoute>,
 }
 
 impl Setup<'_> {
     fn estimator(&self) -> CliResult<Box<dyn Estimator>> {
+        if let Some(route) = &self.timing {
+            return arrays::estimator::TimingEstimator::new(
+                route.layout.clone(),
+                route.timing.clone(),
+                route.opts.clone(),
+            )
+            .map(|e| Box::new(e) as Box<dyn Estimator>)
+            .map_err(|e| {
+                bad_input(format!(
+                    "{} cannot be reconstructed with {}: {e}",
+                    self.args.layout.display(),
+                    route.what
+                ))
+            });
+        }
         engine::build(Some(&self.name), &self.layout, &self.opts).map_err(|e| {
             bad_input(format!(
                 "{} cannot be served by solver '{}': {e}",
@@ -145,6 +185,45 @@ impl Setup<'_> {
     }
 }
 
+/// The timing-aware route when the layout carries a clock for every unit (and `--no-clocks`
+/// is not given) or `--timing` gives a table; `None` otherwise.
+fn timing_route(args: &Args, noise: &Option<Vec<f64>>) -> CliResult<Option<TimingRoute>> {
+    use arrays::estimator::{RecordOptions, Timing};
+    if args.no_clocks && args.timing.is_none() {
+        return Ok(None);
+    }
+    let layout = arrays::layout::read_array_layout(&args.layout)?;
+    let (timing, what) = match &args.timing {
+        Some(path) => {
+            let units: Vec<String> = layout.units().into_iter().map(|(u, _)| u).collect();
+            let (t, rows) = crate::cmd::evaluate::read_timing(path, &units)?;
+            (
+                Timing::Table(t, rows),
+                format!("the offsets of {}", path.display()),
+            )
+        }
+        None if layout.has_clocks() => {
+            let clocks: Vec<_> = layout.unit_clocks().into_iter().flatten().collect();
+            let what = format!("the clocks of its {} units", clocks.len());
+            (Timing::Clocks(clocks), what)
+        }
+        None => return Ok(None),
+    };
+    let opts = RecordOptions {
+        initial_rate: args.initial_rate,
+        noise: noise.clone(),
+        estimator: args.solver.clone(),
+        jerk: args.jerk,
+        ..RecordOptions::default()
+    };
+    Ok(Some(TimingRoute {
+        layout,
+        timing,
+        opts,
+        what,
+    }))
+}
+
 /// Runs the command.
 pub fn run(args: &Args) -> CliResult {
     let table = read_layout(&args.layout)?;
@@ -168,11 +247,20 @@ pub fn run(args: &Args) -> CliResult {
         );
     }
     let recursive = engine::RECURSIVE.contains(&name.as_str());
+    let timing = timing_route(args, &opts.noise)?;
+    if let Some(route) = &timing {
+        eprintln!(
+            "gyrofree: {}: timing-aware reconstruction with {} (--no-clocks to ignore them)",
+            args.layout.display(),
+            route.what
+        );
+    }
     let setup = Setup {
         args,
         layout,
         opts,
         name,
+        timing,
     };
     // A solver that cannot serve the layout is refused before any file is touched.
     setup.estimator()?;
