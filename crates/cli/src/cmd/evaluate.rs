@@ -139,7 +139,10 @@ fn read_reference_map(path: &PathBuf) -> CliResult<(Vec3, f64)> {
     Ok((Vec3::new(get(0)?, get(1)?, get(2)?), get(3)?))
 }
 
-fn read_timing(path: &PathBuf, units: &[String]) -> CliResult<(Vec<f64>, Vec<Vec<f64>>)> {
+pub(crate) fn read_timing(
+    path: &PathBuf,
+    units: &[String],
+) -> CliResult<(Vec<f64>, Vec<Vec<f64>>)> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| bad_input(format!("cannot read {}: {e}", path.display())))?;
     let name = path.display();
