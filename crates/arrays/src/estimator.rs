@@ -7,14 +7,19 @@
 //!    Another estimator may be named ([`RecordOptions::estimator`]); a per-sample one gets the
 //!    older sign rule ([`signs_from_dynamics`]).
 //! 2. The offsets: from the units' clocks (beat and period of the layout, phases tracked on
-//!    this record from the accelerometers, module `timing`) or from a given table.
+//!    this record from the accelerometers, module `timing`, in blocks of [`TRACK_BLOCK`]
+//!    samples, [`TRACKS`] times) or from a given table.
 //! 3. Every sample solved again per sample with its offsets (module `timing`; without offsets
 //!    `recon::ml`'s model) from the step-1 `Ω`, twice with offsets (the second pass with the
 //!    first pass's `Ω̇` in the second-order term), and given the step-1 sign (the projected
-//!    cost is even in `Ω`); a refinement that moves `Ω` by more than [`BRANCH_JUMP`]`·|Ω|` has
-//!    jumped to another branch and the step-1 estimate is kept. This is the result by default:
-//!    the sign from the dynamics, the value from the full per-sample model. It also gives the
-//!    timing terms `δ_u (s_j·σ̇_L + c_j·Ω̈) + δ_u·2ΩᵀM_jΩ̇` of every axis.
+//!    cost is even in `Ω`). Without offsets a refinement that moves `Ω` by more than
+//!    [`BRANCH_JUMP`]`·|Ω|` has jumped to another branch and the step-1 estimate is kept; with
+//!    offsets the refinement is kept (the no-timing step-1 estimate is itself that far off on
+//!    real records; [`RecordOptions::branch_fallback`] for the older rule), and the signs are
+//!    decided again by the continuity of the refined estimates with the step-1 sign as a
+//!    prior ([`signs_by_continuity`]). This is the result by default: the sign from the
+//!    dynamics, the value from the full per-sample model. It also gives the timing terms
+//!    `δ_u (s_j·σ̇_L + c_j·Ω̈) + δ_u·2ΩᵀM_jΩ̇` of every axis.
 //! 4. With [`RecordOptions::smoothed`] the step-1 estimator runs again on the data
 //!    with those timing terms subtracted, and its output is the result (the smoother then uses
 //!    all `N − 6` projected equations and the dynamics; the per-sample timing solve of step 3
@@ -30,6 +35,15 @@ use crate::ArrayError;
 use crate::layout::{ArrayLayout, ClockModel};
 use crate::timing::{ArrayModel, PhaseTrack, offsets_at, solve_sample};
 
+/// Phase tracks of a record's clocks by default ([`RecordOptions::tracks`]).
+pub const TRACKS: usize = 2;
+/// Host samples per block of a record's phase tracking by default ([`RecordOptions::block`]):
+/// 24 s at 62.5 Hz. The phases of the MIMU4444BT drift slowly, and a longer block averages
+/// more windows: on exp_1.bin's calibration part (t = 495–545.6 s, the layout and clocks of
+/// `calibrate-array`) the median error of the fast samples is 0.748 rad/s with blocks of 250,
+/// 0.671 / 0.607 / 0.642 / 0.641 with 1000 / 1500 / 2000 / 3000 (`report-mimu --gap-study`);
+/// chosen there, not on the held-out part.
+pub const TRACK_BLOCK: usize = 1500;
 /// Below this `|Ω|` (rad/s) the sign of a segment is decided anew.
 pub const SIGN_FLOOR: f64 = 1.0;
 /// A per-sample refinement that moves `Ω` by more than this fraction of `|Ω|` (at least
@@ -71,6 +85,22 @@ pub struct RecordOptions {
     /// Track the phases once (on the no-timing `Ω`) instead of twice (the second time on the
     /// timing-aware `Ω` of the first track).
     pub single_track: bool,
+    /// How many times the phases are tracked, each on the timing-aware `Ω` of the previous
+    /// track (`None`: [`TRACKS`]; `single_track` means one).
+    pub tracks: Option<usize>,
+    /// Host samples per block of the phase tracking (`None`: [`TRACK_BLOCK`]).
+    pub block: Option<usize>,
+    /// Keep the step-1 estimate where the per-sample refinement moves `Ω` by more than
+    /// [`BRANCH_JUMP`]`·|Ω|` (the older rule). By default the refinement is kept: on the
+    /// MIMU4444BT recording the step-1 estimate (no timing) is itself that far off on 6 % of
+    /// the fast held-out samples, where the refinement is right (docs/real-data.md).
+    pub branch_fallback: bool,
+    /// Keep the step-1 sign per sample instead of deciding the signs anew from the
+    /// continuity of the refined estimates ([`signs_by_continuity`]).
+    pub step1_sign: bool,
+    /// Do not solve again the samples that the dynamics of their neighbours contradict
+    /// ([`restart_inconsistent`]).
+    pub no_restart: bool,
 }
 
 /// A reconstructed record.
@@ -239,6 +269,204 @@ pub fn signs_from_dynamics(
     (segments, flipped)
 }
 
+/// The cost (χ² units) of a sample's sign against the step-1 sign in
+/// [`signs_by_continuity`]: the step-1 sign stands unless the dynamics of the refined
+/// estimates disagree by more than about 3σ (`Δχ² = 10`).
+pub const SIGN_PRIOR: f64 = 10.0;
+
+/// The process-noise part of the sign decision: the jerk density `q` (rad²/s⁵) from the fast
+/// samples' `Ω̇` (`q = mean |ΔΩ̇|²/(3Δt)`, as in [`tune_recursive`]), `None` without any.
+fn jerk_density(t: &[f64], omega: &[Vec3], ang_accel: &[Vec3]) -> Option<f64> {
+    let (mut sq, mut cnt) = (0.0, 0usize);
+    for i in 1..t.len() {
+        if omega[i].norm() > TUNE_FAST && omega[i - 1].norm() > TUNE_FAST {
+            sq += (ang_accel[i] - ang_accel[i - 1]).norm_squared() / (3.0 * (t[i] - t[i - 1]));
+            cnt += 1;
+        }
+    }
+    let q = sq / cnt.max(1) as f64;
+    (cnt > 0 && q > 0.0 && q.is_finite()).then_some(q)
+}
+
+/// Decides the sign of every sample of `omega` (per-sample estimates whose cost is even in
+/// `Ω`, with their `Ω̇`, which does not change sign) from the continuity of the estimates, with
+/// the signs of `prior` (the step-1 estimator's) as a prior; returns the samples flipped.
+///
+/// Exact minimum over the `2^n` sign choices `s_i` by dynamic programming along the record
+/// (two states per sample) of
+///
+/// ```text
+/// Σ_i SIGN_PRIOR·|cos(Ω_i, prior_i)|·[s_i Ω_i·prior_i < 0]
+///   + Σ_i |s_iΩ_i − s_{i−1}Ω_{i−1} − Δt(Ω̇_{i−1} + Ω̇_i)/2|² / σ²:
+/// ```
+///
+/// the trapezoidal step of a rate whose `Ω̇` is a random walk of density `q` errs by
+/// `σ² = qΔt³/12` per axis, `q = mean |ΔΩ̇|²/(3Δt)` over the fast samples (as in
+/// [`tune_recursive`]). Steps longer than twice the host period (gaps) carry no transition.
+/// Where the estimates are slow their transitions decide little and the prior rules; a prior
+/// at right angles to the estimate says nothing about its sign.
+pub fn signs_by_continuity(
+    t: &[f64],
+    omega: &mut [Vec3],
+    ang_accel: &[Vec3],
+    prior: &[Vec3],
+) -> usize {
+    let n = omega.len();
+    if n < 2 {
+        return 0;
+    }
+    let Some(q) = jerk_density(t, omega, ang_accel) else {
+        return 0;
+    };
+    let step = host_step(t);
+    // The prior's weight is the |cosine| between the estimate and the prior: a step-1
+    // estimate at right angles to the refined one says nothing about its sign.
+    let unary = |i: usize, s: f64| -> f64 {
+        let d = omega[i].dot(&prior[i]);
+        if s * d < 0.0 {
+            let nn = omega[i].norm() * prior[i].norm();
+            if nn > 0.0 {
+                SIGN_PRIOR * d.abs() / nn
+            } else {
+                0.0
+            }
+        } else {
+            0.0
+        }
+    };
+    // cost[i][k]: the least cost of samples 0..=i with s_i = SIGNS[k]; back[i][k]: s_{i−1}.
+    const SIGNS: [f64; 2] = [1.0, -1.0];
+    let mut cost = [unary(0, 1.0), unary(0, -1.0)];
+    let mut back = vec![[0u8; 2]; n];
+    for i in 1..n {
+        let dt = t[i] - t[i - 1];
+        let linked = dt > 0.0 && dt <= 2.0 * step;
+        let var = q * dt.powi(3) / 12.0;
+        let mut next = [0.0; 2];
+        for (k, &s) in SIGNS.iter().enumerate() {
+            let mut best = (f64::INFINITY, 0u8);
+            for (kp, &sp) in SIGNS.iter().enumerate() {
+                let trans = if linked {
+                    let d = omega[i] * s
+                        - omega[i - 1] * sp
+                        - (ang_accel[i - 1] + ang_accel[i]) * (0.5 * dt);
+                    d.norm_squared() / var
+                } else {
+                    0.0
+                };
+                let c = cost[kp] + trans;
+                if c < best.0 {
+                    best = (c, kp as u8);
+                }
+            }
+            next[k] = best.0 + unary(i, s);
+            back[i][k] = best.1;
+        }
+        // Keep the costs bounded (only their difference matters).
+        let m = next[0].min(next[1]);
+        cost = [next[0] - m, next[1] - m];
+    }
+    let mut k = usize::from(cost[1] < cost[0]);
+    let mut flipped = 0;
+    for i in (0..n).rev() {
+        if k == 1 {
+            omega[i] = -omega[i];
+            flipped += 1;
+        }
+        k = back[i][k] as usize;
+    }
+    flipped
+}
+
+/// The χ² (6 degrees of freedom: two trapezoidal steps of 3) above which a refined sample
+/// contradicts its neighbours in [`restart_inconsistent`]: the 99.9 % point.
+pub const RESTART_CHI2: f64 = 22.5;
+
+/// One sample solved with offsets `delta` from `start`, twice (the second pass with the first
+/// pass's `Ω̇` in the second-order term), as in step 3 of the module doc.
+fn refine(
+    model: &ArrayModel,
+    p: &[f64],
+    delta: Option<&[f64]>,
+    ang_accel: Vec3,
+    start: Vec3,
+) -> Option<crate::timing::SampleFit> {
+    let (mut start, mut accel) = (start, ang_accel);
+    let mut fit = None;
+    for _ in 0..if delta.is_some() { 2 } else { 1 } {
+        match solve_sample(model, p, delta, Some(accel), start) {
+            Some(f) => {
+                start = f.motion.ang_rate;
+                accel = f.motion.ang_accel;
+                fit = Some(f);
+            }
+            None => break,
+        }
+    }
+    fit
+}
+
+/// Solves again, from its neighbours' predictions, every sample whose refined `Ω` the
+/// dynamics of its two neighbours contradict: the two trapezoidal steps
+/// `Ω_i − Ω_{i∓1} ∓ Δt(Ω̇_{i∓1} + Ω̇_i)/2` (each sign-free: the nearer of `±Ω_i`) exceed
+/// [`RESTART_CHI2`] with the error `σ² = qΔt³/12` of [`signs_by_continuity`]. The per-sample
+/// cost has several minima and the start (the step-1 estimate) can be far off; the
+/// minimum reached from a neighbour's prediction replaces the sample's when its cost is lower
+/// (the sample's own criterion decides, not the neighbours). Returns the samples replaced.
+fn restart_inconsistent(
+    model: &ArrayModel,
+    p: &[Vec<f64>],
+    offsets: &[Vec<f64>],
+    t: &[f64],
+    motion: &mut [Motion],
+    cost: &mut [f64],
+) -> usize {
+    let n = motion.len();
+    if n < 3 || offsets.len() != n {
+        return 0;
+    }
+    let w: Vec<Vec3> = motion.iter().map(|m| m.ang_rate).collect();
+    let a: Vec<Vec3> = motion.iter().map(|m| m.ang_accel).collect();
+    let Some(q) = jerk_density(t, &w, &a) else {
+        return 0;
+    };
+    let step = host_step(t);
+    let chi2 = |x: &Vec3, pred: &Vec3, dt: f64| -> f64 {
+        let var = q * dt.powi(3) / 12.0;
+        (x - pred).norm_squared().min((x + pred).norm_squared()) / var
+    };
+    let mut replaced = 0;
+    for i in 1..n - 1 {
+        let (d0, d1) = (t[i] - t[i - 1], t[i + 1] - t[i]);
+        if !(d0 > 0.0 && d0 <= 2.0 * step && d1 > 0.0 && d1 <= 2.0 * step) {
+            continue;
+        }
+        let fwd = w[i - 1] + (a[i - 1] + a[i]) * (0.5 * d0);
+        let bwd = w[i + 1] - (a[i] + a[i + 1]) * (0.5 * d1);
+        if chi2(&w[i], &fwd, d0) + chi2(&w[i], &bwd, d1) <= RESTART_CHI2 {
+            continue;
+        }
+        let mut best: Option<(crate::timing::SampleFit, Vec3)> = None;
+        for s in [fwd, bwd] {
+            if let Some(f) = refine(model, &p[i], Some(&offsets[i]), a[i], s)
+                && f.cost < cost[i]
+                && best.as_ref().is_none_or(|(b, _)| f.cost < b.cost)
+            {
+                best = Some((f, s));
+            }
+        }
+        if let Some((mut f, s)) = best {
+            if f.motion.ang_rate.dot(&s) < 0.0 {
+                f.motion.ang_rate = -f.motion.ang_rate;
+            }
+            motion[i] = f.motion;
+            cost[i] = f.cost;
+            replaced += 1;
+        }
+    }
+    replaced
+}
+
 fn interpolate_table(times: &[f64], rows: &[Vec<f64>], t: f64) -> Vec<f64> {
     if t <= times[0] {
         return rows[0].clone();
@@ -337,13 +565,18 @@ pub fn reconstruct_record(
                     crate::clocks::sample_statistics(&model, &p, &omega, &index, host_step(t));
                 crate::clocks::track_phases(&stats, &beats, &fallback)
             } else {
+                let block = opts.block.unwrap_or(TRACK_BLOCK);
                 let patterns = crate::timing::window_patterns(&model, &p, &omega, &index);
-                let track = crate::timing::track_phases_fit(&patterns, &beats, &fallback);
-                if opts.single_track {
-                    track
+                let mut track =
+                    crate::timing::track_phases_fit_with(&patterns, &beats, &fallback, block);
+                let tracks = if opts.single_track {
+                    1
                 } else {
+                    opts.tracks.unwrap_or(TRACKS).max(1)
+                };
+                for _ in 1..tracks {
                     // Once more with the timing-aware Ω (the no-timing Ω absorbed part of the
-                    // timing signal into its own error), from the first track's phases.
+                    // timing signal into its own error), from the previous track's phases.
                     let limit = |w: &Vec3| BRANCH_JUMP * w.norm().max(SIGN_FLOOR);
                     let w2: Vec<Vec3> = (0..n)
                         .map(|i| {
@@ -362,8 +595,9 @@ pub fn reconstruct_record(
                         .collect();
                     let start: Vec<f64> = (0..beats.len()).map(|u| track.phase(u, 0.0)).collect();
                     let patterns = crate::timing::window_patterns(&model, &p, &w2, &index);
-                    crate::timing::track_phases_fit(&patterns, &beats, &start)
+                    track = crate::timing::track_phases_fit_with(&patterns, &beats, &start, block);
                 }
+                track
             };
             let off = index
                 .iter()
@@ -424,11 +658,14 @@ pub fn reconstruct_record(
         if f.motion.ang_rate.dot(&omega[i]) < 0.0 {
             f.motion.ang_rate = -f.motion.ang_rate;
         }
-        // A refinement that lands on another branch is not one: keep the step-1 estimate.
+        // A refinement far from the step-1 estimate: counted; with the older rule the step-1
+        // estimate is kept.
         if (f.motion.ang_rate - omega[i]).norm() > BRANCH_JUMP * omega[i].norm().max(SIGN_FLOOR) {
             jumps += 1;
-            f.motion = Motion::new(first[i].motion.accel, ang_accel[i], omega[i]);
-            f.cost = model.projected_cost(&p[i], &omega[i]);
+            if opts.branch_fallback || delta.is_none() {
+                f.motion = Motion::new(first[i].motion.accel, ang_accel[i], omega[i]);
+                f.cost = model.projected_cost(&p[i], &omega[i]);
+            }
         }
         if opts.smoothed
             && let Some(d) = delta
@@ -437,6 +674,24 @@ pub fn reconstruct_record(
         }
         motion.push(f.motion);
         cost.push(f.cost);
+    }
+    if !opts.smoothed && !opts.step1_sign && !offsets.is_empty() {
+        let mut w: Vec<Vec3> = motion.iter().map(|m| m.ang_rate).collect();
+        let a: Vec<Vec3> = motion.iter().map(|m| m.ang_accel).collect();
+        signs_by_continuity(t, &mut w, &a, &omega);
+        for (m, w) in motion.iter_mut().zip(&w) {
+            m.ang_rate = *w;
+        }
+        if !opts.no_restart
+            && restart_inconsistent(&model, &p, &offsets, t, &mut motion, &mut cost) > 0
+        {
+            let mut w: Vec<Vec3> = motion.iter().map(|m| m.ang_rate).collect();
+            let a: Vec<Vec3> = motion.iter().map(|m| m.ang_accel).collect();
+            signs_by_continuity(t, &mut w, &a, &omega);
+            for (m, w) in motion.iter_mut().zip(&w) {
+                m.ang_rate = *w;
+            }
+        }
     }
     if opts.smoothed && !corrected.is_empty() {
         let ropts = if recursive {
@@ -645,12 +900,125 @@ impl Estimator for TimingEstimator {
     fn report(&self) -> Vec<String> {
         self.notes.clone()
     }
+
+    /// The record is reconstructed whole at the end, as [`reconstruct_record`] does for
+    /// `evaluate`: its step-1 estimator re-acquires after a gap and the phase tracking counts
+    /// host samples, so a gap (between the still poses of a calibration recording, say) is no
+    /// reason to refuse the record.
+    fn gap(&mut self, _previous: f64, _t: f64) -> bool {
+        true
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use kinematics::Vec3;
+
+    #[test]
+    fn the_continuity_rule_restores_a_run_of_wrong_signs() {
+        // The true Ω, Ω̇ of a simulated tumbling motion (|Ω| ~ 10–20 rad/s) sampled every
+        // 16 ms; the prior (a step-1 estimate) has three consecutive samples flipped, which
+        // the dynamics contradict by |2Ω|² / σ² ≫ SIGN_PRIOR. The rule must restore them and
+        // flip nothing else.
+        let (profile, w0) = crate::sim::tumbling(5);
+        let t: Vec<f64> = (0..400).map(|i| i as f64 * 0.016).collect();
+        let m: Vec<Motion> = t
+            .iter()
+            .map(|&x| crate::sim::motion_at(&profile, w0, x))
+            .collect();
+        let truth: Vec<Vec3> = m.iter().map(|m| m.ang_rate).collect();
+        let accel: Vec<Vec3> = m.iter().map(|m| m.ang_accel).collect();
+        let mut prior = truth.clone();
+        let fast: Vec<usize> = (100..300).filter(|&i| truth[i].norm() > 5.0).collect();
+        let k = fast[fast.len() / 2];
+        for w in &mut prior[k..k + 3] {
+            *w = -*w;
+        }
+        let mut omega = prior.clone();
+        let flipped = signs_by_continuity(&t, &mut omega, &accel, &prior);
+        assert_eq!(flipped, 3, "at {k}");
+        for i in 0..t.len() {
+            assert!(omega[i].dot(&truth[i]) > 0.0, "sample {i}");
+        }
+        // Without a contradiction nothing moves.
+        let mut same = truth.clone();
+        assert_eq!(signs_by_continuity(&t, &mut same, &accel, &truth), 0);
+    }
+
+    #[test]
+    fn a_sample_the_neighbours_contradict_is_solved_again_from_their_prediction() {
+        // A simulated MIMU4444BT-like array on its own clocks (true gains, positions and
+        // offsets, noise 0.03 m/s²), tumbling at |Ω̇| ~ 900 rad/s²: every sample refined from
+        // the truth. One sample is then replaced by a wrong minimum (its Ω turned by 90°,
+        // with a cost above any) — as the start of a real record can leave it. The restart must
+        // flag it from its neighbours' dynamics and reach the sample's own minimum again from
+        // their prediction (the same minimum: to the solver's convergence, measured 9e-6 rad/s;
+        // the noise moves a sample's minimum by ~0.1 rad/s, so agreement within 1e-4 rad/s
+        // identifies it), and leave every other sample at its minimum.
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let truth = crate::sim::random_truth(&crate::sim::mimu_array(0.03), 0.0, true, &mut rng);
+        let (profile, w0) = crate::sim::violent(11);
+        let rec = crate::sim::simulate(&truth, &profile, w0, 300, 0.016, &mut rng);
+        let mut a = crate::sim::with_true_instrument(&truth);
+        a.layout = kinematics::Layout::new(
+            a.layout
+                .sensors()
+                .iter()
+                .enumerate()
+                .map(|(j, s)| {
+                    kinematics::Sensor::with_errors(
+                        s.name(),
+                        truth.position[j],
+                        s.direction(),
+                        s.bias(),
+                        s.scale(),
+                    )
+                    .unwrap()
+                })
+                .collect(),
+        )
+        .unwrap();
+        let model = ArrayModel::new(&a, None).unwrap();
+        let clocks = truth.clocks.clone().unwrap();
+        let offsets: Vec<Vec<f64>> = (0..rec.t.len())
+            .map(|n| offsets_at(&clocks, |u, _| clocks[u].phase, n as f64))
+            .collect();
+        let p: Vec<Vec<f64>> = rec.rows.iter().map(|y| model.calibrate(y)).collect();
+        let mut motion = Vec::new();
+        let mut cost = Vec::new();
+        for i in 0..rec.t.len() {
+            let truth_m = crate::sim::motion_at(&profile, w0, rec.t[i]);
+            let f = refine(
+                &model,
+                &p[i],
+                Some(&offsets[i]),
+                truth_m.ang_accel,
+                rec.truth[i],
+            )
+            .unwrap();
+            motion.push(f.motion);
+            cost.push(f.cost);
+        }
+        let good = motion.clone();
+        let k = (100..200)
+            .find(|&i| good[i].ang_rate.norm() > 15.0)
+            .expect("a fast sample");
+        let w = good[k].ang_rate;
+        let turned = w.cross(&Vec3::new(0.3, -0.5, 0.8)).normalize() * w.norm();
+        motion[k] = Motion::new(good[k].accel, good[k].ang_accel, turned);
+        cost[k] = 1e12;
+        let replaced = restart_inconsistent(&model, &p, &offsets, &rec.t, &mut motion, &mut cost);
+        assert!(replaced >= 1, "nothing replaced");
+        assert!(cost[k] < 1e12);
+        for i in 0..rec.t.len() {
+            let d = (motion[i].ang_rate - good[i].ang_rate)
+                .norm()
+                .min((motion[i].ang_rate + good[i].ang_rate).norm());
+            assert!(d < 1e-4, "sample {i} (corrupted {k}): {d}");
+        }
+    }
 
     #[test]
     fn the_default_estimator_gives_the_sign_on_a_simulated_array() {
