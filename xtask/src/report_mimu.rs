@@ -602,6 +602,35 @@ fn clock_study(
     Ok(())
 }
 
+/// One cell of the gap study: `median / 90 % / sign (rotation, delay)` of `est` scored from
+/// `from`, with the reference's rotation and delay fitted (`fit`) or taken from `map`.
+fn gap_cell(
+    est: &[(f64, Vec3, Vec3)],
+    reference: &arrays::evaluate::Reference,
+    from: f64,
+    fit: bool,
+    map: Option<(Vec3, f64)>,
+) -> Result<String> {
+    let e = evaluate(
+        est,
+        reference,
+        &EvalOptions {
+            from,
+            fit_reference: fit,
+            reference_map: map,
+            ..EvalOptions::default()
+        },
+        None,
+    )?;
+    Ok(format!(
+        " {:.3} / {:.3} / {:.2} % ({:.2}°, {:.2} ms) |",
+        e.median_fast,
+        e.p90_fast,
+        100.0 * e.sign_agreement,
+        e.rotation.norm().to_degrees(),
+        e.delay * 1e3
+    ))
+}
 /// Per-sample, per-IMU offsets from the gyroscopes (the diagnostic of the table): each gyro's
 /// residual after an affine fit to the mean of the eight (on the moving, unsaturated samples,
 /// `|Ω| > 2 rad/s`), projected on the accelerometers' `Ω̇` (`accel`, per sample) where
@@ -788,25 +817,7 @@ pub(crate) fn gap_study(
                 line += " – |";
                 continue;
             }
-            let e = evaluate(
-                &est,
-                reference,
-                &EvalOptions {
-                    from,
-                    fit_reference: fit,
-                    reference_map: m,
-                    ..EvalOptions::default()
-                },
-                None,
-            )?;
-            line += &format!(
-                " {:.3} / {:.3} / {:.2} % ({:.2}°, {:.2} ms) |",
-                e.median_fast,
-                e.p90_fast,
-                100.0 * e.sign_agreement,
-                e.rotation.norm().to_degrees(),
-                e.delay * 1e3
-            );
+            line += &gap_cell(&est, reference, from, fit, m)?;
         }
         println!("{line} {jumps} ({fast_jumps} fast) |");
         Ok(())
@@ -935,25 +946,7 @@ pub(crate) fn gap_study(
             .collect();
         let mut line = format!("| {label} (reconstruct_record) |");
         for (fit, m) in [(true, None), (false, map)] {
-            let e = evaluate(
-                &est,
-                reference,
-                &EvalOptions {
-                    from,
-                    fit_reference: fit,
-                    reference_map: m,
-                    ..EvalOptions::default()
-                },
-                None,
-            )?;
-            line += &format!(
-                " {:.3} / {:.3} / {:.2} % ({:.2}°, {:.2} ms) |",
-                e.median_fast,
-                e.p90_fast,
-                100.0 * e.sign_agreement,
-                e.rotation.norm().to_degrees(),
-                e.delay * 1e3
-            );
+            line += &gap_cell(&est, reference, from, fit, m)?;
         }
         let cal = evaluate(
             &est,

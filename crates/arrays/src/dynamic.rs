@@ -496,7 +496,20 @@ pub fn fit_dynamic(
 
 /// The layout with the fitted position changes applied to every sensor of each unit.
 pub fn apply_dynamic(a: &ArrayLayout, fit: &DynamicFit) -> Result<ArrayLayout, ArrayError> {
+    shift_units(a, &fit.shift)
+}
+
+/// The layout with `shift[u]` added to the position of every sensor of unit `u` (units in the
+/// order of [`ArrayLayout::units`]); directions, biases and scales kept.
+pub fn shift_units(a: &ArrayLayout, shift: &[Vec3]) -> Result<ArrayLayout, ArrayError> {
     let unit = a.unit_index();
+    let units = a.units().len();
+    if shift.len() != units {
+        return Err(ArrayError::Input(format!(
+            "{} position changes for a layout of {units} units",
+            shift.len()
+        )));
+    }
     let sensors: Vec<kinematics::Sensor> = a
         .layout
         .sensors()
@@ -505,7 +518,7 @@ pub fn apply_dynamic(a: &ArrayLayout, fit: &DynamicFit) -> Result<ArrayLayout, A
         .map(|(j, s)| {
             kinematics::Sensor::with_errors(
                 s.name(),
-                s.position() + fit.shift[unit[j]],
+                s.position() + shift[unit[j]],
                 s.direction(),
                 s.bias(),
                 s.scale(),

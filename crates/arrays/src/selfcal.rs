@@ -762,27 +762,7 @@ pub fn apply_self_calibration(
     a: &ArrayLayout,
     fit: &SelfCalFit,
 ) -> Result<ArrayLayout, ArrayError> {
-    let unit = a.unit_index();
-    let sensors: Vec<kinematics::Sensor> = a
-        .layout
-        .sensors()
-        .iter()
-        .enumerate()
-        .map(|(j, s)| {
-            kinematics::Sensor::with_errors(
-                s.name(),
-                s.position() + fit.shift[unit[j]],
-                s.direction(),
-                s.bias(),
-                s.scale(),
-            )
-            .map_err(|e| ArrayError::Degenerate(e.to_string()))
-        })
-        .collect::<Result<_, _>>()?;
-    let mut out = a.clone();
-    out.layout =
-        kinematics::Layout::new(sensors).map_err(|e| ArrayError::Degenerate(e.to_string()))?;
-    Ok(out)
+    crate::dynamic::shift_units(a, &fit.shift)
 }
 
 #[cfg(test)]

@@ -81,11 +81,15 @@ pub struct Args {
     pub svg_dir: Option<PathBuf>,
 }
 
-/// The reference's rotation vector (rad) and delay (s) from a `calibrate-array --params` CSV.
-fn read_reference_map(path: &PathBuf) -> CliResult<(Vec3, f64)> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| bad_input(format!("cannot read {}: {e}", path.display())))?;
-    let name = path.display();
+/// The trimmed header cells and the numbered (0-based) lines after it of a small CSV, blank
+/// lines and `#` comments skipped.
+fn split_small_csv<'a>(
+    text: &'a str,
+    name: &str,
+) -> CliResult<(
+    Vec<&'a str>,
+    impl Iterator<Item = (usize, &'a str)> + use<'a>,
+)> {
     let mut lines = text
         .lines()
         .enumerate()
@@ -93,7 +97,15 @@ fn read_reference_map(path: &PathBuf) -> CliResult<(Vec3, f64)> {
     let Some((_, header)) = lines.next() else {
         return Err(bad_input(format!("{name}: the file has no header")));
     };
-    let header: Vec<&str> = header.split(',').map(str::trim).collect();
+    Ok((header.split(',').map(str::trim).collect(), lines))
+}
+
+/// The reference's rotation vector (rad) and delay (s) from a `calibrate-array --params` CSV.
+fn read_reference_map(path: &PathBuf) -> CliResult<(Vec3, f64)> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| bad_input(format!("cannot read {}: {e}", path.display())))?;
+    let name = path.display();
+    let (header, lines) = split_small_csv(&text, &name.to_string())?;
     let col = |c: &str| {
         header.iter().position(|h| *h == c).ok_or_else(|| {
             bad_input(format!(
@@ -146,14 +158,7 @@ pub(crate) fn read_timing(
     let text = std::fs::read_to_string(path)
         .map_err(|e| bad_input(format!("cannot read {}: {e}", path.display())))?;
     let name = path.display();
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-    let Some((_, header)) = lines.next() else {
-        return Err(bad_input(format!("{name}: the file has no header")));
-    };
-    let header: Vec<&str> = header.split(',').map(str::trim).collect();
+    let (header, lines) = split_small_csv(&text, &name.to_string())?;
     let col = |c: &str| {
         header
             .iter()
