@@ -385,24 +385,7 @@ pub fn calibrate_array(
             fit.rotation.norm().to_degrees(),
             fit.delay * 1e3
         ));
-        for ((name, _), (d, s)) in layout
-            .units()
-            .iter()
-            .zip(fit.shift.iter().zip(&fit.shift_sigma))
-        {
-            for (c, axis) in ["position_dx", "position_dy", "position_dz"]
-                .iter()
-                .enumerate()
-            {
-                params.push(Param {
-                    owner: name.clone(),
-                    name: (*axis).into(),
-                    value: d[c],
-                    sigma: s[c],
-                    unit: "m",
-                });
-            }
-        }
+        push_positions(&mut params, &layout, &fit.shift, &fit.shift_sigma);
         for (c, axis) in ["rotation_x", "rotation_y", "rotation_z"]
             .iter()
             .enumerate()
