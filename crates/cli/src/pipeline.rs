@@ -11,6 +11,7 @@
 //! keeps every core busy with whole files). Both modes write the same bytes, and report the
 //! first failure in file order: a bad row is reported after every row before it was solved.
 
+use std::collections::BTreeMap;
 use std::io::Write;
 use std::sync::mpsc::{Receiver, Sender, SyncSender, TrySendError, channel, sync_channel};
 
@@ -82,9 +83,17 @@ impl Chunk {
 /// number. Formatting is the writer's largest cost (18 shortest round-trip numbers a row for
 /// the smoother); this way both threads format when the solver has nothing else to do, as at
 /// the end of a smoother's record, and the bytes are the same either way.
+///
+/// At the end of the record the estimates may come in any order (the smoother hands out its
+/// newest first, as its backward pass completes them): each placed batch carries the row number
+/// of its first estimate, the writer formats it at once and holds the text until every row
+/// before it is written, so the formatting overlaps the rest of the backward pass and the file
+/// is still written in order.
 enum Batch {
     Rows(Vec<Output>),
     Text(Vec<u8>, u64),
+    Placed(u64, Vec<Output>),
+    PlacedText(u64, Vec<u8>, u64),
 }
 
 /// The solver side of the channel to the writer, with the buffers it recycles.
@@ -105,21 +114,43 @@ impl ToWriter<'_> {
     /// Hands `out` to the writer; formats it here first when the writer's queue is full.
     /// `false` when the writer has gone (it failed; the caller reports its error).
     fn send(&self, out: Vec<Output>) -> bool {
-        match self.send.try_send(Batch::Rows(out)) {
+        self.offer(Batch::Rows(out))
+    }
+
+    /// [`ToWriter::send`] of rows whose first one is row `row` of the output, sent in any
+    /// order (the writer holds their text until the rows before them are written).
+    fn send_placed(&self, row: u64, out: Vec<Output>) -> bool {
+        self.offer(Batch::Placed(row, out))
+    }
+
+    fn offer(&self, batch: Batch) -> bool {
+        match self.send.try_send(batch) {
             Ok(()) => true,
             Err(TrySendError::Disconnected(_)) => false,
             Err(TrySendError::Full(Batch::Rows(out))) => {
                 let mut text = self.reusable_text.try_recv().unwrap_or_default();
                 text.clear();
-                for o in &out {
-                    format_motion_row(&mut text, o.t, &o.motion, &o.diag[..self.columns]);
-                }
-                let rows = out.len() as u64;
+                let rows = self.format(&out, &mut text);
                 drop(out);
                 self.send.send(Batch::Text(text, rows)).is_ok()
             }
-            Err(TrySendError::Full(Batch::Text(..))) => unreachable!("only rows are tried"),
+            Err(TrySendError::Full(Batch::Placed(row, out))) => {
+                // Held by the writer until its turn: a fresh buffer, not a recycled one.
+                let mut text = Vec::new();
+                let rows = self.format(&out, &mut text);
+                drop(out);
+                self.send.send(Batch::PlacedText(row, text, rows)).is_ok()
+            }
+            Err(TrySendError::Full(_)) => unreachable!("only rows are offered"),
         }
+    }
+
+    /// Appends the rows of `out` formatted to `text`; their number.
+    fn format(&self, out: &[Output], text: &mut Vec<u8>) -> u64 {
+        for o in out {
+            format_motion_row(text, o.t, &o.motion, &o.diag[..self.columns]);
+        }
+        out.len() as u64
     }
 }
 
@@ -213,20 +244,42 @@ where
             let columns = stages.columns;
             let writer_thread = s.spawn(move || -> std::io::Result<(MotionWriter<W>, u64)> {
                 let mut samples = 0;
+                // Placed text waiting for the rows before it: (first row, text, rows).
+                let mut held: BTreeMap<u64, (Vec<u8>, u64)> = BTreeMap::new();
                 for batch in from_solver {
                     // The solver may have stopped: a recycled buffer is then simply dropped.
-                    match batch {
+                    let placed = match batch {
                         Batch::Rows(mut out) => {
                             samples += write_outputs(&mut writer, &mut out, columns)?;
                             let _ = recycle_out.send(out);
+                            continue;
                         }
                         Batch::Text(text, rows) => {
                             writer.write_formatted(&text)?;
                             samples += rows;
                             let _ = recycle_text.send(text);
+                            continue;
                         }
+                        Batch::Placed(row, mut out) => {
+                            let mut text = Vec::new();
+                            for o in &out {
+                                format_motion_row(&mut text, o.t, &o.motion, &o.diag[..columns]);
+                            }
+                            let rows = out.len() as u64;
+                            out.clear();
+                            let _ = recycle_out.send(out);
+                            (row, text, rows)
+                        }
+                        Batch::PlacedText(row, text, rows) => (row, text, rows),
+                    };
+                    held.insert(placed.0, (placed.1, placed.2));
+                    while let Some((text, rows)) = held.remove(&samples) {
+                        writer.write_formatted(&text)?;
+                        samples += rows;
                     }
                 }
+                // Text still held means the solver stopped early (its error is reported);
+                // nothing of it is written.
                 Ok((writer, samples))
             });
             let solved = solve_stage(
@@ -293,10 +346,13 @@ fn solve_stage<E: Estimator>(
     stages: &Stages<'_>,
     progress: &Progress,
 ) -> CliResult {
+    // Rows handed to the writer so far: the first place of the flush is this row.
+    let mut rows = 0u64;
     for mut chunk in from_reader.iter() {
         let mut out = to_writer.fresh_out();
         solve(&chunk, width, driver, stages, &mut out)?;
         progress.add_samples(chunk.t.len() as u64);
+        rows += out.len() as u64;
         if !to_writer.send(out) {
             // The writer failed; its error is reported by the caller.
             return Ok(());
@@ -310,13 +366,15 @@ fn solve_stage<E: Estimator>(
     // memory in flight stays bounded however long the record (a smoother emits it all here).
     let mut writer_gone = false;
     // (In pieces of the pipeline's chunk size, however large the estimator's chunks: the
-    // finer the pieces, the more evenly the two threads share the formatting.)
-    let finished = driver.finish_into(&mut |chunk| {
-        for piece in chunk.chunks(CHUNK_ROWS) {
+    // finer the pieces, the more evenly the two threads share the formatting.) In any order:
+    // the smoother's newest estimates are formatted while it smooths the older ones.
+    let finished = driver.finish_placed(&mut |place, chunk| {
+        for (k, piece) in chunk.chunks(CHUNK_ROWS).enumerate() {
             let mut out = to_writer.fresh_out();
             out.extend_from_slice(piece);
             finish_outputs(&mut out, stages);
-            if !to_writer.send(out) {
+            let row = rows + (place + k * CHUNK_ROWS) as u64;
+            if !to_writer.send_placed(row, out) {
                 writer_gone = true;
                 return Err(sink_stopped());
             }

@@ -103,6 +103,37 @@ fn a_batch_writes_what_single_runs_write() {
     }
 }
 
+/// The default estimator (the smoother) hands out its estimates newest first at the end of
+/// the record; the threaded pipeline formats them as they come and writes them in order. Its
+/// bytes are those of the inline pipeline of a batch, which writes them in time order.
+#[test]
+fn the_smoothers_placed_end_writes_what_the_inline_pipeline_writes() {
+    let dir = tempfile::tempdir().unwrap();
+    // Several of the smoother's pieces and of the pipeline's chunks (2048 rows), more than
+    // the writer's queue holds, and a last piece that is not full.
+    setup(dir.path(), 2, 21_000);
+    let base = ["reconstruct", "--layout", "l.csv", "--quiet"];
+    let mut args = base.to_vec();
+    args.extend(["--data", "runs", "--out-dir", "out", "--jobs", "2"]);
+    let out = gyrofree(&args, dir.path());
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    for i in 0..2 {
+        let mut one = base.to_vec();
+        let data = format!("runs/r{i}.csv");
+        let single = format!("single{i}.csv");
+        one.extend(["--data", &data, "-o", &single]);
+        let o = gyrofree(&one, dir.path());
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        let a = std::fs::read(dir.path().join(&single)).unwrap();
+        let b = std::fs::read(dir.path().join(format!("out/r{i}.csv"))).unwrap();
+        assert_eq!(a.iter().filter(|&&c| c == b'\n').count(), 21_001);
+        assert!(
+            a == b,
+            "file {i}: threaded single run and inline batch differ"
+        );
+    }
+}
+
 #[test]
 fn one_bad_file_is_named_and_the_others_are_written() {
     let dir = tempfile::tempdir().unwrap();

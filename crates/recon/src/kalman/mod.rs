@@ -99,6 +99,9 @@ use self::store::{CHUNK, Store};
 use crate::sequence::{Estimator, MAX_DIAG, Output};
 use crate::{Options, ReconError};
 
+/// Estimates a piece handed out by [`Smoother::finish_placed_with`] (the pipeline's chunk
+/// of rows: the finer the pieces, the sooner a caller's second thread has work).
+pub const PLACED_PIECE: usize = 2048;
 /// Samples the smoother uses to choose `q` and the start.
 pub const TUNING_SAMPLES_SMOOTHER: usize = 10_000;
 /// Samples the filter holds back to choose `q` and the start.
@@ -1313,6 +1316,71 @@ impl Smoother {
         sink: &mut dyn FnMut(&[Output]) -> Result<(), ReconError>,
     ) -> Result<(), ReconError> {
         self.end_forward()?;
+        self.finish_ended(sink)
+    }
+
+    /// Ends the record and hands the smoothed estimates to `sink` as the backward pass
+    /// completes them, newest first, in pieces of [`PLACED_PIECE`] estimates with their places
+    /// ([`Estimator::finish_placed`]): a caller can format the newer pieces while the older
+    /// ones are smoothed. A record spilled to its temporary file goes out in time order
+    /// instead, as by [`Smoother::finish_with`] (its places counted in order).
+    pub fn finish_placed_with(
+        &mut self,
+        sink: &mut crate::sequence::PlacedSink<'_>,
+    ) -> Result<(), ReconError> {
+        self.end_forward()?;
+        if !self.forward.in_memory() {
+            let mut at = 0;
+            return self.finish_ended(&mut |chunk: &[Output]| {
+                let place = at;
+                at += chunk.len();
+                sink(place, chunk)
+            });
+        }
+        let (tau, q) = self
+            .engine
+            .run
+            .as_ref()
+            .map(|r| (r.1.tau, r.1.q))
+            .expect("started by end_forward");
+        let engine = &self.engine;
+        let forward = &mut self.forward;
+        let mut next: Option<(Step, Vec6, Mat6)> = None;
+        let mut piece: Vec<Output> = Vec::with_capacity(PLACED_PIECE);
+        let mut block_start = forward.len();
+        for b in (0..forward.blocks()).rev() {
+            let block = forward.block_mut(b);
+            let records = block.len() / FWD;
+            block_start -= records;
+            // Pieces of the block from its end; each is smoothed newest first, then handed
+            // out in time order.
+            let mut end = records;
+            while end > 0 {
+                let start = end.saturating_sub(PLACED_PIECE);
+                for r in block[start * FWD..end * FWD].chunks_exact_mut(FWD).rev() {
+                    let o = smooth_record(engine, tau, q, r, &mut next);
+                    pack_output(&o, (&mut r[..OUT]).try_into().expect("OUT values"));
+                }
+                piece.clear();
+                piece.extend(
+                    block[start * FWD..end * FWD]
+                        .chunks_exact(FWD)
+                        .map(output_record),
+                );
+                sink(block_start + start, &piece)?;
+                end = start;
+            }
+        }
+        debug_assert_eq!(block_start, 0);
+        self.forward.clear();
+        Ok(())
+    }
+
+    /// [`Smoother::finish_with`] after the forward pass.
+    fn finish_ended(
+        &mut self,
+        sink: &mut dyn FnMut(&[Output]) -> Result<(), ReconError>,
+    ) -> Result<(), ReconError> {
         if self.forward.in_memory() {
             // Short enough to be held: each forward record is overwritten by its smoothed
             // output as the backward pass leaves it (no second copy of the record), then the
@@ -1533,6 +1601,13 @@ impl Estimator for Smoother {
 
     fn finish_into(&mut self, sink: &mut crate::sequence::Sink<'_>) -> Result<(), ReconError> {
         self.finish_with(sink)
+    }
+
+    fn finish_placed(
+        &mut self,
+        sink: &mut crate::sequence::PlacedSink<'_>,
+    ) -> Result<(), ReconError> {
+        self.finish_placed_with(sink)
     }
 
     fn report(&self) -> Vec<String> {

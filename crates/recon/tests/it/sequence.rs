@@ -227,6 +227,90 @@ impl recon::Estimator for HoldAll {
     }
 }
 
+/// [`HoldAll`] whose end hands out pieces of two estimates, newest first, with their places.
+struct HoldAllBackwards(HoldAll);
+
+impl recon::Estimator for HoldAllBackwards {
+    fn name(&self) -> &str {
+        "hold-all-backwards"
+    }
+    fn columns(&self) -> &[&'static str] {
+        &[]
+    }
+    fn push(&mut self, t: f64, y: &[f64], out: &mut Vec<Output>) -> Result<(), ReconError> {
+        self.0.push(t, y, out)
+    }
+    fn finish(&mut self, out: &mut Vec<Output>) -> Result<(), ReconError> {
+        self.0.finish(out)
+    }
+    fn finish_placed(
+        &mut self,
+        sink: &mut recon::sequence::PlacedSink<'_>,
+    ) -> Result<(), ReconError> {
+        let all = std::mem::take(&mut self.0.0);
+        let mut end = all.len();
+        while end > 0 {
+            let start = end.saturating_sub(2);
+            sink(start, &all[start..end])?;
+            end = start;
+        }
+        Ok(())
+    }
+}
+
+/// The placed end of a record: the default `finish_placed` places `finish_into`'s chunks in
+/// order; pieces handed out newest first are checked each, none after a bad one is delivered,
+/// and the failure returned is the oldest (the first in time order), not the first met.
+#[test]
+fn finish_placed_reports_the_oldest_failure() {
+    let mut d = Driver::new(HoldAll(Vec::new()), 2);
+    let mut out = Vec::new();
+    for k in 0..5 {
+        d.push(k as f64, &[k as f64, 0.0], &mut out).unwrap();
+    }
+    let mut got = Vec::new();
+    d.finish_placed(&mut |at, c| {
+        got.push((at, c.len()));
+        Ok(())
+    })
+    .unwrap();
+    assert_eq!(got, vec![(0, 5)]);
+
+    // NaN at samples 2 and 7 of 9: pieces [7, 9), [5, 7), [3, 5), [1, 3), [0, 1).
+    let mut d = Driver::new(HoldAllBackwards(HoldAll(Vec::new())), 2);
+    for k in 0..9 {
+        let bad = if k == 2 || k == 7 { 1.0 } else { 0.0 };
+        d.push(k as f64, &[k as f64, bad], &mut out).unwrap();
+    }
+    let mut delivered = Vec::new();
+    let e = d
+        .finish_placed(&mut |at, _| {
+            delivered.push(at);
+            Ok(())
+        })
+        .unwrap_err();
+    assert!(
+        matches!(e, ReconError::NonFiniteOutput { t, .. } if t == 2.0),
+        "{e}"
+    );
+    assert!(delivered.is_empty(), "{delivered:?}");
+
+    // Without a bad estimate every piece goes out, newest first; a sink's error stops it.
+    let mut d = Driver::new(HoldAllBackwards(HoldAll(Vec::new())), 2);
+    for k in 0..5 {
+        d.push(k as f64, &[k as f64, 0.0], &mut out).unwrap();
+    }
+    let stop = ReconError::bad_option("the sink", "full", "a test");
+    let mut calls = Vec::new();
+    let e = d
+        .finish_placed(&mut |at, _| {
+            calls.push(at);
+            if at == 1 { Err(stop.clone()) } else { Ok(()) }
+        })
+        .unwrap_err();
+    assert_eq!((e, calls), (stop, vec![3, 1]));
+}
+
 /// The streaming end of a record: the default `finish_into` hands `finish`'s estimates to the
 /// sink (one chunk), the driver checks them first (a non-finite estimate reaches no sink), and
 /// an error of the sink is returned unchanged.
@@ -324,4 +408,59 @@ fn smoother_streams_what_it_collects() {
         })
         .unwrap_err();
     assert_eq!((e, calls), (stop, 1));
+}
+
+/// The smoother's placed end (newest pieces first, each with its place) gives, bit for bit,
+/// the estimates of its collecting end once the pieces are put in place: every place once,
+/// pieces in time order within themselves, the newest handed out first.
+#[test]
+fn smoother_places_what_it_collects() {
+    use recon::kalman::{KalmanOptions, Smoother};
+    let layout = simgen::random_layout(12, 0.3, 22);
+    // Several of the store's blocks of 2¹⁴ records, the last one partial.
+    let rec = smooth_record(22, 40_000, 1e-3, 5.0);
+    let motions: Vec<Motion> = rec.iter().map(|r| r.1).collect();
+    let ys = simgen::sensor_outputs(
+        &layout,
+        &motions,
+        simgen::SensorNoise::Gaussian { sigma: 0.01 },
+        6,
+    );
+    let opts = KalmanOptions {
+        initial_rate: Some(rec[0].1.ang_rate),
+        ..KalmanOptions::default()
+    };
+    let drive = || {
+        let mut d = Driver::new(Smoother::new(&layout, &opts).unwrap(), layout.len());
+        let mut early = Vec::new();
+        for ((t, _), y) in rec.iter().zip(&ys) {
+            d.push(*t, y, &mut early).unwrap();
+        }
+        assert!(early.is_empty());
+        d
+    };
+    let mut collected = Vec::new();
+    drive().finish(&mut collected).unwrap();
+    let mut placed: Vec<Option<Output>> = vec![None; rec.len()];
+    let mut places = Vec::new();
+    drive()
+        .finish_placed(&mut |at, c| {
+            assert!(!c.is_empty());
+            places.push(at);
+            for (k, o) in c.iter().enumerate() {
+                assert!(placed[at + k].is_none(), "place {} twice", at + k);
+                placed[at + k] = Some(*o);
+            }
+            Ok(())
+        })
+        .unwrap();
+    assert!(
+        places.len() > 2 && places.windows(2).all(|w| w[1] < w[0]),
+        "{places:?}"
+    );
+    let placed: Vec<Output> = placed
+        .into_iter()
+        .map(|o| o.expect("every place"))
+        .collect();
+    assert_eq!(placed, collected);
 }
