@@ -140,9 +140,11 @@ impl Core {
 
     /// Whether the state is finite and plausible.
     pub(crate) fn healthy(&self) -> bool {
-        self.x.iter().all(|v| v.is_finite())
-            && self.p.iter().all(|v| v.is_finite())
-            && Vec3::new(self.x[0], self.x[1], self.x[2]).norm() < OMEGA_LIMIT
+        // One sum instead of 42 tests a sample: it is finite exactly when every term is
+        // (a NaN or an infinity of either sign makes it NaN or infinite), unless finite terms
+        // overflow it, near 10³⁰⁸, far beyond anything healthy.
+        let sum = self.x.iter().sum::<f64>() + self.p.iter().sum::<f64>();
+        sum.is_finite() && Vec3::new(self.x[0], self.x[1], self.x[2]).norm() < OMEGA_LIMIT
     }
 
     /// Replaces the state at time `t`.
@@ -292,8 +294,12 @@ pub(crate) fn predict_into(
     let q12 = q * tau * dt * dt / 2.0;
     let q22 = q * tau * tau * dt;
     let s = |i: usize, j: usize| if i >= j { p[(i, j)] } else { p[(j, i)] };
+    // (Constant ranges with the triangular bound as a condition: unrolled, see `linalg`.)
     for i in 0..3 {
-        for j in 0..=i {
+        for j in 0..3 {
+            if j > i {
+                continue;
+            }
             let v = s(i, j)
                 + u * (s(i, j + 3) + s(i + 3, j))
                 + u * u * s(i + 3, j + 3)
@@ -311,7 +317,10 @@ pub(crate) fn predict_into(
         }
     }
     for i in 0..3 {
-        for j in 0..=i {
+        for j in 0..3 {
+            if j > i {
+                continue;
+            }
             let v = s(i + 3, j + 3) + if i == j { q22 } else { 0.0 };
             pb[(i + 3, j + 3)] = v;
             pb[(j + 3, i + 3)] = v;

@@ -38,14 +38,20 @@ impl Chol6 {
     /// positive definite or not finite (the factor is then unusable).
     #[inline]
     pub(crate) fn factor(&mut self, a: &Mat6) -> bool {
+        // Every loop runs over the constant range 0..6 with the triangular bound as a
+        // condition: fully unrolled, the conditions fold away (a loop `k in 0..j` is not
+        // unrolled, and its counter costs as much as its arithmetic). The operations and their
+        // order are those of the triangular loops.
         let l = &mut self.l;
         for j in 0..6 {
             // w_k = L_jk D_k.
             let mut w = [0.0; 6];
             let mut dj = a[(j, j)];
-            for k in 0..j {
-                w[k] = l[j][k] * self.d[k];
-                dj -= l[j][k] * w[k];
+            for k in 0..6 {
+                if k < j {
+                    w[k] = l[j][k] * self.d[k];
+                    dj -= l[j][k] * w[k];
+                }
             }
             // Not `dj <= 0.0`: a NaN must fail too.
             if !(dj > 0.0 && dj.is_finite()) {
@@ -54,12 +60,16 @@ impl Chol6 {
             let inv = 1.0 / dj;
             self.d[j] = dj;
             self.inv_d[j] = inv;
-            for i in j + 1..6 {
-                let mut s = a[(i, j)];
-                for k in 0..j {
-                    s -= l[i][k] * w[k];
+            for i in 0..6 {
+                if i > j {
+                    let mut s = a[(i, j)];
+                    for k in 0..6 {
+                        if k < j {
+                            s -= l[i][k] * w[k];
+                        }
+                    }
+                    l[i][j] = s * inv;
                 }
-                l[i][j] = s * inv;
             }
         }
         true
@@ -81,10 +91,13 @@ impl Chol6 {
     pub(crate) fn solve(&self, b: &Vec6) -> Vec6 {
         let l = &self.l;
         let mut y = [0.0; 6];
+        // Constant ranges with the triangular bounds as conditions (see `factor`).
         for i in 0..6 {
             let mut s = b[i];
-            for k in 0..i {
-                s -= l[i][k] * y[k];
+            for k in 0..6 {
+                if k < i {
+                    s -= l[i][k] * y[k];
+                }
             }
             y[i] = s;
         }
@@ -93,8 +106,10 @@ impl Chol6 {
         }
         for i in (0..6).rev() {
             let mut s = y[i];
-            for k in i + 1..6 {
-                s -= l[k][i] * y[k];
+            for k in 0..6 {
+                if k > i {
+                    s -= l[k][i] * y[k];
+                }
             }
             y[i] = s;
         }
@@ -115,25 +130,34 @@ impl Chol6 {
         let l = &self.l;
         // M = L⁻¹ (unit lower), column by column of the identity; only k ≥ j is read below.
         let mut m = [[0.0; 6]; 6];
+        // Constant ranges with the triangular bounds as conditions (see `factor`).
         for j in 0..6 {
             m[j][j] = 1.0;
-            for i in j + 1..6 {
-                let mut s = 0.0;
-                for k in j..i {
-                    s -= l[i][k] * m[k][j];
+            for i in 0..6 {
+                if i > j {
+                    let mut s = 0.0;
+                    for k in 0..6 {
+                        if k >= j && k < i {
+                            s -= l[i][k] * m[k][j];
+                        }
+                    }
+                    m[i][j] = s;
                 }
-                m[i][j] = s;
             }
         }
         // (A⁻¹)_ij = Σ_k M_ki D⁻¹_k M_kj over k ≥ max(i, j).
         for i in 0..6 {
-            for j in 0..=i {
-                let mut s = 0.0;
-                for k in i..6 {
-                    s += m[k][i] * self.inv_d[k] * m[k][j];
+            for j in 0..6 {
+                if j <= i {
+                    let mut s = 0.0;
+                    for k in 0..6 {
+                        if k >= i {
+                            s += m[k][i] * self.inv_d[k] * m[k][j];
+                        }
+                    }
+                    out[(i, j)] = s;
+                    out[(j, i)] = s;
                 }
-                out[(i, j)] = s;
-                out[(j, i)] = s;
             }
         }
     }
@@ -160,13 +184,15 @@ pub(crate) fn sandwich(a: &Mat6, b: &Mat6) -> Mat6 {
     let ab = mul(a, b);
     let mut out = Mat6::zeros();
     for i in 0..6 {
-        for j in 0..=i {
-            let mut s = 0.0;
-            for k in 0..6 {
-                s += ab[(i, k)] * a[(j, k)];
+        for j in 0..6 {
+            if j <= i {
+                let mut s = 0.0;
+                for k in 0..6 {
+                    s += ab[(i, k)] * a[(j, k)];
+                }
+                out[(i, j)] = s;
+                out[(j, i)] = s;
             }
-            out[(i, j)] = s;
-            out[(j, i)] = s;
         }
     }
     out

@@ -1562,7 +1562,10 @@ fn rts(cur: &Step, dt: f64, tau: f64, q: f64, xs1: &Vec6, ps1: &Mat6) -> Option<
     let g = linalg::mul(&pft, &pinv);
     let xs = cur.x + g * (xs1 - xbar);
     let ps = cur.p + linalg::sandwich(&g, &(ps1 - pbar));
-    (xs.iter().all(|v| v.is_finite()) && ps.iter().all(|v| v.is_finite())).then_some((xs, ps))
+    // Finite exactly when every entry is (as in `Core::healthy`: one sum, not 42 tests).
+    (xs.iter().sum::<f64>() + ps.iter().sum::<f64>())
+        .is_finite()
+        .then_some((xs, ps))
 }
 
 impl Estimator for Smoother {

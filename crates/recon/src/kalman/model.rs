@@ -249,28 +249,47 @@ impl Scaled {
     /// Residual `r = z − h(x)`, `JᵀJ` and `Jᵀr` at the scaled state `x`; returns `‖r‖²`.
     #[inline]
     pub(crate) fn linearise(&self, z: &[f64], x: &Vec6, jtj: &mut Mat6, jtr: &mut Vec6) -> f64 {
-        let w = Vec3::new(x[0], x[1], x[2]);
-        let b = Vec3::new(x[3], x[4], x[5]);
-        let mut ww = Mat3::zeros();
-        let mut wb = Mat3::zeros();
-        let mut rw = Vec3::zeros();
-        let mut rb = Vec3::zeros();
+        // Written out on plain arrays: `A_ℓ w` in nalgebra's order (column by column), the
+        // symmetric `Σ (2A_ℓw)(2A_ℓw)ᵀ` by its lower triangle, the same sums term by term as
+        // the matrix expressions `ww += aw awᵀ`, `wb += aw gᵀ`.
+        let w = [x[0], x[1], x[2]];
+        let b = [x[3], x[4], x[5]];
+        let mut ww = [[0.0; 3]; 3];
+        let mut wb = [[0.0; 3]; 3];
+        let mut rw = [0.0; 3];
+        let mut rb = [0.0; 3];
         let mut rr = 0.0;
         for ((a, g), z) in self.a.iter().zip(&self.g).zip(z) {
-            let aw = (a * w) * 2.0;
-            let r = z - g.dot(&b) - 0.5 * w.dot(&aw);
+            let mut aw = [0.0; 3];
+            for (i, v) in aw.iter_mut().enumerate() {
+                *v = (a[(i, 0)] * w[0] + a[(i, 1)] * w[1] + a[(i, 2)] * w[2]) * 2.0;
+            }
+            let gb = g[0] * b[0] + g[1] * b[1] + g[2] * b[2];
+            let waw = w[0] * aw[0] + w[1] * aw[1] + w[2] * aw[2];
+            let r = z - gb - 0.5 * waw;
             rr += r * r;
-            ww += aw * aw.transpose();
-            wb += aw * g.transpose();
-            rw += aw * r;
-            rb += g * r;
+            for i in 0..3 {
+                for j in 0..3 {
+                    if j <= i {
+                        ww[i][j] += aw[i] * aw[j];
+                    }
+                    wb[i][j] += aw[i] * g[j];
+                }
+                rw[i] += aw[i] * r;
+                rb[i] += g[i] * r;
+            }
         }
-        jtj.fixed_view_mut::<3, 3>(0, 0).copy_from(&ww);
-        jtj.fixed_view_mut::<3, 3>(0, 3).copy_from(&wb);
-        jtj.fixed_view_mut::<3, 3>(3, 0).copy_from(&wb.transpose());
-        jtj.fixed_view_mut::<3, 3>(3, 3).copy_from(&self.gtg);
-        jtr.fixed_view_mut::<3, 1>(0, 0).copy_from(&rw);
-        jtr.fixed_view_mut::<3, 1>(3, 0).copy_from(&rb);
+        for i in 0..3 {
+            for j in 0..3 {
+                let v = if j <= i { ww[i][j] } else { ww[j][i] };
+                jtj[(i, j)] = v;
+                jtj[(i, j + 3)] = wb[i][j];
+                jtj[(j + 3, i)] = wb[i][j];
+                jtj[(i + 3, j + 3)] = self.gtg[(i, j)];
+            }
+            jtr[i] = rw[i];
+            jtr[i + 3] = rb[i];
+        }
         rr
     }
 }
