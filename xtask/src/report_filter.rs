@@ -737,6 +737,7 @@ fn speed_table(md: &mut String) {
         noise: Some(vec![SIGMA; 12]),
         jerk: Some(10.0),
         prior: None,
+        serial: false,
     };
     md.push_str(&format!(
         "### Speed (N = 12, {samples} samples, one thread, CPU time of this process)\n\n\

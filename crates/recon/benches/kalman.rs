@@ -56,8 +56,14 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>) {
         noise: Some(vec![0.01; 12]),
         jerk: Some(1e3),
         prior: None,
+        serial: true,
     };
-    let default = KalmanOptions::default();
+    // Everything chosen from the record, on this thread alone (the targets are for one core;
+    // `reconstruct` on one file splits the tuning over two threads).
+    let default = KalmanOptions {
+        serial: true,
+        ..KalmanOptions::default()
+    };
     for samples in [20_000usize, 100_000] {
         let (t, data, w0) = record(&layout, samples);
         let mut group = c.benchmark_group(format!("kalman/{samples}"));

@@ -29,6 +29,9 @@ pub struct Options {
     /// Spectral density `q` of the white angular jerk of the recursive estimators' process
     /// model (rad²/s⁵); `None` lets the estimator choose it from the record.
     pub jerk: Option<f64>,
+    /// Run on the calling thread alone: no helper thread for the recursive estimators' tuning
+    /// (for a caller that already keeps every core busy, e.g. a batch of files).
+    pub serial: bool,
 }
 
 impl Options {
@@ -52,6 +55,12 @@ impl Options {
     /// Sets (or clears) the jerk spectral density.
     pub fn with_jerk(mut self, jerk: impl Into<Option<f64>>) -> Self {
         self.jerk = jerk.into();
+        self
+    }
+
+    /// Sets whether the estimator runs on the calling thread alone ([`Options::serial`]).
+    pub fn with_serial(mut self, serial: bool) -> Self {
+        self.serial = serial;
         self
     }
 

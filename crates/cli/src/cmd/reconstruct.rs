@@ -108,7 +108,10 @@ struct Setup<'a> {
 }
 
 impl Setup<'_> {
-    fn estimator(&self) -> CliResult<Box<dyn Estimator>> {
+    /// The estimator of one file; with [`Mode::Inline`] (a batch keeping every core busy with
+    /// whole files) it runs on the calling thread alone.
+    fn estimator(&self, mode: Mode) -> CliResult<Box<dyn Estimator>> {
+        let serial = mode == Mode::Inline;
         if let Some(route) = &self.timing {
             return arrays::estimator::TimingEstimator::new(
                 route.layout.clone(),
@@ -124,7 +127,8 @@ impl Setup<'_> {
                 ))
             });
         }
-        engine::build(Some(&self.name), &self.layout, &self.opts).map_err(|e| {
+        let opts = self.opts.clone().with_serial(serial);
+        engine::build(Some(&self.name), &self.layout, &opts).map_err(|e| {
             bad_input(format!(
                 "{} cannot be served by solver '{}': {e}",
                 self.args.layout.display(),
@@ -142,7 +146,7 @@ impl Setup<'_> {
         mode: Mode,
         progress: &Progress,
     ) -> CliResult<u64> {
-        let estimator = self.estimator()?;
+        let estimator = self.estimator(mode)?;
         let reader = DataReader::open(data, &self.layout, DataMatch::default())?;
         // The registry appends the `crb_rate` column itself when a noise level is known.
         let columns: Vec<&str> = estimator.columns().to_vec();
@@ -263,7 +267,7 @@ pub fn run(args: &Args) -> CliResult {
         timing,
     };
     // A solver that cannot serve the layout is refused before any file is touched.
-    setup.estimator()?;
+    setup.estimator(Mode::Threads)?;
     let single = args.data.len() == 1 && !args.data[0].is_dir();
     let warn = || {
         // The recursive estimators decide the sign by likelihood and report it themselves.

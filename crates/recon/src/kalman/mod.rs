@@ -160,6 +160,10 @@ pub struct KalmanOptions {
     pub jerk: Option<f64>,
     /// A known prior at the first sample (overrides `initial_rate`).
     pub prior: Option<Prior>,
+    /// Tune on the calling thread alone (by default the tuning's independent runs are split
+    /// over two threads when the machine has two cores): for a caller that keeps every core
+    /// busy already. The estimates are the same either way.
+    pub serial: bool,
 }
 
 impl From<&Options> for KalmanOptions {
@@ -169,6 +173,7 @@ impl From<&Options> for KalmanOptions {
             noise: o.noise.clone(),
             jerk: o.jerk,
             prior: None,
+            serial: o.serial,
         }
     }
 }
@@ -598,7 +603,8 @@ fn scores(
             .map(|&(k, e)| score(setup, over, &pair[k], tau, q_of(e), fixed))
             .collect()
     };
-    let two = std::thread::available_parallelism().is_ok_and(|n| n.get() >= 2);
+    let two =
+        !setup.opts.serial && std::thread::available_parallelism().is_ok_and(|n| n.get() >= 2);
     if !two || jobs.len() < 2 {
         return run(setup, jobs);
     }

@@ -148,6 +148,7 @@ fn smoother_covariance_matches_a_monte_carlo() {
         noise: Some(vec![0.01; 10]),
         jerk: Some(5.0),
         prior: None,
+        serial: false,
     };
     let picks: Vec<usize> = (0..10).map(|i| 100 + 40 * i).collect();
     let (mut se, mut var) = (0.0, 0.0);
