@@ -43,19 +43,22 @@ impl SlotMap {
                 got: y.len(),
             });
         }
-        if let Some(j) = y.iter().position(|v| !v.is_finite()) {
-            return Err(ReconError::NonFinite {
-                what: format!("output {j} of the sample"),
-            });
-        }
         // Layouts listed in slot order (the presets, most real files) need no gather: a fixed
         // array the compiler can read without bounds checks, a tenth of a closed form's cost.
         if let Ok(y9) = <&[f64; 9]>::try_from(y)
             && self.in_order
         {
+            // One test for the nine outputs instead of nine, the search for the culprit only
+            // when it fails.
+            if y9.iter().map(|&v| zero_if_finite(v)).sum::<f64>() != 0.0 {
+                return Err(non_finite(y));
+            }
             return Ok(std::array::from_fn(|i| {
                 (y9[i] - self.bias[i]) * self.gain[i]
             }));
+        }
+        if y.iter().any(|v| !v.is_finite()) {
+            return Err(non_finite(y));
         }
         Ok(std::array::from_fn(|i| {
             (y[self.index[i]] - self.bias[i]) * self.gain[i]
@@ -65,6 +68,23 @@ impl SlotMap {
     /// The 1-σ noise of each slot's ideal reading, from the per-sensor noise in layout order.
     pub fn noise(&self, noise: &[f64]) -> [f64; 9] {
         std::array::from_fn(|i| noise[self.index[i]] * self.gain[i].abs())
+    }
+}
+
+/// `v − v`: zero for a finite `v`, NaN for ±∞ and NaN, so a sum of these is zero exactly
+/// when every term is finite (one comparison for many values).
+#[inline(always)]
+#[allow(clippy::eq_op)]
+pub(crate) fn zero_if_finite(v: f64) -> f64 {
+    v - v
+}
+
+/// The error for a sample with a non-finite output, naming the first.
+#[cold]
+fn non_finite(y: &[f64]) -> ReconError {
+    let j = y.iter().position(|v| !v.is_finite()).unwrap_or(0);
+    ReconError::NonFinite {
+        what: format!("output {j} of the sample"),
     }
 }
 

@@ -7,7 +7,7 @@ use nalgebra::SMatrix;
 use recon::{Estimate, Options, ReconError, Solver};
 
 use crate::matching::{
-    ARRANGEMENT_TOL, SlotMap, check_options, not_this, parallel_sign, time_step,
+    ARRANGEMENT_TOL, SlotMap, check_options, not_this, parallel_sign, time_step, zero_if_finite,
 };
 
 const NAME: &str = "3-2-2-2";
@@ -308,6 +308,30 @@ impl ThreeTwoSolver {
     /// posteriori `Ω` of `‖z − h(Ω)‖²_{R⁻¹} + ‖Ω − Ω⁻‖²_{P⁻⁻¹}` (an iterated extended Kalman
     /// update), found by Levenberg–Marquardt so that inconsistent products (noise, mounting
     /// errors) cannot make it diverge; the posterior covariance is the inverse Hessian.
+    ///
+    /// The steps are damped (`λ = 1e-6` at first, a third of it after each accepted step, four
+    /// times it after a rejected one), and a step below 1e-12 of `1 + |Ω|` ends the iteration
+    /// ([`converged`]). After an accepted step the Hessian `H` at the new point is inverted
+    /// undamped as well: `H⁻¹` is the posterior covariance if the iteration ends there, and
+    /// where the Gauss–Newton step `H⁻¹g` is already below that bound the iteration ends,
+    /// without the damped solve that would only have confirmed it (the two steps differ by a
+    /// relative `λ ≤ 3.3e-7`).
+    ///
+    /// Where that step is not yet below the bound but below [`NEAR`] of `1 + |Ω|` (on exact
+    /// data: the trapezoid's error of about 1e-6 left a second-order remainder of 1e-11), it is
+    /// taken undamped, checked to lower the cost, and the point it reaches is checked by the
+    /// same `H⁻¹` (one more Gauss–Newton step, below the bound); the result is that point with
+    /// that `H⁻¹` as covariance. The loop would instead have taken the damped step, built the
+    /// Hessian there, solved once more to confirm and inverted it: the same point to the
+    /// rounding of a step of 1e-8, and a covariance that differs from this one by the change
+    /// of `H` over that step (below 1e-7 relative; a weight of the next update, whose `Ω` it
+    /// moves by that fraction of its own standard deviation).
+    ///
+    /// The first steps are written out with plain locals (moving [`Iterate`]s through them
+    /// cost a sixth of the time); anything else continues in [`Correction::iterate`], the
+    /// loop. The test `update_matches_the_loop_it_replaced` compares all of it with the loop
+    /// as it was.
+    #[inline(always)]
     fn update(&self, prior: Vec3, cov: Sym3, z: &Vec3) -> (Vec3, Sym3) {
         let weight = self.weight_products;
         // A floor on the prior variance keeps its inverse finite when Ω⁻ is given exactly.
@@ -319,50 +343,210 @@ impl ThreeTwoSolver {
         let Some(info) = floored.inverse() else {
             return (prior, cov);
         };
-        // The cost `‖z − h(Ω)‖²_W + ‖Ω − Ω⁻‖²_info`, with `W r` and `info (Ω − Ω⁻)`, which the
-        // gradient reuses.
-        let cost = |w: &Vec3| {
-            let r = z - products(w);
-            let wr = weight.mul(&r);
-            let d = w - prior;
-            let id = info.mul(&d);
-            (r.dot(&wr) + d.dot(&id), wr, id)
+        let problem = Correction {
+            weight,
+            info,
+            prior,
+            cov,
+            z,
         };
-        let mut w = prior;
-        let (mut f, mut wr, mut id) = cost(&w);
-        let mut lambda = 1e-6;
-        // The Hessian at the last iterate, whose inverse is the posterior covariance at the end.
-        let mut hess = weight.sandwich_products(&w).add(&info);
-        for _ in 0..100 {
-            // The Jacobian of the products is symmetric: JᵀWJ = JWJ, JᵀWr = J(Wr).
-            let grad = products_jacobian_mul(&w, &wr) - id;
-            let Some(step) = hess.damped(lambda).solve(&grad) else {
+        // At `Ω⁻` the prior's term and its gradient `info (Ω − Ω⁻)` vanish.
+        let r0 = z - products(&prior);
+        let wr0 = weight.mul(&r0);
+        let f0 = r0.dot(&wr0);
+        let hess0 = weight.sandwich_products(&prior).add(&info);
+        let lambda0 = 1e-6;
+        let start = |hess: Sym3| Iterate {
+            w: prior,
+            f: f0,
+            wr: wr0,
+            id: Vec3::zeros(),
+            lambda: lambda0,
+            hess,
+        };
+        let grad0 = products_jacobian_mul(&prior, &wr0);
+        let Some(step0) = hess0.damped(lambda0).solve(&grad0) else {
+            return problem.finish(&start(hess0));
+        };
+        if converged(&step0, &prior) {
+            return problem.finish(&start(hess0));
+        }
+        let w1 = prior + step0;
+        let r1 = z - products(&w1);
+        let wr1 = weight.mul(&r1);
+        let d1 = w1 - prior;
+        let id1 = info.mul(&d1);
+        let f1 = r1.dot(&wr1) + d1.dot(&id1);
+        if f1 > f0 {
+            return problem.iterate(start(hess0).rejected(), 99);
+        }
+        let lambda1 = (lambda0 / 3.0f64).max(1e-12);
+        let hess1 = weight.sandwich_products(&w1).add(&info);
+        let next = || Iterate {
+            w: w1,
+            f: f1,
+            wr: wr1,
+            id: id1,
+            lambda: lambda1,
+            hess: hess1,
+        };
+        let Some(posterior) = hess1.inverse() else {
+            return problem.iterate(next(), 99);
+        };
+        let step1 = posterior.mul(&(products_jacobian_mul(&w1, &wr1) - id1));
+        if converged(&step1, &w1) {
+            return (w1, posterior);
+        }
+        if step1.norm() <= NEAR * (1.0 + w1.norm()) {
+            let w2 = w1 + step1;
+            let r2 = z - products(&w2);
+            let wr2 = weight.mul(&r2);
+            let d2 = w2 - prior;
+            let id2 = info.mul(&d2);
+            let f2 = r2.dot(&wr2) + d2.dot(&id2);
+            if f2 <= f1
+                && converged(
+                    &posterior.mul(&(products_jacobian_mul(&w2, &wr2) - id2)),
+                    &w2,
+                )
+            {
+                return (w2, posterior);
+            }
+        }
+        problem.iterate(next(), 99)
+    }
+}
+
+/// The size (relative to `1 + |Ω|`) below which an undamped Gauss–Newton step is taken with
+/// the covariance of the point it starts from (see [`ThreeTwoSolver::update`]). On the
+/// benchmark's exact record the largest such step is 3.5e-9, the median 1.1e-11; a noisy
+/// sample's second step (1e-6 and more) is left to the loop.
+const NEAR: f64 = 1e-8;
+
+/// A step of 1e-12 (relative) is rounding at the minimum: Gauss–Newton converges quadratically
+/// here, so `Ω` is already exact to that, and taking or refusing the step changes nothing that
+/// matters. The update stops without costing it. (Refused, raising λ from 1e-6 to 1e12 would
+/// take 30 more solves for nothing.)
+#[inline(always)]
+fn converged(step: &Vec3, w: &Vec3) -> bool {
+    step.norm() <= 1e-12 * (1.0 + w.norm())
+}
+
+/// One update's cost `‖z − h(Ω)‖²_W + ‖Ω − Ω⁻‖²_info` (see [`ThreeTwoSolver::update`]).
+struct Correction<'a> {
+    weight: Sym3,
+    info: Sym3,
+    prior: Vec3,
+    cov: Sym3,
+    z: &'a Vec3,
+}
+
+/// A point of the iteration with what its next step needs: the cost, `W r` and
+/// `info (Ω − Ω⁻)` (which the gradient reuses), the damping, the Hessian `JWJ + info`.
+#[derive(Clone, Copy)]
+struct Iterate {
+    w: Vec3,
+    f: f64,
+    wr: Vec3,
+    id: Vec3,
+    lambda: f64,
+    hess: Sym3,
+}
+
+impl Iterate {
+    /// The gradient of the cost's half, `J W r − info (Ω − Ω⁻)` (the Jacobian of the products is
+    /// symmetric: `JᵀWr = J(Wr)`).
+    #[inline(always)]
+    fn gradient(&self) -> Vec3 {
+        products_jacobian_mul(&self.w, &self.wr) - self.id
+    }
+
+    #[inline(always)]
+    fn damped_step(&self) -> Option<Vec3> {
+        self.hess.damped(self.lambda).solve(&self.gradient())
+    }
+
+    /// This point again after a rejected step: four times the damping.
+    #[inline(always)]
+    fn rejected(mut self) -> Self {
+        self.lambda *= 4.0;
+        self
+    }
+
+    /// This point, reached by an accepted step from a point damped by `lambda`: a third of
+    /// the damping, and its Hessian.
+    #[inline(always)]
+    fn accepted(mut self, lambda: f64, problem: &Correction) -> Self {
+        self.lambda = (lambda / 3.0).max(1e-12);
+        self.hess = problem.hessian(&self.w);
+        self
+    }
+}
+
+impl Correction<'_> {
+    #[inline(always)]
+    fn hessian(&self, w: &Vec3) -> Sym3 {
+        self.weight.sandwich_products(w).add(&self.info)
+    }
+
+    /// The cost at `w` and the terms its gradient reuses (the damping and Hessian are set by
+    /// [`Iterate::accepted`] if the point is taken).
+    #[inline(always)]
+    fn iterate_at(&self, w: Vec3) -> Iterate {
+        let r = self.z - products(&w);
+        let wr = self.weight.mul(&r);
+        let d = w - self.prior;
+        let id = self.info.mul(&d);
+        Iterate {
+            w,
+            f: r.dot(&wr) + d.dot(&id),
+            wr,
+            id,
+            lambda: 0.0,
+            hess: Sym3([0.0; 6]),
+        }
+    }
+
+    /// `H⁻¹` at an accepted point if its Gauss–Newton step `H⁻¹g` shows it converged.
+    #[inline(always)]
+    fn confirmed(&self, at: &Iterate) -> Option<Sym3> {
+        let posterior = at.hess.inverse()?;
+        converged(&posterior.mul(&at.gradient()), &at.w).then_some(posterior)
+    }
+
+    /// The result at the last point: it and its inverse Hessian (the prior covariance where
+    /// that is singular).
+    #[inline(always)]
+    fn finish(&self, at: &Iterate) -> (Vec3, Sym3) {
+        (at.w, at.hess.inverse().unwrap_or(self.cov))
+    }
+
+    /// Up to `iterations` more steps of Levenberg–Marquardt from `at` (the loop of which
+    /// [`ThreeTwoSolver::update`] writes out the first steps; exact data rarely get here).
+    #[cold]
+    #[inline(never)]
+    fn iterate(&self, mut at: Iterate, iterations: usize) -> (Vec3, Sym3) {
+        for _ in 0..iterations {
+            let Some(step) = at.damped_step() else {
                 break;
             };
-            // A step of 1e-12 (relative) is rounding at the minimum: Gauss–Newton converges
-            // quadratically here, so `Ω` is already exact to that, and taking or refusing the
-            // step changes nothing that matters. Stop without costing it. (Refused, raising λ
-            // from 1e-6 to 1e12 would take 30 more solves for nothing.)
-            if step.norm() <= 1e-12 * (1.0 + w.norm()) {
+            if converged(&step, &at.w) {
                 break;
             }
-            let next = w + step;
-            let (f_next, wr_next, id_next) = cost(&next);
-            if f_next <= f {
-                w = next;
-                f = f_next;
-                wr = wr_next;
-                id = id_next;
-                lambda = (lambda / 3.0).max(1e-12);
-                hess = weight.sandwich_products(&w).add(&info);
+            let next = self.iterate_at(at.w + step);
+            if next.f <= at.f {
+                at = next.accepted(at.lambda, self);
+                if let Some(posterior) = self.confirmed(&at) {
+                    return (at.w, posterior);
+                }
             } else {
-                lambda *= 4.0;
-                if lambda > 1e12 {
+                at = at.rejected();
+                if at.lambda > 1e12 {
                     break;
                 }
             }
         }
-        (w, hess.inverse().unwrap_or(cov))
+        self.finish(&at)
     }
 }
 
@@ -414,11 +598,13 @@ impl Sym3 {
     /// `J W J` with `J` the Jacobian of [`products`] at `Ω` and `W` this matrix.
     #[inline]
     fn sandwich_products(&self, omega: &Vec3) -> Sym3 {
-        // Columns of W J: W times the columns of J, (0, z, y), (z, 0, x), (y, x, 0).
+        // Columns of W J: W times the columns of J, (0, z, y), (z, 0, x), (y, x, 0), with the
+        // products by the zeros left out (IEEE arithmetic may not drop them itself: `0·∞`).
         let (x, y, z) = (omega.x, omega.y, omega.z);
-        let c0 = self.mul(&Vec3::new(0.0, z, y));
-        let c1 = self.mul(&Vec3::new(z, 0.0, x));
-        let c2 = self.mul(&Vec3::new(y, x, 0.0));
+        let [a, b, c, d, e, f] = self.0;
+        let c0 = Vec3::new(b * z + c * y, d * z + e * y, e * z + f * y);
+        let c1 = Vec3::new(a * z + c * x, b * z + e * x, c * z + f * x);
+        let c2 = Vec3::new(a * y + b * x, b * y + d * x, c * y + e * x);
         // (J W J)_ij = J_iᵀ (W J)_j, rows of J equal to its columns.
         Sym3([
             z * c0.y + y * c0.z,
@@ -448,19 +634,18 @@ impl Sym3 {
         let [a, b, c, d, e, f] = self.0;
         let (c00, c01, c02) = (d * f - e * e, c * e - b * f, b * e - c * d);
         let det = a * c00 + b * c01 + c * c02;
-        if !(det.is_finite() && det != 0.0) {
-            return None;
-        }
         let inv = 1.0 / det;
-        let out = Sym3([
+        let out = [
             c00 * inv,
             c01 * inv,
             c02 * inv,
             (a * f - c * c) * inv,
             (b * c - a * e) * inv,
             (a * d - b * b) * inv,
-        ]);
-        out.0.iter().all(|v| v.is_finite()).then_some(out)
+        ];
+        // Zero exactly when the determinant and every entry are finite: one test, not seven.
+        let probe = zero_if_finite(det) + out.iter().map(|&v| zero_if_finite(v)).sum::<f64>();
+        (det != 0.0 && probe == 0.0).then_some(Sym3(out))
     }
 
     /// `A⁻¹ g` by the inverse.
@@ -482,6 +667,20 @@ impl Solver for ThreeTwoSolver {
     }
 
     fn step(&mut self, t: f64, y: &[f64]) -> Result<Estimate, ReconError> {
+        self.advance(t, y, Self::update)
+    }
+}
+
+impl ThreeTwoSolver {
+    /// [`Solver::step`] with the correction `update` (the tests drive the loop that
+    /// [`update`](Self::update) replaced through it).
+    #[inline(always)]
+    fn advance(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        update: impl Fn(&Self, Vec3, Sym3, &Vec3) -> (Vec3, Sym3),
+    ) -> Result<Estimate, ReconError> {
         let dt = time_step(self.state.map(|s| s.t), t)?;
         let p = self.geometry.ideal_readings(y)?;
         let (accel, ang_accel, z) = self.geometry.linear_part(&p);
@@ -514,7 +713,7 @@ impl Solver for ThreeTwoSolver {
                 }
             },
         };
-        let (omega, cov) = self.update(prior, cov, &z);
+        let (omega, cov) = update(self, prior, cov, &z);
         self.state = Some(State {
             t,
             omega,
@@ -581,6 +780,173 @@ mod tests {
                 .inverse()
                 .is_none()
         );
+    }
+
+    impl ThreeTwoSolver {
+        /// The update as it was before the undamped inverse served as the convergence test:
+        /// damped steps throughout, the last one (below 1e-12 of `|Ω|`) only confirming the one
+        /// before, then the inverse Hessian. Kept verbatim as the reference of the one in use.
+        fn update_reference(&self, prior: Vec3, cov: Sym3, z: &Vec3) -> (Vec3, Sym3) {
+            let weight = self.weight_products;
+            let floor = (1e-12 * (1.0 + prior.norm())).powi(2);
+            let mut floored = cov;
+            floored.0[0] += floor;
+            floored.0[3] += floor;
+            floored.0[5] += floor;
+            let Some(info) = floored.inverse() else {
+                return (prior, cov);
+            };
+            let cost = |w: &Vec3| {
+                let r = z - products(w);
+                let wr = weight.mul(&r);
+                let d = w - prior;
+                let id = info.mul(&d);
+                (r.dot(&wr) + d.dot(&id), wr, id)
+            };
+            let mut w = prior;
+            let (mut f, mut wr, mut id) = cost(&w);
+            let mut lambda = 1e-6;
+            let mut hess = weight.sandwich_products(&w).add(&info);
+            for _ in 0..100 {
+                let grad = products_jacobian_mul(&w, &wr) - id;
+                let Some(step) = hess.damped(lambda).solve(&grad) else {
+                    break;
+                };
+                if step.norm() <= 1e-12 * (1.0 + w.norm()) {
+                    break;
+                }
+                let next = w + step;
+                let (f_next, wr_next, id_next) = cost(&next);
+                if f_next <= f {
+                    w = next;
+                    f = f_next;
+                    wr = wr_next;
+                    id = id_next;
+                    lambda = (lambda / 3.0).max(1e-12);
+                    hess = weight.sandwich_products(&w).add(&info);
+                } else {
+                    lambda *= 4.0;
+                    if lambda > 1e12 {
+                        break;
+                    }
+                }
+            }
+            (w, hess.inverse().unwrap_or(cov))
+        }
+    }
+
+    fn noisy_record(
+        layout: &Layout,
+        seed: u64,
+        sigma: f64,
+        samples: usize,
+    ) -> (simgen::Record, Vec<Vec<f64>>) {
+        let profile = simgen::MotionProfile::random_sines(seed, 3, 15.0, 30.0, 2.0);
+        let opts = simgen::MotionOptions {
+            samples,
+            dt: 0.002,
+            initial_rate: Vec3::new(1.0, -2.0, 0.5),
+            integrator: simgen::Integrator::Exact,
+            seed,
+            ..simgen::MotionOptions::paper()
+        };
+        let rec = simgen::generate_motion(&profile, &opts).unwrap();
+        let noise = if sigma > 0.0 {
+            simgen::SensorNoise::Gaussian { sigma }
+        } else {
+            simgen::SensorNoise::None
+        };
+        let data = simgen::sensor_outputs(layout, &rec.motion, noise, seed ^ 0x5EED);
+        (rec, data)
+    }
+
+    /// Relative difference of two covariances (Frobenius, against the larger).
+    fn cov_difference(a: Sym3, b: Sym3) -> f64 {
+        let (a, b) = (a.to_mat(), b.to_mat());
+        (a - b).norm() / a.norm().max(b.norm()).max(f64::MIN_POSITIVE)
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+
+        /// The update in use against the loop it replaced, on the same inputs: every sample's
+        /// prediction, covariance and products from a run over a noisy record (σ from 1e-4 to
+        /// 0.1 m/s², or exact), with the noise given to the solver or left at its 1e-9 default
+        /// (then the products contradict the prediction by up to 1e8 σ and the damped loop does
+        /// the work). Both stop where the next Gauss–Newton step is below 1e-12 of `1 + |Ω|`;
+        /// they differ where one takes a step the other does not (an undamped step of at most
+        /// `NEAR` from a point whose next step is below the bound), so by a few times that
+        /// bound: measured up to 2e-12 (of `1 + |Ω|`), 1e-10 leaves fifty times that. The
+        /// covariance is `H⁻¹` at the start of that step instead of its end: `H` changes by a
+        /// relative `2|step|/|Ω|` ≤ 2e-8 there, times the condition of `H` in the inverse;
+        /// measured up to 2e-7, bound 1e-5.
+        #[test]
+        fn update_matches_the_loop_it_replaced(
+            seed in 0u64..1_000_000,
+            arm in 0.03..0.3f64,
+            sigma_exp in -4.0..-1.0f64,
+            exact in proptest::bool::weighted(0.25),
+            given in proptest::bool::ANY,
+        ) {
+            let layout = crate::presets::three_two_two_two(arm).unwrap();
+            let sigma = if exact { 0.0 } else { 10f64.powf(sigma_exp) };
+            let (rec, data) = noisy_record(&layout, seed, sigma, 300);
+            let mut opts = Options::new().with_initial_rate(rec.motion[0].ang_rate);
+            if given && !exact {
+                opts = opts.with_noise(vec![sigma; 9]);
+            }
+            let mut solver = ThreeTwoSolver::new(&layout, &opts).unwrap();
+            let worst = std::cell::Cell::new((0.0f64, 0.0f64));
+            for (t, y) in rec.t.iter().zip(&data) {
+                solver
+                    .advance(*t, y, |s: &ThreeTwoSolver, prior, cov, z: &Vec3| {
+                        let new = s.update(prior, cov, z);
+                        let old = s.update_reference(prior, cov, z);
+                        let (d_rate, d_cov) = worst.get();
+                        worst.set((
+                            d_rate.max((new.0 - old.0).norm() / (1.0 + old.0.norm())),
+                            d_cov.max(cov_difference(new.1, old.1)),
+                        ));
+                        new
+                    })
+                    .unwrap();
+            }
+            let (d_rate, d_cov) = worst.get();
+            proptest::prop_assert!(d_rate <= 1e-10, "Ω differs by {d_rate:e}");
+            proptest::prop_assert!(d_cov <= 1e-5, "covariance differs by {d_cov:e}");
+        }
+
+        /// Whole runs of the two over a noisy record with the noise given to the solver: the
+        /// differences above are carried on by the filter but not grown (it is stable); the
+        /// loop itself moves by up to 3e-10 of `1 + |Ω|` over 2 000 samples when one output of
+        /// every sample moves by an ulp (measured, σ = 0.1), so rounding alone is that large,
+        /// and 1e-9 bounds it with a margin.
+        #[test]
+        fn runs_match_the_loop_it_replaced(
+            seed in 0u64..1_000_000,
+            arm in 0.03..0.3f64,
+            sigma_exp in -4.0..-1.0f64,
+        ) {
+            let layout = crate::presets::three_two_two_two(arm).unwrap();
+            let sigma = 10f64.powf(sigma_exp);
+            let (rec, data) = noisy_record(&layout, seed, sigma, 300);
+            let opts = Options::new()
+                .with_initial_rate(rec.motion[0].ang_rate)
+                .with_noise(vec![sigma; 9]);
+            let mut new = ThreeTwoSolver::new(&layout, &opts).unwrap();
+            let mut old = new.clone();
+            let mut worst = 0.0f64;
+            for (t, y) in rec.t.iter().zip(&data) {
+                let a = new.step(*t, y).unwrap().motion.ang_rate;
+                let b = old
+                    .advance(*t, y, ThreeTwoSolver::update_reference)
+                    .unwrap()
+                    .motion
+                    .ang_rate;
+                worst = worst.max((a - b).norm() / (1.0 + b.norm()));
+            }
+            proptest::prop_assert!(worst <= 1e-9, "Ω differs by {worst:e}");
+        }
     }
 
     #[test]
