@@ -343,7 +343,8 @@ impl ThreeTwoSolver {
         let Some(info) = floored.inverse() else {
             return (prior, cov);
         };
-        let problem = Correction {
+        // The loop's setting, built only where the update goes on to the loop.
+        let problem = || Correction {
             weight,
             info,
             prior,
@@ -366,10 +367,10 @@ impl ThreeTwoSolver {
         };
         let grad0 = products_jacobian_mul(&prior, &wr0);
         let Some(step0) = hess0.damped(lambda0).solve(&grad0) else {
-            return problem.finish(&start(hess0));
+            return problem().finish(&start(hess0));
         };
         if converged(&step0, &prior) {
-            return problem.finish(&start(hess0));
+            return problem().finish(&start(hess0));
         }
         let w1 = prior + step0;
         let r1 = z - products(&w1);
@@ -378,7 +379,7 @@ impl ThreeTwoSolver {
         let id1 = info.mul(&d1);
         let f1 = r1.dot(&wr1) + d1.dot(&id1);
         if f1 > f0 {
-            return problem.iterate(start(hess0).rejected(), 99);
+            return problem().iterate(start(hess0).rejected(), 99);
         }
         let lambda1 = (lambda0 / 3.0f64).max(1e-12);
         let hess1 = weight.sandwich_products(&w1).add(&info);
@@ -391,13 +392,13 @@ impl ThreeTwoSolver {
             hess: hess1,
         };
         let Some(posterior) = hess1.inverse() else {
-            return problem.iterate(next(), 99);
+            return problem().iterate(next(), 99);
         };
         let step1 = posterior.mul(&(products_jacobian_mul(&w1, &wr1) - id1));
         if converged(&step1, &w1) {
             return (w1, posterior);
         }
-        if step1.norm() <= NEAR * (1.0 + w1.norm()) {
+        if step1.norm_squared() <= (NEAR * (1.0 + w1.norm())).powi(2) {
             let w2 = w1 + step1;
             let r2 = z - products(&w2);
             let wr2 = weight.mul(&r2);
@@ -413,7 +414,7 @@ impl ThreeTwoSolver {
                 return (w2, posterior);
             }
         }
-        problem.iterate(next(), 99)
+        problem().iterate(next(), 99)
     }
 }
 
@@ -426,10 +427,11 @@ const NEAR: f64 = 1e-8;
 /// A step of 1e-12 (relative) is rounding at the minimum: Gauss–Newton converges quadratically
 /// here, so `Ω` is already exact to that, and taking or refusing the step changes nothing that
 /// matters. The update stops without costing it. (Refused, raising λ from 1e-6 to 1e12 would
-/// take 30 more solves for nothing.)
+/// take 30 more solves for nothing.) Compared squared: the step's square root is not waited
+/// for (the bound's is known earlier; for `w = Ω⁻` it is the prior floor's).
 #[inline(always)]
 fn converged(step: &Vec3, w: &Vec3) -> bool {
-    step.norm() <= 1e-12 * (1.0 + w.norm())
+    step.norm_squared() <= (1e-12 * (1.0 + w.norm())).powi(2)
 }
 
 /// One update's cost `‖z − h(Ω)‖²_W + ‖Ω − Ω⁻‖²_info` (see [`ThreeTwoSolver::update`]).
