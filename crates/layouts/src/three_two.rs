@@ -231,6 +231,9 @@ struct State {
     ang_accel: Vec3,
     /// The sample before: its `Ω̇` and the interval to the last one.
     before: Option<(Vec3, f64)>,
+    /// The last update's first Gauss–Newton step was below [`NEAR_PRIOR`]: this one tries the
+    /// shortcut near the prediction first (see [`ThreeTwoSolver::update`]).
+    near: bool,
 }
 
 impl ThreeTwoSolver {
@@ -309,30 +312,35 @@ impl ThreeTwoSolver {
     /// update), found by Levenberg–Marquardt so that inconsistent products (noise, mounting
     /// errors) cannot make it diverge; the posterior covariance is the inverse Hessian.
     ///
-    /// The steps are damped (`λ = 1e-6` at first, a third of it after each accepted step, four
-    /// times it after a rejected one), and a step below 1e-12 of `1 + |Ω|` ends the iteration
-    /// ([`converged`]). After an accepted step the Hessian `H` at the new point is inverted
-    /// undamped as well: `H⁻¹` is the posterior covariance if the iteration ends there, and
-    /// where the Gauss–Newton step `H⁻¹g` is already below that bound the iteration ends,
-    /// without the damped solve that would only have confirmed it (the two steps differ by a
-    /// relative `λ ≤ 3.3e-7`).
+    /// The loop ([`Correction::iterate`], as it was before this shortcut) takes damped steps
+    /// (`λ = 1e-6` at first, a third of it after each accepted step, four times it after a
+    /// rejected one) and stops at a step below 1e-12 of `1 + |Ω|` ([`converged`]); its
+    /// covariance is `H⁻¹` at the last point.
     ///
-    /// Where that step is not yet below the bound but below [`NEAR`] of `1 + |Ω|` (on exact
-    /// data: the trapezoid's error of about 1e-6 left a second-order remainder of 1e-11), it is
-    /// taken undamped, checked to lower the cost, and the point it reaches is checked by the
-    /// same `H⁻¹` (one more Gauss–Newton step, below the bound); the result is that point with
-    /// that `H⁻¹` as covariance. The loop would instead have taken the damped step, built the
-    /// Hessian there, solved once more to confirm and inverted it: the same point to the
-    /// rounding of a step of 1e-8, and a covariance that differs from this one by the change
-    /// of `H` over that step (below 1e-7 relative; a weight of the next update, whose `Ω` it
-    /// moves by that fraction of its own standard deviation).
+    /// **Near the prediction** (the Gauss–Newton step from `Ω⁻` below [`NEAR_PRIOR`] of
+    /// `1 + |Ω|`; on exact data it is the trapezoid's error, about 1e-6) the update is written
+    /// out on plain locals instead (moving structs through it cost a sixth of the time): that
+    /// step, undamped, to `Ω₁`; there `H(Ω₁)⁻¹`, the covariance; then the chord step
+    /// `H(Ω⁻)⁻¹ g(Ω₁)` with the first inverse. Where it is below the bound, the result is
+    /// `Ω₁`; where it is below [`NEAR`] of `1 + |Ω|` (on exact data: the second-order
+    /// remainder of the first step, about 1e-11), the result is the point it reaches, checked
+    /// to lower the cost and certified by one more chord step below the bound. `H(Ω⁻)⁻¹` is
+    /// the inverse Hessian at the iterates to a relative `|Ω₁ − Ω⁻|/|Ω| ≤ 1e-5`, so each chord
+    /// step is the Gauss–Newton step to that accuracy and the certified point is the loop's to
+    /// the bound; and the result does not wait for the second inverse, only the covariance
+    /// does. Anything else (a step too large, a rejected step, a singular Hessian) goes to the
+    /// loop, from `Ω⁻`: so do most samples under noise (`near` carries over whether the last
+    /// sample's first step was small, so that they do not compute the shortcut's first inverse
+    /// for nothing).
     ///
-    /// The first steps are written out with plain locals (moving [`Iterate`]s through them
-    /// cost a sixth of the time); anything else continues in [`Correction::iterate`], the
-    /// loop. The test `update_matches_the_loop_it_replaced` compares all of it with the loop
-    /// as it was.
+    /// Where the result is the chord step's end, its covariance is `H⁻¹` at the step's start:
+    /// `H` changes by a relative `2|step|/|Ω| ≤ 2e-8` over it (the covariance differs from the
+    /// loop's by up to 3e-9 relative, measured); it is a weight of the next update, whose `Ω` it moves by
+    /// that fraction of its own standard deviation. The test `update_matches_the_loop_it_replaced`
+    /// compares all of it with the loop as it was, on the same inputs from exact and noisy
+    /// records; `runs_match_the_loop_it_replaced` whole runs.
     #[inline(always)]
-    fn update(&self, prior: Vec3, cov: Sym3, z: &Vec3) -> (Vec3, Sym3) {
+    fn update(&self, prior: Vec3, cov: Sym3, z: &Vec3, near: bool) -> (Vec3, Sym3, bool) {
         let weight = self.weight_products;
         // A floor on the prior variance keeps its inverse finite when Ω⁻ is given exactly.
         let floor = (1e-12 * (1.0 + prior.norm())).powi(2);
@@ -341,7 +349,7 @@ impl ThreeTwoSolver {
         floored.0[3] += floor;
         floored.0[5] += floor;
         let Some(info) = floored.inverse() else {
-            return (prior, cov);
+            return (prior, cov, near);
         };
         // The loop's setting, built only where the update goes on to the loop.
         let problem = || Correction {
@@ -356,73 +364,68 @@ impl ThreeTwoSolver {
         let wr0 = weight.mul(&r0);
         let f0 = r0.dot(&wr0);
         let hess0 = weight.sandwich_products(&prior).add(&info);
-        let lambda0 = 1e-6;
-        let start = |hess: Sym3| Iterate {
+        let grad0 = products_jacobian_mul(&prior, &wr0);
+        // Near the prediction: Gauss–Newton from `Ω⁻` and a chord step, both with `H(Ω⁻)⁻¹`.
+        if near && let Some(inverse0) = hess0.inverse() {
+            let step0 = inverse0.mul(&grad0);
+            if step0.norm_squared() <= (NEAR_PRIOR * (1.0 + prior.norm())).powi(2) {
+                if converged(&step0, &prior) {
+                    return (prior, inverse0, true);
+                }
+                let w1 = prior + step0;
+                let r1 = z - products(&w1);
+                let wr1 = weight.mul(&r1);
+                let d1 = w1 - prior;
+                let id1 = info.mul(&d1);
+                let f1 = r1.dot(&wr1) + d1.dot(&id1);
+                if f1 <= f0
+                    && let Some(posterior) = weight.sandwich_products(&w1).add(&info).inverse()
+                {
+                    let step1 = inverse0.mul(&(products_jacobian_mul(&w1, &wr1) - id1));
+                    if converged(&step1, &w1) {
+                        return (w1, posterior, true);
+                    }
+                    if step1.norm_squared() <= (NEAR * (1.0 + w1.norm())).powi(2) {
+                        let w2 = w1 + step1;
+                        let r2 = z - products(&w2);
+                        let wr2 = weight.mul(&r2);
+                        let d2 = w2 - prior;
+                        let id2 = info.mul(&d2);
+                        let f2 = r2.dot(&wr2) + d2.dot(&id2);
+                        let last = inverse0.mul(&(products_jacobian_mul(&w2, &wr2) - id2));
+                        if f2 <= f1 && converged(&last, &w2) {
+                            return (w2, posterior, true);
+                        }
+                    }
+                }
+            }
+        }
+        // Farther (noise, a poor prediction): the loop from `Ω⁻`, damped from the start.
+        let start = Iterate {
             w: prior,
             f: f0,
             wr: wr0,
             id: Vec3::zeros(),
-            lambda: lambda0,
-            hess,
+            lambda: 1e-6,
+            hess: hess0,
         };
-        let grad0 = products_jacobian_mul(&prior, &wr0);
-        let Some(step0) = hess0.damped(lambda0).solve(&grad0) else {
-            return problem().finish(&start(hess0));
-        };
-        if converged(&step0, &prior) {
-            return problem().finish(&start(hess0));
-        }
-        let w1 = prior + step0;
-        let r1 = z - products(&w1);
-        let wr1 = weight.mul(&r1);
-        let d1 = w1 - prior;
-        let id1 = info.mul(&d1);
-        let f1 = r1.dot(&wr1) + d1.dot(&id1);
-        if f1 > f0 {
-            return problem().iterate(start(hess0).rejected(), 99);
-        }
-        let lambda1 = (lambda0 / 3.0f64).max(1e-12);
-        let hess1 = weight.sandwich_products(&w1).add(&info);
-        let next = || Iterate {
-            w: w1,
-            f: f1,
-            wr: wr1,
-            id: id1,
-            lambda: lambda1,
-            hess: hess1,
-        };
-        let Some(posterior) = hess1.inverse() else {
-            return problem().iterate(next(), 99);
-        };
-        let step1 = posterior.mul(&(products_jacobian_mul(&w1, &wr1) - id1));
-        if converged(&step1, &w1) {
-            return (w1, posterior);
-        }
-        if step1.norm_squared() <= (NEAR * (1.0 + w1.norm())).powi(2) {
-            let w2 = w1 + step1;
-            let r2 = z - products(&w2);
-            let wr2 = weight.mul(&r2);
-            let d2 = w2 - prior;
-            let id2 = info.mul(&d2);
-            let f2 = r2.dot(&wr2) + d2.dot(&id2);
-            if f2 <= f1
-                && converged(
-                    &posterior.mul(&(products_jacobian_mul(&w2, &wr2) - id2)),
-                    &w2,
-                )
-            {
-                return (w2, posterior);
-            }
-        }
-        problem().iterate(next(), 99)
+        problem().iterate(start, 100)
     }
 }
 
-/// The size (relative to `1 + |Ω|`) below which an undamped Gauss–Newton step is taken with
-/// the covariance of the point it starts from (see [`ThreeTwoSolver::update`]). On the
-/// benchmark's exact record the largest such step is 3.5e-9, the median 1.1e-11; a noisy
-/// sample's second step (1e-6 and more) is left to the loop.
+/// The size (relative to `1 + |Ω|`) below which the chord step is taken with the covariance of
+/// the point it starts from (see [`ThreeTwoSolver::update`]). On the benchmark's exact record
+/// the largest such step is 3.5e-9, the median 1.1e-11; a noisy sample's second step (1e-6 and
+/// more) is left to the loop.
 const NEAR: f64 = 1e-8;
+
+/// The size (relative to `1 + |Ω|`) of the first Gauss–Newton step below which the update
+/// iterates with the inverse Hessian at the prediction (see [`ThreeTwoSolver::update`]): the
+/// chord steps then agree with Gauss–Newton's to 1e-5 relative, and damping (whose whole
+/// effect is to keep larger steps from running along the ill-conditioned directions of a
+/// wrong noise model) changes nothing. On exact data the step is the trapezoid's error,
+/// about 1e-6; under noise it is mostly larger, and the loop's damped steps decide.
+const NEAR_PRIOR: f64 = 1e-5;
 
 /// A step of 1e-12 (relative) is rounding at the minimum: Gauss–Newton converges quadratically
 /// here, so `Ω` is already exact to that, and taking or refusing the step changes nothing that
@@ -455,100 +458,59 @@ struct Iterate {
     hess: Sym3,
 }
 
-impl Iterate {
-    /// The gradient of the cost's half, `J W r − info (Ω − Ω⁻)` (the Jacobian of the products is
-    /// symmetric: `JᵀWr = J(Wr)`).
-    #[inline(always)]
-    fn gradient(&self) -> Vec3 {
-        products_jacobian_mul(&self.w, &self.wr) - self.id
-    }
-
-    #[inline(always)]
-    fn damped_step(&self) -> Option<Vec3> {
-        self.hess.damped(self.lambda).solve(&self.gradient())
-    }
-
-    /// This point again after a rejected step: four times the damping.
-    #[inline(always)]
-    fn rejected(mut self) -> Self {
-        self.lambda *= 4.0;
-        self
-    }
-
-    /// This point, reached by an accepted step from a point damped by `lambda`: a third of
-    /// the damping, and its Hessian.
-    #[inline(always)]
-    fn accepted(mut self, lambda: f64, problem: &Correction) -> Self {
-        self.lambda = (lambda / 3.0).max(1e-12);
-        self.hess = problem.hessian(&self.w);
-        self
-    }
-}
-
 impl Correction<'_> {
     #[inline(always)]
     fn hessian(&self, w: &Vec3) -> Sym3 {
         self.weight.sandwich_products(w).add(&self.info)
     }
 
-    /// The cost at `w` and the terms its gradient reuses (the damping and Hessian are set by
-    /// [`Iterate::accepted`] if the point is taken).
-    #[inline(always)]
-    fn iterate_at(&self, w: Vec3) -> Iterate {
-        let r = self.z - products(&w);
-        let wr = self.weight.mul(&r);
-        let d = w - self.prior;
-        let id = self.info.mul(&d);
-        Iterate {
-            w,
-            f: r.dot(&wr) + d.dot(&id),
-            wr,
-            id,
-            lambda: 0.0,
-            hess: Sym3([0.0; 6]),
-        }
-    }
-
-    /// `H⁻¹` at an accepted point if its Gauss–Newton step `H⁻¹g` shows it converged.
-    #[inline(always)]
-    fn confirmed(&self, at: &Iterate) -> Option<Sym3> {
-        let posterior = at.hess.inverse()?;
-        converged(&posterior.mul(&at.gradient()), &at.w).then_some(posterior)
-    }
-
-    /// The result at the last point: it and its inverse Hessian (the prior covariance where
-    /// that is singular).
-    #[inline(always)]
-    fn finish(&self, at: &Iterate) -> (Vec3, Sym3) {
-        (at.w, at.hess.inverse().unwrap_or(self.cov))
-    }
-
-    /// Up to `iterations` more steps of Levenberg–Marquardt from `at` (the loop of which
-    /// [`ThreeTwoSolver::update`] writes out the first steps; exact data rarely get here).
+    /// Up to `iterations` more steps of Levenberg–Marquardt from `at`: the loop as it was
+    /// before the shortcuts of [`ThreeTwoSolver::update`] (which writes out its first steps),
+    /// on plain locals.
     #[cold]
     #[inline(never)]
-    fn iterate(&self, mut at: Iterate, iterations: usize) -> (Vec3, Sym3) {
-        for _ in 0..iterations {
-            let Some(step) = at.damped_step() else {
+    fn iterate(&self, at: Iterate, iterations: usize) -> (Vec3, Sym3, bool) {
+        let Iterate {
+            mut w,
+            mut f,
+            mut wr,
+            mut id,
+            mut lambda,
+            mut hess,
+        } = at;
+        let mut near = false;
+        for i in 0..iterations {
+            let grad = products_jacobian_mul(&w, &wr) - id;
+            let Some(step) = hess.damped(lambda).solve(&grad) else {
                 break;
             };
-            if converged(&step, &at.w) {
+            if i == 0 {
+                near = step.norm_squared() <= (NEAR_PRIOR * (1.0 + w.norm())).powi(2);
+            }
+            if converged(&step, &w) {
                 break;
             }
-            let next = self.iterate_at(at.w + step);
-            if next.f <= at.f {
-                at = next.accepted(at.lambda, self);
-                if let Some(posterior) = self.confirmed(&at) {
-                    return (at.w, posterior);
-                }
+            let next = w + step;
+            let r = self.z - products(&next);
+            let wr_next = self.weight.mul(&r);
+            let d = next - self.prior;
+            let id_next = self.info.mul(&d);
+            let f_next = r.dot(&wr_next) + d.dot(&id_next);
+            if f_next <= f {
+                w = next;
+                f = f_next;
+                wr = wr_next;
+                id = id_next;
+                lambda = (lambda / 3.0).max(1e-12);
+                hess = self.hessian(&w);
             } else {
-                at = at.rejected();
-                if at.lambda > 1e12 {
+                lambda *= 4.0;
+                if lambda > 1e12 {
                     break;
                 }
             }
         }
-        self.finish(&at)
+        (w, hess.inverse().unwrap_or(self.cov), near)
     }
 }
 
@@ -681,7 +643,7 @@ impl ThreeTwoSolver {
         &mut self,
         t: f64,
         y: &[f64],
-        update: impl Fn(&Self, Vec3, Sym3, &Vec3) -> (Vec3, Sym3),
+        update: impl Fn(&Self, Vec3, Sym3, &Vec3, bool) -> (Vec3, Sym3, bool),
     ) -> Result<Estimate, ReconError> {
         let dt = time_step(self.state.map(|s| s.t), t)?;
         let p = self.geometry.ideal_readings(y)?;
@@ -715,13 +677,14 @@ impl ThreeTwoSolver {
                 }
             },
         };
-        let (omega, cov) = update(self, prior, cov, &z);
+        let (omega, cov, near) = update(self, prior, cov, &z, self.state.is_none_or(|s| s.near));
         self.state = Some(State {
             t,
             omega,
             cov,
             ang_accel,
             before,
+            near,
         });
         Ok(Estimate {
             motion: Motion::new(accel, ang_accel, omega),
@@ -875,13 +838,12 @@ mod tests {
         /// prediction, covariance and products from a run over a noisy record (σ from 1e-4 to
         /// 0.1 m/s², or exact), with the noise given to the solver or left at its 1e-9 default
         /// (then the products contradict the prediction by up to 1e8 σ and the damped loop does
-        /// the work). Both stop where the next Gauss–Newton step is below 1e-12 of `1 + |Ω|`;
-        /// they differ where one takes a step the other does not (an undamped step of at most
-        /// `NEAR` from a point whose next step is below the bound), so by a few times that
-        /// bound: measured up to 2e-12 (of `1 + |Ω|`), 1e-10 leaves fifty times that. The
-        /// covariance is `H⁻¹` at the start of that step instead of its end: `H` changes by a
-        /// relative `2|step|/|Ω|` ≤ 2e-8 there, times the condition of `H` in the inverse;
-        /// measured up to 2e-7, bound 1e-5.
+        /// the work). Both stop where the next (Gauss–Newton or chord) step is below 1e-12 of
+        /// `1 + |Ω|`; they differ where one takes a step the other does not, so by a few times
+        /// that bound: measured up to 1.5e-11 (of `1 + |Ω|`) over 3 000 cases, 1e-10 leaves
+        /// six times that. The covariance is `H⁻¹` at the start of a chord step instead of
+        /// its end: `H` changes by a relative `2|step|/|Ω|` ≤ 2e-8 there, times the condition
+        /// of `H` in the inverse; measured up to 3e-9, bound 1e-5.
         #[test]
         fn update_matches_the_loop_it_replaced(
             seed in 0u64..1_000_000,
@@ -901,8 +863,8 @@ mod tests {
             let worst = std::cell::Cell::new((0.0f64, 0.0f64));
             for (t, y) in rec.t.iter().zip(&data) {
                 solver
-                    .advance(*t, y, |s: &ThreeTwoSolver, prior, cov, z: &Vec3| {
-                        let new = s.update(prior, cov, z);
+                    .advance(*t, y, |s: &ThreeTwoSolver, prior, cov, z: &Vec3, near| {
+                        let new = s.update(prior, cov, z, near);
                         let old = s.update_reference(prior, cov, z);
                         let (d_rate, d_cov) = worst.get();
                         worst.set((
@@ -921,8 +883,8 @@ mod tests {
         /// Whole runs of the two over a noisy record with the noise given to the solver: the
         /// differences above are carried on by the filter but not grown (it is stable); the
         /// loop itself moves by up to 3e-10 of `1 + |Ω|` over 2 000 samples when one output of
-        /// every sample moves by an ulp (measured, σ = 0.1), so rounding alone is that large,
-        /// and 1e-9 bounds it with a margin.
+        /// every sample moves by an ulp (measured, σ = 0.1), so rounding alone is that large
+        /// (measured between the two: up to 3.4e-10 over 3 000 cases), and 1e-9 bounds it.
         #[test]
         fn runs_match_the_loop_it_replaced(
             seed in 0u64..1_000_000,
@@ -941,7 +903,10 @@ mod tests {
             for (t, y) in rec.t.iter().zip(&data) {
                 let a = new.step(*t, y).unwrap().motion.ang_rate;
                 let b = old
-                    .advance(*t, y, ThreeTwoSolver::update_reference)
+                    .advance(*t, y, |s: &ThreeTwoSolver, prior, cov, z: &Vec3, _| {
+                        let (w, c) = s.update_reference(prior, cov, z);
+                        (w, c, false)
+                    })
                     .unwrap()
                     .motion
                     .ang_rate;
