@@ -1,5 +1,6 @@
 //! Closed form against the general solvers on the same layout and data: one group, throughput
-//! in samples per second (the ratio is quoted in `docs/layouts.md` and `docs/benchmarks.md`).
+//! in samples per second (the ratio is quoted in `docs/layouts.md` and `docs/benchmarks.md`),
+//! and the 3-2-2-2 closed form once more on a noisy record.
 //! `BENCH_CLOCK=cpu` measures the thread's CPU time instead of wall time (a loaded machine).
 
 use testkit::cpu_clock;
@@ -14,6 +15,10 @@ use recon::{Options, Solver};
 const SAMPLES: usize = 500;
 
 fn record(layout: &Layout) -> (Vec<f64>, Vec<Vec<f64>>, Vec3) {
+    record_with(layout, simgen::SensorNoise::None)
+}
+
+fn record_with(layout: &Layout, noise: simgen::SensorNoise) -> (Vec<f64>, Vec<Vec<f64>>, Vec3) {
     let profile = simgen::MotionProfile::random_sines(3, 3, 15.0, 30.0, 2.0);
     let opts = simgen::MotionOptions {
         samples: SAMPLES,
@@ -23,7 +28,7 @@ fn record(layout: &Layout) -> (Vec<f64>, Vec<Vec<f64>>, Vec3) {
         ..simgen::MotionOptions::paper()
     };
     let rec = simgen::generate_motion(&profile, &opts).expect("valid profile");
-    let data = simgen::sensor_outputs(layout, &rec.motion, simgen::SensorNoise::None, 0);
+    let data = simgen::sensor_outputs(layout, &rec.motion, noise, 0);
     (rec.t, data, opts.initial_rate)
 }
 
@@ -32,7 +37,7 @@ fn run(mut s: Box<dyn Solver>, t: &[f64], data: &[Vec<f64>]) -> f64 {
     for (ti, y) in t.iter().zip(data) {
         acc += s
             .step(*ti, black_box(y))
-            .expect("exact data")
+            .expect("finite data")
             .motion
             .ang_rate
             .x;
@@ -67,6 +72,25 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>) {
             });
         }
     }
+    // The closed form under noise (σ = 0.01 m/s², given to the solver): the update's loop
+    // rather than its shortcut near the prediction.
+    let sigma = 0.01;
+    let layout = layouts::three_two_two_two(0.1).expect("valid");
+    let (t, data, w0) = record_with(&layout, simgen::SensorNoise::Gaussian { sigma });
+    let opts = Options::new()
+        .with_initial_rate(w0)
+        .with_noise(vec![sigma; 9]);
+    g.bench_function("3-2-2-2-noisy/solver=3-2-2-2", |b| {
+        b.iter_batched(
+            || {
+                layouts::build_solver("3-2-2-2", &layout, &opts)
+                    .expect("a closed form")
+                    .expect("the layout is the arrangement")
+            },
+            |s| run(s, &t, &data),
+            BatchSize::SmallInput,
+        )
+    });
     g.finish();
 }
 
