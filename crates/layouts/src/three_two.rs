@@ -409,7 +409,11 @@ impl ThreeTwoSolver {
             lambda: 1e-6,
             hess: hess0,
         };
-        problem().iterate(start, 100)
+        if near {
+            problem().iterate_cold(start, 100)
+        } else {
+            problem().iterate(start, 100)
+        }
     }
 }
 
@@ -464,11 +468,18 @@ impl Correction<'_> {
         self.weight.sandwich_products(w).add(&self.info)
     }
 
+    /// [`iterate`](Self::iterate) out of line: where the shortcut near the prediction was
+    /// expected and did not do.
+    #[cold]
+    #[inline(never)]
+    fn iterate_cold(&self, at: Iterate, iterations: usize) -> (Vec3, Sym3, bool) {
+        self.iterate(at, iterations)
+    }
+
     /// Up to `iterations` more steps of Levenberg–Marquardt from `at`: the loop as it was
     /// before the shortcuts of [`ThreeTwoSolver::update`] (which writes out its first steps),
     /// on plain locals.
-    #[cold]
-    #[inline(never)]
+    #[inline(always)]
     fn iterate(&self, at: Iterate, iterations: usize) -> (Vec3, Sym3, bool) {
         let Iterate {
             mut w,
@@ -631,11 +642,33 @@ impl Solver for ThreeTwoSolver {
     }
 
     fn step(&mut self, t: f64, y: &[f64]) -> Result<Estimate, ReconError> {
-        self.advance(t, y, Self::update)
+        // Two copies of the step, each with its own update path inline: together in one
+        // function, the loop's code slowed the shortcut by a sixth.
+        if self.state.is_none_or(|s| s.near) {
+            self.step_near(t, y)
+        } else {
+            self.step_far(t, y)
+        }
     }
 }
 
 impl ThreeTwoSolver {
+    /// The step where the last sample's first step was small (or at the first sample).
+    #[inline(never)]
+    fn step_near(&mut self, t: f64, y: &[f64]) -> Result<Estimate, ReconError> {
+        self.advance(t, y, |s: &Self, prior, cov, z: &Vec3, _| {
+            s.update(prior, cov, z, true)
+        })
+    }
+
+    /// The step where it was not (noise): the loop.
+    #[inline(never)]
+    fn step_far(&mut self, t: f64, y: &[f64]) -> Result<Estimate, ReconError> {
+        self.advance(t, y, |s: &Self, prior, cov, z: &Vec3, _| {
+            s.update(prior, cov, z, false)
+        })
+    }
+
     /// [`Solver::step`] with the correction `update` (the tests drive the loop that
     /// [`update`](Self::update) replaced through it).
     #[inline(always)]
