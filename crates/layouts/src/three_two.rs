@@ -476,9 +476,9 @@ impl Correction<'_> {
         self.iterate(at, iterations)
     }
 
-    /// Up to `iterations` more steps of Levenberg–Marquardt from `at`: the loop as it was
-    /// before the shortcuts of [`ThreeTwoSolver::update`] (which writes out its first steps),
-    /// on plain locals.
+    /// Up to `iterations` steps of Levenberg–Marquardt from `at`: the loop as it was before
+    /// the shortcut of [`ThreeTwoSolver::update`], on plain locals; and whether its first
+    /// step was below [`NEAR_PRIOR`] (for the next sample's choice).
     #[inline(always)]
     fn iterate(&self, at: Iterate, iterations: usize) -> (Vec3, Sym3, bool) {
         let Iterate {
