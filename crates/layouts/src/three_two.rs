@@ -7,7 +7,7 @@ use nalgebra::SMatrix;
 use recon::{Estimate, Options, ReconError, Solver};
 
 use crate::matching::{
-    ARRANGEMENT_TOL, SlotMap, check_options, not_this, parallel_sign, time_step,
+    ARRANGEMENT_TOL, SlotMap, check_options, not_this, parallel_sign, time_step, zero_if_finite,
 };
 
 const NAME: &str = "3-2-2-2";
@@ -231,6 +231,9 @@ struct State {
     ang_accel: Vec3,
     /// The sample before: its `Ω̇` and the interval to the last one.
     before: Option<(Vec3, f64)>,
+    /// The last update's first Gauss–Newton step was below [`NEAR_PRIOR`]: this one tries the
+    /// shortcut near the prediction first (see [`ThreeTwoSolver::update`]).
+    near: bool,
 }
 
 impl ThreeTwoSolver {
@@ -308,7 +311,36 @@ impl ThreeTwoSolver {
     /// posteriori `Ω` of `‖z − h(Ω)‖²_{R⁻¹} + ‖Ω − Ω⁻‖²_{P⁻⁻¹}` (an iterated extended Kalman
     /// update), found by Levenberg–Marquardt so that inconsistent products (noise, mounting
     /// errors) cannot make it diverge; the posterior covariance is the inverse Hessian.
-    fn update(&self, prior: Vec3, cov: Sym3, z: &Vec3) -> (Vec3, Sym3) {
+    ///
+    /// The loop ([`Correction::iterate`], as it was before this shortcut) takes damped steps
+    /// (`λ = 1e-6` at first, a third of it after each accepted step, four times it after a
+    /// rejected one) and stops at a step below 1e-12 of `1 + |Ω|` ([`converged`]); its
+    /// covariance is `H⁻¹` at the last point.
+    ///
+    /// **Near the prediction** (the Gauss–Newton step from `Ω⁻` below [`NEAR_PRIOR`] of
+    /// `1 + |Ω|`; on exact data it is the trapezoid's error, about 1e-6) the update is written
+    /// out on plain locals instead (moving structs through it cost a sixth of the time): that
+    /// step, undamped, to `Ω₁`; there `H(Ω₁)⁻¹`, the covariance; then the chord step
+    /// `H(Ω⁻)⁻¹ g(Ω₁)` with the first inverse. Where it is below the bound, the result is
+    /// `Ω₁`; where it is below [`NEAR`] of `1 + |Ω|` (on exact data: the second-order
+    /// remainder of the first step, about 1e-11), the result is the point it reaches, checked
+    /// to lower the cost and certified by one more chord step below the bound. `H(Ω⁻)⁻¹` is
+    /// the inverse Hessian at the iterates to a relative `|Ω₁ − Ω⁻|/|Ω| ≤ 1e-5`, so each chord
+    /// step is the Gauss–Newton step to that accuracy and the certified point is the loop's to
+    /// the bound; and the result does not wait for the second inverse, only the covariance
+    /// does. Anything else (a step too large, a rejected step, a singular Hessian) goes to the
+    /// loop, from `Ω⁻`: so do most samples under noise (`near` carries over whether the last
+    /// sample's first step was small, so that they do not compute the shortcut's first inverse
+    /// for nothing).
+    ///
+    /// Where the result is the chord step's end, its covariance is `H⁻¹` at the step's start:
+    /// `H` changes by a relative `2|step|/|Ω| ≤ 2e-8` over it (the covariance differs from the
+    /// loop's by up to 3e-9 relative, measured); it is a weight of the next update, whose `Ω` it moves by
+    /// that fraction of its own standard deviation. The test `update_matches_the_loop_it_replaced`
+    /// compares all of it with the loop as it was, on the same inputs from exact and noisy
+    /// records; `runs_match_the_loop_it_replaced` whole runs.
+    #[inline(always)]
+    fn update(&self, prior: Vec3, cov: Sym3, z: &Vec3, near: bool) -> (Vec3, Sym3, bool) {
         let weight = self.weight_products;
         // A floor on the prior variance keeps its inverse finite when Ω⁻ is given exactly.
         let floor = (1e-12 * (1.0 + prior.norm())).powi(2);
@@ -317,44 +349,171 @@ impl ThreeTwoSolver {
         floored.0[3] += floor;
         floored.0[5] += floor;
         let Some(info) = floored.inverse() else {
-            return (prior, cov);
+            return (prior, cov, near);
         };
-        // The cost `‖z − h(Ω)‖²_W + ‖Ω − Ω⁻‖²_info`, with `W r` and `info (Ω − Ω⁻)`, which the
-        // gradient reuses.
-        let cost = |w: &Vec3| {
-            let r = z - products(w);
-            let wr = weight.mul(&r);
-            let d = w - prior;
-            let id = info.mul(&d);
-            (r.dot(&wr) + d.dot(&id), wr, id)
+        // The loop's setting, built only where the update goes on to the loop.
+        let problem = || Correction {
+            weight,
+            info,
+            prior,
+            cov,
+            z,
         };
-        let mut w = prior;
-        let (mut f, mut wr, mut id) = cost(&w);
-        let mut lambda = 1e-6;
-        // The Hessian at the last iterate, whose inverse is the posterior covariance at the end.
-        let mut hess = weight.sandwich_products(&w).add(&info);
-        for _ in 0..100 {
-            // The Jacobian of the products is symmetric: JᵀWJ = JWJ, JᵀWr = J(Wr).
+        // At `Ω⁻` the prior's term and its gradient `info (Ω − Ω⁻)` vanish.
+        let r0 = z - products(&prior);
+        let wr0 = weight.mul(&r0);
+        let f0 = r0.dot(&wr0);
+        let hess0 = weight.sandwich_products(&prior).add(&info);
+        let grad0 = products_jacobian_mul(&prior, &wr0);
+        // Near the prediction: Gauss–Newton from `Ω⁻` and a chord step, both with `H(Ω⁻)⁻¹`.
+        if near && let Some(inverse0) = hess0.inverse() {
+            let step0 = inverse0.mul(&grad0);
+            if step0.norm_squared() <= (NEAR_PRIOR * (1.0 + prior.norm())).powi(2) {
+                if converged(&step0, &prior) {
+                    return (prior, inverse0, true);
+                }
+                let w1 = prior + step0;
+                let r1 = z - products(&w1);
+                let wr1 = weight.mul(&r1);
+                let d1 = w1 - prior;
+                let id1 = info.mul(&d1);
+                let f1 = r1.dot(&wr1) + d1.dot(&id1);
+                if f1 <= f0
+                    && let Some(posterior) = weight.sandwich_products(&w1).add(&info).inverse()
+                {
+                    let step1 = inverse0.mul(&(products_jacobian_mul(&w1, &wr1) - id1));
+                    if converged(&step1, &w1) {
+                        return (w1, posterior, true);
+                    }
+                    if step1.norm_squared() <= (NEAR * (1.0 + w1.norm())).powi(2) {
+                        let w2 = w1 + step1;
+                        let r2 = z - products(&w2);
+                        let wr2 = weight.mul(&r2);
+                        let d2 = w2 - prior;
+                        let id2 = info.mul(&d2);
+                        let f2 = r2.dot(&wr2) + d2.dot(&id2);
+                        let last = inverse0.mul(&(products_jacobian_mul(&w2, &wr2) - id2));
+                        if f2 <= f1 && converged(&last, &w2) {
+                            return (w2, posterior, true);
+                        }
+                    }
+                }
+            }
+        }
+        // Farther (noise, a poor prediction): the loop from `Ω⁻`, damped from the start.
+        let start = Iterate {
+            w: prior,
+            f: f0,
+            wr: wr0,
+            id: Vec3::zeros(),
+            lambda: 1e-6,
+            hess: hess0,
+        };
+        if near {
+            problem().iterate_cold(start, 100)
+        } else {
+            problem().iterate(start, 100)
+        }
+    }
+}
+
+/// The size (relative to `1 + |Ω|`) below which the chord step is taken with the covariance of
+/// the point it starts from (see [`ThreeTwoSolver::update`]). On the benchmark's exact record
+/// the largest such step is 3.5e-9, the median 1.1e-11; a noisy sample's second step (1e-6 and
+/// more) is left to the loop.
+const NEAR: f64 = 1e-8;
+
+/// The size (relative to `1 + |Ω|`) of the first Gauss–Newton step below which the update
+/// iterates with the inverse Hessian at the prediction (see [`ThreeTwoSolver::update`]): the
+/// chord steps then agree with Gauss–Newton's to 1e-5 relative, and damping (whose whole
+/// effect is to keep larger steps from running along the ill-conditioned directions of a
+/// wrong noise model) changes nothing. On exact data the step is the trapezoid's error,
+/// about 1e-6; under noise it is mostly larger, and the loop's damped steps decide.
+const NEAR_PRIOR: f64 = 1e-5;
+
+/// A step of 1e-12 (relative) is rounding at the minimum: Gauss–Newton converges quadratically
+/// here, so `Ω` is already exact to that, and taking or refusing the step changes nothing that
+/// matters. The update stops without costing it. (Refused, raising λ from 1e-6 to 1e12 would
+/// take 30 more solves for nothing.) Compared squared: the step's square root is not waited
+/// for (the bound's is known earlier; for `w = Ω⁻` it is the prior floor's).
+#[inline(always)]
+fn converged(step: &Vec3, w: &Vec3) -> bool {
+    step.norm_squared() <= (1e-12 * (1.0 + w.norm())).powi(2)
+}
+
+/// One update's cost `‖z − h(Ω)‖²_W + ‖Ω − Ω⁻‖²_info` (see [`ThreeTwoSolver::update`]).
+struct Correction<'a> {
+    weight: Sym3,
+    info: Sym3,
+    prior: Vec3,
+    cov: Sym3,
+    z: &'a Vec3,
+}
+
+/// A point of the iteration with what its next step needs: the cost, `W r` and
+/// `info (Ω − Ω⁻)` (which the gradient reuses), the damping, the Hessian `JWJ + info`.
+#[derive(Clone, Copy)]
+struct Iterate {
+    w: Vec3,
+    f: f64,
+    wr: Vec3,
+    id: Vec3,
+    lambda: f64,
+    hess: Sym3,
+}
+
+impl Correction<'_> {
+    #[inline(always)]
+    fn hessian(&self, w: &Vec3) -> Sym3 {
+        self.weight.sandwich_products(w).add(&self.info)
+    }
+
+    /// [`iterate`](Self::iterate) out of line: where the shortcut near the prediction was
+    /// expected and did not do.
+    #[cold]
+    #[inline(never)]
+    fn iterate_cold(&self, at: Iterate, iterations: usize) -> (Vec3, Sym3, bool) {
+        self.iterate(at, iterations)
+    }
+
+    /// Up to `iterations` steps of Levenberg–Marquardt from `at`: the loop as it was before
+    /// the shortcut of [`ThreeTwoSolver::update`], on plain locals; and whether its first
+    /// step was below [`NEAR_PRIOR`] (for the next sample's choice).
+    #[inline(always)]
+    fn iterate(&self, at: Iterate, iterations: usize) -> (Vec3, Sym3, bool) {
+        let Iterate {
+            mut w,
+            mut f,
+            mut wr,
+            mut id,
+            mut lambda,
+            mut hess,
+        } = at;
+        let mut near = false;
+        for i in 0..iterations {
             let grad = products_jacobian_mul(&w, &wr) - id;
             let Some(step) = hess.damped(lambda).solve(&grad) else {
                 break;
             };
-            // A step of 1e-12 (relative) is rounding at the minimum: Gauss–Newton converges
-            // quadratically here, so `Ω` is already exact to that, and taking or refusing the
-            // step changes nothing that matters. Stop without costing it. (Refused, raising λ
-            // from 1e-6 to 1e12 would take 30 more solves for nothing.)
-            if step.norm() <= 1e-12 * (1.0 + w.norm()) {
+            if i == 0 {
+                near = step.norm_squared() <= (NEAR_PRIOR * (1.0 + w.norm())).powi(2);
+            }
+            if converged(&step, &w) {
                 break;
             }
             let next = w + step;
-            let (f_next, wr_next, id_next) = cost(&next);
+            let r = self.z - products(&next);
+            let wr_next = self.weight.mul(&r);
+            let d = next - self.prior;
+            let id_next = self.info.mul(&d);
+            let f_next = r.dot(&wr_next) + d.dot(&id_next);
             if f_next <= f {
                 w = next;
                 f = f_next;
                 wr = wr_next;
                 id = id_next;
                 lambda = (lambda / 3.0).max(1e-12);
-                hess = weight.sandwich_products(&w).add(&info);
+                hess = self.hessian(&w);
             } else {
                 lambda *= 4.0;
                 if lambda > 1e12 {
@@ -362,7 +521,7 @@ impl ThreeTwoSolver {
                 }
             }
         }
-        (w, hess.inverse().unwrap_or(cov))
+        (w, hess.inverse().unwrap_or(self.cov), near)
     }
 }
 
@@ -414,11 +573,13 @@ impl Sym3 {
     /// `J W J` with `J` the Jacobian of [`products`] at `Ω` and `W` this matrix.
     #[inline]
     fn sandwich_products(&self, omega: &Vec3) -> Sym3 {
-        // Columns of W J: W times the columns of J, (0, z, y), (z, 0, x), (y, x, 0).
+        // Columns of W J: W times the columns of J, (0, z, y), (z, 0, x), (y, x, 0), with the
+        // products by the zeros left out (IEEE arithmetic may not drop them itself: `0·∞`).
         let (x, y, z) = (omega.x, omega.y, omega.z);
-        let c0 = self.mul(&Vec3::new(0.0, z, y));
-        let c1 = self.mul(&Vec3::new(z, 0.0, x));
-        let c2 = self.mul(&Vec3::new(y, x, 0.0));
+        let [a, b, c, d, e, f] = self.0;
+        let c0 = Vec3::new(b * z + c * y, d * z + e * y, e * z + f * y);
+        let c1 = Vec3::new(a * z + c * x, b * z + e * x, c * z + f * x);
+        let c2 = Vec3::new(a * y + b * x, b * y + d * x, c * y + e * x);
         // (J W J)_ij = J_iᵀ (W J)_j, rows of J equal to its columns.
         Sym3([
             z * c0.y + y * c0.z,
@@ -448,19 +609,18 @@ impl Sym3 {
         let [a, b, c, d, e, f] = self.0;
         let (c00, c01, c02) = (d * f - e * e, c * e - b * f, b * e - c * d);
         let det = a * c00 + b * c01 + c * c02;
-        if !(det.is_finite() && det != 0.0) {
-            return None;
-        }
         let inv = 1.0 / det;
-        let out = Sym3([
+        let out = [
             c00 * inv,
             c01 * inv,
             c02 * inv,
             (a * f - c * c) * inv,
             (b * c - a * e) * inv,
             (a * d - b * b) * inv,
-        ]);
-        out.0.iter().all(|v| v.is_finite()).then_some(out)
+        ];
+        // Zero exactly when the determinant and every entry are finite: one test, not seven.
+        let probe = zero_if_finite(det) + out.iter().map(|&v| zero_if_finite(v)).sum::<f64>();
+        (det != 0.0 && probe == 0.0).then_some(Sym3(out))
     }
 
     /// `A⁻¹ g` by the inverse.
@@ -482,6 +642,42 @@ impl Solver for ThreeTwoSolver {
     }
 
     fn step(&mut self, t: f64, y: &[f64]) -> Result<Estimate, ReconError> {
+        // Two copies of the step, each with its own update path inline: together in one
+        // function, the loop's code slowed the shortcut by a sixth.
+        if self.state.is_none_or(|s| s.near) {
+            self.step_near(t, y)
+        } else {
+            self.step_far(t, y)
+        }
+    }
+}
+
+impl ThreeTwoSolver {
+    /// The step where the last sample's first step was small (or at the first sample).
+    #[inline(never)]
+    fn step_near(&mut self, t: f64, y: &[f64]) -> Result<Estimate, ReconError> {
+        self.advance(t, y, |s: &Self, prior, cov, z: &Vec3, _| {
+            s.update(prior, cov, z, true)
+        })
+    }
+
+    /// The step where it was not (noise): the loop.
+    #[inline(never)]
+    fn step_far(&mut self, t: f64, y: &[f64]) -> Result<Estimate, ReconError> {
+        self.advance(t, y, |s: &Self, prior, cov, z: &Vec3, _| {
+            s.update(prior, cov, z, false)
+        })
+    }
+
+    /// [`Solver::step`] with the correction `update` (the tests drive the loop that
+    /// [`update`](Self::update) replaced through it).
+    #[inline(always)]
+    fn advance(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        update: impl Fn(&Self, Vec3, Sym3, &Vec3, bool) -> (Vec3, Sym3, bool),
+    ) -> Result<Estimate, ReconError> {
         let dt = time_step(self.state.map(|s| s.t), t)?;
         let p = self.geometry.ideal_readings(y)?;
         let (accel, ang_accel, z) = self.geometry.linear_part(&p);
@@ -514,13 +710,14 @@ impl Solver for ThreeTwoSolver {
                 }
             },
         };
-        let (omega, cov) = self.update(prior, cov, &z);
+        let (omega, cov, near) = update(self, prior, cov, &z, self.state.is_none_or(|s| s.near));
         self.state = Some(State {
             t,
             omega,
             cov,
             ang_accel,
             before,
+            near,
         });
         Ok(Estimate {
             motion: Motion::new(accel, ang_accel, omega),
@@ -581,6 +778,175 @@ mod tests {
                 .inverse()
                 .is_none()
         );
+    }
+
+    impl ThreeTwoSolver {
+        /// The update as it was before the undamped inverse served as the convergence test:
+        /// damped steps throughout, the last one (below 1e-12 of `|Ω|`) only confirming the one
+        /// before, then the inverse Hessian. Kept verbatim as the reference of the one in use.
+        fn update_reference(&self, prior: Vec3, cov: Sym3, z: &Vec3) -> (Vec3, Sym3) {
+            let weight = self.weight_products;
+            let floor = (1e-12 * (1.0 + prior.norm())).powi(2);
+            let mut floored = cov;
+            floored.0[0] += floor;
+            floored.0[3] += floor;
+            floored.0[5] += floor;
+            let Some(info) = floored.inverse() else {
+                return (prior, cov);
+            };
+            let cost = |w: &Vec3| {
+                let r = z - products(w);
+                let wr = weight.mul(&r);
+                let d = w - prior;
+                let id = info.mul(&d);
+                (r.dot(&wr) + d.dot(&id), wr, id)
+            };
+            let mut w = prior;
+            let (mut f, mut wr, mut id) = cost(&w);
+            let mut lambda = 1e-6;
+            let mut hess = weight.sandwich_products(&w).add(&info);
+            for _ in 0..100 {
+                let grad = products_jacobian_mul(&w, &wr) - id;
+                let Some(step) = hess.damped(lambda).solve(&grad) else {
+                    break;
+                };
+                if step.norm() <= 1e-12 * (1.0 + w.norm()) {
+                    break;
+                }
+                let next = w + step;
+                let (f_next, wr_next, id_next) = cost(&next);
+                if f_next <= f {
+                    w = next;
+                    f = f_next;
+                    wr = wr_next;
+                    id = id_next;
+                    lambda = (lambda / 3.0).max(1e-12);
+                    hess = weight.sandwich_products(&w).add(&info);
+                } else {
+                    lambda *= 4.0;
+                    if lambda > 1e12 {
+                        break;
+                    }
+                }
+            }
+            (w, hess.inverse().unwrap_or(cov))
+        }
+    }
+
+    fn noisy_record(
+        layout: &Layout,
+        seed: u64,
+        sigma: f64,
+        samples: usize,
+    ) -> (simgen::Record, Vec<Vec<f64>>) {
+        let profile = simgen::MotionProfile::random_sines(seed, 3, 15.0, 30.0, 2.0);
+        let opts = simgen::MotionOptions {
+            samples,
+            dt: 0.002,
+            initial_rate: Vec3::new(1.0, -2.0, 0.5),
+            integrator: simgen::Integrator::Exact,
+            seed,
+            ..simgen::MotionOptions::paper()
+        };
+        let rec = simgen::generate_motion(&profile, &opts).unwrap();
+        let noise = if sigma > 0.0 {
+            simgen::SensorNoise::Gaussian { sigma }
+        } else {
+            simgen::SensorNoise::None
+        };
+        let data = simgen::sensor_outputs(layout, &rec.motion, noise, seed ^ 0x5EED);
+        (rec, data)
+    }
+
+    /// Relative difference of two covariances (Frobenius, against the larger).
+    fn cov_difference(a: Sym3, b: Sym3) -> f64 {
+        let (a, b) = (a.to_mat(), b.to_mat());
+        (a - b).norm() / a.norm().max(b.norm()).max(f64::MIN_POSITIVE)
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+
+        /// The update in use against the loop it replaced, on the same inputs: every sample's
+        /// prediction, covariance and products from a run over a noisy record (σ from 1e-4 to
+        /// 0.1 m/s², or exact), with the noise given to the solver or left at its 1e-9 default
+        /// (then the products contradict the prediction by up to 1e8 σ and the damped loop does
+        /// the work). Both stop where the next (Gauss–Newton or chord) step is below 1e-12 of
+        /// `1 + |Ω|`; they differ where one takes a step the other does not, so by a few times
+        /// that bound: measured up to 1.5e-11 (of `1 + |Ω|`) over 3 000 cases, 1e-10 leaves
+        /// six times that. The covariance is `H⁻¹` at the start of a chord step instead of
+        /// its end: `H` changes by a relative `2|step|/|Ω|` ≤ 2e-8 there, times the condition
+        /// of `H` in the inverse; measured up to 3e-9, bound 1e-5.
+        #[test]
+        fn update_matches_the_loop_it_replaced(
+            seed in 0u64..1_000_000,
+            arm in 0.03..0.3f64,
+            sigma_exp in -4.0..-1.0f64,
+            exact in proptest::bool::weighted(0.25),
+            given in proptest::bool::ANY,
+        ) {
+            let layout = crate::presets::three_two_two_two(arm).unwrap();
+            let sigma = if exact { 0.0 } else { 10f64.powf(sigma_exp) };
+            let (rec, data) = noisy_record(&layout, seed, sigma, 300);
+            let mut opts = Options::new().with_initial_rate(rec.motion[0].ang_rate);
+            if given && !exact {
+                opts = opts.with_noise(vec![sigma; 9]);
+            }
+            let mut solver = ThreeTwoSolver::new(&layout, &opts).unwrap();
+            let worst = std::cell::Cell::new((0.0f64, 0.0f64));
+            for (t, y) in rec.t.iter().zip(&data) {
+                solver
+                    .advance(*t, y, |s: &ThreeTwoSolver, prior, cov, z: &Vec3, near| {
+                        let new = s.update(prior, cov, z, near);
+                        let old = s.update_reference(prior, cov, z);
+                        let (d_rate, d_cov) = worst.get();
+                        worst.set((
+                            d_rate.max((new.0 - old.0).norm() / (1.0 + old.0.norm())),
+                            d_cov.max(cov_difference(new.1, old.1)),
+                        ));
+                        new
+                    })
+                    .unwrap();
+            }
+            let (d_rate, d_cov) = worst.get();
+            proptest::prop_assert!(d_rate <= 1e-10, "Ω differs by {d_rate:e}");
+            proptest::prop_assert!(d_cov <= 1e-5, "covariance differs by {d_cov:e}");
+        }
+
+        /// Whole runs of the two over a noisy record with the noise given to the solver: the
+        /// differences above are carried on by the filter but not grown (it is stable); the
+        /// loop itself moves by up to 3e-10 of `1 + |Ω|` over 2 000 samples when one output of
+        /// every sample moves by an ulp (measured, σ = 0.1), so rounding alone is that large
+        /// (measured between the two: up to 3.4e-10 over 3 000 cases), and 1e-9 bounds it.
+        #[test]
+        fn runs_match_the_loop_it_replaced(
+            seed in 0u64..1_000_000,
+            arm in 0.03..0.3f64,
+            sigma_exp in -4.0..-1.0f64,
+        ) {
+            let layout = crate::presets::three_two_two_two(arm).unwrap();
+            let sigma = 10f64.powf(sigma_exp);
+            let (rec, data) = noisy_record(&layout, seed, sigma, 300);
+            let opts = Options::new()
+                .with_initial_rate(rec.motion[0].ang_rate)
+                .with_noise(vec![sigma; 9]);
+            let mut new = ThreeTwoSolver::new(&layout, &opts).unwrap();
+            let mut old = new.clone();
+            let mut worst = 0.0f64;
+            for (t, y) in rec.t.iter().zip(&data) {
+                let a = new.step(*t, y).unwrap().motion.ang_rate;
+                let b = old
+                    .advance(*t, y, |s: &ThreeTwoSolver, prior, cov, z: &Vec3, _| {
+                        let (w, c) = s.update_reference(prior, cov, z);
+                        (w, c, false)
+                    })
+                    .unwrap()
+                    .motion
+                    .ang_rate;
+                worst = worst.max((a - b).norm() / (1.0 + b.norm()));
+            }
+            proptest::prop_assert!(worst <= 1e-9, "Ω differs by {worst:e}");
+        }
     }
 
     #[test]
