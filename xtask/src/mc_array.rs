@@ -1,5 +1,5 @@
-//! `cargo xtask mc-array [--draws N] [--seed S] [--samples N] [--selfcal N]`: the Monte Carlo of the array's
-//! dynamic fit (`arrays::dynamic`) on simulated MIMU4444BT-like arrays (`arrays::sim`), with
+//! `cargo xtask mc-array [--draws N] [--seed S] [--samples N] [--selfcal N] [--white-jerk Q]`:
+//! the Monte Carlo of the array's dynamic fit (`arrays::dynamic`) on simulated MIMU4444BT-like arrays (`arrays::sim`), with
 //! and without the units' clocks: per parameter group (positions, reference rotation, delay)
 //! the mean z², the share within 1σ and the pooled χ² per degree of freedom, the χ² of all
 //! parameters with the full reported covariance, and the draws the fit flags as poorly
@@ -26,10 +26,13 @@
 //!
 //! `--selfcal N` adds `N` draws of the self-calibration without a reference (`arrays::selfcal`):
 //! the positions' pooled χ² and share within 1σ with the same bounds, the scale's z (mean z²
-//! bounded as a χ² of `N` degrees of freedom, and its mean within `±3.29/√N`: a bias).
+//! bounded as a χ² of `N` degrees of freedom, and its mean within `±3.29/√N`: a bias), on the
+//! smooth tumbling motion (sums of sines) or, with `--white-jerk Q`, on the filter's own
+//! process model (white jerk of density `Q` rad²/s⁵, `sim::white_jerk`). `--draws 0` skips
+//! the dynamic fit.
 
 use anyhow::{Context, Result, bail};
-use arrays::sim::{self, DYNAMIC_GROUPS, DynamicSummary};
+use arrays::sim::{self, DYNAMIC_GROUPS, DynamicSummary, SelfCalMotion};
 
 /// The standard normal quantile of a two-sided probability of 10⁻³.
 const Z: f64 = 3.29;
@@ -43,10 +46,12 @@ struct Args {
     seed: u64,
     samples: usize,
     selfcal: usize,
+    motion: SelfCalMotion,
 }
 
 fn parse(args: &[String]) -> Result<Args> {
     let (mut draws, mut seed, mut samples, mut selfcal) = (200usize, 1u64, 400usize, 0usize);
+    let mut motion = SelfCalMotion::Tumbling;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         let v = it.next().with_context(|| format!("{a} needs a value"))?;
@@ -55,13 +60,23 @@ fn parse(args: &[String]) -> Result<Args> {
             "--seed" => seed = v.parse().context("--seed")?,
             "--samples" => samples = v.parse().context("--samples")?,
             "--selfcal" => selfcal = v.parse().context("--selfcal")?,
-            other => bail!("unknown argument {other} (use --draws, --seed, --samples, --selfcal)"),
+            "--white-jerk" => {
+                let q: f64 = v.parse().context("--white-jerk")?;
+                if !(q.is_finite() && q > 0.0) {
+                    bail!("--white-jerk needs a positive jerk density, rad²/s⁵");
+                }
+                motion = SelfCalMotion::WhiteJerk(q);
+            }
+            other => bail!(
+                "unknown argument {other} (use --draws, --seed, --samples, --selfcal, \
+                 --white-jerk)"
+            ),
         }
     }
-    if draws < 20 || samples < 100 || (selfcal > 0 && selfcal < 10) {
+    if (draws > 0 && draws < 20) || samples < 100 || (selfcal > 0 && selfcal < 10) {
         bail!(
-            "need --draws ≥ 20 (the χ² bounds assume ν ≥ 20), --samples ≥ 100 and --selfcal 0 \
-             or ≥ 10"
+            "need --draws 0 or ≥ 20 (the χ² bounds assume ν ≥ 20), --samples ≥ 100 and \
+             --selfcal 0 or ≥ 10"
         );
     }
     Ok(Args {
@@ -69,6 +84,7 @@ fn parse(args: &[String]) -> Result<Args> {
         seed,
         samples,
         selfcal,
+        motion,
     })
 }
 
@@ -161,19 +177,20 @@ pub fn run(args: &[String]) -> Result<()> {
         seed,
         samples,
         selfcal,
+        motion,
     } = parse(args)?;
     println!(
         "# Monte Carlo of the dynamic fit (arrays::dynamic) on simulated MIMU4444BT-like arrays"
     );
     let mut bad = Vec::new();
-    for clocks in [false, true] {
+    for clocks in [false, true].into_iter().filter(|_| draws > 0) {
         let mc = sim::dynamic_monte_carlo(seed, draws, samples, clocks);
         for b in report(&mc, samples) {
             bad.push(format!("clocks {clocks}: {b}"));
         }
     }
     if selfcal > 0 {
-        bad.extend(self_calibration(seed, selfcal));
+        bad.extend(self_calibration(seed, selfcal, motion));
     }
     if bad.is_empty() {
         println!("\nAll statistics within their bounds.");
@@ -189,13 +206,13 @@ pub fn run(args: &[String]) -> Result<()> {
 /// The self-calibration's Monte Carlo (`arrays::selfcal`, `sim::selfcal_draw`: no clocks, 500
 /// samples at 200 Hz): the pooled χ² of the 21 gauge-free position errors per draw with the
 /// reported covariance, bounded as the dynamic fit's; the share within 1σ; the scale's z.
-fn self_calibration(seed: u64, draws: usize) -> Vec<String> {
+fn self_calibration(seed: u64, draws: usize, motion: SelfCalMotion) -> Vec<String> {
     let mut bad = Vec::new();
     let (mut chi2, mut nu, mut z2, mut within, mut nz) = (0.0, 0usize, 0.0, 0usize, 0usize);
     let (mut scale1, mut scale2, mut lam, mut counted) = (0.0, 0.0, 0.0, 0usize);
     for d in 0..draws as u64 {
         let s = seed.wrapping_add(d);
-        match sim::selfcal_draw(s, 500, 0.005, false) {
+        match sim::selfcal_draw(s, 500, 0.005, false, motion) {
             Ok(x) => {
                 chi2 += x.chi2.0;
                 nu += x.chi2.1;
@@ -224,7 +241,7 @@ fn self_calibration(seed: u64, draws: usize) -> Vec<String> {
         2.0 * 0.242 * TOL / 2.0 + Z * (WITHIN * (1.0 - WITHIN) / counted.max(1) as f64).sqrt();
     println!(
         "\n## Self-calibration without a reference (arrays::selfcal): {counted} of {draws} draws \
-         from seed {seed}, 500 samples at 200 Hz, no clocks\n"
+         from seed {seed}, 500 samples at 200 Hz, no clocks, motion {motion:?}\n"
     );
     println!("| group | mean z² | within 1σ (bound) | χ²/ν | ν | bound of χ²/ν |");
     println!("|---|---|---|---|---|---|");

@@ -474,14 +474,21 @@ mod tests {
         }
     }
 
+    /// Independent route: the simulation reads the exact field at each unit's own sampling
+    /// instant (no first-order model). Beats within the fit's resolution (a quarter cycle
+    /// over the record), the global sign and the period (to 3 %: the rates of the timing
+    /// columns come from central differences of a 62.5-Hz record, which bias their scale by
+    /// (ωΔt)²/6 ≈ 1 % at 2.5 Hz) from the accelerometers alone, on every one of the fixed
+    /// draws 1 ..= 4 (the first seeds, none left out: the resolution is a bound every draw
+    /// must meet, not a statistic).
     #[test]
     fn signed_beats_phases_and_period_are_recovered_and_do_not_flip_on_rounding() {
-        // Independent route: the simulation reads the exact field at each unit's own sampling
-        // instant (no first-order model). Beats within the fit's resolution (a quarter cycle
-        // over the record), the global sign and the period (to 3 %: the rates of the timing
-        // columns come from central differences of a 62.5-Hz record, which bias their scale
-        // by (ωΔt)²/6 ≈ 1 % at 2.5 Hz) from the accelerometers alone.
-        let seed = sim::seed();
+        for seed in 1..=4 {
+            beats_of_one_draw(seed);
+        }
+    }
+
+    fn beats_of_one_draw(seed: u64) {
         let c = clocked_record(seed, 1500);
         let fit = estimate_clocks_ls(&c.model, &c.p, &c.omega, &c.index, 0.016).unwrap();
         let truth = c.truth.clocks.as_ref().unwrap();

@@ -601,11 +601,12 @@ mod tests {
     /// convergence shows as a draw's χ² beyond 100 (25 degrees of freedom: probability
     /// 2·10⁻¹¹; a local minimum gave thousands). Draws whose fit flags the rotation as poorly
     /// determined ([`sim::WELL_DETERMINED`]) are left out and counted: at most one of eight;
-    /// a draw the fit refuses fails the test. The 200-draw run with the statistics per group
-    /// is `cargo xtask mc-array`.
+    /// a draw the fit refuses fails the test. The draws are the fixed seeds 1 ..= 8 (the first
+    /// ones, none left out); the 200-draw run with the statistics per group is `cargo xtask
+    /// mc-array`.
     #[test]
     fn positions_rotation_and_delay_are_recovered_within_their_sigmas() {
-        let mc = sim::dynamic_monte_carlo(sim::seed(), 8, 400, true);
+        let mc = sim::dynamic_monte_carlo(1, 8, 400, true);
         eprintln!("{mc:?}");
         assert!(mc.failed.is_empty(), "draws refused: {:?}", mc.failed);
         assert!(mc.flagged.len() <= 1, "draws flagged: {:?}", mc.flagged);

@@ -45,10 +45,13 @@
 //! `H_n = [2(A_ℓΩ)ᵀ, G_ℓᵀ]` at the last iterate `x^i` of a fixed number of Gauss–Newton
 //! updates ([`SelfCalOptions::filter_iterations`]; fixed so that `−log L_c` is a smooth
 //! function of `β`), done in information form (6 × 6: `A = P̃⁻¹ + HᵀH`, `νᵀS̃⁻¹ν = νᵀν −
-//! νᵀHA⁻¹Hᵀν`, `log det S̃ = log det P̃⁻ + log det A`). The filter starts diffuse at the first
-//! sample of a given rate trajectory (the default estimator's on the nominal layout: it
-//! gives the branch and the sign), and the likelihood is conditioned on the first
-//! [`SelfCalOptions::burn_in`] samples. It is minimised by Fisher scoring with
+//! νᵀHA⁻¹Hᵀν`, `log det S̃ = log det P̃⁻ + log det A`). The filter starts diffuse on a given
+//! rate trajectory (the default estimator's on the nominal layout: it gives the branch and
+//! the sign), at the first sample from which that trajectory agrees with the dynamics
+//! (`settled_start`: its increments are the integral of its `Ω̇` over a window; the
+//! default estimator's first samples can be on a wrong branch, and a filter started there
+//! follows a wrong trajectory that the positions absorb), and the likelihood is conditioned
+//! on the first [`SelfCalOptions::burn_in`] samples after it. It is minimised by Fisher scoring with
 //! Levenberg–Marquardt damping: the gradient by central differences of `−log L_c`, and the
 //! profile Fisher information of the Gaussian innovations — with `λ` as a parameter (`S =
 //! λS̃`, `ν` independent of it)
@@ -68,7 +71,14 @@
 //! `Cov(β) = I_c⁻¹` at the optimum, mapped to `Δr`. The innovations are white and Gaussian only
 //! when the process model holds; a smooth simulated motion is not a white-jerk process, and a
 //! real array's misfit is correlated from sample to sample, so there the 1-σ are those of the
-//! model, checked against a Monte Carlo on simulated arrays in the tests.
+//! model, checked against a Monte Carlo on simulated arrays in the tests. On a smooth
+//! motion (sums of sines, 0.03 m/s² noise) the positions' χ² holds but the scale is low by
+//! 0.55 ± 0.08 of its reported 1-σ (60 draws), which is itself about 1.6 times the scatter;
+//! with ten times less noise the mean z falls to −0.10 ± 0.27 of a 1-σ half as large (10
+//! draws), so the bias grows with the noise. On the filter's own process (white jerk,
+//! `sim::white_jerk`, started on the true rates) the scale is not unbiased either (16 draws:
+//! mean z about +1.1, mean z² about 3.3, one draw of 16 lost the track): the bias is not the
+//! misfit of the process model alone. Not resolved.
 //! [`SelfCalFit::scale`] summarises the weak direction: the least-squares scale factor of the
 //! fitted geometry about the nominal one.
 //!
@@ -141,8 +151,10 @@ pub struct SelfCalFit {
     pub scale: (f64, f64),
     /// `−log L` per sample at the start and at the end.
     pub cost: (f64, f64),
-    /// Samples used.
+    /// Samples used (from [`SelfCalFit::first`] on).
     pub samples: usize,
+    /// The first sample used: where the start rates have settled (`settled_start`).
+    pub first: usize,
     /// Scoring iterations used.
     pub iterations: usize,
 }
@@ -490,34 +502,33 @@ impl Problem<'_> {
                 continue;
             }
             let ss: Vec<DMatrix<f64>> = inn.iter().map(Innovation::s).collect();
-            let sinv = ss[0].clone().cholesky()?.inverse();
-            let mut dnu = Vec::with_capacity(k);
-            let mut sinv_ds = Vec::with_capacity(k);
+            // S̃⁻¹ = I − H P̃⁺ Hᵀ (Woodbury, P̃⁺ = A⁻¹ the nominal filter's posterior).
+            let m = ss[0].nrows();
+            let post = DMatrix::from_fn(6, 6, |i, j| filters[0].p[(i, j)]);
+            let hpost = &inn[0].h * post;
+            let mut sinv = -(hpost * inn[0].h.transpose());
+            for l in 0..m {
+                sinv[(l, l)] += 1.0;
+            }
+            // The derivatives side by side: `∂ν` (m × k) and `∂S̃` (m × mk), so that
+            // `X = S̃⁻¹ [∂_1S̃ … ∂_kS̃]` is one product and `tr(X_a X_b) = vec(X_a)·vec(X_bᵀ)`
+            // another.
+            let mut dnu = DMatrix::zeros(m, k);
+            let mut ds = DMatrix::zeros(m, m * k);
             for a in 0..k {
                 let (p, mi) = (&inn[1 + 2 * a], &inn[2 + 2 * a]);
                 let s = 0.5 / h[a];
-                dnu.push((&p.nu - &mi.nu) * s);
-                sinv_ds.push(&sinv * ((&ss[1 + 2 * a] - &ss[2 + 2 * a]) * s));
+                dnu.set_column(a, &((&p.nu - &mi.nu) * s));
+                ds.view_mut((0, a * m), (m, m))
+                    .copy_from(&((&ss[1 + 2 * a] - &ss[2 + 2 * a]) * s));
             }
-            let sinv_dnu: Vec<DVector<f64>> = dnu.iter().map(|d| &sinv * d).collect();
+            let x = &sinv * ds;
+            let vx = DMatrix::from_column_slice(m * m, k, x.as_slice());
+            let vxt = DMatrix::from_fn(m * m, k, |r, a| x[(r / m, a * m + r % m)]);
+            info_s += (vx.transpose() * vxt) * 0.5;
+            info_nu += dnu.transpose() * (&sinv * &dnu);
             for a in 0..k {
-                cross[a] += 0.5 * sinv_ds[a].trace();
-                for b in 0..=a {
-                    let mut tr = 0.0;
-                    let (xa, xb) = (&sinv_ds[a], &sinv_ds[b]);
-                    for i in 0..xa.nrows() {
-                        for j in 0..xa.ncols() {
-                            tr += xa[(i, j)] * xb[(j, i)];
-                        }
-                    }
-                    let v = dnu[a].dot(&sinv_dnu[b]);
-                    info_nu[(a, b)] += v;
-                    info_s[(a, b)] += 0.5 * tr;
-                    if a != b {
-                        info_nu[(b, a)] += v;
-                        info_s[(b, a)] += 0.5 * tr;
-                    }
-                }
+                cross[a] += 0.5 * (0..m).map(|i| x[(i, a * m + i)]).sum::<f64>();
             }
         }
         let nm = self.counted() as f64;
@@ -527,6 +538,64 @@ impl Problem<'_> {
         let grad = DVector::from_fn(k, |a, _| (costs[1 + 2 * a] - costs[2 + 2 * a]) * 0.5 / h[a]);
         Some((costs[0], grad, info, lambda))
     }
+}
+
+/// Samples over which the start rates must agree with the model to start the filter.
+const SETTLE_WINDOW: usize = 20;
+
+/// The first sample `k` from which the start rates `start` (with `Ω̇` per sample by least
+/// squares, `accel`, and the squared per-sample residual `res2` on the nominal geometry, median
+/// `med`), or their mirror image `−start`, agree with the model over [`SETTLE_WINDOW`]
+/// samples, and that sign: every residual below `25·med` (5 times the typical misfit), and
+/// the increments of `±Ω` those of the trapezoidal integral of `Ω̇`, `inc_n = ½(Ω̇_n +
+/// Ω̇_{n+1})Δt_n`, to `E = Σ|±ΔΩ_n − inc_n|² / Σ|inc_n|² < 0.2`. On the right branch `E` is
+/// the geometry's error squared (nominal positions: `Ω̇` scales as `1/c`, `Ω` as `1/√c`, a
+/// few per cent) plus the noise: 0.01–0.07 on the simulated draws; on the mirrored branch
+/// (`−Ω` reads the same, `Ω̇` is sign-free) it is 4, and on the wrong trajectory the default
+/// estimator gave over the first 5–20 samples of some draws 0.65–13 (the per-sample residual
+/// there was small: the motion was slow). On some white-jerk draws the default estimator was
+/// on the mirrored branch for most of the record (`E` ≈ 4.5 with its sign, small with the
+/// other). The filter starts diffuse at `k`: its first update is the per-sample solution
+/// nearest the start rate, so a start on the wrong branch makes it follow a wrong trajectory
+/// that the positions then absorb (one simulated draw in twenty failed so). Where no window
+/// passes in the first half of the record, the window and sign of the smallest `E` among
+/// those whose residuals pass (or sample 0 with the sign given).
+fn settled_start(
+    t: &[f64],
+    start: &[Vec3],
+    accel: &[Vec3],
+    res2: &[f64],
+    med: f64,
+) -> (usize, f64) {
+    let n = start.len();
+    let w = SETTLE_WINDOW;
+    let score = |k: usize, sign: f64| -> Option<f64> {
+        if (k..k + w).any(|i| res2[i] > 25.0 * med) {
+            return None;
+        }
+        let (mut s, mut tt) = (0.0, 0.0);
+        let mut integral = Vec3::zeros();
+        for i in k + 1..k + w {
+            integral += (accel[i - 1] + accel[i]) * (0.5 * (t[i] - t[i - 1]));
+            s += ((start[i] - start[k]) * sign - integral).norm_squared();
+            tt += integral.norm_squared();
+        }
+        (tt > 0.0).then(|| s / tt)
+    };
+    let mut best = (f64::INFINITY, 0, 1.0);
+    for k in 0..(n / 2).saturating_sub(w) {
+        for sign in [1.0, -1.0] {
+            if let Some(e) = score(k, sign) {
+                if e < 0.2 {
+                    return (k, sign);
+                }
+                if e < best.0 {
+                    best = (e, k, sign);
+                }
+            }
+        }
+    }
+    (best.1, best.2)
 }
 
 fn filter_error() -> ArrayError {
@@ -623,18 +692,29 @@ pub fn self_calibrate(
             d
         })
         .collect();
-    let dts: f64 = (t[ns - 1] - t[0]) / (ns - 1) as f64;
+    let mut sorted = res2.clone();
+    sorted.sort_by(f64::total_cmp);
+    let med = sorted[ns / 2];
+    let (k0, sign) = settled_start(t, &start[..ns], &accel, &res2, med);
+    let ns_used = ns - k0;
+    if ns_used < 50 + opts.burn_in {
+        return Err(ArrayError::Input(format!(
+            "the start rates settle only at sample {k0} of {ns}: too few samples left for the \
+             self-calibration"
+        )));
+    }
+    let (t, z, accel) = (&t[k0..], z[k0..].to_vec(), &accel[k0..]);
+    let dts: f64 = (t[ns_used - 1] - t[0]) / (ns_used - 1) as f64;
     let q0 = accel
         .windows(2)
         .map(|w| (w[1] - w[0]).norm_squared())
         .sum::<f64>()
-        / ((ns - 1) as f64 * 3.0 * dts);
-    res2.sort_by(f64::total_cmp);
-    let lam0 = res2[ns / 2] / (m - 3) as f64;
+        / ((ns_used - 1) as f64 * 3.0 * dts);
+    let lam0 = med / (m - 3) as f64;
     let lam0 = lam0.max(1e-12);
     beta[np] = (q0 / lam0).max(1e-12).ln();
     let (s_w, s_d) = opts.start_sigma;
-    let (w0, d0) = (start[0], accel[0]);
+    let (w0, d0) = (start[k0] * sign, accel[0]);
     let prob = Problem {
         geom,
         z,
@@ -722,8 +802,9 @@ pub fn self_calibrate(
         jerk: beta[np].exp() * lam,
         variance_factor: lam,
         scale: (scale, scale_sd),
-        cost: (start_cost / ns as f64, cost / ns as f64),
-        samples: ns,
+        cost: (start_cost / ns_used as f64, cost / ns_used as f64),
+        samples: ns_used,
+        first: k0,
         iterations,
     })
 }
@@ -767,53 +848,102 @@ pub fn apply_self_calibration(
 
 #[cfg(test)]
 mod tests {
-    use crate::sim;
+    use crate::sim::{self, SelfCalMotion};
 
-    /// Seed 1 unless `GYROFREE_TEST_SEED` says otherwise (see the first test).
-    fn fixed_seed() -> u64 {
-        std::env::var("GYROFREE_TEST_SEED")
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .unwrap_or(1)
+    /// The fixed draws of the tests: seeds `1 ..= DRAWS` (the first ones, none left out).
+    const DRAWS: u64 = 16;
+
+    /// Pooled statistics of the self-calibration draws `1 ..= DRAWS` ([`sim::selfcal_draw`]:
+    /// a MIMU4444BT-like array, true gains given, 1-mm position errors, no clocks, noise
+    /// 0.03 m/s², 500 samples at 200 Hz, start rates from the default estimator).
+    struct Pooled {
+        chi2: f64,
+        dof: usize,
+        /// Largest χ² of one draw, and its seed.
+        worst: (f64, u64),
+        variance_factor: Vec<f64>,
     }
 
-    /// A simulated MIMU4444BT-like array (true gains given, 1-mm position errors, no clocks,
-    /// noise 0.03 m/s²) tumbling at up to 300 rad/s², 500 samples at 200 Hz: the positions
-    /// are recovered within the reported covariance: χ² of the 21 gauge-free errors below
-    /// 46.8 (`χ²_21` at 10⁻³), and the variance factor near 1 (the weights are the noise; its
-    /// sampling 1-σ is `√(2/(480·21))` = 0.014, the process model's misfit adds to it). The
-    /// Monte Carlo over many draws is `cargo xtask mc-array --selfcal N`. The seed is fixed
-    /// (1, or `GYROFREE_TEST_SEED`): about one simulated draw in twenty fails (the filter
-    /// loses the motion, or a local minimum along the scale; docs/real-data.md), so a fresh
-    /// seed per run would make this test fail sometimes — a known defect, not hidden.
+    fn pooled(fix_scale: bool) -> Pooled {
+        let mut out = Pooled {
+            chi2: 0.0,
+            dof: 0,
+            worst: (0.0, 0),
+            variance_factor: Vec::new(),
+        };
+        for seed in 1..=DRAWS {
+            let d =
+                sim::selfcal_draw(seed, 500, 0.005, fix_scale, SelfCalMotion::Tumbling).unwrap();
+            eprintln!("seed {seed}: {d:?}");
+            assert_eq!(d.chi2.1, if fix_scale { 20 } else { 21 }, "seed {seed}");
+            out.chi2 += d.chi2.0;
+            out.dof += d.chi2.1;
+            if d.chi2.0 > out.worst.0 {
+                out.worst = (d.chi2.0, seed);
+            }
+            out.variance_factor.push(d.variance_factor);
+        }
+        out
+    }
+
+    /// The bounds of `χ²_ν/ν` used here: `[0.9 q(−3.29), 1.1 q(3.29)]`, `q` its quantiles at
+    /// a two-sided 10⁻³, the 1-σ asked to be right to 5 % (the fit is linearised), as in
+    /// `cargo xtask mc-array`.
+    fn bounds(nu: usize) -> (f64, f64) {
+        (
+            0.9 * sim::chi2_ratio_quantile(nu, -3.29),
+            1.1 * sim::chi2_ratio_quantile(nu, 3.29),
+        )
+    }
+
+    /// The checks of the positions. With the reported covariance right, a draw's χ² of its
+    /// position errors is `χ²_k` (`k` = 21 gauge-free coordinates, 20 with the scale held)
+    /// and the pooled χ² of the independent draws `χ²_{Dk}`: χ²/ν within [`bounds`], [0.689,
+    /// 1.401] for 16 × 21 degrees of freedom, [0.684, 1.409] for 16 × 20. A draw that goes
+    /// wrong (the filter on a wrong trajectory, a local minimum) has a χ² of hundreds to
+    /// thousands: every draw's χ² must be below the one-sided 10⁻⁴ point of `χ²_k` (54.2 for
+    /// 21, 52.7 for 20; over 16 draws a false alarm has probability 1.6·10⁻³). The variance
+    /// factor of each draw within [0.8, 1.25] (the weights are the noise: its sampling 1-σ
+    /// is `√(2/(480·21))` = 0.014, the process model's misfit adds to it; a lost track gave
+    /// 15–120).
+    fn check_positions(p: &Pooled, k: usize) {
+        let r = p.chi2 / p.dof as f64;
+        let (lo, hi) = bounds(p.dof);
+        assert!(
+            (lo..=hi).contains(&r),
+            "pooled χ²/ν {r} outside [{lo}, {hi}]"
+        );
+        let one = k as f64 * sim::chi2_ratio_quantile(k, 3.719);
+        assert!(
+            p.worst.0 < one,
+            "χ² {} of seed {} above {one} ({k} degrees of freedom)",
+            p.worst.0,
+            p.worst.1
+        );
+        for (s, v) in p.variance_factor.iter().enumerate() {
+            assert!(
+                (0.8..1.25).contains(v),
+                "seed {}: variance factor {v}",
+                s + 1
+            );
+        }
+    }
+
+    /// The free fit on the smooth tumbling motion: positions (with the scale) within the
+    /// reported covariance ([`check_positions`]). The scale alone is not bounded here: on
+    /// sums of sines it is low by 0.55 ± 0.08 of its reported 1-σ and scatters by about 0.6
+    /// of it (`cargo xtask mc-array --draws 0 --selfcal 60 --seed 101`; a known, unresolved
+    /// bias, module doc), which a bound on its mean over 16 draws (±0.82) would not see
+    /// reliably either way.
     #[test]
     fn positions_are_recovered_without_a_reference() {
-        let seed = fixed_seed();
-        let d = sim::selfcal_draw(seed, 500, 0.005, false).unwrap();
-        eprintln!("seed {seed}: {d:?}");
-        assert!(
-            d.chi2.0 < 46.8,
-            "χ² {} of {} (seed {seed})",
-            d.chi2.0,
-            d.chi2.1
-        );
-        assert_eq!(d.chi2.1, 21);
-        assert!(
-            (0.8..1.25).contains(&d.variance_factor),
-            "variance factor {} (seed {seed})",
-            d.variance_factor
-        );
+        check_positions(&pooled(false), 21);
     }
 
     /// With the scale held (and the true array of the nominal scale) the shape is fitted: the
-    /// errors have a χ² of 20 degrees of freedom below 45.3 (its 10⁻³ point). Fixed seed as
-    /// above (the failure rate of this variant was not measured).
+    /// 20 remaining coordinates per draw pass [`check_positions`].
     #[test]
     fn the_shape_is_recovered_with_the_scale_held() {
-        let seed = fixed_seed();
-        let d = sim::selfcal_draw(seed, 500, 0.005, true).unwrap();
-        eprintln!("seed {seed}: {d:?}");
-        assert_eq!(d.chi2.1, 20);
-        assert!(d.chi2.0 < 45.3, "χ² {} (seed {seed})", d.chi2.0);
+        check_positions(&pooled(true), 20);
     }
 }

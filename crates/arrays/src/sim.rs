@@ -191,15 +191,6 @@ pub fn simulate(
     out
 }
 
-/// A fresh seed per run (printed by the tests that use it, so that a failure can be
-/// reproduced by `GYROFREE_TEST_SEED`).
-pub fn seed() -> u64 {
-    std::env::var("GYROFREE_TEST_SEED")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or_else(rand::random)
-}
-
 /// The nominal layout with the true gains and biases (positions nominal).
 pub fn with_true_instrument(truth: &SimArray) -> ArrayLayout {
     let sensors: Vec<kinematics::Sensor> = truth
@@ -489,16 +480,83 @@ pub struct SelfCalDraw {
     pub variance_factor: f64,
 }
 
+/// The motion of a self-calibration draw.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SelfCalMotion {
+    /// [`tumbling`]: sums of sines (smooth, not the filter's process model).
+    Tumbling,
+    /// The filter's own process model ([`white_jerk`]): `Ω̇` integrated white jerk of this
+    /// density, rad²/s⁵.
+    WhiteJerk(f64),
+}
+
+/// A record of the process model of `selfcal` read by `truth` (no clocks): the state `(Ω, Ω̇)`
+/// starts at `(w0, wd0)` and follows the exact discretisation of white jerk of density `q`
+/// (`x_{n+1} = F x_n + w_n`, `Q = q [[Δt³/3, Δt²/2], [Δt²/2, Δt]]` per axis, drawn by its
+/// Cholesky factor; `q ≥ 0`), with a constant specific force (it drops out of the projected model);
+/// white noise on every axis. The reference is the true rate (unrotated, no delay).
+pub fn white_jerk(
+    truth: &SimArray,
+    q: f64,
+    w0: Vec3,
+    wd0: Vec3,
+    samples: usize,
+    dt: f64,
+    rng: &mut impl Rng,
+) -> SimRecord {
+    let noise = Normal::new(0.0, truth.noise).expect("positive noise");
+    // The Cholesky factor of q [[Δt³/3, Δt²/2], [Δt²/2, Δt]]: l11 = √(qΔt³/3),
+    // l21 = (qΔt²/2)/l11 = √(3qΔt)/2, l22 = √(qΔt − l21²) = √(qΔt)/2.
+    let l11 = (q * dt.powi(3) / 3.0).sqrt();
+    let l21 = (3.0 * q * dt).sqrt() / 2.0;
+    let l22 = (q * dt).sqrt() / 2.0;
+    let (mut w, mut wd) = (w0, wd0);
+    let accel = Vec3::new(0.5, -9.8, 1.0);
+    let mut out = SimRecord {
+        t: Vec::with_capacity(samples),
+        rows: Vec::with_capacity(samples),
+        reference: Vec::with_capacity(samples),
+        truth: Vec::with_capacity(samples),
+    };
+    for n in 0..samples {
+        if n > 0 {
+            for i in 0..3 {
+                let (g1, g2) = (gauss(rng), gauss(rng));
+                w[i] += dt * wd[i] + l11 * g1;
+                wd[i] += l21 * g1 + l22 * g2;
+            }
+        }
+        let m = kinematics::Motion::new(accel, wd, w);
+        out.t.push(n as f64 * dt);
+        out.rows.push(
+            (0..truth.gain.len())
+                .map(|j| {
+                    truth.gain[j].dot(&field(&m, &truth.position[j]))
+                        + truth.bias[j]
+                        + noise.sample(rng)
+                })
+                .collect(),
+        );
+        out.reference.push(w);
+        out.truth.push(w);
+    }
+    out
+}
+
 /// A self-calibration draw: the MIMU4444BT-like array of [`random_truth`] (1-mm position
-/// errors, true gains given, no clocks, noise 0.03 m/s²), `samples` samples of [`tumbling`]
-/// motion every `dt`, the start rates from the default estimator on the nominal positions.
-/// With `fix_scale` the true array has the nominal scale (the scale component of its random
-/// shifts removed) and the fit holds it (`SelfCalOptions::fix_scale`).
+/// errors, true gains given, no clocks, noise 0.03 m/s²), `samples` samples of `motion`
+/// every `dt` ([`tumbling`], or [`white_jerk`] from the rate of [`tumbling`] and
+/// `Ω̇ = (50, −30, 40)` rad/s²), the start rates from the default estimator on the nominal
+/// positions on the tumbling motion, the true rates on white jerk (that case checks the
+/// likelihood on its own model, not the start: the default estimator's rates were on a wrong
+/// branch over most of some white-jerk records). With `fix_scale` the true array has the nominal scale (the scale component of
+/// its random shifts removed) and the fit holds it (`SelfCalOptions::fix_scale`).
 pub fn selfcal_draw(
     seed: u64,
     samples: usize,
     dt: f64,
     fix_scale: bool,
+    motion: SelfCalMotion,
 ) -> Result<SelfCalDraw, crate::ArrayError> {
     use crate::estimator::{RecordOptions, Timing, reconstruct_record};
     use crate::selfcal::{SelfCalOptions, self_calibrate};
@@ -536,18 +594,35 @@ pub fn selfcal_draw(
         }
     }
     let (profile, w0) = tumbling(seed);
-    let rec = simulate(&truth, &profile, w0, samples, dt, &mut rng);
+    let rec = match motion {
+        SelfCalMotion::Tumbling => simulate(&truth, &profile, w0, samples, dt, &mut rng),
+        SelfCalMotion::WhiteJerk(q) => white_jerk(
+            &truth,
+            q,
+            w0,
+            Vec3::new(50.0, -30.0, 40.0),
+            samples,
+            dt,
+            &mut rng,
+        ),
+    };
     let a = with_true_instrument(&truth);
     let model = crate::timing::ArrayModel::new(&a, None)?;
     let p: Vec<Vec<f64>> = rec.rows.iter().map(|y| model.calibrate(y)).collect();
-    let base = reconstruct_record(
-        &a,
-        &rec.t,
-        &rec.rows,
-        &Timing::None,
-        &RecordOptions::default(),
-    )?;
-    let start: Vec<Vec3> = base.motion.iter().map(|m| m.ang_rate).collect();
+    let start: Vec<Vec3> = match motion {
+        SelfCalMotion::Tumbling => reconstruct_record(
+            &a,
+            &rec.t,
+            &rec.rows,
+            &Timing::None,
+            &RecordOptions::default(),
+        )?
+        .motion
+        .iter()
+        .map(|m| m.ang_rate)
+        .collect(),
+        SelfCalMotion::WhiteJerk(_) => rec.truth.clone(),
+    };
     let opts = SelfCalOptions {
         fix_scale,
         ..SelfCalOptions::default()
