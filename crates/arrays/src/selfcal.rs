@@ -46,15 +46,15 @@
 //! updates ([`SelfCalOptions::filter_iterations`]; fixed so that `−log L_c` is a smooth
 //! function of `β`), done in information form (6 × 6: `A = P̃⁻¹ + HᵀH`, `νᵀS̃⁻¹ν = νᵀν −
 //! νᵀHA⁻¹Hᵀν`, `log det S̃ = log det P̃⁻ + log det A`). The filter starts diffuse on a given
-//! rate trajectory (the default estimator's on the nominal layout: it gives the branch and
-//! the sign), at the first sample from which that trajectory agrees with the dynamics
-//! (`settled_start`: its increments are the integral of its `Ω̇` over a window; the
-//! default estimator's first samples can be on a wrong branch, and a filter started there
-//! follows a wrong trajectory that the positions absorb), and the likelihood is conditioned
-//! on the first [`SelfCalOptions::burn_in`] samples after it. It is minimised by Fisher scoring with
-//! Levenberg–Marquardt damping: the gradient by central differences of `−log L_c`, and the
-//! profile Fisher information of the Gaussian innovations — with `λ` as a parameter (`S =
-//! λS̃`, `ν` independent of it)
+//! rate trajectory (the default estimator's on the nominal layout: it gives the branch), at
+//! the first sample from which that trajectory agrees with the dynamics (`settled_start`:
+//! its changes are the integral of its `Ω̇` over a window, with either sign; the default
+//! estimator's first samples can be on a wrong branch, and a filter started there follows a
+//! wrong trajectory that the positions absorb), and the likelihood is conditioned
+//! on the first [`SelfCalOptions::burn_in`] samples after it. It is minimised by Fisher
+//! scoring with Levenberg–Marquardt damping: the gradient by central differences of
+//! `−log L_c`, and the profile Fisher information of the Gaussian innovations — with `λ` as
+//! a parameter (`S = λS̃`, `ν` independent of it)
 //!
 //! ```text
 //! I_ab = Σ_n [∂_aνᵀ S̃⁻¹ ∂_bν / λ + ½ tr(S̃⁻¹ ∂_aS̃ S̃⁻¹ ∂_bS̃)],  I_aλ = ½ Σ_n tr(S̃⁻¹ ∂_aS̃),
@@ -547,19 +547,19 @@ const SETTLE_WINDOW: usize = 20;
 /// squares, `accel`, and the squared per-sample residual `res2` on the nominal geometry, median
 /// `med`), or their mirror image `−start`, agree with the model over [`SETTLE_WINDOW`]
 /// samples, and that sign: every residual below `25·med` (5 times the typical misfit), and
-/// the increments of `±Ω` those of the trapezoidal integral of `Ω̇`, `inc_n = ½(Ω̇_n +
-/// Ω̇_{n+1})Δt_n`, to `E = Σ|±ΔΩ_n − inc_n|² / Σ|inc_n|² < 0.2`. On the right branch `E` is
-/// the geometry's error squared (nominal positions: `Ω̇` scales as `1/c`, `Ω` as `1/√c`, a
-/// few per cent) plus the noise: 0.01–0.07 on the simulated draws; on the mirrored branch
-/// (`−Ω` reads the same, `Ω̇` is sign-free) it is 4, and on the wrong trajectory the default
-/// estimator gave over the first 5–20 samples of some draws 0.65–13 (the per-sample residual
-/// there was small: the motion was slow). On some white-jerk draws the default estimator was
-/// on the mirrored branch for most of the record (`E` ≈ 4.5 with its sign, small with the
-/// other). The filter starts diffuse at `k`: its first update is the per-sample solution
-/// nearest the start rate, so a start on the wrong branch makes it follow a wrong trajectory
-/// that the positions then absorb (one simulated draw in twenty failed so). Where no window
-/// passes in the first half of the record, the window and sign of the smallest `E` among
-/// those whose residuals pass (or sample 0 with the sign given).
+/// the changes of `±Ω` from sample `k` those of the trapezoidal integral `I_i` of `Ω̇` from
+/// `k`, to `E = Σ_i |±(Ω_i − Ω_k) − I_i|² / Σ_i |I_i|² < 0.2` (changes from `k` rather than
+/// sample-to-sample increments, so that the rates' noise does not swamp a slow `Ω̇`). On the
+/// right branch `E` is the geometry's error squared (nominal positions: `Ω̇` scales as `1/c`,
+/// `Ω` as `1/√c`, a few per cent) plus the noise: 0.002–0.03 on the simulated tumbling
+/// draws; on the mirrored branch (`−Ω` reads the same, `Ω̇` is sign-free) it is 4; on the
+/// wrong trajectories the default estimator gave over the first 7–23 samples of some draws
+/// 0.30–1.7 (the lowest when only sample `k` itself was wrong; the per-sample residual there
+/// was small: the motion was slow). The filter starts diffuse at `k`: its first update is the
+/// per-sample solution nearest the start rate, so a start on the wrong branch makes it follow
+/// a wrong trajectory that the positions then absorb (one simulated draw in twenty failed
+/// so). Where no window passes in the first half of the record, the window and sign of the
+/// smallest `E` among those whose residuals pass (or sample 0 with the sign given).
 fn settled_start(
     t: &[f64],
     start: &[Vec3],
