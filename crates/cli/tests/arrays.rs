@@ -407,3 +407,82 @@ fn reconstruct_follows_the_clocks_of_a_calibrated_layout() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("no column 'imu3'"));
     assert!(!d.join("never.csv").exists());
 }
+
+/// The unit positions of a layout file (first sensor of each unit, in the order of the units).
+fn unit_positions(path: &Path) -> Vec<kinematics::Vec3> {
+    let a = read_array_layout(path).unwrap();
+    a.units()
+        .iter()
+        .map(|(_, m)| a.layout.sensors()[m[0]].position())
+        .collect()
+}
+
+/// `calibrate-array --self-calibrate --hold-scale` on the excerpt (no reference): the
+/// positions' shape moves and their scale about the nominal one stays exactly 1 (the
+/// least-squares scale of the written shifts, `Σ ρ_u·Δr_u / Σ |ρ_u|²`, at rounding level: the
+/// shifts are written to 17 digits, the array spans 0.04 m, so 10⁻⁹ is far above the rounding
+/// and far below the free fit's 18 % on this excerpt); the centroid stays (the gauge).
+/// `--hold-scale` without `--self-calibrate` is refused with exit code 2.
+#[test]
+fn self_calibration_with_the_scale_held() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let fx = fixture();
+    ok(&gyrofree(
+        &["import", "mimu4444bt", fx.to_str().unwrap(), "--out", "imp"],
+        d,
+    ));
+    let out = gyrofree(
+        &[
+            "calibrate-array",
+            "--layout",
+            "imp/layout.csv",
+            "--data",
+            "imp/data.csv",
+            "--self-calibrate",
+            "--hold-scale",
+            "--no-timing",
+            "-o",
+            "held.csv",
+        ],
+        d,
+    );
+    ok(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("self-calibration of the positions")
+            && stdout.contains("scale 1.0000 ± 0.0000"),
+        "{stdout}"
+    );
+    let nominal = unit_positions(&d.join("imp/layout.csv"));
+    let held = unit_positions(&d.join("held.csv"));
+    let nu = nominal.len() as f64;
+    let c = nominal.iter().sum::<kinematics::Vec3>() / nu;
+    let (mut num, mut den, mut moved) = (0.0, 0.0, 0.0f64);
+    let mut mean = kinematics::Vec3::zeros();
+    for (r0, r) in nominal.iter().zip(&held) {
+        let rho = r0 - c;
+        num += rho.dot(&(r - r0));
+        den += rho.norm_squared();
+        moved = moved.max((r - r0).norm());
+        mean += (r - r0) / nu;
+    }
+    assert!((num / den).abs() < 1e-9, "scale moved by {}", num / den);
+    assert!(mean.norm() < 1e-12, "centroid moved by {mean:?}");
+    assert!(moved > 1e-5, "the shape did not move ({moved} m)");
+    let out = gyrofree(
+        &[
+            "calibrate-array",
+            "--layout",
+            "imp/layout.csv",
+            "--data",
+            "imp/data.csv",
+            "--hold-scale",
+            "-o",
+            "x.csv",
+        ],
+        d,
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(!d.join("x.csv").exists());
+}

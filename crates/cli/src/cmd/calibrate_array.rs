@@ -2,7 +2,9 @@
 //! the array calibration of `arrays::calibrate` — per-axis gain rows (a 3×3 gain/misalignment
 //! matrix per triad) and biases from the still intervals, and the units' sampling clocks from
 //! the accelerometers alone, then with a reference the units' positions, the reference's
-//! rotation and a common delay from the moving part (`arrays::dynamic`) — written as a
+//! rotation and a common delay from the moving part (`arrays::dynamic`), or without one and
+//! with `--self-calibrate` the positions from the accelerometers alone (`arrays::selfcal`;
+//! `--hold-scale` fits their shape with the scale held at the nominal one) — written as a
 //! calibrated array layout, every parameter with its 1-σ on stdout (and in `--params P` as
 //! CSV), and a held-out check at the end.
 
@@ -12,6 +14,7 @@ use std::path::PathBuf;
 use arrays::calibrate::{CalibrateOptions, calibrate_array};
 use arrays::evaluate::read_reference;
 use arrays::layout::{read_array_layout, write_array_layout};
+use arrays::selfcal::SelfCalOptions;
 use formats::{DataMatch, fmt_f64, read_data};
 
 use crate::error::{CliResult, bad_input, failure};
@@ -50,6 +53,11 @@ pub struct Args {
     /// (self-calibration, `arrays::selfcal`) before the clocks.
     #[arg(long, conflicts_with = "reference")]
     pub self_calibrate: bool,
+    /// With --self-calibrate: hold the array's scale at the nominal one and fit only the shape
+    /// of the positions (the accelerometers alone determine the scale only through the
+    /// dynamics, weakly on a real recording).
+    #[arg(long, requires = "self_calibrate")]
+    pub hold_scale: bool,
     /// Period of the units' own sampling clocks, s (held: the accelerometers determine it poorly).
     #[arg(long, default_value_t = 1e-3, value_parser = crate::args::parse_positive)]
     pub clock_period: f64,
@@ -85,6 +93,10 @@ pub fn run(args: &Args) -> CliResult {
         dynamic: !args.no_dynamic,
         nominal_period: args.clock_period,
         self_calibrate: args.self_calibrate,
+        selfcal_options: SelfCalOptions {
+            fix_scale: args.hold_scale,
+            ..SelfCalOptions::default()
+        },
         ..CalibrateOptions::default()
     };
     let cal = calibrate_array(&layout, &data.t, &data.rows, reference.as_ref(), &opts)
