@@ -45,6 +45,18 @@ pub struct SimRecord {
     pub truth: Vec<Vec3>,
 }
 
+impl SimRecord {
+    /// An empty record with room for `samples`.
+    fn with_capacity(samples: usize) -> Self {
+        Self {
+            t: Vec::with_capacity(samples),
+            rows: Vec::with_capacity(samples),
+            reference: Vec::with_capacity(samples),
+            truth: Vec::with_capacity(samples),
+        }
+    }
+}
+
 /// The MIMU4444BT geometry (8 triads) as units `imu1` … `imu8` with noise `noise`.
 pub fn mimu_array(noise: f64) -> ArrayLayout {
     let mut a = ArrayLayout::plain(crate::mimu::nominal_layout(), Some(vec![noise; 24]));
@@ -159,12 +171,7 @@ pub fn simulate(
     let unit = truth.nominal.unit_index();
     let nu = unit.iter().max().map_or(0, |m| m + 1);
     let noise = Normal::new(0.0, truth.noise).expect("positive noise");
-    let mut out = SimRecord {
-        t: Vec::with_capacity(samples),
-        rows: Vec::with_capacity(samples),
-        reference: Vec::with_capacity(samples),
-        truth: Vec::with_capacity(samples),
-    };
+    let mut out = SimRecord::with_capacity(samples);
     for n in 0..samples {
         let tn = n as f64 * dt;
         let ages: Vec<f64> = match &truth.clocks {
@@ -512,12 +519,7 @@ pub fn white_jerk(
     let l22 = (q * dt).sqrt() / 2.0;
     let (mut w, mut wd) = (w0, wd0);
     let accel = Vec3::new(0.5, -9.8, 1.0);
-    let mut out = SimRecord {
-        t: Vec::with_capacity(samples),
-        rows: Vec::with_capacity(samples),
-        reference: Vec::with_capacity(samples),
-        truth: Vec::with_capacity(samples),
-    };
+    let mut out = SimRecord::with_capacity(samples);
     for n in 0..samples {
         if n > 0 {
             for i in 0..3 {

@@ -81,19 +81,9 @@ fn a_batch_writes_what_single_runs_write() {
         "{err}"
     );
     for i in 0..3 {
-        let mut one = BASE.to_vec();
-        let data = format!("runs/r{i}.csv");
-        let single = format!("single{i}.csv");
-        one.extend(["--data", &data, "-o", &single]);
-        let o = gyrofree(&one, dir.path());
-        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-        let a = std::fs::read(dir.path().join(&single)).unwrap();
-        let b = std::fs::read(dir.path().join(format!("out/r{i}.csv"))).unwrap();
+        let a = single_equals_batch(dir.path(), &BASE, i);
         assert!(a.len() > 5000 * 100);
-        assert!(
-            a == b,
-            "file {i}: threaded single run and inline batch differ"
-        );
+        let data = format!("runs/r{i}.csv");
         // One job at a time runs the threaded pipeline inside the batch: same bytes again.
         let mut serial = BASE.to_vec();
         serial.extend(["--data", &data, "--out-dir", "serial", "--jobs", "1"]);
@@ -118,20 +108,27 @@ fn the_smoothers_placed_end_writes_what_the_inline_pipeline_writes() {
     let out = gyrofree(&args, dir.path());
     assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
     for i in 0..2 {
-        let mut one = base.to_vec();
-        let data = format!("runs/r{i}.csv");
-        let single = format!("single{i}.csv");
-        one.extend(["--data", &data, "-o", &single]);
-        let o = gyrofree(&one, dir.path());
-        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-        let a = std::fs::read(dir.path().join(&single)).unwrap();
-        let b = std::fs::read(dir.path().join(format!("out/r{i}.csv"))).unwrap();
+        let a = single_equals_batch(dir.path(), &base, i);
         assert_eq!(a.iter().filter(|&&c| c == b'\n').count(), 21_001);
-        assert!(
-            a == b,
-            "file {i}: threaded single run and inline batch differ"
-        );
     }
+}
+
+/// Runs `base` on `runs/r{i}.csv` alone (the threaded pipeline) into `single{i}.csv`, checks
+/// that its bytes are those of the batch's `out/r{i}.csv`, and returns them.
+fn single_equals_batch(dir: &Path, base: &[&str], i: usize) -> Vec<u8> {
+    let mut one = base.to_vec();
+    let data = format!("runs/r{i}.csv");
+    let single = format!("single{i}.csv");
+    one.extend(["--data", &data, "-o", &single]);
+    let o = gyrofree(&one, dir);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let a = std::fs::read(dir.join(&single)).unwrap();
+    let b = std::fs::read(dir.join(format!("out/r{i}.csv"))).unwrap();
+    assert!(
+        a == b,
+        "file {i}: threaded single run and inline batch differ"
+    );
+    a
 }
 
 #[test]

@@ -1343,41 +1343,12 @@ impl Smoother {
                 sink(place, chunk)
             });
         }
-        let (tau, q) = self
-            .engine
-            .run
-            .as_ref()
-            .map(|r| (r.1.tau, r.1.q))
-            .expect("started by end_forward");
-        let engine = &self.engine;
-        let forward = &mut self.forward;
-        let mut next: Option<(Step, Vec6, Mat6)> = None;
         let mut piece: Vec<Output> = Vec::with_capacity(PLACED_PIECE);
-        let mut block_start = forward.len();
-        for b in (0..forward.blocks()).rev() {
-            let block = forward.block_mut(b);
-            let records = block.len() / FWD;
-            block_start -= records;
-            // Pieces of the block from its end; each is smoothed newest first, then handed
-            // out in time order.
-            let mut end = records;
-            while end > 0 {
-                let start = end.saturating_sub(PLACED_PIECE);
-                for r in block[start * FWD..end * FWD].chunks_exact_mut(FWD).rev() {
-                    let o = smooth_record(engine, tau, q, r, &mut next);
-                    pack_output(&o, (&mut r[..OUT]).try_into().expect("OUT values"));
-                }
-                piece.clear();
-                piece.extend(
-                    block[start * FWD..end * FWD]
-                        .chunks_exact(FWD)
-                        .map(output_record),
-                );
-                sink(block_start + start, &piece)?;
-                end = start;
-            }
-        }
-        debug_assert_eq!(block_start, 0);
+        self.backward_pieces(&mut |place, records| {
+            piece.clear();
+            piece.extend(records.chunks_exact(FWD).map(output_record));
+            sink(place, &piece)
+        })?;
         self.forward.clear();
         Ok(())
     }
@@ -1493,6 +1464,16 @@ impl Smoother {
     /// The backward pass over the in-memory forward records, each overwritten by its smoothed
     /// output ([`pack_output`] in its first [`OUT`] values).
     fn backward_in_place(&mut self) -> Result<(), ReconError> {
+        self.backward_pieces(&mut |_, _| Ok(()))
+    }
+
+    /// [`Smoother::backward_in_place`] in pieces of at most [`PLACED_PIECE`] records from the
+    /// end: when a piece is smoothed, `done(place, records)` gets its records (overwritten by
+    /// their outputs) and the place of the first one; its error stops the pass.
+    fn backward_pieces(
+        &mut self,
+        done: &mut dyn FnMut(usize, &[f64]) -> Result<(), ReconError>,
+    ) -> Result<(), ReconError> {
         let (tau, q) = self
             .engine
             .run
@@ -1502,12 +1483,25 @@ impl Smoother {
         let engine = &self.engine;
         let forward = &mut self.forward;
         let mut next: Option<(Step, Vec6, Mat6)> = None;
+        let mut block_start = forward.len();
         for b in (0..forward.blocks()).rev() {
-            for r in forward.block_mut(b).chunks_exact_mut(FWD).rev() {
-                let o = smooth_record(engine, tau, q, r, &mut next);
-                pack_output(&o, (&mut r[..OUT]).try_into().expect("OUT values"));
+            let block = forward.block_mut(b);
+            let records = block.len() / FWD;
+            block_start -= records;
+            // Pieces of the block from its end; each is smoothed newest first.
+            let mut end = records;
+            while end > 0 {
+                let start = end.saturating_sub(PLACED_PIECE);
+                let piece = &mut block[start * FWD..end * FWD];
+                for r in piece.chunks_exact_mut(FWD).rev() {
+                    let o = smooth_record(engine, tau, q, r, &mut next);
+                    pack_output(&o, (&mut r[..OUT]).try_into().expect("OUT values"));
+                }
+                done(block_start + start, piece)?;
+                end = start;
             }
         }
+        debug_assert_eq!(block_start, 0);
         Ok(())
     }
 }

@@ -355,8 +355,10 @@ fn finish_into_delivers_checks_and_stops() {
 }
 
 /// The smoother's streaming end gives, bit for bit, the estimates of its collecting end, in
-/// bounded chunks (a record of 40 000 samples: several of its internal chunks), and stops at
-/// the sink's first error.
+/// bounded chunks (a record of 40 000 samples: several of its internal chunks and of the
+/// store's blocks of 2¹⁴ records, the last one partial), and stops at the sink's first error.
+/// Its placed end (newest pieces first, each with its place) gives them too once the pieces
+/// are put in place: every place once, pieces in time order within themselves.
 #[test]
 fn smoother_streams_what_it_collects() {
     use recon::kalman::{KalmanOptions, Smoother};
@@ -398,6 +400,30 @@ fn smoother_streams_what_it_collects() {
     );
     assert_eq!(streamed, collected);
 
+    let (mut d, early) = drive();
+    assert!(early.is_empty());
+    let mut placed: Vec<Option<Output>> = vec![None; rec.len()];
+    let mut places = Vec::new();
+    d.finish_placed(&mut |at, c| {
+        assert!(!c.is_empty());
+        places.push(at);
+        for (k, o) in c.iter().enumerate() {
+            assert!(placed[at + k].is_none(), "place {} twice", at + k);
+            placed[at + k] = Some(*o);
+        }
+        Ok(())
+    })
+    .unwrap();
+    assert!(
+        places.len() > 2 && places.windows(2).all(|w| w[1] < w[0]),
+        "{places:?}"
+    );
+    let placed: Vec<Output> = placed
+        .into_iter()
+        .map(|o| o.expect("every place"))
+        .collect();
+    assert_eq!(placed, collected);
+
     let (mut d, _) = drive();
     let mut calls = 0;
     let stop = ReconError::bad_option("the sink", "full", "a test");
@@ -408,59 +434,4 @@ fn smoother_streams_what_it_collects() {
         })
         .unwrap_err();
     assert_eq!((e, calls), (stop, 1));
-}
-
-/// The smoother's placed end (newest pieces first, each with its place) gives, bit for bit,
-/// the estimates of its collecting end once the pieces are put in place: every place once,
-/// pieces in time order within themselves, the newest handed out first.
-#[test]
-fn smoother_places_what_it_collects() {
-    use recon::kalman::{KalmanOptions, Smoother};
-    let layout = simgen::random_layout(12, 0.3, 22);
-    // Several of the store's blocks of 2¹⁴ records, the last one partial.
-    let rec = smooth_record(22, 40_000, 1e-3, 5.0);
-    let motions: Vec<Motion> = rec.iter().map(|r| r.1).collect();
-    let ys = simgen::sensor_outputs(
-        &layout,
-        &motions,
-        simgen::SensorNoise::Gaussian { sigma: 0.01 },
-        6,
-    );
-    let opts = KalmanOptions {
-        initial_rate: Some(rec[0].1.ang_rate),
-        ..KalmanOptions::default()
-    };
-    let drive = || {
-        let mut d = Driver::new(Smoother::new(&layout, &opts).unwrap(), layout.len());
-        let mut early = Vec::new();
-        for ((t, _), y) in rec.iter().zip(&ys) {
-            d.push(*t, y, &mut early).unwrap();
-        }
-        assert!(early.is_empty());
-        d
-    };
-    let mut collected = Vec::new();
-    drive().finish(&mut collected).unwrap();
-    let mut placed: Vec<Option<Output>> = vec![None; rec.len()];
-    let mut places = Vec::new();
-    drive()
-        .finish_placed(&mut |at, c| {
-            assert!(!c.is_empty());
-            places.push(at);
-            for (k, o) in c.iter().enumerate() {
-                assert!(placed[at + k].is_none(), "place {} twice", at + k);
-                placed[at + k] = Some(*o);
-            }
-            Ok(())
-        })
-        .unwrap();
-    assert!(
-        places.len() > 2 && places.windows(2).all(|w| w[1] < w[0]),
-        "{places:?}"
-    );
-    let placed: Vec<Output> = placed
-        .into_iter()
-        .map(|o| o.expect("every place"))
-        .collect();
-    assert_eq!(placed, collected);
 }
