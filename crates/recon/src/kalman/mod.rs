@@ -1257,6 +1257,9 @@ impl Estimator for Filter {
     }
 }
 
+/// What [`Smoother::backward_pieces`] calls with each smoothed piece: its place and records.
+type PieceDone<'a> = dyn FnMut(usize, &[f64]) -> Result<(), ReconError> + 'a;
+
 /// Width of a forward record: t, x (6), P (21), d (3), flag, nis.
 const FWD: usize = 33;
 /// Width of an output record: t, motion (9), diag (8).
@@ -1470,10 +1473,7 @@ impl Smoother {
     /// [`Smoother::backward_in_place`] in pieces of at most [`PLACED_PIECE`] records from the
     /// end: when a piece is smoothed, `done(place, records)` gets its records (overwritten by
     /// their outputs) and the place of the first one; its error stops the pass.
-    fn backward_pieces(
-        &mut self,
-        done: &mut dyn FnMut(usize, &[f64]) -> Result<(), ReconError>,
-    ) -> Result<(), ReconError> {
+    fn backward_pieces(&mut self, done: &mut PieceDone<'_>) -> Result<(), ReconError> {
         let (tau, q) = self
             .engine
             .run
