@@ -203,12 +203,19 @@ def test_gil_is_released_during_reconstruct():
 
 def test_ctrl_c_interrupts_a_long_reconstruct():
     lay, y = long_record(3_000_000)
+    # A process started in the background by a non-interactive shell inherits SIGINT
+    # ignored, and Python then installs no KeyboardInterrupt handler: install it here, as an
+    # interactive session has it, so that the test does not depend on how it was started.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     timer = threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
     start = time.perf_counter()
     timer.start()
-    with pytest.raises(KeyboardInterrupt):
-        gyrofree.reconstruct(lay, y, dt=1e-3, solver="auto")
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            gyrofree.reconstruct(lay, y, dt=1e-3, solver="auto")
+    finally:
+        timer.cancel()
+        signal.signal(signal.SIGINT, previous)
     elapsed = time.perf_counter() - start
-    timer.cancel()
     # 3 M samples take far longer than this; the interrupt is seen within one chunk.
     assert elapsed < 5.0
