@@ -130,28 +130,29 @@ impl ToWriter<'_> {
             Err(TrySendError::Full(Batch::Rows(out))) => {
                 let mut text = self.reusable_text.try_recv().unwrap_or_default();
                 text.clear();
-                let rows = self.format(&out, &mut text);
+                let rows = format_rows(&out, self.columns, &mut text);
                 drop(out);
                 self.send.send(Batch::Text(text, rows)).is_ok()
             }
             Err(TrySendError::Full(Batch::Placed(row, out))) => {
                 // Held by the writer until its turn: a fresh buffer, not a recycled one.
                 let mut text = Vec::new();
-                let rows = self.format(&out, &mut text);
+                let rows = format_rows(&out, self.columns, &mut text);
                 drop(out);
                 self.send.send(Batch::PlacedText(row, text, rows)).is_ok()
             }
             Err(TrySendError::Full(_)) => unreachable!("only rows are offered"),
         }
     }
+}
 
-    /// Appends the rows of `out` formatted to `text`; their number.
-    fn format(&self, out: &[Output], text: &mut Vec<u8>) -> u64 {
-        for o in out {
-            format_motion_row(text, o.t, &o.motion, &o.diag[..self.columns]);
-        }
-        out.len() as u64
+/// Appends the rows of `out` (with `columns` diagnostic values) formatted to `text`; their
+/// number.
+fn format_rows(out: &[Output], columns: usize, text: &mut Vec<u8>) -> u64 {
+    for o in out {
+        format_motion_row(text, o.t, &o.motion, &o.diag[..columns]);
     }
+    out.len() as u64
 }
 
 /// What the pipeline needs besides its ends: how to finish an estimate (extra diagnostic
@@ -262,10 +263,7 @@ where
                         }
                         Batch::Placed(row, mut out) => {
                             let mut text = Vec::new();
-                            for o in &out {
-                                format_motion_row(&mut text, o.t, &o.motion, &o.diag[..columns]);
-                            }
-                            let rows = out.len() as u64;
+                            let rows = format_rows(&out, columns, &mut text);
                             out.clear();
                             let _ = recycle_out.send(out);
                             (row, text, rows)

@@ -69,6 +69,19 @@ pub type Sink<'a> = dyn FnMut(&[Output]) -> Result<(), ReconError> + 'a;
 /// together they cover every place once. An error stops the flush, as for [`Sink`].
 pub type PlacedSink<'a> = dyn FnMut(usize, &[Output]) -> Result<(), ReconError> + 'a;
 
+/// A [`Sink`] of chunks in time order that hands each to `sink` with its place, counted from
+/// the first chunk (0).
+pub(crate) fn in_order<'s>(
+    sink: &'s mut PlacedSink<'_>,
+) -> impl FnMut(&[Output]) -> Result<(), ReconError> + 's {
+    let mut at = 0;
+    move |chunk: &[Output]| {
+        let place = at;
+        at += chunk.len();
+        sink(place, chunk)
+    }
+}
+
 /// A reconstruction over a whole record: samples go in by [`push`](Estimator::push) in time
 /// order, estimates come out in time order, possibly later, and [`finish`](Estimator::finish)
 /// emits what is still held. Each sample yields exactly one [`Output`] in the end.
@@ -105,12 +118,7 @@ pub trait Estimator: Send {
     /// and a caller can format them while the rest is computed. The default is `finish_into`
     /// with the places counted in time order.
     fn finish_placed(&mut self, sink: &mut PlacedSink<'_>) -> Result<(), ReconError> {
-        let mut at = 0;
-        self.finish_into(&mut |chunk: &[Output]| {
-            let place = at;
-            at += chunk.len();
-            sink(place, chunk)
-        })
+        self.finish_into(&mut in_order(sink))
     }
 
     /// What the estimator decided that a user should know (a chosen tuning, the sign decision
@@ -305,12 +313,13 @@ impl<E: Estimator> Driver<E> {
         let name = estimator.name().to_owned();
         let mut failed: Option<(usize, ReconError)> = None;
         estimator.finish_placed(&mut |place: usize, chunk: &[Output]| {
-            if let Err(e) = check_outputs(&name, chunk) {
-                let at = place
-                    + chunk
-                        .iter()
-                        .position(|o| check_outputs(&name, std::slice::from_ref(o)).is_err())
-                        .unwrap_or(0);
+            // The first bad output of the chunk and its error, in one pass.
+            let bad = chunk.iter().enumerate().find_map(|(k, o)| {
+                check_outputs(&name, std::slice::from_ref(o))
+                    .err()
+                    .map(|e| (place + k, e))
+            });
+            if let Some((at, e)) = bad {
                 if failed.as_ref().is_none_or(|f| at < f.0) {
                     failed = Some((at, e));
                 }

@@ -140,11 +140,8 @@ impl Core {
 
     /// Whether the state is finite and plausible.
     pub(crate) fn healthy(&self) -> bool {
-        // One sum instead of 42 tests a sample: it is finite exactly when every term is
-        // (a NaN or an infinity of either sign makes it NaN or infinite), unless finite terms
-        // overflow it, near 10³⁰⁸, far beyond anything healthy.
-        let sum = self.x.iter().sum::<f64>() + self.p.iter().sum::<f64>();
-        sum.is_finite() && Vec3::new(self.x[0], self.x[1], self.x[2]).norm() < OMEGA_LIMIT
+        all_finite(&self.x, &self.p)
+            && Vec3::new(self.x[0], self.x[1], self.x[2]).norm() < OMEGA_LIMIT
     }
 
     /// Replaces the state at time `t`.
@@ -261,6 +258,14 @@ impl Core {
         }
         Some((cost, logdet_lam + logdet_pbar))
     }
+}
+
+/// Whether every entry of a state and its covariance is finite, by one sum instead of 42 tests:
+/// the sum is finite exactly when every term is (a NaN or an infinity of either sign makes it
+/// NaN or infinite), unless finite terms overflow it, near 10³⁰⁸, far beyond any sane state.
+#[inline]
+pub(crate) fn all_finite(x: &Vec6, p: &Mat6) -> bool {
+    (x.iter().sum::<f64>() + p.iter().sum::<f64>()).is_finite()
 }
 
 /// `F x` and `F P Fᵀ + Q` over an interval `dt` (scaled state of time unit `tau`).

@@ -1339,12 +1339,7 @@ impl Smoother {
     ) -> Result<(), ReconError> {
         self.end_forward()?;
         if !self.forward.in_memory() {
-            let mut at = 0;
-            return self.finish_ended(&mut |chunk: &[Output]| {
-                let place = at;
-                at += chunk.len();
-                sink(place, chunk)
-            });
+            return self.finish_ended(&mut crate::sequence::in_order(sink));
         }
         let mut piece: Vec<Output> = Vec::with_capacity(PLACED_PIECE);
         self.backward_pieces(&mut |place, records| {
@@ -1562,10 +1557,7 @@ fn rts(cur: &Step, dt: f64, tau: f64, q: f64, xs1: &Vec6, ps1: &Mat6) -> Option<
     let g = linalg::mul(&pft, &pinv);
     let xs = cur.x + g * (xs1 - xbar);
     let ps = cur.p + linalg::sandwich(&g, &(ps1 - pbar));
-    // Finite exactly when every entry is (as in `Core::healthy`: one sum, not 42 tests).
-    (xs.iter().sum::<f64>() + ps.iter().sum::<f64>())
-        .is_finite()
-        .then_some((xs, ps))
+    core::all_finite(&xs, &ps).then_some((xs, ps))
 }
 
 impl Estimator for Smoother {
