@@ -163,6 +163,17 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>) {
             buf.len()
         })
     });
+    // Small values in exponent form (the 1-σ columns of a reconstruction of precise data).
+    let small: Vec<f64> = nums.iter().map(|x| x * 1e-9).collect();
+    g.bench_function("format/formats-small", |b| {
+        b.iter(|| {
+            buf.clear();
+            for x in &small {
+                formats::write_f64(&mut buf, black_box(*x));
+            }
+            buf.len()
+        })
+    });
     g.finish();
 }
 

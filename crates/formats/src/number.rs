@@ -40,61 +40,90 @@ pub fn write_f64(out: &mut Vec<u8>, x: f64) {
     let a = x.abs();
     let mut buf = zmij::Buffer::new();
     let s = buf.format_finite(x).as_bytes();
-    let plain = (1e-4..1e15).contains(&a);
-    let start = out.len();
-    // A midpoint `(d + ½)·10^j` needs `j − 1 = e + tz(m)` (see `is_midpoint_above`), and a
-    // shortest text has at most 17 digits, so `−j` is at most 17 + 4 fraction digits in the
-    // plain range: for almost every number this settles "no midpoint" from the bits alone.
-    let (m, e) = mantissa_exponent(a);
-    let j_mid = e + m.trailing_zeros() as i32 + 1;
-    // Fast paths: where zmij already chose the standard library's form, its text is the
-    // standard library's up to ".0" after an integer and "+" in a positive exponent. In the
-    // plain range zmij writes plain decimals.
-    if plain {
+    // Fast paths: where zmij already chose the standard library's form and digits, its text
+    // is the standard library's up to ".0" after an integer. The digits are the same unless
+    // the exact value is a midpoint between two shortest candidates (`write_general`), and the
+    // form is the same in the plain range (zmij writes every number whose leading digit is at
+    // 10^-5 … 10^15 in plain notation, its `FIXED_DEC_EXP`) and below 10^-5 with a negative
+    // exponent (`{:e}` and zmij both write `d.ddde-n`). The property tests against the
+    // standard library guard both against a change of zmij.
+    let j_mid = midpoint_exponent(a);
+    let far = j_mid < lowest_last_digit(a);
+    if (1e-4..1e15).contains(&a) {
+        debug_assert!(
+            !s.contains(&b'e'),
+            "zmij wrote an exponent in the plain range"
+        );
         let body = s.strip_suffix(b".0").unwrap_or(s);
-        let no_midpoint = !(-24..=0).contains(&j_mid) || {
+        // In plain notation the last digit of the text is at `10^-f` (`f` fraction digits).
+        if far || {
             let fraction = body
                 .iter()
                 .rposition(|&c| c == b'.')
                 .map_or(0, |d| body.len() - d - 1);
             j_mid != -(fraction as i32)
-        };
-        // zmij writes every number whose leading digit is at 10^-5 … 10^15 in plain notation
-        // (its `FIXED_DEC_EXP`), which covers this range: no exponent to look for. (The
-        // property test against the standard library guards this against a change of zmij.)
-        debug_assert!(
-            !body.contains(&b'e'),
-            "zmij wrote an exponent in the plain range"
-        );
-        if no_midpoint {
-            out.extend_from_slice(body);
+        } {
+            push_short(out, body);
             return;
         }
-    } else if let Some(i) = s.iter().position(|&c| c == b'e') {
-        let (mantissa, exp) = (&s[..i], &s[i + 1..]);
-        let exp = exp.strip_prefix(b"+").unwrap_or(exp);
-        let value = exp.iter().fold(0i32, |v, &c| match c {
-            b'-' => v,
-            c => v * 10 + i32::from(c - b'0'),
-        });
-        let value = if exp.first() == Some(&b'-') {
-            -value
-        } else {
-            value
-        };
-        let fraction = mantissa
-            .iter()
-            .position(|&c| c == b'.')
-            .map_or(0, |d| mantissa.len() - d - 1);
-        if j_mid != value - fraction as i32 {
-            out.extend_from_slice(mantissa);
-            out.push(b'e');
-            out.extend_from_slice(exp);
-            return;
-        }
+    } else if far && a < 1e-4 && negative_exponent(s) {
+        push_short(out, s);
+        return;
     }
-    out.truncate(start);
     write_general(out, x, s);
+}
+
+/// `j_mid = e + tz(m) + 1` for the positive finite `a = m·2^e`: a midpoint `(d + ½)·10^j`
+/// of two shortest decimal candidates needs `j = j_mid` (see [`is_midpoint_above`]).
+#[inline]
+fn midpoint_exponent(a: f64) -> i32 {
+    let (m, e) = mantissa_exponent(a);
+    e + m.trailing_zeros() as i32 + 1
+}
+
+/// A lower bound on the place `j` of the last digit of any shortest text of the positive
+/// finite `a = m·2^e`: with at most 17 digits, `j ≥ k − 16` where `k ≥ ⌊log₁₀ a⌋` is the place
+/// of the leading digit (the shortest text lies in `a`'s rounding interval and takes the
+/// power of ten there if there is one, so it never drops below `a`'s own leading place), and
+/// `⌊log₁₀ a⌋ ≥ ⌊(e + 52)·log₁₀ 2⌋` for a normal number (`m ≥ 2^52`). A subnormal
+/// (`e = −1074`, `tz(m) ≤ 51`) has `j_mid ≤ −1022`, below this bound (−326) too.
+#[inline]
+fn lowest_last_digit(a: f64) -> i32 {
+    let (_, e) = mantissa_exponent(a);
+    // ⌊n·log₁₀ 2⌋ as (n·78913) >> 18, the usual integer form (78913/2^18 is log₁₀ 2 to
+    // 3·10⁻⁸, so for |n| ≤ 1022 it is off by at most one): one more place of slack for that.
+    (((e + 52) * 78913) >> 18) - 18
+}
+
+/// Whether zmij's text `s` ends in an exponent with a minus sign (`…e-7`, `…e-123`).
+#[inline]
+fn negative_exponent(s: &[u8]) -> bool {
+    let n = s.len();
+    (2..=4).any(|k| n > k && s[n - k - 1] == b'e' && s[n - k] == b'-')
+}
+
+/// Appends `s` (at most 24 bytes, zmij's buffer) by a few fixed-size copies: a call of the
+/// general `memcpy` for a dozen bytes costs more than the copy.
+#[inline]
+fn push_short(out: &mut Vec<u8>, s: &[u8]) {
+    let n = s.len();
+    debug_assert!(n <= 24);
+    let start = out.len();
+    out.extend_from_slice(&[0u8; 24]);
+    let dst = &mut out[start..start + 24];
+    if n >= 16 {
+        dst[..16].copy_from_slice(&s[..16]);
+        dst[n - 16..n].copy_from_slice(&s[n - 16..]);
+    } else if n >= 8 {
+        dst[..8].copy_from_slice(&s[..8]);
+        dst[n - 8..n].copy_from_slice(&s[n - 8..]);
+    } else if n >= 4 {
+        dst[..4].copy_from_slice(&s[..4]);
+        dst[n - 4..n].copy_from_slice(&s[n - 4..]);
+    } else {
+        dst[..n].copy_from_slice(s);
+    }
+    out.truncate(start + n);
 }
 
 /// `(m, e)` with `x = m·2^e` for a positive finite `x`.
@@ -332,6 +361,31 @@ mod tests {
         // A midpoint: 21434109981085.5625 has two 17-digit candidates.
         let midpoint = 21434109981085.5 + 0.0625; // exact: 49 significant bits
         assert_eq!(fmt_f64(midpoint), "21434109981085.563");
+    }
+
+    #[test]
+    fn mantissas_with_trailing_zeros_and_short_decimals_match() {
+        // The fast paths decide "no midpoint" from the trailing zeros of the mantissa: every
+        // exponent with 0 … 52 trailing zeros (few significant bits: the values most likely
+        // to be midpoints or exact short decimals), and short decimals of every magnitude.
+        let mut s = 0x0dd_ba11_cafe_f00du64;
+        for biased in 1..2047u64 {
+            for tz in 0..=52u32 {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                let frac = ((s | 1) << tz) & ((1 << 52) - 1);
+                let x = f64::from_bits(biased << 52 | frac);
+                assert_eq!(fmt_f64(x), std_fmt(x), "{x:e}");
+                assert_eq!(fmt_f64(-x), std_fmt(-x), "{x:e}");
+            }
+        }
+        for k in -330..310 {
+            for d in [1u32, 2, 5, 12, 25, 125, 999, 4096, 123_456_789] {
+                let x: f64 = format!("{d}e{k}").parse().expect("a number");
+                assert_eq!(fmt_f64(x), std_fmt(x), "{d}e{k}");
+            }
+        }
     }
 
     proptest::proptest! {
