@@ -3,8 +3,8 @@
 //!
 //! With [`Mode::Threads`] the three stages overlap on separate threads: a reader thread parses
 //! chunks of [`CHUNK_ROWS`] rows, the calling thread solves, a writer thread formats (and the
-//! calling thread formats a chunk itself when the writer's queue is full, so at the end of a
-//! smoother's record both format); chunks go
+//! calling thread formats a chunk itself whenever the writer has one waiting already, so at
+//! the end of a smoother's record both format); chunks go
 //! through bounded channels ([`IN_FLIGHT`] each way) and are recycled, so memory is constant for
 //! an estimator that emits as it goes (a smoother holds its record itself). [`Mode::Inline`]
 //! runs the same stages one after the other on the calling thread (used when a batch already
@@ -13,6 +13,7 @@
 
 use std::collections::BTreeMap;
 use std::io::Write;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, Sender, SyncSender, TrySendError, channel, sync_channel};
 
 use formats::{DataReader, FormatError, MotionWriter, format_motion_row};
@@ -102,6 +103,8 @@ struct ToWriter<'a> {
     reusable_out: &'a Receiver<Vec<Output>>,
     reusable_text: &'a Receiver<Vec<u8>>,
     columns: usize,
+    /// Batches sent and not yet taken up by the writer.
+    waiting: &'a AtomicUsize,
 }
 
 impl ToWriter<'_> {
@@ -123,26 +126,46 @@ impl ToWriter<'_> {
         self.offer(Batch::Placed(row, out))
     }
 
+    /// Sends `batch` as it is while the writer has nothing waiting; otherwise (or when its
+    /// queue is full) formats it here first: the writer is behind, and this thread would only
+    /// wait for it later (at the end of the record, for all that is queued).
     fn offer(&self, batch: Batch) -> bool {
-        match self.send.try_send(batch) {
-            Ok(()) => true,
-            Err(TrySendError::Disconnected(_)) => false,
-            Err(TrySendError::Full(Batch::Rows(out))) => {
+        let attempt = if self.waiting.load(Ordering::Acquire) == 0 {
+            self.waiting.fetch_add(1, Ordering::AcqRel);
+            match self.send.try_send(batch) {
+                Ok(()) => return true,
+                Err(e) => {
+                    self.waiting.fetch_sub(1, Ordering::AcqRel);
+                    e
+                }
+            }
+        } else {
+            TrySendError::Full(batch)
+        };
+        match attempt {
+            TrySendError::Disconnected(_) => false,
+            TrySendError::Full(Batch::Rows(out)) => {
                 let mut text = self.reusable_text.try_recv().unwrap_or_default();
                 text.clear();
                 let rows = format_rows(&out, self.columns, &mut text);
                 drop(out);
-                self.send.send(Batch::Text(text, rows)).is_ok()
+                self.send_counted(Batch::Text(text, rows))
             }
-            Err(TrySendError::Full(Batch::Placed(row, out))) => {
+            TrySendError::Full(Batch::Placed(row, out)) => {
                 // Held by the writer until its turn: a fresh buffer, not a recycled one.
                 let mut text = Vec::new();
                 let rows = format_rows(&out, self.columns, &mut text);
                 drop(out);
-                self.send.send(Batch::PlacedText(row, text, rows)).is_ok()
+                self.send_counted(Batch::PlacedText(row, text, rows))
             }
-            Err(TrySendError::Full(_)) => unreachable!("only rows are offered"),
+            TrySendError::Full(_) => unreachable!("only rows are offered"),
         }
+    }
+
+    /// Sends `batch`, waiting for room, counted as waiting until the writer takes it up.
+    fn send_counted(&self, batch: Batch) -> bool {
+        self.waiting.fetch_add(1, Ordering::AcqRel);
+        self.send.send(batch).is_ok()
     }
 }
 
@@ -233,82 +256,88 @@ where
             finished.map_err(|e| (stages.failed)(e, None))?;
             Ok((writer, samples))
         }
-        Mode::Threads => std::thread::scope(|s| {
-            let (to_solver, from_reader) = sync_channel::<Chunk>(IN_FLIGHT);
-            let (recycle_chunk, reusable_chunk) = channel::<Chunk>();
-            let (to_writer, from_solver) = sync_channel::<Batch>(IN_FLIGHT);
-            let (recycle_out, reusable_out) = channel::<Vec<Output>>();
-            let (recycle_text, reusable_text) = channel::<Vec<u8>>();
-            let reader_thread = s.spawn(move || {
-                read_stage(&mut reader, width, &to_solver, &reusable_chunk, progress)
-            });
-            let columns = stages.columns;
-            let writer_thread = s.spawn(move || -> std::io::Result<(MotionWriter<W>, u64)> {
-                let mut samples = 0;
-                // Placed text waiting for the rows before it: (first row, text, rows).
-                let mut held: BTreeMap<u64, (Vec<u8>, u64)> = BTreeMap::new();
-                for batch in from_solver {
-                    // The solver may have stopped: a recycled buffer is then simply dropped.
-                    let placed = match batch {
-                        Batch::Rows(mut out) => {
-                            samples += write_outputs(&mut writer, &mut out, columns)?;
-                            let _ = recycle_out.send(out);
-                            continue;
-                        }
-                        Batch::Text(text, rows) => {
+        Mode::Threads => {
+            let waiting = AtomicUsize::new(0);
+            let waiting = &waiting;
+            std::thread::scope(|s| {
+                let (to_solver, from_reader) = sync_channel::<Chunk>(IN_FLIGHT);
+                let (recycle_chunk, reusable_chunk) = channel::<Chunk>();
+                let (to_writer, from_solver) = sync_channel::<Batch>(IN_FLIGHT);
+                let (recycle_out, reusable_out) = channel::<Vec<Output>>();
+                let (recycle_text, reusable_text) = channel::<Vec<u8>>();
+                let reader_thread = s.spawn(move || {
+                    read_stage(&mut reader, width, &to_solver, &reusable_chunk, progress)
+                });
+                let columns = stages.columns;
+                let writer_thread = s.spawn(move || -> std::io::Result<(MotionWriter<W>, u64)> {
+                    let mut samples = 0;
+                    // Placed text waiting for the rows before it: (first row, text, rows).
+                    let mut held: BTreeMap<u64, (Vec<u8>, u64)> = BTreeMap::new();
+                    for batch in from_solver {
+                        waiting.fetch_sub(1, Ordering::AcqRel);
+                        // The solver may have stopped: a recycled buffer is then simply dropped.
+                        let placed = match batch {
+                            Batch::Rows(mut out) => {
+                                samples += write_outputs(&mut writer, &mut out, columns)?;
+                                let _ = recycle_out.send(out);
+                                continue;
+                            }
+                            Batch::Text(text, rows) => {
+                                writer.write_formatted(&text)?;
+                                samples += rows;
+                                let _ = recycle_text.send(text);
+                                continue;
+                            }
+                            Batch::Placed(row, mut out) => {
+                                let mut text = Vec::new();
+                                let rows = format_rows(&out, columns, &mut text);
+                                out.clear();
+                                let _ = recycle_out.send(out);
+                                (row, text, rows)
+                            }
+                            Batch::PlacedText(row, text, rows) => (row, text, rows),
+                        };
+                        held.insert(placed.0, (placed.1, placed.2));
+                        while let Some((text, rows)) = held.remove(&samples) {
                             writer.write_formatted(&text)?;
                             samples += rows;
-                            let _ = recycle_text.send(text);
-                            continue;
                         }
-                        Batch::Placed(row, mut out) => {
-                            let mut text = Vec::new();
-                            let rows = format_rows(&out, columns, &mut text);
-                            out.clear();
-                            let _ = recycle_out.send(out);
-                            (row, text, rows)
-                        }
-                        Batch::PlacedText(row, text, rows) => (row, text, rows),
-                    };
-                    held.insert(placed.0, (placed.1, placed.2));
-                    while let Some((text, rows)) = held.remove(&samples) {
-                        writer.write_formatted(&text)?;
-                        samples += rows;
                     }
+                    // Text still held means the solver stopped early (its error is reported);
+                    // nothing of it is written.
+                    Ok((writer, samples))
+                });
+                let solved = solve_stage(
+                    &from_reader,
+                    &recycle_chunk,
+                    &ToWriter {
+                        send: &to_writer,
+                        reusable_out: &reusable_out,
+                        reusable_text: &reusable_text,
+                        columns,
+                        waiting,
+                    },
+                    width,
+                    driver,
+                    stages,
+                    progress,
+                );
+                // Closing the channels ends the other two stages whatever happened here.
+                drop(from_reader);
+                drop(to_writer);
+                let written = writer_thread
+                    .join()
+                    .expect("the writer thread does not panic");
+                reader_thread
+                    .join()
+                    .expect("the reader thread does not panic");
+                match (solved, written) {
+                    (Err(e), _) => Err(e),
+                    (Ok(()), Err(e)) => Err(write_error(e)),
+                    (Ok(()), Ok(done)) => Ok(done),
                 }
-                // Text still held means the solver stopped early (its error is reported);
-                // nothing of it is written.
-                Ok((writer, samples))
-            });
-            let solved = solve_stage(
-                &from_reader,
-                &recycle_chunk,
-                &ToWriter {
-                    send: &to_writer,
-                    reusable_out: &reusable_out,
-                    reusable_text: &reusable_text,
-                    columns,
-                },
-                width,
-                driver,
-                stages,
-                progress,
-            );
-            // Closing the channels ends the other two stages whatever happened here.
-            drop(from_reader);
-            drop(to_writer);
-            let written = writer_thread
-                .join()
-                .expect("the writer thread does not panic");
-            reader_thread
-                .join()
-                .expect("the reader thread does not panic");
-            match (solved, written) {
-                (Err(e), _) => Err(e),
-                (Ok(()), Err(e)) => Err(write_error(e)),
-                (Ok(()), Ok(done)) => Ok(done),
-            }
-        }),
+            })
+        }
     }
 }
 
