@@ -154,26 +154,20 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>) {
             buf.len()
         })
     });
-    g.bench_function("format/formats", |b| {
-        b.iter(|| {
-            buf.clear();
-            for x in &nums {
-                formats::write_f64(&mut buf, black_box(*x));
-            }
-            buf.len()
-        })
-    });
-    // Small values in exponent form (the 1-σ columns of a reconstruction of precise data).
+    // Values of the outputs' size, and small values in exponent form (the 1-σ columns of a
+    // reconstruction of precise data).
     let small: Vec<f64> = nums.iter().map(|x| x * 1e-9).collect();
-    g.bench_function("format/formats-small", |b| {
-        b.iter(|| {
-            buf.clear();
-            for x in &small {
-                formats::write_f64(&mut buf, black_box(*x));
-            }
-            buf.len()
-        })
-    });
+    for (name, values) in [("format/formats", &nums), ("format/formats-small", &small)] {
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                buf.clear();
+                for x in values {
+                    formats::write_f64(&mut buf, black_box(*x));
+                }
+                buf.len()
+            })
+        });
+    }
     g.finish();
 }
 
