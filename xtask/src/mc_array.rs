@@ -1,21 +1,21 @@
 //! `cargo xtask mc-array [--draws N] [--seed S] [--samples N] [--selfcal N] [--white-jerk Q]`:
 //! the Monte Carlo of the array's dynamic fit (`arrays::dynamic`) on simulated MIMU4444BT-like arrays (`arrays::sim`), with
-//! and without the units' clocks: per parameter group (positions, reference rotation, delay)
-//! the mean z², the share within 1σ and the pooled χ² per degree of freedom, the χ² of all
+//! and without the units' clocks: per parameter group (positions, reference rotation, delay,
+//! unit rotations) the mean z², the share within 1σ and the pooled χ² per degree of freedom, the χ² of all
 //! parameters with the full reported covariance, and the draws the fit flags as poorly
 //! determined. Exits non-zero when a statistic is outside its bound (below).
 //!
 //! # The bounds
 //! With the reported covariance right and the errors Gaussian, a draw's χ² of a group with its
 //! block of the covariance is `χ²_k` (`k` its rank: 21 positions after the gauge, 3 rotation, 1
-//! delay; 25 for all), and the pooled χ² of `D` independent draws is `χ²_{Dk}`: whatever the
+//! delay, 21 unit rotations after theirs; 46 for all), and the pooled χ² of `D` independent draws is `χ²_{Dk}`: whatever the
 //! correlations between the parameters, `χ²/ν` has mean 1 and its quantiles are known
 //! (Wilson–Hilferty). The check asks that the reported 1-σ be right to 5 % (χ²/ν within
 //! [0.9, 1.1]: the fit is linearised, the timing and delay models first order) up to the
 //! sampling of `χ²_ν` at a two-sided probability of 10⁻³ (`z = 3.29`): χ²/ν in
-//! `[0.9 q_ν(−3.29), 1.1 q_ν(+3.29)]`; for 200 draws [0.837, 1.181] for the positions (ν = 4200),
-//! [0.739, 1.321] for the rotation (600), [0.633, 1.499] for the delay (200) and [0.842, 1.174]
-//! for all 25 parameters (5000).
+//! `[0.9 q_ν(−3.29), 1.1 q_ν(+3.29)]`; for 200 draws [0.837, 1.181] for the positions and the
+//! unit rotations (ν = 4200 each), [0.739, 1.321] for the rotation (600), [0.633, 1.499] for
+//! the delay (200) and [0.857, 1.154] for all 46 parameters (9200).
 //! The share within 1σ is 0.6827 for a normal z; the z's of one draw may be correlated, so its
 //! sampling variance is at most `p(1 − p)/D` (fully correlated within a draw): the bound is
 //! `0.6827 ± (0.024 + 3.29 √(p(1 − p)/D))`, the 0.024 being what a 5 % error of the 1-σ moves it.
@@ -151,8 +151,14 @@ fn report(mc: &DynamicSummary, samples: usize) -> Vec<String> {
         bad.push(format!("all: χ²/ν {r:.3} outside [{lo:.3}, {hi:.3}]"));
     }
     println!(
-        "\nLargest χ² of one draw: {:.1} (seed {}; 25 degrees of freedom).",
-        mc.worst.0, mc.worst.1
+        "\nLargest χ² of one draw: {:.1} (seed {}; {} degrees of freedom).",
+        mc.worst.0,
+        mc.worst.1,
+        mc.chi2.1 / counted.max(1)
+    );
+    println!(
+        "Condition number of the normal matrix (correlation form): {:.3e} – {:.3e}.",
+        mc.condition.0, mc.condition.1
     );
     println!(
         "Flagged as poorly determined (reported rotation 1-σ above 0.1°): {} {:?} (at most {}).",

@@ -1,8 +1,8 @@
 //! The array calibration of a record: still intervals → per-axis gains and biases (module
 //! `statics`) → the units' clocks from the accelerometers alone (module `timing`) → with a
-//! rate reference, the units' positions, the reference's rotation and a common delay from the
-//! moving part (module `dynamic`, with the clocks' offsets as nuisances), every parameter with
-//! its 1-σ, and a held-out check.
+//! rate reference, the units' positions and rotations, the reference's rotation and a common
+//! delay from the moving part (module `dynamic`, with the clocks' offsets as nuisances), every
+//! parameter with its 1-σ, and a held-out check.
 
 use kinematics::{Layout, Sensor, Vec3};
 
@@ -33,7 +33,8 @@ pub struct CalibrateOptions {
     /// Fit positions, the reference's rotation and delay from the moving part (needs a
     /// reference).
     pub dynamic: bool,
-    /// Options of the dynamic fit.
+    /// Options of the dynamic fit. Its unit rotations are left out, with a note, when a unit
+    /// has no two non-parallel axes ([`crate::dynamic::unit_without_rotation`]).
     pub dynamic_options: DynamicOptions,
     /// Estimate the clocks by the least-squares route of module `clocks` (timing rates by
     /// central differences) instead of the window patterns of module `timing`.
@@ -203,6 +204,16 @@ pub fn calibrate_array(
     }
     let moving = reference.map_or(0, |r| moving_samples(&t[..end], r, &iv).len());
     let dynamic_ok = opts.dynamic && moving >= DYNAMIC_MIN_SAMPLES;
+    let mut dynamic_options = opts.dynamic_options;
+    if dynamic_ok
+        && dynamic_options.fit_unit_rotations
+        && let Some(name) = crate::dynamic::unit_without_rotation(a)
+    {
+        notes.push(format!(
+            "no unit rotations in the dynamic fit: unit '{name}' has no two axes 0.1 rad apart"
+        ));
+        dynamic_options.fit_unit_rotations = false;
+    }
     // The clocks are estimated on the layout with the positions of a first dynamic fit
     // (without offsets): a position error leaves a misfit that grows with the motion like
     // the timing signal, and the window patterns would absorb it.
@@ -216,7 +227,7 @@ pub fn calibrate_array(
                 r,
                 &iv,
                 None,
-                &opts.dynamic_options,
+                &dynamic_options,
             )?
             .0
         }
@@ -368,7 +379,7 @@ pub fn calibrate_array(
             r,
             &iv,
             offsets.as_deref(),
-            &opts.dynamic_options,
+            &dynamic_options,
         )?;
         notes.push(format!(
             "dynamic fit on {} moving samples{}: cost per sample {:.1} → {:.1}, {} of them \
@@ -385,7 +396,30 @@ pub fn calibrate_array(
             fit.rotation.norm().to_degrees(),
             fit.delay * 1e3
         ));
+        if dynamic_options.fit_unit_rotations {
+            let rms = (fit
+                .unit_rotation
+                .iter()
+                .map(Vec3::norm_squared)
+                .sum::<f64>()
+                / fit.unit_rotation.len() as f64)
+                .sqrt();
+            notes.push(format!(
+                "unit rotations (mean zero): RMS {:.3}°, largest {:.3}°; condition of the \
+                 normal matrix {:.3e}",
+                rms.to_degrees(),
+                fit.unit_rotation
+                    .iter()
+                    .map(Vec3::norm)
+                    .fold(0.0, f64::max)
+                    .to_degrees(),
+                fit.condition
+            ));
+        }
         push_positions(&mut params, &layout, &fit.shift, &fit.shift_sigma);
+        if dynamic_options.fit_unit_rotations {
+            push_rotations(&mut params, &layout, &fit);
+        }
         for (c, axis) in ["rotation_x", "rotation_y", "rotation_z"]
             .iter()
             .enumerate()
@@ -510,6 +544,28 @@ fn push_positions(params: &mut Vec<Param>, a: &ArrayLayout, shift: &[Vec3], sigm
     }
 }
 
+/// The unit rotation vectors per unit with their 1-σ as parameters.
+fn push_rotations(params: &mut Vec<Param>, a: &ArrayLayout, fit: &DynamicFit) {
+    for ((name, _), (d, s)) in a
+        .units()
+        .iter()
+        .zip(fit.unit_rotation.iter().zip(&fit.unit_rotation_sigma))
+    {
+        for (c, axis) in ["rotation_x", "rotation_y", "rotation_z"]
+            .iter()
+            .enumerate()
+        {
+            params.push(Param {
+                owner: name.clone(),
+                name: (*axis).into(),
+                value: d[c],
+                sigma: s[c],
+                unit: "rad",
+            });
+        }
+    }
+}
+
 /// Moving samples for the dynamic fit: outside the still intervals `still` (indices), the
 /// reference matched and unsaturated with `|Ω_ref| >` [`DYNAMIC_MIN_RATE`]; at most
 /// [`DYNAMIC_SAMPLES`], evenly spread.
@@ -552,7 +608,8 @@ pub const DYNAMIC_SAMPLES: usize = 4000;
 /// The dynamic fit (module `dynamic`) of the layout `a` (statics applied) on the record `t`,
 /// `rows` with the rate `reference`, on the moving samples ([`moving_samples`]; `still` are the
 /// still intervals), with optional per-sample offsets of the units (one row per sample of
-/// the record); returns the layout with the positions moved, and the fit.
+/// the record); returns the layout with the positions moved and the axes rotated, and the
+/// fit.
 pub fn dynamic_calibration(
     a: &ArrayLayout,
     t: &[f64],

@@ -47,6 +47,9 @@ pub struct DynamicOptions {
     pub fit_rotation: bool,
     /// Fit a common delay of the accelerometers against the reference.
     pub fit_delay: bool,
+    /// Fit a small rotation of every unit's axes on top of the static gain rows (their mean
+    /// held at zero: the gauge; module doc). Needs every unit to have two non-parallel axes.
+    pub fit_unit_rotations: bool,
     /// Huber threshold in multiples of the median `‖e_n‖` at the start.
     pub huber: f64,
     /// Levenberg–Marquardt iterations at most.
@@ -58,6 +61,7 @@ impl Default for DynamicOptions {
         Self {
             fit_rotation: true,
             fit_delay: true,
+            fit_unit_rotations: true,
             huber: 2.0,
             iterations: 30,
         }
@@ -71,6 +75,12 @@ pub struct DynamicFit {
     pub shift: Vec<Vec3>,
     /// 1-σ of each component of [`DynamicFit::shift`], m.
     pub shift_sigma: Vec<Vec3>,
+    /// Rotation vector `θ_u` of each unit's axes, rad: its directions are `exp([θ_u]×) s_j`
+    /// (the static gain rows' directions `s_j`); their mean is zero (the gauge). Zero when
+    /// not fitted.
+    pub unit_rotation: Vec<Vec3>,
+    /// 1-σ of each component of [`DynamicFit::unit_rotation`], rad (zero when not fitted).
+    pub unit_rotation_sigma: Vec<Vec3>,
     /// Rotation vector `θ` of the reference into the array frame, rad (`Ω = exp([θ]×) Ω_ref`).
     pub rotation: Vec3,
     /// 1-σ of `θ`'s components, rad (left increments).
@@ -89,7 +99,13 @@ pub struct DynamicFit {
     pub samples: usize,
     /// Iterations used.
     pub iterations: usize,
-    /// Covariance of `[Δr_1 … Δr_U, θ, τ]` (`3U + 4` square; rank `3U + 1`: the gauge).
+    /// Condition number of the normal matrix of the fitted (gauge-reduced) parameters in
+    /// correlation form (`D^{-1/2} A D^{-1/2}`, `D` its diagonal): how close the fit is to a
+    /// direction the motion does not determine.
+    pub condition: f64,
+    /// Covariance of `[Δr_1 … Δr_U, φ, τ, θ_1 … θ_U]` (`6U + 4` square; `φ` the left
+    /// increment of the reference's rotation; rank `3U + 1` without unit rotations,
+    /// `6U − 2` with them: the gauges).
     pub covariance: DMatrix<f64>,
 }
 
@@ -99,10 +115,33 @@ struct State {
     shift: Vec<Vec3>,
     rot: Mat3,
     delay: f64,
+    /// Unit rotation vectors `θ_u` (additive parameters, `R_u = exp([θ_u]×)`).
+    turn: Vec<Vec3>,
+}
+
+/// The left Jacobian of SO(3): `exp([θ + ε]×) = exp([J_l(θ) ε]×) exp([θ]×) + O(ε²)`, so
+/// `∂(exp([θ]×) v)/∂θ = −[exp([θ]×) v]× J_l(θ)`. `J_l = I + a[θ]× + b[θ]×²` with
+/// `a = (1 − cos t)/t²`, `b = (t − sin t)/t³`, `t = |θ|` (their Taylor series below 10⁻⁴,
+/// where the closed forms lose digits: the series' first omitted terms are `t⁴/720` and
+/// `t⁴/5040`, below 10⁻¹⁸ there).
+fn left_jacobian(theta: &Vec3) -> Mat3 {
+    let t2 = theta.norm_squared();
+    let t = t2.sqrt();
+    let (a, b) = if t < 1e-4 {
+        (0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0)
+    } else {
+        ((1.0 - t.cos()) / t2, (t - t.sin()) / (t2 * t))
+    };
+    let k = kinematics::skew(theta);
+    Mat3::identity() + k * a + k * k * b
+}
+
+fn exp_so3(theta: &Vec3) -> Mat3 {
+    *nalgebra::Rotation3::from_scaled_axis(*theta).matrix()
 }
 
 /// One sample's projected residual, its nuisance solution and (optionally) the Jacobian with
-/// respect to `[Δr (3U), φ (3), τ (1)]`.
+/// respect to `[Δr (3U), φ (3), τ (1), θ_u (3U)]`.
 struct SampleEval {
     e: DVector<f64>,
     #[allow(dead_code)]
@@ -119,6 +158,11 @@ struct Problem<'a> {
     offsets: Option<&'a [Vec<f64>]>,
 }
 
+/// The number of full parameters `[Δr (3U), φ, τ, θ_u (3U)]`.
+fn full_len(units: usize) -> usize {
+    6 * units + 4
+}
+
 impl Problem<'_> {
     fn without_offsets(&self) -> Self {
         Problem {
@@ -133,19 +177,22 @@ impl Problem<'_> {
     /// The projected residual of sample `n` at `st` (and its Jacobian). The delay and the
     /// second-order timing term are linear in the sample's `Ω̇` (to first order in `τ`, `δ`):
     /// `(g + τΩ̇)ᵀM(g + τΩ̇) ≈ gᵀMg + 2τ(Mg)·Ω̇` with `g = RΩ_ref`, so they join `Ω̇`'s column
-    /// of `H` as `c_j + 2(τ + δ_u)M_j g`, and the elimination stays exact and linear.
+    /// of `H` as `c_j + 2(τ + δ_u)M_j g`, and the elimination stays exact and linear. The
+    /// direction of axis `j` is `R_u s⁰_j` (`R_u = exp([θ_u]×)`), which every column of its row
+    /// of `H` and its data carry.
     fn eval(&self, st: &State, n: usize, jacobian: bool) -> Option<SampleEval> {
         let m = self.model;
         let nj = m.len();
         let delta = self.offsets.map(|o| o[n].as_slice());
         let k = if delta.is_some() { 12 } else { 6 };
         let g = st.rot * self.reference[n];
+        let turns: Vec<Mat3> = st.turn.iter().map(exp_so3).collect();
         let mut h = DMatrix::zeros(nj, k);
         let mut d = DVector::zeros(nj);
         let mut rows = Vec::with_capacity(nj);
         for j in 0..nj {
             let r = self.base[j] + st.shift[m.unit[j]];
-            let s = m.dir[j];
+            let s = turns[m.unit[j]] * m.dir[j];
             let q = quadratic_form(&r, &s);
             let w = m.weight[j];
             let du = delta.map_or(0.0, |d| d[m.unit[j]]);
@@ -160,7 +207,7 @@ impl Problem<'_> {
                 }
             }
             d[j] = w * (self.p[n][j] - g.dot(&(q * g)));
-            rows.push((s, q, du));
+            rows.push((r, s, q, du));
         }
         let svd = h.clone().svd(true, true);
         let (u, vt) = (svd.u?, svd.v_t?);
@@ -180,50 +227,72 @@ impl Problem<'_> {
         let e = &d - &uk * &utd;
         let ang_accel = Vec3::new(x[3], x[4], x[5]);
         let jac = jacobian.then(|| {
-            let np = 3 * m.units + 4;
-            // Per parameter: ∂d − ∂H x (N) and ∂Hᵀ e (k). Only Ω̇'s column of H (3..6)
-            // depends on the parameters.
+            let units = m.units;
+            let np = full_len(units);
+            // Per parameter: ∂d − ∂H x (N) and ∂Hᵀ e (k).
             let mut jm = DMatrix::zeros(nj, np);
             let mut extra = DMatrix::zeros(k, np);
-            let xa = ang_accel;
             let sk = -kinematics::skew(&g); // ∂g/∂φ (left increment)
-            let u0 = 3 * m.units;
+            let jl: Vec<Mat3> = st.turn.iter().map(left_jacobian).collect();
+            let u0 = 3 * units;
+            let t0 = 3 * units + 4;
             for j in 0..nj {
-                let (s, q, du) = rows[j];
+                let (rj, s, q, du) = rows[j];
                 let w = m.weight[j];
                 let tt = 2.0 * (st.delay + du);
                 let qg = q * g;
-                let mut put = |col: usize, dd: f64, dc: Vec3| {
-                    jm[(j, col)] += dd - dc.dot(&xa);
-                    for b in 0..3 {
-                        extra[(3 + b, col)] += dc[b] * e[j];
+                let ej = e[j];
+                // A change of row j: ∂d_j = dd, ∂H_j = dh (k entries).
+                let mut put = |col: usize, dd: f64, dh: &[f64]| {
+                    let mut acc = dd;
+                    for (b, v) in dh.iter().enumerate() {
+                        acc -= v * x[b];
+                        extra[(b, col)] += v * ej;
                     }
+                    jm[(j, col)] += acc;
                 };
+                let omega_only = |dc: Vec3| -> [f64; 6] { [0.0, 0.0, 0.0, dc.x, dc.y, dc.z] };
                 // Rotation: ∂d = −2W (Mg)·∂g, ∂c = 2(τ+δ) W M ∂g.
                 for a in 0..3 {
                     let dg = sk.column(a).into_owned();
-                    put(u0 + a, -2.0 * w * qg.dot(&dg), q * dg * (tt * w));
+                    put(
+                        u0 + a,
+                        -2.0 * w * qg.dot(&dg),
+                        &omega_only(q * dg * (tt * w)),
+                    );
                 }
                 // Delay: ∂c = 2 W M g.
-                put(u0 + 3, 0.0, qg * (2.0 * w));
-                // Positions: ∂d = −W gᵀ M_α g, ∂c = W (e_α × s + 2(τ+δ) M_α g).
+                put(u0 + 3, 0.0, &omega_only(qg * (2.0 * w)));
+                // Positions: ∂d = −W gᵀ M_α g, ∂c = W (e_α × s + 2(τ+δ) M_α g), and the
+                // timing lever column δ_u (r × s) moves too.
                 let ub = 3 * m.unit[j];
                 for a in 0..3 {
                     let ea = Vec3::ith(a, 1.0);
                     let qa = quadratic_form(&ea, &s);
                     let qag = qa * g;
-                    put(ub + a, -w * g.dot(&qag), (ea.cross(&s) + qag * tt) * w);
+                    let dc = (ea.cross(&s) + qag * tt) * w;
+                    let dl = ea.cross(&s) * (w * du);
+                    let dh = [
+                        0.0, 0.0, 0.0, dc.x, dc.y, dc.z, 0.0, 0.0, 0.0, dl.x, dl.y, dl.z,
+                    ];
+                    put(ub + a, -w * g.dot(&qag), &dh[..k]);
                 }
-                // The timing lever column δ_u (r × s) moves with the position too.
-                if k == 12 {
-                    let xt = Vec3::new(x[9], x[10], x[11]);
-                    for a in 0..3 {
-                        let dc = Vec3::ith(a, 1.0).cross(&s) * (w * du);
-                        jm[(j, ub + a)] -= dc.dot(&xt);
-                        for b in 0..3 {
-                            extra[(9 + b, ub + a)] += dc[b] * e[j];
-                        }
-                    }
+                // Unit rotations: ∂s = (J_l e_α) × s; M is linear in s, so
+                // ∂d = −W gᵀ M(r, ∂s) g, ∂c = W (r × ∂s + 2(τ+δ) M(r, ∂s) g), and the
+                // σ_L column W s and the timing columns W δ_u s, W δ_u (r × s) move with s.
+                let jt = jl[m.unit[j]];
+                for a in 0..3 {
+                    let ds = jt.column(a).into_owned().cross(&s);
+                    let qs = quadratic_form(&rj, &ds);
+                    let qsg = qs * g;
+                    let dsw = ds * w;
+                    let dc = (rj.cross(&ds) + qsg * tt) * w;
+                    let dl = rj.cross(&ds) * (w * du);
+                    let dt = ds * (w * du);
+                    let dh = [
+                        dsw.x, dsw.y, dsw.z, dc.x, dc.y, dc.z, dt.x, dt.y, dt.z, dl.x, dl.y, dl.z,
+                    ];
+                    put(t0 + ub + a, -w * g.dot(&qsg), &dh[..k]);
                 }
             }
             let pj = &jm - &uk * (uk.transpose() * &jm);
@@ -273,11 +342,13 @@ fn huber_threshold(evs: &[SampleEval], factor: f64) -> f64 {
 fn apply_step(map: &DMatrix<f64>, units: usize, st: &State, step: &DVector<f64>) -> State {
     let d = map * step;
     let mut s = st.clone();
+    let t0 = 3 * units + 4;
     for u in 0..units {
         s.shift[u] += Vec3::new(d[3 * u], d[3 * u + 1], d[3 * u + 2]);
+        s.turn[u] += Vec3::new(d[t0 + 3 * u], d[t0 + 3 * u + 1], d[t0 + 3 * u + 2]);
     }
     let phi = Vec3::new(d[3 * units], d[3 * units + 1], d[3 * units + 2]);
-    s.rot = *nalgebra::Rotation3::from_scaled_axis(phi).matrix() * st.rot;
+    s.rot = exp_so3(&phi) * st.rot;
     s.delay += d[3 * units + 3];
     s
 }
@@ -353,10 +424,26 @@ fn solve(
     Ok((st, iterations, start_cost))
 }
 
-/// Fits the units' positions, the reference's rotation and a common delay (module doc) on
-/// calibrated outputs `p` (the static fit applied: module `timing`'s `ArrayModel::calibrate`)
-/// of the layout `a` with the reference rate `reference` per sample (array frame up to the
-/// fitted rotation) and optional per-sample offsets of the units (s).
+/// The first unit (name) whose axes do not determine a rotation: all of them within 0.1 rad
+/// (5.7°) of one line, so that a rotation about it barely moves them. `None` when every unit
+/// has two axes at least that far apart.
+pub fn unit_without_rotation(a: &ArrayLayout) -> Option<String> {
+    let sensors = a.layout.sensors();
+    a.units().into_iter().find_map(|(name, members)| {
+        let spread = members
+            .iter()
+            .flat_map(|&i| members.iter().map(move |&j| (i, j)))
+            .map(|(i, j)| sensors[i].direction().cross(&sensors[j].direction()).norm())
+            .fold(0.0f64, f64::max);
+        (spread < 0.1).then_some(name)
+    })
+}
+
+/// Fits the units' positions, the reference's rotation, a common delay and (with
+/// [`DynamicOptions::fit_unit_rotations`]) the units' rotations (module doc) on calibrated
+/// outputs `p` (the static fit applied: module `timing`'s `ArrayModel::calibrate`) of the
+/// layout `a` with the reference rate `reference` per sample (array frame up to the fitted
+/// rotation) and optional per-sample offsets of the units (s).
 pub fn fit_dynamic(
     a: &ArrayLayout,
     p: &[Vec<f64>],
@@ -381,11 +468,24 @@ pub fn fit_dynamic(
             "the offsets need one value per unit ({units})"
         )));
     }
+    if opts.fit_unit_rotations
+        && let Some(name) = unit_without_rotation(a)
+    {
+        return Err(ArrayError::Input(format!(
+            "unit '{name}' has no two axes 0.1 rad apart: its rotation is not observable \
+             (fit without unit rotations)"
+        )));
+    }
     let np_pos = 3 * (units - 1);
     let nr = if opts.fit_rotation { 3 } else { 0 };
     let nd = usize::from(opts.fit_delay);
-    let np = np_pos + nr + nd;
-    if p.len() * (model.len() - 12) < 4 * np {
+    let nt = if opts.fit_unit_rotations { np_pos } else { 0 };
+    let np = np_pos + nr + nd + nt;
+    // Equations left per sample after the per-sample nuisances (6, or 12 with offsets).
+    let per_sample = model
+        .len()
+        .saturating_sub(if offsets.is_some() { 12 } else { 6 });
+    if p.len() * per_sample < 4 * np {
         return Err(ArrayError::Input(format!(
             "{} moving samples: too few for the dynamic fit of {np} parameters",
             p.len()
@@ -398,14 +498,19 @@ pub fn fit_dynamic(
         reference,
         offsets,
     };
-    // Map from the reduced parameters to [Δr (3U), φ, τ].
+    // Map from the reduced parameters to [Δr (3U), φ, τ, θ_u (3U)]: positions and unit
+    // rotations each on the zero-sum basis (the gauges).
     let zb = zero_sum_basis(units);
-    let full = 3 * units + 4;
+    let full = full_len(units);
+    let t0 = 3 * units + 4;
     let mut map = DMatrix::zeros(full, np);
     for u in 0..units {
         for k in 0..units - 1 {
             for a in 0..3 {
                 map[(3 * u + a, 3 * k + a)] = zb[(u, k)];
+                if nt > 0 {
+                    map[(t0 + 3 * u + a, np_pos + nr + nd + 3 * k + a)] = zb[(u, k)];
+                }
             }
         }
     }
@@ -419,6 +524,7 @@ pub fn fit_dynamic(
         shift: vec![Vec3::zeros(); units],
         rot: Mat3::identity(),
         delay: 0.0,
+        turn: vec![Vec3::zeros(); units],
     };
     let ns = p.len();
     // With offsets, the fit starts from the one without (the timing nuisances make the cost
@@ -468,6 +574,7 @@ pub fn fit_dynamic(
         a += (j.transpose() * &j) * w;
     }
     let s2 = sum / (m_eq.saturating_sub(np)).max(1) as f64;
+    let condition = correlation_condition(&a);
     let cov_r = a.clone().try_inverse().ok_or_else(|| {
         ArrayError::Degenerate(
             "the motion does not determine the positions (singular normal matrix)".into(),
@@ -481,6 +588,10 @@ pub fn fit_dynamic(
         shift_sigma: (0..units)
             .map(|u| Vec3::new(sd(3 * u), sd(3 * u + 1), sd(3 * u + 2)))
             .collect(),
+        unit_rotation: st.turn.clone(),
+        unit_rotation_sigma: (0..units)
+            .map(|u| Vec3::new(sd(t0 + 3 * u), sd(t0 + 3 * u + 1), sd(t0 + 3 * u + 2)))
+            .collect(),
         rotation: nalgebra::Rotation3::from_matrix(&st.rot).scaled_axis(),
         rotation_sigma: Vec3::new(sd(3 * units), sd(3 * units + 1), sd(3 * units + 2)),
         delay: st.delay,
@@ -490,26 +601,56 @@ pub fn fit_dynamic(
         downweighted: down,
         samples: ns,
         iterations,
+        condition,
         covariance: cov,
     })
 }
 
-/// The layout with the fitted position changes applied to every sensor of each unit.
+/// `λ_max/λ_min` of `D^{-1/2} A D^{-1/2}` (`D` the diagonal of the symmetric `A`; infinite
+/// when `A` has a zero diagonal or is singular).
+fn correlation_condition(a: &DMatrix<f64>) -> f64 {
+    let n = a.nrows();
+    if (0..n).any(|i| a[(i, i)].is_nan() || a[(i, i)] <= 0.0) {
+        return f64::INFINITY;
+    }
+    let d: Vec<f64> = (0..n).map(|i| 1.0 / a[(i, i)].sqrt()).collect();
+    let c = DMatrix::from_fn(n, n, |i, j| a[(i, j)] * d[i] * d[j]);
+    let ev = c.symmetric_eigenvalues();
+    let (lo, hi) = (ev.min(), ev.max());
+    if lo > 0.0 { hi / lo } else { f64::INFINITY }
+}
+
+/// The layout with the fitted position changes and unit rotations applied to every sensor
+/// of each unit (directions `exp([θ_u]×) s_j`).
 pub fn apply_dynamic(a: &ArrayLayout, fit: &DynamicFit) -> Result<ArrayLayout, ArrayError> {
-    shift_units(a, &fit.shift)
+    move_units(a, &fit.shift, Some(&fit.unit_rotation))
 }
 
 /// The layout with `shift[u]` added to the position of every sensor of unit `u` (units in the
 /// order of [`ArrayLayout::units`]); directions, biases and scales kept.
 pub fn shift_units(a: &ArrayLayout, shift: &[Vec3]) -> Result<ArrayLayout, ArrayError> {
+    move_units(a, shift, None)
+}
+
+/// The layout with `shift[u]` added to the position of every sensor of unit `u` and, when
+/// given, its direction rotated by `exp([rotation[u]]×)`; biases and scales kept.
+pub fn move_units(
+    a: &ArrayLayout,
+    shift: &[Vec3],
+    rotation: Option<&[Vec3]>,
+) -> Result<ArrayLayout, ArrayError> {
     let unit = a.unit_index();
     let units = a.units().len();
-    if shift.len() != units {
+    if shift.len() != units || rotation.is_some_and(|r| r.len() != units) {
         return Err(ArrayError::Input(format!(
-            "{} position changes for a layout of {units} units",
-            shift.len()
+            "{} position changes{} for a layout of {units} units",
+            shift.len(),
+            rotation.map_or(String::new(), |r| format!(" and {} rotations", r.len()))
         )));
     }
+    let turns: Vec<Mat3> = (0..units)
+        .map(|u| rotation.map_or(Mat3::identity(), |r| exp_so3(&r[u])))
+        .collect();
     let sensors: Vec<kinematics::Sensor> = a
         .layout
         .sensors()
@@ -519,7 +660,7 @@ pub fn shift_units(a: &ArrayLayout, shift: &[Vec3]) -> Result<ArrayLayout, Array
             kinematics::Sensor::with_errors(
                 s.name(),
                 s.position() + shift[unit[j]],
-                s.direction(),
+                turns[unit[j]] * s.direction(),
                 s.bias(),
                 s.scale(),
             )
@@ -540,7 +681,8 @@ mod tests {
     #[test]
     fn the_jacobian_is_the_derivative_of_the_projected_residual() {
         // Independent route: central differences of the residual in every parameter, at a
-        // state away from zero, with and without timing offsets.
+        // state away from zero (unit rotations of 0.6–1.2°, where the left Jacobian differs
+        // from the identity by 0.5–1 %), with and without timing offsets.
         for clocks in [false, true] {
             let (_, a, p, reference, offsets) = sim::dynamic_problem(3, 20, clocks);
             let model = ArrayModel::new(&a, None).unwrap();
@@ -556,25 +698,31 @@ mod tests {
                 shift: (0..units)
                     .map(|u| Vec3::new(1e-4 * u as f64, -2e-4, 3e-4 * (u % 3) as f64))
                     .collect(),
-                rot: *nalgebra::Rotation3::from_scaled_axis(Vec3::new(0.01, -0.005, 0.02)).matrix(),
+                rot: exp_so3(&Vec3::new(0.01, -0.005, 0.02)),
                 delay: -1e-3,
+                turn: (0..units)
+                    .map(|u| Vec3::new(0.01, -0.004 * u as f64, 0.015 - 0.002 * u as f64))
+                    .collect(),
             };
+            let t0 = 3 * units + 4;
             for n in [0, 7, 19] {
                 let ev = prob.eval(&st, n, true).unwrap();
                 let jac = ev.jac.unwrap();
-                for c in 0..3 * units + 4 {
-                    // Steps: 1 µm for positions, 1 µrad, 10 ns (the residual is smooth at
-                    // these scales; central differences err by O(h²)).
-                    let h = if c < 3 * units + 3 { 1e-6 } else { 1e-8 };
+                for c in 0..full_len(units) {
+                    // Steps: 1 µm for positions, 1 µrad for rotations, 10 ns (the residual is
+                    // smooth at these scales; central differences err by O(h²)).
+                    let h = if c == 3 * units + 3 { 1e-8 } else { 1e-6 };
                     let shifted = |sign: f64| {
                         let mut s = st.clone();
                         if c < 3 * units {
                             s.shift[c / 3][c % 3] += sign * h;
                         } else if c < 3 * units + 3 {
                             let phi = Vec3::ith(c - 3 * units, sign * h);
-                            s.rot = *nalgebra::Rotation3::from_scaled_axis(phi).matrix() * st.rot;
-                        } else {
+                            s.rot = exp_so3(&phi) * st.rot;
+                        } else if c == 3 * units + 3 {
                             s.delay += sign * h;
+                        } else {
+                            s.turn[(c - t0) / 3][(c - t0) % 3] += sign * h;
                         }
                         prob.eval(&s, n, false).unwrap().e
                     };
@@ -588,6 +736,133 @@ mod tests {
                         col.norm()
                     );
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn the_gauges_are_null_directions_of_the_jacobian() {
+        // The module doc's gauges, checked on the exact Jacobian (itself checked against
+        // central differences above) at a state away from zero: a common translation of the
+        // units, and a common rotation q of the units' axes, their positions and the
+        // reference (dθ_u = J_l(θ_u)⁻¹ q, dr_u = q × r_u, φ = q) leave every projected
+        // residual unchanged, to rounding (relative 10⁻¹¹ of the columns' scale); a single
+        // unit's rotation, and the twist θ_u ∝ r_u − r̄ (σ_L's part of it is absorbed by Ω̇)
+        // do not.
+        for clocks in [false, true] {
+            let (_, a, p, reference, offsets) = sim::dynamic_problem(5, 20, clocks);
+            let model = ArrayModel::new(&a, None).unwrap();
+            let prob = Problem {
+                model: &model,
+                base: a.layout.sensors().iter().map(|s| s.position()).collect(),
+                p: &p,
+                reference: &reference,
+                offsets: offsets.as_deref(),
+            };
+            let units = model.units;
+            let st = State {
+                shift: (0..units)
+                    .map(|u| Vec3::new(2e-4, -1e-4 * u as f64, 3e-4 * (u % 2) as f64))
+                    .collect(),
+                rot: exp_so3(&Vec3::new(-0.01, 0.02, 0.005)),
+                delay: -1.2e-3,
+                turn: (0..units)
+                    .map(|u| Vec3::new(-0.012 + 0.003 * u as f64, 0.008, -0.01))
+                    .collect(),
+            };
+            let nf = full_len(units);
+            let t0 = 3 * units + 4;
+            let unit_pos: Vec<Vec3> = a
+                .units()
+                .iter()
+                .enumerate()
+                .map(|(u, (_, m))| prob.base[m[0]] + st.shift[u])
+                .collect();
+            let mut nulls = Vec::new();
+            for c in 0..3 {
+                let mut v = DVector::zeros(nf);
+                for u in 0..units {
+                    v[3 * u + c] = 1.0;
+                }
+                nulls.push(v);
+                let q = Vec3::ith(c, 1.0);
+                let mut v = DVector::zeros(nf);
+                for u in 0..units {
+                    let dr = q.cross(&unit_pos[u]);
+                    let dt = left_jacobian(&st.turn[u]).try_inverse().unwrap() * q;
+                    for k in 0..3 {
+                        v[3 * u + k] = dr[k];
+                        v[t0 + 3 * u + k] = dt[k];
+                    }
+                }
+                for k in 0..3 {
+                    v[3 * units + k] = q[k];
+                }
+                nulls.push(v);
+            }
+            let mean = unit_pos.iter().sum::<Vec3>() / units as f64;
+            let mut twist = DVector::zeros(nf);
+            let mut single = DVector::zeros(nf);
+            for u in 0..units {
+                // Per unit about 1 rad, as the single unit's rotation.
+                let d = (unit_pos[u] - mean) / (unit_pos[u] - mean).norm();
+                for k in 0..3 {
+                    twist[t0 + 3 * u + k] = d[k];
+                }
+                single[t0 + 3 * u] = f64::from(u8::from(u == 0)) - 1.0 / units as f64;
+            }
+            for n in [0, 9, 19] {
+                let jac = prob.eval(&st, n, true).unwrap().jac.unwrap();
+                let scale = |v: &DVector<f64>| -> f64 {
+                    (0..nf).map(|i| (jac.column(i) * v[i]).norm()).sum()
+                };
+                for (i, v) in nulls.iter().enumerate() {
+                    let r = (&jac * v).norm() / scale(v);
+                    assert!(r < 1e-11, "clocks {clocks}, sample {n}, gauge {i}: {r:e}");
+                }
+                let rs = (&jac * &single).norm() / scale(&single);
+                assert!(rs > 0.1, "clocks {clocks}, sample {n}, one unit: {rs:e}");
+                // Per unit of angle the twist moves the residual by 0.13–0.49 of what one
+                // unit's rotation does on these samples (measured): weaker, far from null.
+                let rt = (&jac * &twist).norm()
+                    / twist.norm()
+                    / ((&jac * &single).norm() / single.norm());
+                assert!(rt > 0.05, "clocks {clocks}, sample {n}, twist: {rt:e}");
+            }
+        }
+    }
+
+    #[test]
+    fn units_without_two_axes_are_refused_for_rotations() {
+        let (_, a, p, reference, _) = sim::dynamic_problem(2, 200, false);
+        assert_eq!(unit_without_rotation(&a), None);
+        // Every axis its own unit: no rotation is observable about an axis.
+        let plain = ArrayLayout::plain(a.layout.clone(), a.noise.clone());
+        assert_eq!(unit_without_rotation(&plain), Some(plain.unit[0].clone()));
+        let err = fit_dynamic(&plain, &p, &reference, None, &DynamicOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("rotation is not observable"), "{err}");
+    }
+
+    #[test]
+    fn the_left_jacobian_is_the_derivative_of_the_exponential() {
+        // ∂(exp([θ]×) v)/∂θ = −[exp([θ]×) v]× J_l(θ), against central differences, at angles
+        // on both sides of the series' switch (10⁻⁴) and up to 1 rad.
+        let v = Vec3::new(0.3, -0.8, 0.5);
+        for t in [0.0, 3e-5, 2e-4, 0.01, 0.3, 1.0] {
+            let theta = Vec3::new(0.6, -0.48, 0.64) * t;
+            let an = -kinematics::skew(&(exp_so3(&theta) * v)) * left_jacobian(&theta);
+            let h = 1e-6;
+            for a in 0..3 {
+                let dh = Vec3::ith(a, h);
+                let fd = (exp_so3(&(theta + dh)) * v - exp_so3(&(theta - dh)) * v) / (2.0 * h);
+                // Central differences err by h²|v| ≈ 10⁻¹², rounding by 10⁻¹⁶/h = 10⁻¹⁰.
+                assert!(
+                    (fd - an.column(a)).norm() < 1e-8,
+                    "t {t}, column {a}: {fd} vs {}",
+                    an.column(a)
+                );
             }
         }
     }

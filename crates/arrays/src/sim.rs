@@ -1,8 +1,8 @@
 //! Simulated arrays with a known truth for the tests: a smooth random motion of crate
 //! `simgen` (sums of sines with an exact integral), read by triaxial units with their own
-//! gain matrices, biases, positions and sampling clocks, and a rate reference rotated and
-//! delayed against the accelerometers. Every unit reads the exact field at the instant it
-//! sampled (no first-order model in the simulation).
+//! gain matrices, small rotations of their axes on top of them, biases, positions and sampling
+//! clocks, and a rate reference rotated and delayed against the accelerometers. Every unit
+//! reads the exact field at the instant it sampled (no first-order model in the simulation).
 
 use kinematics::{Mat3, Vec3, field};
 use rand::{Rng, RngExt};
@@ -16,8 +16,12 @@ use crate::layout::{ArrayLayout, ClockModel};
 pub struct SimArray {
     /// The nominal layout (units, noise) the calibration starts from.
     pub nominal: ArrayLayout,
-    /// True gain row per axis.
+    /// Gain row per axis without the unit's rotation (what a static fit gives the dynamic
+    /// fit to start from).
     pub gain: Vec<Vec3>,
+    /// Rotation vector `θ_u` per unit (order of [`ArrayLayout::units`]), rad: axis `j` of
+    /// unit `u` reads with the gain row `exp([θ_u]×) gain[j]`.
+    pub unit_rotation: Vec<Vec3>,
     /// True bias per axis, m/s².
     pub bias: Vec<f64>,
     /// True position per axis (the same within a unit), m.
@@ -110,6 +114,7 @@ pub fn random_truth(
     SimArray {
         nominal: nominal.clone(),
         gain,
+        unit_rotation: vec![Vec3::zeros(); units.len()],
         bias,
         position,
         clocks,
@@ -158,8 +163,30 @@ pub fn violent(seed: u64) -> (MotionProfile, Vec3) {
     )
 }
 
+/// Draws a rotation vector per unit, each component normal with 1-σ `sd / √3` (RMS angle
+/// `sd`), into `truth.unit_rotation`.
+pub fn with_unit_rotations(truth: &mut SimArray, sd: f64, rng: &mut impl Rng) {
+    for th in &mut truth.unit_rotation {
+        *th = Vec3::new(gauss(rng), gauss(rng), gauss(rng)) * (sd / 3f64.sqrt());
+    }
+}
+
+/// The gain row each axis reads with: `exp([θ_u]×) gain[j]`.
+pub fn read_gains(truth: &SimArray) -> Vec<Vec3> {
+    let unit = truth.nominal.unit_index();
+    truth
+        .gain
+        .iter()
+        .enumerate()
+        .map(|(j, g)| {
+            nalgebra::Rotation3::from_scaled_axis(truth.unit_rotation[unit[j]]).matrix() * g
+        })
+        .collect()
+}
+
 /// `samples` host samples every `dt` of the motion read by `truth` (each unit at its own
-/// sampling instant `t_n − a_u(n)`), with white noise, and the reference.
+/// sampling instant `t_n − a_u(n)`, with its rotated gain rows), with white noise, and the
+/// reference.
 pub fn simulate(
     truth: &SimArray,
     profile: &MotionProfile,
@@ -171,6 +198,7 @@ pub fn simulate(
     let unit = truth.nominal.unit_index();
     let nu = unit.iter().max().map_or(0, |m| m + 1);
     let noise = Normal::new(0.0, truth.noise).expect("positive noise");
+    let gain = read_gains(truth);
     let mut out = SimRecord::with_capacity(samples);
     for n in 0..samples {
         let tn = n as f64 * dt;
@@ -182,9 +210,7 @@ pub fn simulate(
         let row = (0..truth.gain.len())
             .map(|j| {
                 let m = motion_at(profile, initial_rate, tn - ages[unit[j]]);
-                truth.gain[j].dot(&field(&m, &truth.position[j]))
-                    + truth.bias[j]
-                    + noise.sample(rng)
+                gain[j].dot(&field(&m, &truth.position[j])) + truth.bias[j] + noise.sample(rng)
             })
             .collect();
         let at = tn - mean_age;
@@ -198,7 +224,8 @@ pub fn simulate(
     out
 }
 
-/// The nominal layout with the true gains and biases (positions nominal).
+/// The nominal layout with the true gains (without the units' rotations) and biases
+/// (positions nominal).
 pub fn with_true_instrument(truth: &SimArray) -> ArrayLayout {
     let sensors: Vec<kinematics::Sensor> = truth
         .nominal
@@ -232,14 +259,20 @@ pub type DynamicProblem = (
     Option<Vec<Vec<f64>>>,
 );
 
+/// The RMS angle of the units' rotations in the dynamic fit's Monte Carlo, rad (0.5°).
+pub const UNIT_ROTATION_SD: f64 = 0.5 * std::f64::consts::PI / 180.0;
+
 /// The MIMU4444BT-like problem of the dynamic fit's Monte Carlo, drawn from `seed`: per-triad
-/// gain matrices, 1-mm position errors, the reference rotated by 0.5° and delayed by
-/// −0.5 ms, units on their own 1-kHz clocks read every 16 ms (when `clocks`), noise
-/// 0.03 m/s², `samples` samples of [`tumbling`] motion at 62.5 Hz.
+/// gain matrices, the triads' axes rotated on top of them by [`UNIT_ROTATION_SD`] (RMS),
+/// 1-mm position errors, the reference rotated by 0.5° and delayed by −0.5 ms, units on
+/// their own 1-kHz clocks read every 16 ms (when `clocks`), noise 0.03 m/s², `samples`
+/// samples of [`tumbling`] motion at 62.5 Hz. The layout given has the gains without the
+/// rotations.
 pub fn dynamic_problem(seed: u64, samples: usize, clocks: bool) -> DynamicProblem {
     use rand::SeedableRng;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let truth = random_truth(&mimu_array(0.03), 1e-3, clocks, &mut rng);
+    let mut truth = random_truth(&mimu_array(0.03), 1e-3, clocks, &mut rng);
+    with_unit_rotations(&mut truth, UNIT_ROTATION_SD, &mut rng);
     let (profile, w0) = tumbling(seed);
     let rec = simulate(&truth, &profile, w0, samples, 0.016, &mut rng);
     let a = with_true_instrument(&truth);
@@ -254,7 +287,7 @@ pub fn dynamic_problem(seed: u64, samples: usize, clocks: bool) -> DynamicProble
 }
 
 /// The parameter groups of the dynamic fit, in the order of [`DynamicDraw::z`].
-pub const DYNAMIC_GROUPS: [&str; 3] = ["positions", "rotation", "delay"];
+pub const DYNAMIC_GROUPS: [&str; 4] = ["positions", "rotation", "delay", "unit rotations"];
 
 /// The largest reported rotation 1-σ of a draw counted in the Monte Carlo, rad (0.1°, twelve
 /// times the typical 0.008°). On about one simulated draw in 400 the motion leaves a rotation
@@ -267,17 +300,21 @@ pub const WELL_DETERMINED: f64 = 0.1 * std::f64::consts::PI / 180.0;
 pub struct DynamicDraw {
     /// The seed.
     pub seed: u64,
-    /// Normalised errors `(fit − truth)/σ` per group ([`DYNAMIC_GROUPS`]): positions in the
-    /// centroid gauge (3 per unit), rotation (3, left increments), delay (1).
-    pub z: [Vec<f64>; 3],
+    /// Normalised errors `(fit − truth)/σ` per group ([`DYNAMIC_GROUPS`]), the truth in the
+    /// fit's gauges ([`truth_in_gauge`]): positions (3 per unit), rotation (3, left
+    /// increments), delay (1), unit rotations (3 per unit).
+    pub z: [Vec<f64>; 4],
     /// Per group, the χ² of its errors with its block of the reported covariance and its
-    /// degrees of freedom (positions `3U − 3`: the gauge; rotation 3; delay 1).
-    pub group_chi2: [(f64, usize); 3],
+    /// degrees of freedom (positions and unit rotations `3U − 3`: the gauges; rotation 3;
+    /// delay 1).
+    pub group_chi2: [(f64, usize); 4],
     /// The χ² of all errors with the full reported covariance, and its degrees of freedom
-    /// (`3U + 1`).
+    /// (`6U − 2`).
     pub chi2: (f64, usize),
     /// Largest reported rotation 1-σ, rad.
     pub rotation_sigma: f64,
+    /// The condition number of the fit's normal matrix (correlation form).
+    pub condition: f64,
 }
 
 impl DynamicDraw {
@@ -285,6 +322,40 @@ impl DynamicDraw {
     pub fn flagged(&self) -> bool {
         self.rotation_sigma.partial_cmp(&WELL_DETERMINED) != Some(std::cmp::Ordering::Less)
     }
+}
+
+/// The truth of a dynamic problem in the fit's gauges: the position changes per unit from
+/// the nominal positions of `a` (zero mean), the reference's rotation and the unit rotation
+/// vectors (zero mean). The outputs do not change when every unit's axes and position and
+/// the reference are rotated together (`R_u → QR_u`, `r_u → Qr_u`, `R → QR`: `σ_L`, `Ω` and
+/// `Ω̇` turn with them); `Q` is the rotation that makes the unit rotation vectors
+/// `log(QR_u)` sum to zero, found by the fixed point `Q ← exp(−[mean_u log(QR_u)]×) Q` from
+/// `Q = I` (each step leaves a mean of second order in the angles: 10 steps reach rounding).
+pub fn truth_in_gauge(truth: &SimArray, a: &ArrayLayout) -> (Vec<Vec3>, Mat3, Vec<Vec3>) {
+    use nalgebra::Rotation3;
+    let units = a.units();
+    let nu = units.len();
+    let turns: Vec<Mat3> = truth
+        .unit_rotation
+        .iter()
+        .map(|t| *Rotation3::from_scaled_axis(*t).matrix())
+        .collect();
+    let log = |q: &Mat3, u: usize| Rotation3::from_matrix(&(q * turns[u])).scaled_axis();
+    let mut q = Mat3::identity();
+    for _ in 0..10 {
+        let mean = (0..nu).map(|u| log(&q, u)).sum::<Vec3>() / nu as f64;
+        q = Rotation3::from_scaled_axis(-mean).matrix() * q;
+    }
+    let shift: Vec<Vec3> = units
+        .iter()
+        .map(|(_, m)| q * truth.position[m[0]] - a.layout.sensors()[m[0]].position())
+        .collect();
+    let mean = shift.iter().sum::<Vec3>() / nu as f64;
+    (
+        shift.iter().map(|s| s - mean).collect(),
+        q * truth.rotation,
+        (0..nu).map(|u| log(&q, u)).collect(),
+    )
 }
 
 /// `eᵀ C⁺ e` and the rank of `C` (gauge-singular), in correlation form: the parameters'
@@ -314,8 +385,8 @@ pub fn chi2_of(err: &[f64], cov: &nalgebra::DMatrix<f64>) -> (f64, usize) {
     ((w.transpose() * pinv * &w)[0], rank)
 }
 
-/// One draw of the dynamic fit's Monte Carlo ([`dynamic_problem`], default options); an
-/// error when the fit refuses the draw.
+/// One draw of the dynamic fit's Monte Carlo ([`dynamic_problem`], default options with the
+/// unit rotations fitted); an error when the fit refuses the draw.
 pub fn dynamic_draw(
     seed: u64,
     samples: usize,
@@ -328,33 +399,35 @@ pub fn dynamic_draw(
         &p,
         &reference,
         offsets.as_deref(),
-        &DynamicOptions::default(),
+        &DynamicOptions {
+            fit_unit_rotations: true,
+            ..DynamicOptions::default()
+        },
     )?;
-    let units = a.units();
-    let nu = units.len();
-    let shift: Vec<Vec3> = units
-        .iter()
-        .map(|(_, m)| truth.position[m[0]] - a.layout.sensors()[m[0]].position())
-        .collect();
-    let mean = shift.iter().sum::<Vec3>() / nu as f64;
-    let mut err = vec![0.0; 3 * nu + 4];
-    let mut sigma = vec![0.0; 3 * nu + 4];
+    let nu = a.units().len();
+    let (shift, rotation, turn) = truth_in_gauge(&truth, &a);
+    let n = 6 * nu + 4;
+    let t0 = 3 * nu + 4;
+    let mut err = vec![0.0; n];
+    let mut sigma = vec![0.0; n];
     for u in 0..nu {
         for c in 0..3 {
-            err[3 * u + c] = fit.shift[u][c] - (shift[u][c] - mean[c]);
+            err[3 * u + c] = fit.shift[u][c] - shift[u][c];
             sigma[3 * u + c] = fit.shift_sigma[u][c];
+            err[t0 + 3 * u + c] = fit.unit_rotation[u][c] - turn[u][c];
+            sigma[t0 + 3 * u + c] = fit.unit_rotation_sigma[u][c];
         }
     }
     // Rotation error as a left increment: exp([e]×) = R̂ Rᵀ.
     let rot = *nalgebra::Rotation3::from_scaled_axis(fit.rotation).matrix();
-    let e = nalgebra::Rotation3::from_matrix(&(rot * truth.rotation.transpose())).scaled_axis();
+    let e = nalgebra::Rotation3::from_matrix(&(rot * rotation.transpose())).scaled_axis();
     for c in 0..3 {
         err[3 * nu + c] = e[c];
         sigma[3 * nu + c] = fit.rotation_sigma[c];
     }
     err[3 * nu + 3] = fit.delay - truth.delay;
     sigma[3 * nu + 3] = fit.delay_sigma;
-    let ranges = [0..3 * nu, 3 * nu..3 * nu + 3, 3 * nu + 3..3 * nu + 4];
+    let ranges = [0..3 * nu, 3 * nu..3 * nu + 3, 3 * nu + 3..3 * nu + 4, t0..n];
     let z = ranges
         .clone()
         .map(|r| r.map(|i| err[i] / sigma[i]).collect::<Vec<f64>>());
@@ -371,6 +444,7 @@ pub fn dynamic_draw(
         group_chi2,
         chi2: chi2_of(&err, &fit.covariance),
         rotation_sigma: fit.rotation_sigma.max(),
+        condition: fit.condition,
     })
 }
 
@@ -400,11 +474,13 @@ pub struct DynamicSummary {
     /// Clocks simulated (and their offsets given to the fit).
     pub clocks: bool,
     /// Per group ([`DYNAMIC_GROUPS`]).
-    pub groups: [GroupSummary; 3],
+    pub groups: [GroupSummary; 4],
     /// Pooled χ² of all parameters with the full covariance, and its degrees of freedom.
     pub chi2: (f64, usize),
     /// Largest χ² of one draw (full covariance) and its seed.
     pub worst: (f64, u64),
+    /// Smallest and largest condition number of a counted draw's normal matrix.
+    pub condition: (f64, f64),
     /// Seeds of the draws the fit flags as poorly determined (left out of the statistics).
     pub flagged: Vec<u64>,
     /// Seeds of the draws the fit refused, with the message (left out, counted).
@@ -425,10 +501,11 @@ pub fn dynamic_monte_carlo(
         groups: Default::default(),
         chi2: (0.0, 0),
         worst: (0.0, seed),
+        condition: (f64::INFINITY, 0.0),
         flagged: Vec::new(),
         failed: Vec::new(),
     };
-    let mut all: [Vec<f64>; 3] = Default::default();
+    let mut all: [Vec<f64>; 4] = Default::default();
     for d in 0..draws as u64 {
         let s = seed.wrapping_add(d);
         let draw = match dynamic_draw(s, samples, clocks) {
@@ -442,13 +519,17 @@ pub fn dynamic_monte_carlo(
             out.flagged.push(s);
             continue;
         }
-        for k in 0..3 {
+        for k in 0..DYNAMIC_GROUPS.len() {
             all[k].extend(&draw.z[k]);
             out.groups[k].chi2 += draw.group_chi2[k].0;
             out.groups[k].dof += draw.group_chi2[k].1;
         }
         out.chi2.0 += draw.chi2.0;
         out.chi2.1 += draw.chi2.1;
+        out.condition = (
+            out.condition.0.min(draw.condition),
+            out.condition.1.max(draw.condition),
+        );
         if draw.chi2.0 > out.worst.0 {
             out.worst = (draw.chi2.0, s);
         }
@@ -519,6 +600,7 @@ pub fn white_jerk(
     let l22 = (q * dt).sqrt() / 2.0;
     let (mut w, mut wd) = (w0, wd0);
     let accel = Vec3::new(0.5, -9.8, 1.0);
+    let gain = read_gains(truth);
     let mut out = SimRecord::with_capacity(samples);
     for n in 0..samples {
         if n > 0 {
@@ -531,11 +613,9 @@ pub fn white_jerk(
         let m = kinematics::Motion::new(accel, wd, w);
         out.t.push(n as f64 * dt);
         out.rows.push(
-            (0..truth.gain.len())
+            (0..gain.len())
                 .map(|j| {
-                    truth.gain[j].dot(&field(&m, &truth.position[j]))
-                        + truth.bias[j]
-                        + noise.sample(rng)
+                    gain[j].dot(&field(&m, &truth.position[j])) + truth.bias[j] + noise.sample(rng)
                 })
                 .collect(),
         );
