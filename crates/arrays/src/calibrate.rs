@@ -36,6 +36,9 @@ pub struct CalibrateOptions {
     /// Options of the dynamic fit. Its unit rotations are left out, with a note, when a unit
     /// has no two non-parallel axes ([`crate::dynamic::unit_without_rotation`]).
     pub dynamic_options: DynamicOptions,
+    /// Fit the unit rotations (when [`DynamicOptions::fit_unit_rotations`]) also in the first
+    /// dynamic fit, whose layout the clocks are estimated on; otherwise only in the last one.
+    pub rotations_before_clocks: bool,
     /// Estimate the clocks by the least-squares route of module `clocks` (timing rates by
     /// central differences) instead of the window patterns of module `timing`.
     pub clocks_from_differences: bool,
@@ -59,6 +62,7 @@ impl Default for CalibrateOptions {
             gap: 1.0,
             dynamic: true,
             dynamic_options: DynamicOptions::default(),
+            rotations_before_clocks: false,
             clocks_from_differences: false,
             fit_period: false,
             self_calibrate: false,
@@ -227,7 +231,11 @@ pub fn calibrate_array(
                 r,
                 &iv,
                 None,
-                &dynamic_options,
+                &DynamicOptions {
+                    fit_unit_rotations: dynamic_options.fit_unit_rotations
+                        && opts.rotations_before_clocks,
+                    ..dynamic_options
+                },
             )?
             .0
         }

@@ -1,11 +1,12 @@
-//! Positions of the units and the reference's frame from moving data, with a rate reference.
+//! Positions of the units, their rotations and the reference's frame from moving data, with a
+//! rate reference.
 //!
 //! # The fit
 //! With the rate known, every sample is linear in its own `σ_L` and `Ω̇`: axis `j` (unit `u`,
-//! at `r_j = r⁰_j + Δr_u`, calibrated output `p_j`) reads
+//! at `r_j = r⁰_j + Δr_u`, direction `s_j = R_u s⁰_j`, calibrated output `p_j`) reads
 //!
 //! ```text
-//! p_j = s_j·σ_L + (r_j × s_j)·Ω̇ + ΩᵀM_j(r_j)Ω [+ δ_u (s_j·σ̇_L + (r_j × s_j)·Ω̈) + δ_u·2ΩᵀM_jΩ̇],
+//! p_j = s_j·σ_L + (r_j × s_j)·Ω̇ + ΩᵀM_j(r_j, s_j)Ω [+ δ_u (s_j·σ̇_L + (r_j × s_j)·Ω̈) + δ_u·2ΩᵀM_jΩ̇],
 //! Ω   = R Ω_ref + τ Ω̇,
 //! ```
 //!
@@ -18,13 +19,53 @@
 //! derivative of the data is formed, and no fixed point in `Ω̇` is needed. With offsets the
 //! fit starts from the one without them.
 //!
-//! The global parameters — the units' position changes `Δr_u` (their mean is fixed at zero: a
-//! common translation is absorbed by `σ_L` exactly, the gauge), the rotation `R = exp([θ]×)`
-//! of the reference into the array frame and a common delay `τ` — are fitted by
+//! The global parameters — the units' position changes `Δr_u`, the rotation `R = exp([θ]×)`
+//! of the reference into the array frame, a common delay `τ` and (with
+//! [`DynamicOptions::fit_unit_rotations`]) the units' rotations `R_u = exp([θ_u]×)` of their
+//! axes on top of the static gain rows (`s⁰_j` the static fit's directions) — are fitted by
 //! Levenberg–Marquardt with the exact Jacobian of the projected residual (Golub–Pereyra:
 //! `∂e = P(∂d − ∂H x) − H⁺ᵀ ∂Hᵀ e`, `x = H⁺d`). The loss is Huber's on `‖e_n‖` (threshold
 //! [`DynamicOptions::huber`] times the median `‖e_n‖` of the start), by iteratively reweighted
-//! least squares.
+//! least squares: first the reference's rotation and delay alone, then everything.
+//!
+//! # Unit rotations
+//! A unit's direction enters every column of its rows of `H` (`σ_L`'s `s_j`, the lever
+//! `r_j × s_j`, `M_j`, which is linear in `s_j`, and the timing columns) and the data
+//! (`gᵀM_jg`). The `θ_u` are additive parameters, so the Jacobian carries SO(3)'s left
+//! Jacobian: `∂(exp([θ]×)s⁰)/∂θ = −[s]× J_l(θ)`, `J_l = I + (1 − cos t)/t² [θ]× +
+//! (t − sin t)/t³ [θ]×²` (`t = |θ|`), so `∂s_j = (J_l e_α) × s_j` per component `α`; at
+//! 0.5° `J_l` differs from `I` by 0.4 %, which the central-difference test sees. A unit
+//! needs two axes at least 0.1 rad apart (else a rotation about its one line is not
+//! observable: [`unit_without_rotation`], refused).
+//!
+//! # Gauges
+//! - **Translation.** A common `Δr_u = t` adds `s_j·(Ω̇ × t + Ω×(Ω×t))` to every axis, which
+//!   `σ_L` absorbs exactly: `Σ_u Δr_u = 0`.
+//! - **Rotation.** Turning every unit's axes and position and the reference by one rotation
+//!   `Q` (`s_j → Qs_j`, `r_j → Qr_j`, `R → QR`) changes no output once the free `σ_L`, `Ω̇`
+//!   (and `σ̇_L`, `Ω̈`) turn with them: `(Qs)·(Qσ_L) = s·σ_L`, `(Qr × Qs)·(QΩ̇) = (r × s)·Ω̇`,
+//!   `M(Qr, Qs) = QMQᵀ` with `Ω = QRΩ_ref`, and the delay and timing terms alike. To first
+//!   order (`Q = I + [q]×`) the direction `dθ_u = J_l(θ_u)⁻¹q`, `dΔr_u = q × r_u`, `φ = q`
+//!   (`φ` the left increment of `R`) is a null direction of the Jacobian, for every `q`
+//!   (three; test `the_gauges_are_null_directions_of_the_jacobian`). It is fixed by
+//!   `Σ_u θ_u = 0` (the unit rotations on the zero-sum basis, as the positions), which the
+//!   null direction leaves (its `θ`-part sums to `U q (1 + O(θ))`). This is the static fit's
+//!   frame: module `statics` fixes its common rotation by Procrustes, `Σ_j s⁰_j g_jᵀ`
+//!   symmetric, i.e. `Σ_j g_j × s⁰_j = 0` (`s⁰` nominal, `g` the gain rows). Turning unit
+//!   `u`'s rows by `θ_u` changes that sum by `Σ_{j∈u} (θ_u × g_j) × s⁰_j = −K_u θ_u`,
+//!   `K_u = Σ_{j∈u} ((g_j·s⁰_j)I − s⁰_j g_jᵀ)`, and for a triad whose gain rows are near
+//!   the nominal orthonormal ones `K_u ≈ 3I − I = 2I`: the mean `θ_u` at zero keeps the
+//!   static gauge to first order (up to the gain errors times `θ`), so `R` remains the
+//!   reference's rotation into the static frame.
+//! - **Nothing else, on the MIMU4444BT geometry** (triads in pairs at the same `x, y`,
+//!   `z = ±1 mm`). The candidate is the twist `θ_u = b(r_u − r̄)`: its gravity part is absorbed
+//!   by `Ω̇` (`θ_u × σ_L = −(bσ_L) × (r_u − r̄)`, a lever term), so only the centripetal and
+//!   tangential terms see it; per sample it moves the residual by 0.13–0.49 of what one
+//!   unit's rotation of the same angle does (test). Over the simulated draws of `cargo xtask
+//!   mc-array` the gauge-reduced normal matrix (46 parameters) has full rank and condition
+//!   numbers 45 – 2.2·10⁴ in correlation form ([`DynamicFit::condition`]); its weakest
+//!   directions mix position changes and unit rotations (correlations up to 0.999) and are
+//!   described by the reported covariance (Monte Carlo, module `sim`).
 //!
 //! # Uncertainties
 //! `Cov = s² (Σ w_n J_nᵀ J_n)⁻¹` with `s² = Σ w_n ‖e_n‖² / (m − P)` (`m` projected equations,

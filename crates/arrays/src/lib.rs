@@ -15,8 +15,10 @@
 //!   the last term uses `Ω̇` of the previous iterate. `δ_u(n) = mean_v a_v(n) − a_u(n)` with
 //!   the sawtooth age `a_u(n) = T·frac(φ_u + s_u n)` of [`layout::ClockModel`]; the beats,
 //!   phases and the period are estimated from the accelerometers alone.
-//! - **Dynamic fit** ([`dynamic`]): with a rate reference, the units' positions, the
-//!   reference's rotation and a common delay, every sample's nuisances projected out.
+//! - **Dynamic fit** ([`dynamic`]): with a rate reference, the units' positions, small
+//!   rotations of their axes on top of the static gain rows (`s_j → exp([θ_u]×) s_j`, mean
+//!   `θ_u` zero: with the positions and the reference turned together they change no output),
+//!   the reference's rotation and a common delay, every sample's nuisances projected out.
 //! - **Clocks by least squares** ([`clocks`]): a second route to the clocks, with the timing
 //!   rates from central differences (exact on smooth simulated motion).
 //! - **Reconstruction** ([`estimator`]): the default estimator of `engine` (the RTS smoother)

@@ -201,6 +201,68 @@ fn evaluate_applies_the_calibrated_reference_map() {
     );
     ok(&out);
     let params = std::fs::read_to_string(d.join("params.csv")).unwrap();
+    // The units' rotations (on by default): a row per unit and component, their mean zero
+    // (the gauge), and the calibrated directions are the static ones turned by them — checked
+    // against a calibration with --no-unit-rotations (the same static fit) by Rodrigues'
+    // formula.
+    let layout = read_array_layout(&d.join("cal.csv")).unwrap();
+    let units = layout.units();
+    let theta: Vec<[f64; 3]> = units
+        .iter()
+        .map(|(u, _)| ["rotation_x", "rotation_y", "rotation_z"].map(|c| param(&params, u, c)))
+        .collect();
+    for c in 0..3 {
+        let sum: f64 = theta.iter().map(|t| t[c]).sum();
+        let scale: f64 = theta.iter().map(|t| t[c].abs()).sum();
+        assert!(
+            sum.abs() < 1e-9 * scale,
+            "component {c}: sum {sum} of {scale}"
+        );
+    }
+    let plain_args = [
+        "calibrate-array",
+        "--layout",
+        "imp/layout.csv",
+        "--data",
+        "imp/data.csv",
+        "--reference",
+        "imp/reference.csv",
+        "--until",
+        "197",
+        "--no-timing",
+        "--no-unit-rotations",
+        "-o",
+        "plain.csv",
+        "--params",
+        "plain_params.csv",
+    ];
+    ok(&gyrofree(&plain_args, d));
+    let plain_params = std::fs::read_to_string(d.join("plain_params.csv")).unwrap();
+    assert!(!plain_params.contains("imu1,rotation_x"), "{plain_params}");
+    let plain = read_array_layout(&d.join("plain.csv")).unwrap();
+    for (k, (_, members)) in units.iter().enumerate() {
+        let t = theta[k];
+        let angle = (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt();
+        let axis = [t[0] / angle, t[1] / angle, t[2] / angle];
+        for &j in members {
+            let v = plain.layout.sensors()[j].direction();
+            let v = [v.x, v.y, v.z];
+            let dot = axis[0] * v[0] + axis[1] * v[1] + axis[2] * v[2];
+            let cross = [
+                axis[1] * v[2] - axis[2] * v[1],
+                axis[2] * v[0] - axis[0] * v[2],
+                axis[0] * v[1] - axis[1] * v[0],
+            ];
+            let got = layout.layout.sensors()[j].direction();
+            for c in 0..3 {
+                let want = v[c] * angle.cos()
+                    + cross[c] * angle.sin()
+                    + axis[c] * dot * (1.0 - angle.cos());
+                // The layout file keeps every digit (shortest round trip): rounding only.
+                assert!((got[c] - want).abs() < 1e-12, "axis {j}: {got} vs {want}");
+            }
+        }
+    }
     let rot = [
         param(&params, "reference", "rotation_x"),
         param(&params, "reference", "rotation_y"),

@@ -1,7 +1,8 @@
 //! `gyrofree calibrate-array --layout L --data D [--reference R] [--until T] -o CAL.csv`:
 //! the array calibration of `arrays::calibrate` — per-axis gain rows (a 3×3 gain/misalignment
 //! matrix per triad) and biases from the still intervals, and the units' sampling clocks from
-//! the accelerometers alone, then with a reference the units' positions, the reference's
+//! the accelerometers alone, then with a reference the units' positions, small rotations of
+//! their axes (`--no-unit-rotations` to keep the static directions), the reference's
 //! rotation and a common delay from the moving part (`arrays::dynamic`), or without one and
 //! with `--self-calibrate` the positions from the accelerometers alone (`arrays::selfcal`;
 //! `--hold-scale` fits their shape with the scale held at the nominal one) — written as a
@@ -12,6 +13,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use arrays::calibrate::{CalibrateOptions, calibrate_array};
+use arrays::dynamic::DynamicOptions;
 use arrays::evaluate::read_reference;
 use arrays::layout::{read_array_layout, write_array_layout};
 use arrays::selfcal::SelfCalOptions;
@@ -49,6 +51,10 @@ pub struct Args {
     /// Keep the positions nominal (no dynamic fit with the reference).
     #[arg(long)]
     pub no_dynamic: bool,
+    /// In the dynamic fit, keep every unit's axes as the static fit gives them (no per-unit
+    /// rotations, written as `UNIT,rotation_x|y|z` rows of --params otherwise).
+    #[arg(long)]
+    pub no_unit_rotations: bool,
     /// Without --reference: fit the units' positions from the accelerometers alone
     /// (self-calibration, `arrays::selfcal`) before the clocks.
     #[arg(long, conflicts_with = "reference")]
@@ -91,6 +97,10 @@ pub fn run(args: &Args) -> CliResult {
         gravity: args.gravity,
         timing: !args.no_timing,
         dynamic: !args.no_dynamic,
+        dynamic_options: DynamicOptions {
+            fit_unit_rotations: !args.no_unit_rotations,
+            ..DynamicOptions::default()
+        },
         nominal_period: args.clock_period,
         self_calibrate: args.self_calibrate,
         selfcal_options: SelfCalOptions {
