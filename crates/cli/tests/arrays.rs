@@ -205,7 +205,7 @@ fn evaluate_applies_the_calibrated_reference_map() {
     // (the gauge), and the calibrated directions are the static ones turned by them — checked
     // against a calibration with --no-unit-rotations (the same static fit) by Rodrigues'
     // formula.
-    let layout = read_array_layout(&d.join("cal.csv")).unwrap();
+    let layout = read_array_layout(d.join("cal.csv")).unwrap();
     let units = layout.units();
     let theta: Vec<[f64; 3]> = units
         .iter()
@@ -239,7 +239,7 @@ fn evaluate_applies_the_calibrated_reference_map() {
     ok(&gyrofree(&plain_args, d));
     let plain_params = std::fs::read_to_string(d.join("plain_params.csv")).unwrap();
     assert!(!plain_params.contains("imu1,rotation_x"), "{plain_params}");
-    let plain = read_array_layout(&d.join("plain.csv")).unwrap();
+    let plain = read_array_layout(d.join("plain.csv")).unwrap();
     for (k, (_, members)) in units.iter().enumerate() {
         let t = theta[k];
         let angle = (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt();
