@@ -908,30 +908,49 @@ mod tests {
         }
     }
 
-    /// The simulated MIMU4444BT-like array (8 triads, true gains given, 1-mm position
-    /// errors, reference rotated by 0.5° and delayed by −0.5 ms, units on their own 1-kHz
-    /// clocks read every 16 ms, noise 0.03 m/s²) is recovered within the reported covariance.
-    /// Eight draws of 400 samples: the errors' χ² with the full covariance has 8 × 25
-    /// degrees of freedom, so χ²/dof has a sampling 1-σ of 0.1 (whatever the correlations
-    /// between parameters): the window [0.6, 1.5] is 4σ below and 5σ above. A failed
-    /// convergence shows as a draw's χ² beyond 100 (25 degrees of freedom: probability
-    /// 2·10⁻¹¹; a local minimum gave thousands). Draws whose fit flags the rotation as poorly
+    /// The simulated MIMU4444BT-like array (8 triads, true gains given, their axes turned by
+    /// 0.5° RMS per triad on top of them, 1-mm position errors, reference rotated by 0.5° and
+    /// delayed by −0.5 ms, units on their own 1-kHz clocks read every 16 ms, noise
+    /// 0.03 m/s²) is recovered within the reported covariance. Eight draws of 400 samples:
+    /// the errors' χ² with the full covariance has 8 × 46 degrees of freedom (21 positions,
+    /// 3 + 1 for the reference, 21 unit rotations), and per group with its block of the
+    /// covariance 8 × 21 for the positions and for the unit rotations; whatever the
+    /// correlations, the pooled χ²/ν must lie in `[0.9 q_ν(−3.29), 1.1 q_ν(+3.29)]` (the
+    /// bound of `cargo xtask mc-array`: the 1-σ right to 10 % in variance, up to a two-sided
+    /// 10⁻³ sampling allowance; [0.70, 1.39] for 368, [0.61, 1.54] for 168). A failed
+    /// convergence shows as a draw's χ² beyond 100 (46 degrees of freedom: probability
+    /// 8·10⁻⁶; a local minimum gave thousands). Draws whose fit flags the rotation as poorly
     /// determined ([`sim::WELL_DETERMINED`]) are left out and counted: at most one of eight;
-    /// a draw the fit refuses fails the test. The draws are the fixed seeds 1 ..= 8 (the first
-    /// ones, none left out); the 200-draw run with the statistics per group is `cargo xtask
-    /// mc-array`.
+    /// a draw the fit refuses fails the test. The draws are the fixed seeds 1 ..= 8 (the
+    /// first ones, none left out); the 200-draw run with the statistics per group is `cargo
+    /// xtask mc-array`.
     #[test]
     fn positions_rotation_and_delay_are_recovered_within_their_sigmas() {
         let mc = sim::dynamic_monte_carlo(1, 8, 400, true);
         eprintln!("{mc:?}");
         assert!(mc.failed.is_empty(), "draws refused: {:?}", mc.failed);
         assert!(mc.flagged.len() <= 1, "draws flagged: {:?}", mc.flagged);
-        let chi2 = mc.chi2.0 / mc.chi2.1 as f64;
-        assert!(
-            (0.6..1.5).contains(&chi2),
-            "χ²/dof {chi2} (seed {})",
-            mc.seed
-        );
+        let bound = |nu: usize| {
+            (
+                0.9 * sim::chi2_ratio_quantile(nu, -3.29),
+                1.1 * sim::chi2_ratio_quantile(nu, 3.29),
+            )
+        };
+        let mut pooled = vec![("all", mc.chi2)];
+        for k in [0, 3] {
+            pooled.push((
+                sim::DYNAMIC_GROUPS[k],
+                (mc.groups[k].chi2, mc.groups[k].dof),
+            ));
+        }
+        for (name, (chi2, nu)) in pooled {
+            let (lo, hi) = bound(nu);
+            let r = chi2 / nu as f64;
+            assert!(
+                (lo..hi).contains(&r),
+                "{name}: χ²/ν {r} outside [{lo}, {hi}] (ν {nu})"
+            );
+        }
         assert!(
             mc.worst.0 < 100.0,
             "largest χ² of a draw {} (seed {})",
