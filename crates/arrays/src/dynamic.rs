@@ -62,9 +62,10 @@
 //!   by `Ω̇` (`θ_u × σ_L = −(bσ_L) × (r_u − r̄)`, a lever term), so only the centripetal and
 //!   tangential terms see it; per sample it moves the residual by 0.13–0.49 of what one
 //!   unit's rotation of the same angle does (test). Over the simulated draws of `cargo xtask
-//!   mc-array` the gauge-reduced normal matrix (46 parameters) has full rank and condition
-//!   numbers 45 – 2.2·10⁴ in correlation form ([`DynamicFit::condition`]); its weakest
-//!   directions mix position changes and unit rotations (correlations up to 0.999) and are
+//!   mc-array` (seeds 1 and 1000, 800 draws) the gauge-reduced normal matrix (46
+//!   parameters) has full rank and condition numbers 45 – 3.2·10⁴ in correlation form
+//!   ([`DynamicFit::condition`]; 24 on the real recording); its weakest directions mix
+//!   position changes and unit rotations (correlations up to 0.999) and are
 //!   described by the reported covariance (Monte Carlo, module `sim`).
 //!
 //! # Uncertainties
