@@ -422,30 +422,38 @@ pub fn estimate_clocks_ls(
         period_sigma,
         // Relative to the no-timing cost: the timing cost explained per informative sample.
         cost: (0.0, -score / stats.len() as f64),
+        margin: None,
     })
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::sim;
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    struct Clocked {
-        truth: sim::SimArray,
-        model: ArrayModel,
-        p: Vec<Vec<f64>>,
-        omega: Vec<Vec3>,
-        index: Vec<f64>,
+    /// A simulated record with its no-timing solution (shared with `timing`'s tests).
+    pub(crate) struct Clocked {
+        pub(crate) truth: sim::SimArray,
+        pub(crate) model: ArrayModel,
+        pub(crate) p: Vec<Vec<f64>>,
+        pub(crate) omega: Vec<Vec3>,
+        pub(crate) ang_accel: Vec<Vec3>,
+        pub(crate) index: Vec<f64>,
     }
 
     /// A simulated MIMU4444BT-like array (8 triads in pairs at the same x, y) on its own
     /// 1-kHz clocks read every 16 ms, tumbling as hard as the recording (true gains and
     /// positions given), with the default no-timing reconstruction.
-    fn clocked_record(seed: u64, samples: usize) -> Clocked {
+    pub(crate) fn clocked_record(seed: u64, samples: usize) -> Clocked {
+        clocked_record_with(seed, samples, 0.03)
+    }
+
+    /// [`clocked_record`] with accelerometer noise `noise` (m/s²).
+    pub(crate) fn clocked_record_with(seed: u64, samples: usize, noise: f64) -> Clocked {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mut truth = sim::random_truth(&sim::mimu_array(0.03), 0.0, true, &mut rng);
+        let mut truth = sim::random_truth(&sim::mimu_array(noise), 0.0, true, &mut rng);
         truth.position = truth
             .nominal
             .layout
@@ -468,6 +476,7 @@ mod tests {
         Clocked {
             p: rec.rows.iter().map(|y| model.calibrate(y)).collect(),
             omega: base.motion.iter().map(|m| m.ang_rate).collect(),
+            ang_accel: base.motion.iter().map(|m| m.ang_accel).collect(),
             index: crate::estimator::host_index(&rec.t),
             truth,
             model,

@@ -29,14 +29,32 @@
 //!    starts the beat `|s_u|`.
 //! 4. The signed beats and the phases of all units by the direct match of the model to the
 //!    patterns ([`fit_pattern_clocks`]: the weighted mean squared cosine between each pattern
-//!    and the model offsets in the window's metric `G`, coordinate sweeps on grids); the
-//!    period `T` and the global sign together (neither is observable to first order:
-//!    scaling the offsets leaves the span of the timing columns unchanged) by a
+//!    and the model offsets in the window's metric `G`, coordinate sweeps on grids, each grid
+//!    winner then refined continuously by golden sections, from [`STARTS`] starts, the best
+//!    kept); the period `T` and the global sign together (neither is observable to first
+//!    order: scaling the offsets leaves the span of the timing columns unchanged) by a
 //!    golden-section search per sign of the model cost with the second-order term on the
 //!    most excited samples.
 //! 5. The phases drift: they are tracked per block of [`BLOCK`] samples by the same match
-//!    ([`track_phases_fit`]).
+//!    ([`track_phases_fit`]; grid, then golden sections).
 //! 6. `Ω` is solved again with the offsets.
+//!
+//! # Stability
+//! The result is a continuous function of the input wherever the maxima it picks are
+//! separated: a grid's winner alone is not (a rounding-sized change of the data moves the
+//! argmax to the neighbouring cell when two cells nearly tie), so every grid winner is refined
+//! continuously, and both neighbours of a tie converge to the same maximum. What remains are
+//! decisions between genuinely different maxima — the best of the starts, each unit's beat
+//! against its runner-up, the global sign — and their margins, in standard errors of the
+//! difference of the matched means (the windows, or the scoring samples, as independent
+//! draws), are reported ([`ClockFit::margin`], [`Margins`]); below [`AMBIGUOUS`] the data do
+//! not make the choice. The window patterns themselves come from a fixed number of
+//! alternating least-squares steps on a flat per-window problem: they are continuous in the
+//! data but amplify changes of the residuals (which are small differences of large outputs)
+//! by several orders of magnitude, so a perturbation of the input at 1e-12 moves the beats by
+//! far more than 1e-12 of the resolution (see the rounding test); fitted to convergence the
+//! per-window problem runs off to patterns concentrated on one or two units (no well
+//! separated minimum without a prior on the per-sample rates), so the fixed count stays.
 
 use kinematics::{Mat3, Vec3};
 use nalgebra::{DMatrix, DVector};
@@ -590,6 +608,45 @@ pub struct ClockFit {
     pub period_sigma: f64,
     /// Mean projected cost per sample without and with the offsets.
     pub cost: (f64, f64),
+    /// The decisions between distinct maxima, in standard errors (`None`: not assessed by
+    /// the route). A margin below [`AMBIGUOUS`] says that the data do not separate the choice
+    /// from its runner-up: the result may flip between them on a change of the input at the
+    /// noise level (and, when the margin is at the rounding level, on rounding).
+    pub margin: Option<Margins>,
+}
+
+/// Margins below this many standard errors mark a decision as ambiguous.
+pub const AMBIGUOUS: f64 = 3.0;
+
+/// The margins of the clock fit's decisions (module doc, step 4).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Margins {
+    /// The fitted clocks against the best distinct maximum reached from the other starts of
+    /// the fit ([`PatternFit::joint`]).
+    pub joint: f64,
+    /// Per unit: the match of the fitted `(beat, phase)` over the best distinct local maximum
+    /// of the same unit with the others held (a beat more than one peak width away, or a phase
+    /// at the centre of the record more than a quarter cycle away, refined continuously), in
+    /// standard errors of the difference of the weighted mean over the windows.
+    pub beat: Vec<f64>,
+    /// The cost of the chosen global sign against the other sign, in standard errors of the
+    /// difference of the mean over the scoring samples.
+    pub sign: f64,
+}
+
+impl Margins {
+    /// The units whose beat decision is ambiguous (margin below [`AMBIGUOUS`]; every unit
+    /// when the joint decision is).
+    pub fn ambiguous_units(&self) -> Vec<usize> {
+        (0..self.beat.len())
+            .filter(|&k| !(self.beat[k] >= AMBIGUOUS && self.joint >= AMBIGUOUS))
+            .collect()
+    }
+
+    /// Whether the global sign is ambiguous.
+    pub fn ambiguous_sign(&self) -> bool {
+        self.sign.is_nan() || self.sign < AMBIGUOUS
+    }
 }
 
 /// The projected cost of one sample at a fixed `Ω` (and `Ω̇` for the second-order term).
@@ -714,7 +771,12 @@ pub fn estimate_clocks(
         .cloned()
         .collect();
     let start: Vec<f64> = candidates.iter().map(|c| c[0]).collect();
-    let (beats, phases0, _) = fit_pattern_clocks(&moving, &start);
+    let PatternFit {
+        beats,
+        phases: phases0,
+        joint,
+        ..
+    } = fit_pattern_clocks_starts(&moving, &start, STARTS);
     let base_track = track_phases_fit(&patterns, &beats, &phases0);
     // Score on the most excited samples, Ω held at the no-timing solution.
     let mut order: Vec<usize> = (0..p.len()).collect();
@@ -822,12 +884,39 @@ pub fn estimate_clocks(
         }
         s / pick.len() as f64
     };
+    // The margins of the decisions: each unit's beat against its runner-up maximum, the sign
+    // against the other sign (per-sample costs at the chosen period).
+    let per_sample = |sign: f64, period: f64| -> Vec<f64> {
+        let clocks: Vec<ClockModel> = beats
+            .iter()
+            .map(|&beat| ClockModel {
+                period,
+                beat: sign * beat,
+                phase: 0.0,
+            })
+            .collect();
+        pick.iter()
+            .map(|&i| {
+                let d = offsets_at(&clocks, |u, n| sign * base_track.phase(u, n), index[i]);
+                fixed_sample_cost(model, &p[i], &omega[i], &ang_accel[i], Some(&d), true)
+            })
+            .collect()
+    };
+    let chosen = per_sample(sign, period);
+    let other = per_sample(-sign, if sign > 0.0 { p_flip } else { p_keep });
+    let ones = vec![1.0; pick.len()];
+    let margin = Margins {
+        joint,
+        beat: pattern_margins(&moving, &beats, &phases0),
+        sign: margin_z(&other, &chosen, &ones),
+    };
     Ok(ClockFit {
         clocks,
         track,
         beat_sigma,
         period_sigma,
         cost: (zero, keep.min(flip)),
+        margin: Some(margin),
     })
 }
 
@@ -933,23 +1022,291 @@ fn best_for_unit(
 /// (`(s, φ) → (−s, −φ)` negates every offset) and the period are not. Returns the beats, the
 /// phases and the match.
 pub fn fit_pattern_clocks(patterns: &[WindowPattern], start: &[f64]) -> (Vec<f64>, Vec<f64>, f64) {
+    let f = fit_pattern_clocks_starts(patterns, start, STARTS);
+    (f.beats, f.phases, f.score)
+}
+
+/// Starts of the pattern fit's coordinate sweeps ([`fit_pattern_clocks_starts`]).
+pub const STARTS: usize = 3;
+
+/// The pattern fit from several starts, the best kept, with the margin of that decision.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PatternFit {
+    /// Signed beats, cycles per host sample.
+    pub beats: Vec<f64>,
+    /// Phases at host sample 0, cycles.
+    pub phases: Vec<f64>,
+    /// The match ([`pattern_match`]).
+    pub score: f64,
+    /// The match of the best over the best distinct maximum reached from the other starts, in
+    /// standard errors of the difference of the weighted mean over the windows (infinite when
+    /// every start reached the same maximum, up to the global sign the match does not see).
+    pub joint: f64,
+}
+
+/// [`fit_pattern_clocks`] from `starts` starts: the start beats with the phases spread as
+/// `(k + i/starts)/U` for start `i`. The sweeps' path is a sequence of grid decisions, each
+/// taken with the other units where the path has put them; on a match with several maxima of
+/// nearly the same height two paths can end on different ones, and which one a single path
+/// reaches is then a decision nobody measured. Here every start ends on a continuously refined
+/// maximum, the best is kept and its margin over the best distinct one is returned.
+pub fn fit_pattern_clocks_starts(
+    patterns: &[WindowPattern],
+    start: &[f64],
+    starts: usize,
+) -> PatternFit {
     let units = start.len();
-    let mut beats = start.to_vec();
-    let mut phases = vec![0.0; units];
     if patterns.len() < 2 || units < 2 {
-        return (beats, phases, 0.0);
+        return PatternFit {
+            beats: start.to_vec(),
+            phases: vec![0.0; units],
+            score: 0.0,
+            joint: 0.0,
+        };
     }
     let span = (patterns[patterns.len() - 1].center - patterns[0].center).max(1.0);
     let step = 0.25 / span;
-    // Start: the units spread (a common zero would make δ̂ vanish).
-    for (k, ph) in phases.iter_mut().enumerate() {
-        *ph = k as f64 / units as f64;
+    let c = weighted_centre(patterns);
+    let fits: Vec<(Vec<f64>, Vec<f64>, f64)> = (0..starts.max(1))
+        .map(|i| {
+            let mut beats = start.to_vec();
+            // The units spread (a common zero would make δ̂ vanish).
+            let mut phases: Vec<f64> = (0..units)
+                .map(|k| (k as f64 + i as f64 / starts.max(1) as f64) / units as f64)
+                .collect();
+            coordinate_sweeps(&mut beats, &mut phases, step, 1e-6, &|b, p, k, bg, pg| {
+                best_for_unit(patterns, b, p, k, bg, pg)
+            });
+            refine_clocks(patterns, &mut beats, &mut phases, step);
+            let m = pattern_match(patterns, &beats, &phases);
+            (beats, phases, m)
+        })
+        .collect();
+    // The best; ties (to the last bit) to the first start.
+    let mut best = 0;
+    for (i, f) in fits.iter().enumerate() {
+        if f.2 > fits[best].2 {
+            best = i;
+        }
     }
-    coordinate_sweeps(&mut beats, &mut phases, step, 1e-6, &|b, p, k, bg, pg| {
-        best_for_unit(patterns, b, p, k, bg, pg)
-    });
-    let m = pattern_match(patterns, &beats, &phases);
-    (beats, phases, m)
+    let (beats, phases, score) = fits[best].clone();
+    // Distinct: some unit's beat more than a peak's half width (4·step) or its phase at the
+    // centre more than a quarter cycle away, with either global sign.
+    let distinct = |b: &[f64], p: &[f64]| {
+        [1.0, -1.0].iter().all(|&sg| {
+            (0..units).any(|k| {
+                let d = sg * p[k] + sg * b[k] * c - (phases[k] + beats[k] * c);
+                (sg * b[k] - beats[k]).abs() > 4.0 * step || (d - d.round()).abs() > 0.25
+            })
+        })
+    };
+    let terms = match_terms(patterns, &beats, &phases);
+    let w: Vec<f64> = patterns.iter().map(|p| p.weight).collect();
+    let joint = fits
+        .iter()
+        .enumerate()
+        .filter(|(i, f)| *i != best && distinct(&f.0, &f.1))
+        .map(|(_, f)| margin_z(&terms, &match_terms(patterns, &f.0, &f.1), &w))
+        .fold(f64::INFINITY, f64::min);
+    PatternFit {
+        beats,
+        phases,
+        score,
+        joint,
+    }
+}
+
+/// Per window the weighted term `w·cos²` of [`pattern_match`].
+fn match_terms(patterns: &[WindowPattern], beats: &[f64], phases: &[f64]) -> Vec<f64> {
+    patterns
+        .iter()
+        .map(|p| {
+            let o = others(p, beats, phases, 0);
+            let x = phases[0] + beats[0] * p.center;
+            p.weight * cos2(o, p, 0, x - x.floor())
+        })
+        .collect()
+}
+
+/// The weighted mean host sample of the patterns: phases are refined at this instant, where
+/// they are nearly uncorrelated with the beats (at sample 0 a beat step of `step/8` moves
+/// the phase by a large fraction of a cycle on a record far from the origin).
+fn weighted_centre(patterns: &[WindowPattern]) -> f64 {
+    let w: f64 = patterns.iter().map(|p| p.weight).sum();
+    if w > 0.0 {
+        patterns.iter().map(|p| p.weight * p.center).sum::<f64>() / w
+    } else {
+        0.0
+    }
+}
+
+/// The maximum of `f` on `[a, b]` by golden-section search to `tol`: the abscissa and value.
+/// The comparisons are the search's only decisions; where `f` is smooth and unimodal on the
+/// bracket, a change of `f` at the rounding level moves the result by about the square
+/// root of that change relative to the bracket, not by a grid step.
+fn golden_max(f: &dyn Fn(f64) -> f64, mut a: f64, mut b: f64, tol: f64) -> (f64, f64) {
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    let mut x1 = b - g * (b - a);
+    let mut x2 = a + g * (b - a);
+    let mut f1 = f(x1);
+    let mut f2 = f(x2);
+    while (b - a).abs() > tol {
+        if f1 > f2 {
+            b = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = b - g * (b - a);
+            f1 = f(x1);
+        } else {
+            a = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = a + g * (b - a);
+            f2 = f(x2);
+        }
+    }
+    let x = 0.5 * (a + b);
+    (x, f(x))
+}
+
+/// Per window the weighted match terms `w·cos²` of unit `k` at `(beat, phase at centre c)`,
+/// the others given by `o` ([`others`]).
+fn unit_terms(
+    patterns: &[WindowPattern],
+    o: &[(f64, f64, f64)],
+    k: usize,
+    beat: f64,
+    psi: f64,
+    c: f64,
+) -> impl Iterator<Item = f64> {
+    patterns.iter().zip(o).map(move |(p, oi)| {
+        let x = psi + beat * (p.center - c);
+        p.weight * cos2(*oi, p, k, x - x.floor())
+    })
+}
+
+/// Unit `k`'s `(beat, phase at c)` refined continuously from `(beat, psi)` by golden sections,
+/// the phase on `±1/128` cycle, then the beat on `±step/4`, twice; the others held (`o`).
+/// Returns the refined pair and its match sum.
+#[allow(clippy::too_many_arguments)]
+fn refine_unit(
+    patterns: &[WindowPattern],
+    o: &[(f64, f64, f64)],
+    k: usize,
+    mut beat: f64,
+    mut psi: f64,
+    c: f64,
+    step: f64,
+) -> (f64, f64, f64) {
+    let mut score = 0.0;
+    for _ in 0..2 {
+        let fp = |x: f64| unit_terms(patterns, o, k, beat, x, c).sum::<f64>();
+        (psi, _) = golden_max(&fp, psi - 1.0 / 128.0, psi + 1.0 / 128.0, 1e-13);
+        let fb = |x: f64| unit_terms(patterns, o, k, x, psi, c).sum::<f64>();
+        (beat, score) = golden_max(&fb, beat - step / 4.0, beat + step / 4.0, 1e-13 * step);
+    }
+    (beat, psi, score)
+}
+
+/// The grid winners of the coordinate sweeps refined continuously: sweeps of [`refine_unit`]
+/// over the units until no beat moves by more than `1e-9·step` and no phase by more than
+/// `1e-9` cycle (at most 30). The grid's cells are decisions a rounding-sized change of the
+/// data can flip between neighbours; refined, both neighbours lead to the same maximum.
+fn refine_clocks(patterns: &[WindowPattern], beats: &mut [f64], phases: &mut [f64], step: f64) {
+    let c = weighted_centre(patterns);
+    for _ in 0..30 {
+        let mut moved: f64 = 0.0;
+        for k in 0..beats.len() {
+            let o: Vec<(f64, f64, f64)> = patterns
+                .iter()
+                .map(|p| others(p, beats, phases, k))
+                .collect();
+            let psi = phases[k] + beats[k] * c;
+            let psi = psi - psi.floor();
+            let (b, ps, _) = refine_unit(patterns, &o, k, beats[k], psi, c, step);
+            let dpsi = ps - psi;
+            moved = moved.max((b - beats[k]).abs() / step).max(dpsi.abs());
+            beats[k] = b;
+            let ph = ps - b * c;
+            phases[k] = ph - ph.floor();
+        }
+        if moved <= 1e-9 {
+            break;
+        }
+    }
+}
+
+/// The margin in standard errors of a weighted mean of per-window (or per-sample) terms
+/// `a` over `b`: `Σ(a − b) / √(Σ (a − b − w·Δ)²)` with `Δ = Σ(a − b)/Σw` (`w` the weights the
+/// terms carry: the windows as independent draws of the same mean).
+fn margin_z(a: &[f64], b: &[f64], w: &[f64]) -> f64 {
+    let wsum: f64 = w.iter().sum();
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+    let total: f64 = d.iter().sum();
+    if wsum.is_nan() || wsum <= 0.0 {
+        return 0.0;
+    }
+    let mean = total / wsum;
+    let var: f64 = d
+        .iter()
+        .zip(w)
+        .map(|(di, wi)| (di - wi * mean).powi(2))
+        .sum();
+    if var > 0.0 {
+        total / var.sqrt()
+    } else if total > 0.0 {
+        f64::INFINITY
+    } else {
+        0.0
+    }
+}
+
+/// Per unit, the margin of the fitted `(beat, phase)` over the best distinct local maximum of
+/// the match with the other units held ([`Margins::beat`]): the best cell of the full grid of
+/// beats (`step`) and 32 phases outside the fit's peak (a beat more than `4·step` — the
+/// peak's half width of one cycle over the span — away, or a phase at the weighted centre more
+/// than a quarter cycle away), refined continuously like the fit.
+pub fn pattern_margins(patterns: &[WindowPattern], beats: &[f64], phases: &[f64]) -> Vec<f64> {
+    let u = beats.len();
+    if patterns.len() < 2 || u < 2 {
+        return vec![0.0; u];
+    }
+    let span = (patterns[patterns.len() - 1].center - patterns[0].center).max(1.0);
+    let step = 0.25 / span;
+    let c = weighted_centre(patterns);
+    let m = (MAX_BEAT / step).ceil() as i64;
+    let w: Vec<f64> = patterns.iter().map(|p| p.weight).collect();
+    (0..u)
+        .map(|k| {
+            let o: Vec<(f64, f64, f64)> = patterns
+                .iter()
+                .map(|p| others(p, beats, phases, k))
+                .collect();
+            let psi0 = phases[k] + beats[k] * c;
+            let best: Vec<f64> = unit_terms(patterns, &o, k, beats[k], psi0, c).collect();
+            let mut alt = (f64::NEG_INFINITY, 0.0, 0.0);
+            for i in -m..=m {
+                let s = i as f64 * step;
+                for j in 0..32 {
+                    let psi = j as f64 / 32.0;
+                    let dpsi = psi - psi0 - (psi - psi0).round();
+                    if (s - beats[k]).abs() <= 4.0 * step && dpsi.abs() <= 0.25 {
+                        continue;
+                    }
+                    let sc: f64 = unit_terms(patterns, &o, k, s, psi, c).sum();
+                    if sc > alt.0 {
+                        alt = (sc, s, psi);
+                    }
+                }
+            }
+            if alt.0 == f64::NEG_INFINITY {
+                return f64::INFINITY;
+            }
+            let (s, psi, _) = refine_unit(patterns, &o, k, alt.1, alt.2, c, step);
+            let other: Vec<f64> = unit_terms(patterns, &o, k, s, psi, c).collect();
+            margin_z(&best, &other, &w)
+        })
+        .collect()
 }
 
 /// The best `(score, beat, phase)` of unit `k` over a grid of beats and phases, the other
@@ -1041,6 +1398,23 @@ pub fn track_phases_fit_with(
                     };
                     let (_, _, ph) = best_for_unit(block, beats, &cur, k, &[beats[k]], &grid);
                     cur[k] = ph;
+                }
+            }
+            // The grid's winners refined continuously (golden sections on ±1/256 cycle, sweeps
+            // until no phase moves by 1e-9 cycle): a cell of the grid is a decision a
+            // rounding-sized change of the data can flip to its neighbour.
+            for _ in 0..30 {
+                let mut moved: f64 = 0.0;
+                for k in 0..u {
+                    let o: Vec<(f64, f64, f64)> =
+                        block.iter().map(|p| others(p, beats, &cur, k)).collect();
+                    let f = |x: f64| unit_terms(block, &o, k, beats[k], x, 0.0).sum::<f64>();
+                    let (ph, _) = golden_max(&f, cur[k] - 1.0 / 256.0, cur[k] + 1.0 / 256.0, 1e-13);
+                    moved = moved.max((ph - cur[k]).abs());
+                    cur[k] = ph;
+                }
+                if moved <= 1e-9 {
+                    break;
                 }
             }
             at.push(c);
@@ -1169,5 +1543,117 @@ mod tests {
         let p: Vec<f64> = clocks.iter().map(|c| c.phase).collect();
         let at_truth = pattern_match(&pats, &b, &p);
         assert!(m > 0.97 * at_truth, "{m} {at_truth}");
+    }
+
+    /// The rounding test of the window-pattern route (module doc, "Stability") on the fixed
+    /// draws 1 ..= 4 of the simulated MIMU4444BT-like array of `clocks`' test (none left
+    /// out): every input value perturbed by up to 1e-12 relative and the clocks estimated
+    /// again. On these draws the route mostly does not find the true beats (the patterns are
+    /// noise-dominated at this noise level: `clocks`' doc), which is what makes them a test of
+    /// the decisions:
+    /// - where the two runs end on distinct maxima (a different joint solution), the fit must
+    ///   have reported the joint decision as ambiguous in at least one run (its margin is
+    ///   continuous too, so a decision that flips sits near zero in both);
+    /// - otherwise every unit whose beat decision both runs report as separated must keep
+    ///   its beat to 2 % of the resolution and its phase to 1e-3 cycle. Not to 1e-12: the
+    ///   residuals the window patterns are fitted to are differences of outputs ~10⁴ times
+    ///   larger, and the patterns' fixed count of alternating least-squares steps amplifies
+    ///   them further (measured: patterns moved by 4e-6 in the median window, 1.5e-2 in the
+    ///   worst; beats of separated units by up to 1e-2 of the resolution, phases by 2e-4);
+    /// - the sign must be kept where both runs report it separated.
+    ///
+    /// Before the grid winners were refined continuously and the starts compared, the draws
+    /// 3, 5 and 7 of 1–8 changed beats by 13–356 resolutions without any report; now the
+    /// joint margins of draws 1–4 are 0.07–3.2 and draw 3 ends on another maximum with its
+    /// joint margin at 1.77 and 0.68.
+    #[test]
+    fn pattern_clocks_do_not_flip_on_rounding_or_report_the_ambiguity() {
+        let mut checked = 0;
+        let mut reported = 0;
+        for seed in 1..=4 {
+            let (c, r) = pattern_rounding(seed);
+            checked += c;
+            reported += r;
+        }
+        // Not vacuous on these draws: units were compared, and ambiguity was reported.
+        assert!(checked > 0 && reported > 0, "{checked} {reported}");
+    }
+
+    fn pattern_rounding(seed: u64) -> (usize, usize) {
+        let c = crate::clocks::tests::clocked_record(seed, 1500);
+        let fit = estimate_clocks(
+            &c.model,
+            &c.p,
+            &c.omega,
+            &c.ang_accel,
+            &c.index,
+            1e-3,
+            false,
+        )
+        .unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+        let mut shake = |v: f64| v * (1.0 + 1e-12 * rng.random_range(-1.0..1.0));
+        let p2: Vec<Vec<f64>> =
+            c.p.iter()
+                .map(|r| r.iter().map(|v| shake(*v)).collect())
+                .collect();
+        let o2: Vec<Vec3> = c.omega.iter().map(|w| w.map(&mut shake)).collect();
+        let a2: Vec<Vec3> = c.ang_accel.iter().map(|w| w.map(&mut shake)).collect();
+        let fit2 = estimate_clocks(&c.model, &p2, &o2, &a2, &c.index, 1e-3, false).unwrap();
+        let (m1, m2) = (fit.margin.clone().unwrap(), fit2.margin.clone().unwrap());
+        let res = 0.25 / c.index[c.index.len() - 1];
+        let units = fit.clocks.len();
+        // The global sign of the fit is a decision of its own: compare with it aligned.
+        let sg = if fit
+            .clocks
+            .iter()
+            .zip(&fit2.clocks)
+            .map(|(a, b)| a.beat * b.beat)
+            .sum::<f64>()
+            < 0.0
+        {
+            -1.0
+        } else {
+            1.0
+        };
+        let moved: Vec<(f64, f64)> = fit
+            .clocks
+            .iter()
+            .zip(&fit2.clocks)
+            .map(|(a, b)| {
+                let dp = a.phase - sg * b.phase;
+                ((a.beat - sg * b.beat).abs() / res, (dp - dp.round()).abs())
+            })
+            .collect();
+        let distinct = moved.iter().any(|&(db, dp)| db > 4.0 || dp > 0.25);
+        let mut reported = 0;
+        if m1.joint < AMBIGUOUS || m2.joint < AMBIGUOUS {
+            reported += 1;
+        }
+        if distinct {
+            assert!(
+                m1.joint < AMBIGUOUS || m2.joint < AMBIGUOUS,
+                "seed {seed}: another maximum ({moved:?}) without a report ({m1:?} / {m2:?})"
+            );
+            return (0, reported);
+        }
+        if sg < 0.0 {
+            assert!(
+                m1.ambiguous_sign() || m2.ambiguous_sign(),
+                "seed {seed}: the sign flipped without a report ({m1:?} / {m2:?})"
+            );
+        }
+        let mut checked = 0;
+        for (k, &(db, dp)) in moved.iter().enumerate().take(units) {
+            if m1.beat[k] >= AMBIGUOUS && m2.beat[k] >= AMBIGUOUS {
+                checked += 1;
+                assert!(
+                    db < 0.02 && dp < 1e-3,
+                    "seed {seed}, unit {k}: beat moved by {db:.2e} resolutions, phase by \
+                     {dp:.2e} cycle ({m1:?} / {m2:?})"
+                );
+            }
+        }
+        (checked, reported)
     }
 }
