@@ -1536,13 +1536,14 @@ mod tests {
                 truth[k].0
             );
         }
-        // The fit's match is near the truth's: it maximises it on grids (phases to 1/256 cycle,
-        // beats to 1/32 cycle over the span), which stop short of the exact maximum; measured
-        // 0.761 against 0.771, so 3 % is the grid's share.
+        // The fit's match is at least the truth's: the grid winners are refined continuously to
+        // the maximum of the truth's peak, which noisy patterns put slightly off the truth
+        // (measured 0.77175 against 0.77142; the grids alone stopped at 0.761). The 1e-4 allows
+        // for the match's small jumps (each window's term jumps where a unit's sawtooth wraps).
         let b: Vec<f64> = clocks.iter().map(|c| c.beat).collect();
         let p: Vec<f64> = clocks.iter().map(|c| c.phase).collect();
         let at_truth = pattern_match(&pats, &b, &p);
-        assert!(m > 0.97 * at_truth, "{m} {at_truth}");
+        assert!(m >= at_truth - 1e-4, "{m} {at_truth}");
     }
 
     /// The rounding test of the window-pattern route (module doc, "Stability") on the fixed
