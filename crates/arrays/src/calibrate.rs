@@ -536,39 +536,34 @@ pub fn calibrate_array(
 
 /// The position changes per unit with their 1-σ as parameters.
 fn push_positions(params: &mut Vec<Param>, a: &ArrayLayout, shift: &[Vec3], sigma: &[Vec3]) {
-    for ((name, _), (d, s)) in a.units().iter().zip(shift.iter().zip(sigma)) {
-        for (c, axis) in ["position_dx", "position_dy", "position_dz"]
-            .iter()
-            .enumerate()
-        {
-            params.push(Param {
-                owner: name.clone(),
-                name: (*axis).into(),
-                value: d[c],
-                sigma: s[c],
-                unit: "m",
-            });
-        }
-    }
+    let names = ["position_dx", "position_dy", "position_dz"];
+    push_unit_vectors(params, a, names, shift, sigma, "m");
 }
 
 /// The unit rotation vectors per unit with their 1-σ as parameters.
 fn push_rotations(params: &mut Vec<Param>, a: &ArrayLayout, fit: &DynamicFit) {
-    for ((name, _), (d, s)) in a
-        .units()
-        .iter()
-        .zip(fit.unit_rotation.iter().zip(&fit.unit_rotation_sigma))
-    {
-        for (c, axis) in ["rotation_x", "rotation_y", "rotation_z"]
-            .iter()
-            .enumerate()
-        {
+    let names = ["rotation_x", "rotation_y", "rotation_z"];
+    let (value, sigma) = (&fit.unit_rotation, &fit.unit_rotation_sigma);
+    push_unit_vectors(params, a, names, value, sigma, "rad");
+}
+
+/// One vector per unit with its 1-σ as three parameters of that unit.
+fn push_unit_vectors(
+    params: &mut Vec<Param>,
+    a: &ArrayLayout,
+    names: [&str; 3],
+    value: &[Vec3],
+    sigma: &[Vec3],
+    unit: &'static str,
+) {
+    for ((owner, _), (d, s)) in a.units().iter().zip(value.iter().zip(sigma)) {
+        for (c, name) in names.iter().enumerate() {
             params.push(Param {
-                owner: name.clone(),
-                name: (*axis).into(),
+                owner: owner.clone(),
+                name: (*name).into(),
                 value: d[c],
                 sigma: s[c],
-                unit: "rad",
+                unit,
             });
         }
     }
