@@ -315,6 +315,9 @@ pub fn calibrate_array(
             fit.cost.0,
             fit.cost.1
         ));
+        if let Some(m) = &fit.margin {
+            notes.push(clock_margins_note(m, &clock_layout.units()));
+        }
         // The phases on the calibration record tracked as on any record (twice, the second
         // time on the timing-aware Ω): the offsets the dynamic fit then uses.
         let mut fit = fit;
@@ -545,6 +548,36 @@ fn push_rotations(params: &mut Vec<Param>, a: &ArrayLayout, fit: &DynamicFit) {
     let names = ["rotation_x", "rotation_y", "rotation_z"];
     let (value, sigma) = (&fit.unit_rotation, &fit.unit_rotation_sigma);
     push_unit_vectors(params, a, names, value, sigma, "rad");
+}
+
+/// The clock fit's decisions between distinct maxima in one line: their margins in standard
+/// errors, and which are ambiguous (below [`crate::timing::AMBIGUOUS`]).
+fn clock_margins_note(m: &crate::timing::Margins, units: &[(String, Vec<usize>)]) -> String {
+    let beats: Vec<String> = m.beat.iter().map(|b| format!("{b:.1}")).collect();
+    let ambiguous: Vec<&str> = m
+        .ambiguous_units()
+        .into_iter()
+        .filter_map(|k| units.get(k).map(|u| u.0.as_str()))
+        .collect();
+    format!(
+        "clock decisions, margins in standard errors (ambiguous below {}): against the other \
+         starts' best maximum {:.1}, each unit's beat against its runner-up [{}], the global \
+         sign {:.1}; {}{}",
+        crate::timing::AMBIGUOUS,
+        m.joint,
+        beats.join(", "),
+        m.sign,
+        if ambiguous.is_empty() {
+            "no beat ambiguous".to_string()
+        } else {
+            format!("ambiguous beats: {}", ambiguous.join(", "))
+        },
+        if m.ambiguous_sign() {
+            "; the sign is ambiguous"
+        } else {
+            ""
+        }
+    )
 }
 
 /// One vector per unit with its 1-σ as three parameters of that unit.

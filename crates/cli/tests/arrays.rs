@@ -377,7 +377,7 @@ fn reconstruct_follows_the_clocks_of_a_calibrated_layout() {
         &["import", "mimu4444bt", fx.to_str().unwrap(), "--out", "imp"],
         d,
     ));
-    ok(&gyrofree(
+    let out = gyrofree(
         &[
             "calibrate-array",
             "--layout",
@@ -390,9 +390,19 @@ fn reconstruct_follows_the_clocks_of_a_calibrated_layout() {
             "cal.csv",
         ],
         d,
-    ));
+    );
+    ok(&out);
     let cal = read_array_layout(d.join("cal.csv")).unwrap();
     assert!(cal.has_clocks(), "calibrate-array writes a clock per unit");
+    // The clock fit's decisions are reported with their margins (on 10 s of motion they are
+    // all ambiguous, and the line says so).
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("clock decisions"))
+        .unwrap_or_else(|| panic!("no line of the clock decisions in {stdout}"));
+    assert!(line.matches(", ").count() >= 7, "{line}");
+    assert!(line.contains("ambiguous beats: imu"), "{line}");
 
     let out = gyrofree(
         &[
