@@ -340,7 +340,7 @@ pub fn run(args: &[String]) -> Result<()> {
             None,
         ),
         (
-            "+ positions, reference rotation and delay (dynamic fit)",
+            "+ positions, unit rotations, reference rotation and delay (dynamic fit)",
             &moved.layout,
             Timing::None,
             map(moved.dynamic.as_ref()),
