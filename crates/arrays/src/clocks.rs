@@ -443,6 +443,23 @@ pub(crate) mod tests {
         pub(crate) index: Vec<f64>,
     }
 
+    impl Clocked {
+        /// `p`, `omega` and `ang_accel` each perturbed by up to 10⁻¹² relative (a change at
+        /// the rounding level, like an upstream solver's), drawn from `seed` in that order.
+        pub(crate) fn perturbed(&self, seed: u64) -> (Vec<Vec<f64>>, Vec<Vec3>, Vec<Vec3>) {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+            let mut shake = |v: f64| v * (1.0 + 1e-12 * rng.random_range(-1.0..1.0));
+            let p: Vec<Vec<f64>> = self
+                .p
+                .iter()
+                .map(|r| r.iter().map(|v| shake(*v)).collect())
+                .collect();
+            let omega: Vec<Vec3> = self.omega.iter().map(|w| w.map(&mut shake)).collect();
+            let ang_accel: Vec<Vec3> = self.ang_accel.iter().map(|w| w.map(&mut shake)).collect();
+            (p, omega, ang_accel)
+        }
+    }
+
     /// A simulated MIMU4444BT-like array (8 triads in pairs at the same x, y) on its own
     /// 1-kHz clocks read every 16 ms, tumbling as hard as the recording (true gains and
     /// positions given), with the default no-timing reconstruction.
@@ -532,13 +549,7 @@ pub(crate) mod tests {
         // The beats are decisions among local maxima of the cost: a perturbation of the input
         // at the rounding level (1e-12 relative, like a change of an upstream solver's
         // rounding) must leave them where they were, to far below the resolution.
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
-        let mut shake = |v: f64| v * (1.0 + 1e-12 * rng.random_range(-1.0..1.0));
-        let p2: Vec<Vec<f64>> =
-            c.p.iter()
-                .map(|r| r.iter().map(|v| shake(*v)).collect())
-                .collect();
-        let omega2: Vec<Vec3> = c.omega.iter().map(|w| w.map(&mut shake)).collect();
+        let (p2, omega2, _) = c.perturbed(seed);
         let fit2 = estimate_clocks_ls(&c.model, &p2, &omega2, &c.index, 0.016).unwrap();
         for (k, (a, b)) in fit.clocks.iter().zip(&fit2.clocks).enumerate() {
             assert!(

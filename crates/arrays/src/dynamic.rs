@@ -205,7 +205,24 @@ fn full_len(units: usize) -> usize {
     6 * units + 4
 }
 
-impl Problem<'_> {
+impl<'a> Problem<'a> {
+    /// The problem of layout `a` (its sensors' positions as the base the shifts move).
+    fn new(
+        model: &'a ArrayModel,
+        a: &ArrayLayout,
+        p: &'a [Vec<f64>],
+        reference: &'a [Vec3],
+        offsets: Option<&'a [Vec<f64>]>,
+    ) -> Self {
+        Problem {
+            model,
+            base: a.layout.sensors().iter().map(|s| s.position()).collect(),
+            p,
+            reference,
+            offsets,
+        }
+    }
+
     fn without_offsets(&self) -> Self {
         Problem {
             model: self.model,
@@ -533,13 +550,7 @@ pub fn fit_dynamic(
             p.len()
         )));
     }
-    let prob = Problem {
-        model: &model,
-        base: a.layout.sensors().iter().map(|s| s.position()).collect(),
-        p,
-        reference,
-        offsets,
-    };
+    let prob = Problem::new(&model, a, p, reference, offsets);
     // Map from the reduced parameters to [Δr (3U), φ, τ, θ_u (3U)]: positions and unit
     // rotations each on the zero-sum basis (the gauges).
     let zb = zero_sum_basis(units);
@@ -728,13 +739,7 @@ mod tests {
         for clocks in [false, true] {
             let (_, a, p, reference, offsets) = sim::dynamic_problem(3, 20, clocks);
             let model = ArrayModel::new(&a, None).unwrap();
-            let prob = Problem {
-                model: &model,
-                base: a.layout.sensors().iter().map(|s| s.position()).collect(),
-                p: &p,
-                reference: &reference,
-                offsets: offsets.as_deref(),
-            };
+            let prob = Problem::new(&model, &a, &p, &reference, offsets.as_deref());
             let units = model.units;
             let st = State {
                 shift: (0..units)
@@ -794,13 +799,7 @@ mod tests {
         for clocks in [false, true] {
             let (_, a, p, reference, offsets) = sim::dynamic_problem(5, 20, clocks);
             let model = ArrayModel::new(&a, None).unwrap();
-            let prob = Problem {
-                model: &model,
-                base: a.layout.sensors().iter().map(|s| s.position()).collect(),
-                p: &p,
-                reference: &reference,
-                offsets: offsets.as_deref(),
-            };
+            let prob = Problem::new(&model, &a, &p, &reference, offsets.as_deref());
             let units = model.units;
             let st = State {
                 shift: (0..units)

@@ -786,20 +786,24 @@ pub fn estimate_clocks(
     order.sort_by(|&a, &b| excitation[b].total_cmp(&excitation[a]));
     let mut pick: Vec<usize> = order.into_iter().take(SCORE_SAMPLES).collect();
     pick.sort_unstable();
-    let cost_of = |sign: f64, period: f64, second: bool| -> f64 {
-        let mut track = base_track.clone();
-        track
-            .phase
-            .iter_mut()
-            .for_each(|ph| ph.iter_mut().for_each(|v| *v *= sign));
-        let clocks: Vec<ClockModel> = beats
+    // The clocks of the fitted beats with the global sign and a period (phases from a track).
+    let clocks_at = |sign: f64, period: f64| -> Vec<ClockModel> {
+        beats
             .iter()
             .map(|&beat| ClockModel {
                 period,
                 beat: sign * beat,
                 phase: 0.0,
             })
-            .collect();
+            .collect()
+    };
+    let cost_of = |sign: f64, period: f64, second: bool| -> f64 {
+        let mut track = base_track.clone();
+        track
+            .phase
+            .iter_mut()
+            .for_each(|ph| ph.iter_mut().for_each(|v| *v *= sign));
+        let clocks = clocks_at(sign, period);
         fixed_cost(
             model, p, omega, ang_accel, index, &pick, &clocks, &track, second,
         )
@@ -887,14 +891,7 @@ pub fn estimate_clocks(
     // The margins of the decisions: each unit's beat against its runner-up maximum, the sign
     // against the other sign (per-sample costs at the chosen period).
     let per_sample = |sign: f64, period: f64| -> Vec<f64> {
-        let clocks: Vec<ClockModel> = beats
-            .iter()
-            .map(|&beat| ClockModel {
-                period,
-                beat: sign * beat,
-                phase: 0.0,
-            })
-            .collect();
+        let clocks = clocks_at(sign, period);
         pick.iter()
             .map(|&i| {
                 let d = offsets_at(&clocks, |u, n| sign * base_track.phase(u, n), index[i]);
@@ -1592,14 +1589,7 @@ mod tests {
             false,
         )
         .unwrap();
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
-        let mut shake = |v: f64| v * (1.0 + 1e-12 * rng.random_range(-1.0..1.0));
-        let p2: Vec<Vec<f64>> =
-            c.p.iter()
-                .map(|r| r.iter().map(|v| shake(*v)).collect())
-                .collect();
-        let o2: Vec<Vec3> = c.omega.iter().map(|w| w.map(&mut shake)).collect();
-        let a2: Vec<Vec3> = c.ang_accel.iter().map(|w| w.map(&mut shake)).collect();
+        let (p2, o2, a2) = c.perturbed(seed);
         let fit2 = estimate_clocks(&c.model, &p2, &o2, &a2, &c.index, 1e-3, false).unwrap();
         let (m1, m2) = (fit.margin.clone().unwrap(), fit2.margin.clone().unwrap());
         let res = 0.25 / c.index[c.index.len() - 1];
