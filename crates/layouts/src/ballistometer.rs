@@ -152,13 +152,14 @@ impl RateBranches {
     }
 }
 
-/// One pair of parallel sensors (the paper's 2–6 along `x`, 1–5 along `y`, 3–4 along `z`):
-/// half their sum is the field at the midpoint, their difference the field's change along `d`.
+/// The three pairs of parallel sensors in axis order, as slots `(a, b)` (0-based paper
+/// numbers): 2–6 along `x`, 1–5 along `y`, 3–4 along `z`. Half their sum is the field at the
+/// midpoint, their difference the field's change along `d = r_a − r_b`.
+const PAIRS: [(usize, usize); 3] = [(1, 5), (0, 4), (2, 3)];
+
+/// One pair of [`PAIRS`]: its separation and midpoint.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Pair {
-    a: usize,
-    b: usize,
-    axis: usize,
     d: Vec3,
     mid: Vec3,
 }
@@ -310,18 +311,13 @@ impl BallistometerGeometry {
 
     fn from_parts(rb: f64, ab: f64, map: SlotMap, n: usize) -> Self {
         let slots = ballistometer_slots(rb, ab);
-        let pair = |a: usize, b: usize, axis: usize| Pair {
-            a,
-            b,
-            axis,
+        let pairs = PAIRS.map(|(a, b)| Pair {
             d: slots[a].0 - slots[b].0,
             mid: (slots[a].0 + slots[b].0) * 0.5,
-        };
-        let pairs = [pair(1, 5, 0), pair(0, 4, 1), pair(2, 3, 2)];
+        });
         let e = [Vec3::x(), Vec3::y(), Vec3::z()];
-        let rows: Vec<_> = pairs
-            .iter()
-            .map(|p| p.d.cross(&e[p.axis]).transpose())
+        let rows: Vec<_> = (0..3)
+            .map(|k| pairs[k].d.cross(&e[k]).transpose())
             .collect();
         let diff = Mat3::from_rows(&rows);
         // The rows are ab·(−1,−1,0)-type patterns; det = −2ab³ ≠ 0 for ab ≠ 0.
@@ -352,28 +348,47 @@ impl BallistometerGeometry {
     pub fn ang_accel(&self, p: &[f64; 9], omega: &Vec3) -> Vec3 {
         // Ω × (Ω × d) = Ω (Ω·d) − d |Ω|²: only the pair's axis component is needed.
         let w2 = omega.norm_squared();
-        let rhs = Vec3::from_fn(|k, _| {
-            let q = &self.pairs[k];
-            let i = q.axis;
-            -(p[q.a] - p[q.b]) - (omega[i] * omega.dot(&q.d) - q.d[i] * w2)
-        });
-        self.diff_inv * rhs
+        let mut rhs = [0.0; 3];
+        for (k, ((a, b), q)) in PAIRS.into_iter().zip(&self.pairs).enumerate() {
+            rhs[k] = -(p[a] - p[b]) - (omega[k] * omega.dot(&q.d) - q.d[k] * w2);
+        }
+        self.diff_inv * Vec3::from(rhs)
+    }
+
+    /// `Ω̇` of the two candidates `v + u` and `v − u` at once (the other two, their negatives,
+    /// share them: [`Self::ang_accel`] is even in `Ω`). With `Ω = v ± u` the pair's product
+    /// `Ω_k (Ω·d) − d_k |Ω|²` splits into an even part `v_k (v·d) + u_k (u·d) − d_k (|v|² + |u|²)`
+    /// and an odd part `v_k (u·d) + u_k (v·d) − 2 d_k (v·u)`, so `Ω̇± = D⁻¹(lin − even) ∓ D⁻¹ odd`:
+    /// the same algebra as two calls, its products formed once.
+    fn ang_accel_pm(&self, p: &[f64; 9], v: &Vec3, u: &Vec3) -> (Vec3, Vec3) {
+        let (vv, uu, vu) = (v.norm_squared(), u.norm_squared(), v.dot(u));
+        let mut even = [0.0; 3];
+        let mut odd = [0.0; 3];
+        for (k, ((a, b), q)) in PAIRS.into_iter().zip(&self.pairs).enumerate() {
+            let (vd, ud, dk) = (v.dot(&q.d), u.dot(&q.d), q.d[k]);
+            even[k] = -(p[a] - p[b]) - (v[k] * vd + u[k] * ud - dk * (vv + uu));
+            odd[k] = v[k] * ud + u[k] * vd - 2.0 * dk * vu;
+        }
+        let (e, o) = (
+            self.diff_inv * Vec3::from(even),
+            self.diff_inv * Vec3::from(odd),
+        );
+        (e - o, e + o)
     }
 
     /// `σ_L` given `Ω̇` and `Ω`: `σ_k = −(p_a + p_b)/2 − e_k·(Ω̇ × m + Ω × (Ω × m))` with `m`
     /// the pair's midpoint.
     pub fn accel(&self, p: &[f64; 9], ang_accel: &Vec3, omega: &Vec3) -> Vec3 {
         let w2 = omega.norm_squared();
-        Vec3::from_fn(|k, _| {
-            // The pairs are built in axis order (`new`).
-            let q = &self.pairs[k];
-            debug_assert_eq!(q.axis, k);
+        let mut out = [0.0; 3];
+        for (k, ((a, b), q)) in PAIRS.into_iter().zip(&self.pairs).enumerate() {
             // Component k of Ω̇ × m + Ω × (Ω × m), with Ω × (Ω × m) = Ω (Ω·m) − m |Ω|².
             let (i, j) = ((k + 1) % 3, (k + 2) % 3);
             let cross = ang_accel[i] * q.mid[j] - ang_accel[j] * q.mid[i];
             let f = cross + (omega[k] * omega.dot(&q.mid) - q.mid[k] * w2);
-            -(p[q.a] + p[q.b]) * 0.5 - f
-        })
+            out[k] = -(p[a] + p[b]) * 0.5 - f;
+        }
+        Vec3::from(out)
     }
 }
 
@@ -419,32 +434,49 @@ impl Solver for BallistometerSolver {
         let g = &self.geometry;
         let p = g.ideal_readings(y)?;
         let branches = RateBranches::solve(&eq24(&p, g.rb, g.ab));
-        let cands = branches.candidates();
-        // Ω̇ is even in Ω (its Ω-terms are products): ±Ω share it, so two solves serve the
-        // four candidates `[v + w, v − w, −(v − w), −(v + w)]`.
-        let (a_plus, a_minus) = (g.ang_accel(&p, &cands[0]), g.ang_accel(&p, &cands[1]));
-        let with_accel = [
-            (cands[0], a_plus),
-            (cands[1], a_minus),
-            (cands[2], a_minus),
-            (cands[3], a_plus),
-        ];
-        // Squared distances: the same order as the distances, without the roots.
-        let target = |(w, a): &(Vec3, Vec3)| -> f64 {
-            match (self.previous, dt) {
-                (Some((_, w0, a0)), Some(dt)) => (w - (w0 + (a0 + a) * (dt / 2.0))).norm_squared(),
-                _ => self.initial_rate.map_or(0.0, |w0| (w - w0).norm_squared()),
+        // The candidates `[v + u, v − u, −(v − u), −(v + u)]` (`u = w n`, the order of
+        // `RateBranches::candidates`). `Ω̇` is even in `Ω` (its Ω-terms are products): ±Ω
+        // share it, so one paired solve serves the four.
+        let (v, u) = (branches.in_plane, N * branches.normal);
+        let (plus, minus) = (v + u, v - u);
+        let (a_plus, a_minus) = g.ang_accel_pm(&p, &v, &u);
+        // Squared distances (the same order as the distances, without the roots) to the
+        // trapezoidal prediction `Ω₀ + (Ω̇₀ + Ω̇_k) dt/2`, or to the initial rate: with
+        // `g = Ω₀ + Ω̇₀ dt/2 + Ω̇_k dt/2`, candidate `±c` is `|c ∓ g|²` away.
+        let distances = match (self.previous, dt) {
+            (Some((_, w0, a0)), Some(dt)) => {
+                let h = dt / 2.0;
+                let (gp, gm) = (w0 + (a0 + a_plus) * h, w0 + (a0 + a_minus) * h);
+                [
+                    (plus - gp).norm_squared(),
+                    (minus - gm).norm_squared(),
+                    (-minus - gm).norm_squared(),
+                    (-plus - gp).norm_squared(),
+                ]
             }
+            _ => match self.initial_rate {
+                Some(w0) => [
+                    (plus - w0).norm_squared(),
+                    (minus - w0).norm_squared(),
+                    (-minus - w0).norm_squared(),
+                    (-plus - w0).norm_squared(),
+                ],
+                None => [0.0; 4],
+            },
         };
         // The first candidate wins ties, which makes the no-initial-rate rule the principal one.
-        let distances = with_accel.map(|c| target(&c));
         let mut best = 0;
         for k in 1..4 {
             if distances[k] < distances[best] {
                 best = k;
             }
         }
-        let (omega, ang_accel) = with_accel[best];
+        let (omega, ang_accel) = match best {
+            0 => (plus, a_plus),
+            1 => (minus, a_minus),
+            2 => (-minus, a_minus),
+            _ => (-plus, a_plus),
+        };
         let accel = g.accel(&p, &ang_accel, &omega);
         self.previous = Some((t, omega, ang_accel));
         Ok(Estimate {
@@ -452,5 +484,46 @@ impl Solver for BallistometerSolver {
             branches: branches.count(),
             separation: branches.separation(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A small xorshift generator of numbers in [−1, 1) (deterministic, no dependency).
+    fn numbers(seed: u64) -> impl FnMut() -> f64 {
+        let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        }
+    }
+
+    /// The paired solve of the step against two plain solves of `ang_accel`, on random
+    /// geometries, readings and candidates. The two routes group the same products
+    /// differently, so they agree to rounding of the largest term: `|p|` and `|Ω|²` times the
+    /// pair separation, through `D⁻¹` (norm about `1/ab`); 1e-12 of that leaves a hundred
+    /// times the rounding of the dozen operations.
+    #[test]
+    fn paired_ang_accel_matches_two_solves() {
+        let mut r = numbers(7);
+        for _ in 0..2000 {
+            let rb = 0.05 + 0.1 * r().abs();
+            let ab = rb * (0.1 + 0.8 * r().abs());
+            let layout = crate::presets::ballistometer(rb, ab).unwrap();
+            let g = BallistometerGeometry::identify(&layout).unwrap();
+            let p: [f64; 9] = std::array::from_fn(|_| 100.0 * r());
+            let v = (R1 * r() + U2 * r()) * 30.0;
+            let u = N * (30.0 * r());
+            let (a_plus, a_minus) = g.ang_accel_pm(&p, &v, &u);
+            let (b_plus, b_minus) = (g.ang_accel(&p, &(v + u)), g.ang_accel(&p, &(v - u)));
+            let w2 = (v.norm() + u.norm()).powi(2);
+            let scale = 1e-12 * (100.0 + w2 * rb) / ab;
+            assert!((a_plus - b_plus).amax() <= scale, "{a_plus} {b_plus}");
+            assert!((a_minus - b_minus).amax() <= scale, "{a_minus} {b_minus}");
+        }
     }
 }
