@@ -1,4 +1,5 @@
-//! `cargo xtask mc-array [--draws N] [--seed S] [--samples N] [--selfcal N] [--white-jerk Q]`:
+//! `cargo xtask mc-array [--draws N] [--seed S] [--samples N] [--selfcal N] [--white-jerk Q]
+//! [--unit-rotations DEG] [--fit-rotations yes|no]`:
 //! the Monte Carlo of the array's dynamic fit (`arrays::dynamic`) on simulated MIMU4444BT-like arrays (`arrays::sim`), with
 //! and without the units' clocks: per parameter group (positions, reference rotation, delay,
 //! unit rotations) the mean z², the share within 1σ and the pooled χ² per degree of freedom, the χ² of all
@@ -28,8 +29,11 @@
 //! the positions' pooled χ² and share within 1σ with the same bounds, the scale's z (mean z²
 //! bounded as a χ² of `N` degrees of freedom, and its mean within `±3.29/√N`: a bias), on the
 //! smooth tumbling motion (sums of sines) or, with `--white-jerk Q`, on the filter's own
-//! process model (white jerk of density `Q` rad²/s⁵, `sim::white_jerk`). `--draws 0` skips
-//! the dynamic fit.
+//! process model (white jerk of density `Q` rad²/s⁵, `sim::white_jerk`). With
+//! `--unit-rotations DEG` the simulated units' axes are rotated by that RMS angle (degrees,
+//! `sim::with_unit_rotations`; default 0), and `--fit-rotations yes|no` fits the unit
+//! rotations or not (default: `SelfCalOptions::default()`); when fitted, their pooled χ² and
+//! share within 1σ are bounded as the positions'. `--draws 0` skips the dynamic fit.
 
 use anyhow::{Context, Result, bail};
 use arrays::sim::{self, DYNAMIC_GROUPS, DynamicSummary, SelfCalMotion};
@@ -47,11 +51,16 @@ struct Args {
     samples: usize,
     selfcal: usize,
     motion: SelfCalMotion,
+    /// RMS angle of the simulated unit rotations, rad.
+    unit_rotations: f64,
+    fit_rotations: bool,
 }
 
 fn parse(args: &[String]) -> Result<Args> {
     let (mut draws, mut seed, mut samples, mut selfcal) = (200usize, 1u64, 400usize, 0usize);
     let mut motion = SelfCalMotion::Tumbling;
+    let mut unit_rotations = 0.0;
+    let mut fit_rotations = arrays::selfcal::SelfCalOptions::default().fit_unit_rotations;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         let v = it.next().with_context(|| format!("{a} needs a value"))?;
@@ -67,9 +76,23 @@ fn parse(args: &[String]) -> Result<Args> {
                 }
                 motion = SelfCalMotion::WhiteJerk(q);
             }
+            "--unit-rotations" => {
+                let d: f64 = v.parse().context("--unit-rotations")?;
+                if !(d.is_finite() && (0.0..=10.0).contains(&d)) {
+                    bail!("--unit-rotations needs an RMS angle in degrees, 0 to 10");
+                }
+                unit_rotations = d.to_radians();
+            }
+            "--fit-rotations" => {
+                fit_rotations = match v.as_str() {
+                    "yes" => true,
+                    "no" => false,
+                    _ => bail!("--fit-rotations needs yes or no"),
+                }
+            }
             other => bail!(
                 "unknown argument {other} (use --draws, --seed, --samples, --selfcal, \
-                 --white-jerk)"
+                 --white-jerk, --unit-rotations, --fit-rotations)"
             ),
         }
     }
@@ -85,6 +108,8 @@ fn parse(args: &[String]) -> Result<Args> {
         samples,
         selfcal,
         motion,
+        unit_rotations,
+        fit_rotations,
     })
 }
 
@@ -184,6 +209,8 @@ pub fn run(args: &[String]) -> Result<()> {
         samples,
         selfcal,
         motion,
+        unit_rotations,
+        fit_rotations,
     } = parse(args)?;
     println!(
         "# Monte Carlo of the dynamic fit (arrays::dynamic) on simulated MIMU4444BT-like arrays"
@@ -196,7 +223,13 @@ pub fn run(args: &[String]) -> Result<()> {
         }
     }
     if selfcal > 0 {
-        bad.extend(self_calibration(seed, selfcal, motion));
+        bad.extend(self_calibration(
+            seed,
+            selfcal,
+            motion,
+            unit_rotations,
+            fit_rotations,
+        ));
     }
     if bad.is_empty() {
         println!("\nAll statistics within their bounds.");
@@ -209,55 +242,119 @@ pub fn run(args: &[String]) -> Result<()> {
     }
 }
 
+/// Pooled χ² and z's of one parameter group of the self-calibration's Monte Carlo.
+#[derive(Default)]
+struct Pool {
+    chi2: f64,
+    nu: usize,
+    z2: f64,
+    within: usize,
+    nz: usize,
+}
+
+impl Pool {
+    fn add(&mut self, chi2: (f64, usize), z: &[f64]) {
+        self.chi2 += chi2.0;
+        self.nu += chi2.1;
+        for v in z {
+            self.z2 += v * v;
+            self.within += usize::from(v.abs() <= 1.0);
+            self.nz += 1;
+        }
+    }
+
+    /// Prints the group's row and returns its failed checks.
+    fn report(&self, name: &str, counted: usize) -> Vec<String> {
+        let r = self.chi2 / self.nu.max(1) as f64;
+        let (lo, hi) = chi2_bounds(self.nu);
+        let share = self.within as f64 / self.nz.max(1) as f64;
+        let half =
+            2.0 * 0.242 * TOL / 2.0 + Z * (WITHIN * (1.0 - WITHIN) / counted.max(1) as f64).sqrt();
+        println!(
+            "| {name} | {:.3} | {:.1} % ({:.1}–{:.1} %) | {r:.3} | {} | {lo:.3}–{hi:.3} |",
+            self.z2 / self.nz.max(1) as f64,
+            100.0 * share,
+            100.0 * (WITHIN - half),
+            100.0 * (WITHIN + half),
+            self.nu
+        );
+        let mut bad = Vec::new();
+        if !(lo..=hi).contains(&r) {
+            bad.push(format!(
+                "self-calibration {name}: χ²/ν {r:.3} outside [{lo:.3}, {hi:.3}]"
+            ));
+        }
+        if (share - WITHIN).abs() > half {
+            bad.push(format!(
+                "self-calibration {name}: {:.1} % within 1σ",
+                100.0 * share
+            ));
+        }
+        bad
+    }
+}
+
 /// The self-calibration's Monte Carlo (`arrays::selfcal`, `sim::selfcal_draw`: no clocks, 500
-/// samples at 200 Hz): the pooled χ² of the 21 gauge-free position errors per draw with the
-/// reported covariance, bounded as the dynamic fit's; the share within 1σ; the scale's z.
-fn self_calibration(seed: u64, draws: usize, motion: SelfCalMotion) -> Vec<String> {
+/// samples at 200 Hz, the units' axes rotated by `unit_rotations` RMS, rad): the pooled χ² of
+/// the 21 gauge-free position errors per draw with the reported covariance (and of the 21
+/// unit rotations', when `fit_rotations`), bounded as the dynamic fit's; the share within
+/// 1σ; the scale's z.
+fn self_calibration(
+    seed: u64,
+    draws: usize,
+    motion: SelfCalMotion,
+    unit_rotations: f64,
+    fit_rotations: bool,
+) -> Vec<String> {
     let mut bad = Vec::new();
-    let (mut chi2, mut nu, mut z2, mut within, mut nz) = (0.0, 0usize, 0.0, 0usize, 0usize);
+    let (mut positions, mut rotations) = (Pool::default(), Pool::default());
     let (mut scale1, mut scale2, mut lam, mut counted) = (0.0, 0.0, 0.0, 0usize);
+    let (mut pos_sd, mut rot_sd) = (0.0, 0.0);
     for d in 0..draws as u64 {
         let s = seed.wrapping_add(d);
-        match sim::selfcal_draw(s, 500, 0.005, false, motion) {
+        match sim::selfcal_draw(s, 500, 0.005, false, motion, unit_rotations, fit_rotations) {
             Ok(x) => {
-                chi2 += x.chi2.0;
-                nu += x.chi2.1;
-                for v in &x.z {
-                    z2 += v * v;
-                    within += usize::from(v.abs() <= 1.0);
-                    nz += 1;
-                }
+                positions.add(x.chi2, &x.z);
+                rotations.add(x.rotation_chi2, &x.rotation_z);
                 scale1 += x.scale_z;
                 scale2 += x.scale_z * x.scale_z;
                 lam += x.variance_factor;
+                pos_sd += x.position_sigma * x.position_sigma;
+                rot_sd += x.rotation_sigma * x.rotation_sigma;
                 counted += 1;
                 eprintln!(
-                    "self-calibration seed {s}: χ² {:.1} ({}), scale z {:+.2}, variance factor \
-                     {:.3}",
-                    x.chi2.0, x.chi2.1, x.scale_z, x.variance_factor
+                    "self-calibration seed {s}: χ² {:.1} ({}), rotations χ² {:.1} ({}), scale z \
+                     {:+.2}, variance factor {:.3}, 1-σ RMS {:.2} µm, {:.4}°",
+                    x.chi2.0,
+                    x.chi2.1,
+                    x.rotation_chi2.0,
+                    x.rotation_chi2.1,
+                    x.scale_z,
+                    x.variance_factor,
+                    1e6 * x.position_sigma,
+                    x.rotation_sigma.to_degrees()
                 );
             }
             Err(e) => bad.push(format!("self-calibration seed {s} refused: {e}")),
         }
     }
-    let r = chi2 / nu.max(1) as f64;
-    let (lo, hi) = chi2_bounds(nu);
-    let share = within as f64 / nz.max(1) as f64;
-    let half =
-        2.0 * 0.242 * TOL / 2.0 + Z * (WITHIN * (1.0 - WITHIN) / counted.max(1) as f64).sqrt();
     println!(
         "\n## Self-calibration without a reference (arrays::selfcal): {counted} of {draws} draws \
-         from seed {seed}, 500 samples at 200 Hz, no clocks, motion {motion:?}\n"
+         from seed {seed}, 500 samples at 200 Hz, no clocks, motion {motion:?}, unit rotations \
+         {:.2}° RMS, {}\n",
+        unit_rotations.to_degrees(),
+        if fit_rotations {
+            "fitted"
+        } else {
+            "not fitted"
+        }
     );
     println!("| group | mean z² | within 1σ (bound) | χ²/ν | ν | bound of χ²/ν |");
     println!("|---|---|---|---|---|---|");
-    println!(
-        "| positions | {:.3} | {:.1} % ({:.1}–{:.1} %) | {r:.3} | {nu} | {lo:.3}–{hi:.3} |",
-        z2 / nz.max(1) as f64,
-        100.0 * share,
-        100.0 * (WITHIN - half),
-        100.0 * (WITHIN + half)
-    );
+    bad.extend(positions.report("positions", counted));
+    if fit_rotations {
+        bad.extend(rotations.report("unit rotations", counted));
+    }
     let s2 = scale2 / counted.max(1) as f64;
     let (slo, shi) = chi2_bounds(counted);
     println!("| scale (one per draw) | {s2:.3} | | {s2:.3} | {counted} | {slo:.3}–{shi:.3} |");
@@ -266,23 +363,15 @@ fn self_calibration(seed: u64, draws: usize, motion: SelfCalMotion) -> Vec<Strin
     let s1_bound = Z / (counted.max(1) as f64).sqrt();
     println!(
         "\nMean z of the scale {s1:+.3} (bound ±{s1_bound:.3}); mean variance factor {:.3} (1 \
-         when the weights are the noise and the model fits).",
-        lam / counted.max(1) as f64
+         when the weights are the noise and the model fits); reported 1-σ, RMS over the draws \
+         and components: positions {:.2} µm, unit rotations {:.4}°.",
+        lam / counted.max(1) as f64,
+        1e6 * (pos_sd / counted.max(1) as f64).sqrt(),
+        (rot_sd / counted.max(1) as f64).sqrt().to_degrees()
     );
     if s1.abs() > s1_bound {
         bad.push(format!(
             "self-calibration: the scale's mean z {s1:+.3} beyond ±{s1_bound:.3} (a bias)"
-        ));
-    }
-    if !(lo..=hi).contains(&r) {
-        bad.push(format!(
-            "self-calibration: χ²/ν {r:.3} outside [{lo:.3}, {hi:.3}]"
-        ));
-    }
-    if (share - WITHIN).abs() > half {
-        bad.push(format!(
-            "self-calibration: {:.1} % within 1σ",
-            100.0 * share
         ));
     }
     if !(slo..=shi).contains(&s2) {

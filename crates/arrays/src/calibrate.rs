@@ -240,12 +240,33 @@ pub fn calibrate_array(
             .0
         }
         None if opts.self_calibrate => {
+            let mut selfcal_options = opts.selfcal_options;
+            if selfcal_options.fit_unit_rotations
+                && let Some(name) = crate::dynamic::unit_without_rotation(a)
+            {
+                notes.push(format!(
+                    "no unit rotations in the self-calibration: unit '{name}' has no two axes \
+                     0.1 rad apart"
+                ));
+                selfcal_options.fit_unit_rotations = false;
+            }
             let (lay, fit) =
-                self_calibration(&layout, &t[..end], &rows[..end], &iv, &opts.selfcal_options)?;
+                self_calibration(&layout, &t[..end], &rows[..end], &iv, &selfcal_options)?;
+            let rms = |v: &[Vec3]| {
+                (v.iter().map(Vec3::norm_squared).sum::<f64>() / v.len().max(1) as f64).sqrt()
+            };
             notes.push(format!(
-                "self-calibration of the positions on {} moving samples (no reference): \
+                "self-calibration of the positions{} on {} moving samples (no reference): \
                  −log L per sample {:.2} → {:.2}, scale {:.4} ± {:.4}, jerk density {:.3e} \
                  rad²/s⁵, variance factor {:.2}",
+                if selfcal_options.fit_unit_rotations {
+                    format!(
+                        " and unit rotations (RMS {:.3}°)",
+                        rms(&fit.unit_rotation).to_degrees()
+                    )
+                } else {
+                    String::new()
+                },
                 fit.samples,
                 fit.cost.0,
                 fit.cost.1,
@@ -255,6 +276,14 @@ pub fn calibrate_array(
                 fit.variance_factor
             ));
             push_positions(&mut params, &lay, &fit.shift, &fit.shift_sigma);
+            if selfcal_options.fit_unit_rotations {
+                push_rotations(
+                    &mut params,
+                    &lay,
+                    &fit.unit_rotation,
+                    &fit.unit_rotation_sigma,
+                );
+            }
             layout = lay.clone();
             selfcal = Some(fit);
             lay
@@ -429,7 +458,12 @@ pub fn calibrate_array(
         }
         push_positions(&mut params, &layout, &fit.shift, &fit.shift_sigma);
         if dynamic_options.fit_unit_rotations {
-            push_rotations(&mut params, &layout, &fit);
+            push_rotations(
+                &mut params,
+                &layout,
+                &fit.unit_rotation,
+                &fit.unit_rotation_sigma,
+            );
         }
         for (c, axis) in ["rotation_x", "rotation_y", "rotation_z"]
             .iter()
@@ -544,9 +578,8 @@ fn push_positions(params: &mut Vec<Param>, a: &ArrayLayout, shift: &[Vec3], sigm
 }
 
 /// The unit rotation vectors per unit with their 1-σ as parameters.
-fn push_rotations(params: &mut Vec<Param>, a: &ArrayLayout, fit: &DynamicFit) {
+fn push_rotations(params: &mut Vec<Param>, a: &ArrayLayout, value: &[Vec3], sigma: &[Vec3]) {
     let names = ["rotation_x", "rotation_y", "rotation_z"];
-    let (value, sigma) = (&fit.unit_rotation, &fit.unit_rotation_sigma);
     push_unit_vectors(params, a, names, value, sigma, "rad");
 }
 

@@ -166,7 +166,7 @@ struct State {
 /// `a = (1 − cos t)/t²`, `b = (t − sin t)/t³`, `t = |θ|` (their Taylor series below 10⁻⁴,
 /// where the closed forms lose digits: the series' first omitted terms are `t⁴/720` and
 /// `t⁴/5040`, below 10⁻¹⁸ there).
-fn left_jacobian(theta: &Vec3) -> Mat3 {
+pub(crate) fn left_jacobian(theta: &Vec3) -> Mat3 {
     let t2 = theta.norm_squared();
     let t = t2.sqrt();
     let (a, b) = if t < 1e-4 {
@@ -178,7 +178,7 @@ fn left_jacobian(theta: &Vec3) -> Mat3 {
     Mat3::identity() + k * a + k * k * b
 }
 
-fn exp_so3(theta: &Vec3) -> Mat3 {
+pub(crate) fn exp_so3(theta: &Vec3) -> Mat3 {
     *nalgebra::Rotation3::from_scaled_axis(*theta).matrix()
 }
 

@@ -29,8 +29,77 @@
 //! `x = (Ω, Ω̇)` follows the white-jerk process of `recon::kalman`:
 //! `x_{n+1} = F x_n + w_n`, `F = [[I, Δt I], [0, I]]`, `Q = q [[Δt³/3, Δt²/2], [Δt²/2, Δt]] ⊗ I₃`.
 //!
+//! # Unit rotations
+//! With [`SelfCalOptions::fit_unit_rotations`] axis `j` of unit `u` reads along
+//! `s_j = exp([θ_u]×) s⁰_j` (`s⁰_j` the static fit's direction), as in module `dynamic`.
+//! Then everything made of the directions moves with `θ`: `G` and `A` (`M_j` is bilinear in
+//! `r_j` and `s_j`), and the projection itself, which must annihilate `diag(w) S(θ)` for
+//! `σ_L` to drop out.
+//!
+//! **Gauges.** A rotation `Q` of every unit's axes and position (`s_j → Qs_j`, `r_j → Qr_j`)
+//! with the body frame (`σ_L → Qσ_L`, `Ω → QΩ`, `Ω̇ → QΩ̇`) leaves every output unchanged:
+//! `(Qs)·(Qσ_L) = s·σ_L`, `(Qr × Qs)·(QΩ̇) = (r × s)·Ω̇`, `M(Qr, Qs) = Q M(r, s) Qᵀ`. It
+//! leaves the likelihood unchanged too: `S → SQᵀ` has the same column space, so `Z`, `z_n`
+//! and `det(SᵀW²S)` are unchanged; `G_ℓ → QG_ℓ`, `A_ℓ → QA_ℓQᵀ` is the same model in the
+//! turned state, and the white-jerk process (`F`, `Q ⊗ I₃`) is isotropic, so the turned
+//! trajectory is as likely. With a reference the reference's rotation absorbs `Q` (module
+//! `dynamic`); here the state does. To first order (`Q = I + [q]×`) the direction
+//! `dθ_u = J_l(θ_u)⁻¹ q`, `dΔr_u = q × r_u` (`J_l` the left Jacobian of SO(3), module
+//! `dynamic`) is a null direction of the cost for every `q`: three, on top of the three
+//! translations. The filter's start state `x₀` does not turn with the frame, which breaks
+//! the invariance only at the weight of the diffuse prior (test
+//! `the_gauges_are_null_directions_of_the_cost_and_the_information`: 6·10⁻⁶ of a unit of
+//! log-likelihood at 0.01 rad, against 0.17–6.5 for a tenth of that angle off the gauge).
+//! So what is observable is the units' axes relative to one another and the positions
+//! relative to the axes; not observable is a common rotation of the axes, which is the
+//! opposite rotation of the positions about the centroid (`Δr_u → Δr_u − q × ρ_u`; the
+//! translation `q × r̄` is the other gauge) with the body frame turned. Without the unit
+//! rotations that rotation of the positions is among the `3(U − 1)` fitted shifts; with them
+//! one of the two must be held. **The gauge** is `Σ_u θ_u = 0` (the rotations on the
+//! zero-sum basis, like the positions): it is transversal to the null directions (their
+//! `θ`-part sums to `U q (1 + O(θ))`), and it keeps the static fit's frame to first order
+//! (module `dynamic`'s argument: the static fit's Procrustes gauge `Σ_j g_j × s⁰_j = 0` moves
+//! by `−Σ_u K_u θ_u`, `K_u ≈ 2I` for near-orthonormal triads), so that the positions stay
+//! comparable with those of the fit without rotations and of the dynamic fit, whose rotations
+//! have the same gauge. The other choice, no rotation of the positions about the centroid
+//! (`Σ_u ρ_u × Δr_u = 0`), would tie the frame to the positions and change the meaning of
+//! the static fit's directions. The held scale (`Σ ρ_u·Δr_u = 0`) does not meet the gauge
+//! (`ρ_u·(q × ρ_u) = 0`). No other null direction on the MIMU4444BT geometry: the
+//! gauge-reduced Fisher information has full rank on the simulated draws, and the Monte
+//! Carlo recovers all 42 coordinates within their reported covariance.
+//!
+//! **The projection and the volume of `σ_L`.** `z_n = Z(θ)ᵀ diag(w) p_n` depends on `θ`, so
+//! the filter's likelihood of `z` is the density of a different statistic at every `θ` and
+//! cannot by itself be compared across `θ`. The likelihood of the data `p_n` with `σ_L`
+//! integrated out (flat; the restricted likelihood) can: with `B = diag(w) S` (`N × 3`),
+//! `y = diag(w) p_n − f_n` (`f_n` the rotational terms) and `Z` any orthonormal basis of the
+//! left null space of `B`, `‖y − Bσ‖² = ‖Zᵀy‖² + (σ − σ̂)ᵀBᵀB(σ − σ̂)`, so
+//!
+//! ```text
+//! ∫ (2πλ)^{−N/2} exp(−‖y − Bσ‖²/(2λ)) dσ = (2πλ)^{−m/2} exp(−‖Zᵀy‖²/(2λ)) · det(BᵀB)^{−1/2},
+//! −log L(β) = −log L_z(β) + ½ n log det(Sᵀ W² S)(θ),
+//! ```
+//!
+//! `n` the samples counted. The first factor is the filter's (`Zᵀy` is the projected model);
+//! the second must be included: it is what makes the sum a density of the same data at every
+//! `θ`. Without the rotations it is a constant (left out); with them it is included relative
+//! to the static directions (zero at `θ = 0`). It is small on near-orthonormal triads:
+//! `SᵀW²S = Σ_u R_u C_u R_uᵀ` with `C_u = Σ_{j∈u} w_j² s⁰_j s⁰_jᵀ`, independent of the `R_u`
+//! when every `C_u ∝ I`; its derivative `½ n tr((SᵀW²S)⁻¹ [[q]×, C_u])` is of the order of
+//! the product of the two anisotropies (the 0.5 % gain errors). Its curvature is `O(n)` per
+//! rad², against the information `O(n |σ_L|²/σ²)` (≈ 10⁵ n per rad² at 0.03 m/s² of noise),
+//! so it is left out of the scoring matrix (the Fisher information of the innovations), not
+//! out of the cost or the gradient. `L_z` is the same for every orthonormal `Z` (a rotation
+//! `O` within the null space maps `z → Oᵀz`, `G, A` alike, and the noise `λI` to itself), but
+//! the sensitivities `∂ν` compare the innovations of neighbouring `β`, so the basis must
+//! move smoothly with `θ` (an eigenvector basis of the degenerate projector can jump): the
+//! fit uses `Z(θ) = P(θ) Z₀ (Z₀ᵀ P(θ) Z₀)^{−1/2}` (`P(θ)` the projector onto the null space,
+//! `Z₀` the basis at the static directions), the orthonormal basis nearest `Z₀`, analytic in
+//! `θ` and `Z₀` at `θ = 0`.
+//!
 //! # The estimator
-//! The parameters `β = (η, log q̃)` (`η` the zero-sum coordinates of `Δr`, `q̃ = q/λ`)
+//! The parameters `β = (η, ξ, log q̃)` (`η` the zero-sum coordinates of `Δr`, `ξ` those of the
+//! unit rotations when fitted, `q̃ = q/λ`)
 //! maximise the innovation likelihood of the iterated extended Kalman filter (prediction-error
 //! method). With every covariance in units of `λ` (`P̃ = P/λ`, `S̃ = S/λ`, as
 //! `recon::kalman` does when the noise is unknown) the filter does not depend on `λ`, which
@@ -68,7 +137,7 @@
 //! noise on a fast simulated motion).
 //!
 //! # Uncertainties
-//! `Cov(β) = I_c⁻¹` at the optimum, mapped to `Δr`. The innovations are white and Gaussian only
+//! `Cov(β) = I_c⁻¹` at the optimum, mapped to `Δr` and `θ`. The innovations are white and Gaussian only
 //! when the process model holds; a smooth simulated motion is not a white-jerk process, and a
 //! real array's misfit is correlated from sample to sample, so there the 1-σ are those of the
 //! model, checked against a Monte Carlo on simulated arrays in the tests. On a smooth
@@ -86,7 +155,7 @@
 //! The model has no sampling-time offsets: `calibrate_array` self-calibrates first and then
 //! estimates the units' clocks on the self-calibrated layout (as it does on the layout of a
 //! first dynamic fit when there is a reference), so on a real array the timing misfit enters
-//! the positions. The per-triad rotations stay those of the static fit. The scale is only as
+//! the positions (and the unit rotations, when fitted). The scale is only as
 //! well determined as the motion obeys the white-jerk model at the sampling rate: at 62.5 Hz
 //! with hand motion above the Nyquist frequency it may be weak.
 
@@ -117,6 +186,11 @@ pub struct SelfCalOptions {
     /// about their centroid): then only the shape is fitted, which the per-sample model
     /// determines without the dynamics.
     pub fix_scale: bool,
+    /// Fit a small rotation `θ_u` of every unit's axes on top of the static gain rows, their
+    /// mean held at zero (the gauge; module doc). Needs every unit to have two axes at least
+    /// 0.1 rad apart (`dynamic::unit_without_rotation`). On by default (module doc: rotations
+    /// of 0.5° left out ruin the positions; fitted where there are none they cost little).
+    pub fit_unit_rotations: bool,
 }
 
 impl Default for SelfCalOptions {
@@ -128,6 +202,7 @@ impl Default for SelfCalOptions {
             burn_in: 20,
             max_samples: 4000,
             fix_scale: false,
+            fit_unit_rotations: true,
         }
     }
 }
@@ -141,6 +216,14 @@ pub struct SelfCalFit {
     pub shift_sigma: Vec<Vec3>,
     /// Covariance of `[Δr_1 … Δr_U]` (`3U` square, rank `3U − 3`: the gauge).
     pub covariance: DMatrix<f64>,
+    /// Rotation vector `θ_u` of each unit's axes, rad: its directions are `exp([θ_u]×) s_j`
+    /// (`s_j` the static fit's); their mean is zero (the gauge). Zero when not fitted.
+    pub unit_rotation: Vec<Vec3>,
+    /// 1-σ of each component of [`SelfCalFit::unit_rotation`], rad (zero when not fitted).
+    pub unit_rotation_sigma: Vec<Vec3>,
+    /// Covariance of `[Δr_1 … Δr_U, θ_1 … θ_U]` (`6U` square; rank `6U − 6` with the unit
+    /// rotations fitted, `3U − 3` without: the gauges, and one fewer with the scale held).
+    pub joint_covariance: DMatrix<f64>,
     /// Fitted jerk density `q`, rad²/s⁵.
     pub jerk: f64,
     /// Fitted variance factor `λ` of the projected outputs (1 when the weights are the noise
@@ -161,8 +244,11 @@ pub struct SelfCalFit {
 
 /// The projection and the geometry (fixed across `β`).
 struct Geometry {
-    /// `Zᵀ diag(w)`, `m × N`.
+    /// `Z₀ᵀ diag(w)`, `m × N`, at the static directions.
     zw: DMatrix<f64>,
+    /// `Z₀`, `N × m`: the orthonormal basis at the static directions.
+    z0: DMatrix<f64>,
+    weight: Vec<f64>,
     dir: Vec<Vec3>,
     base: Vec<Vec3>,
     unit: Vec<usize>,
@@ -170,8 +256,13 @@ struct Geometry {
     /// Orthonormal basis of the allowed shifts `[Δr_1 … Δr_U]` (`3U × np`): zero mean per
     /// component, and no change of scale when the scale is held.
     map: DMatrix<f64>,
+    /// Orthonormal basis of the allowed unit rotations `[θ_1 … θ_U]` (`3U × nr`, zero mean
+    /// per component), `None` when they are not fitted.
+    rot_map: Option<DMatrix<f64>>,
     /// The nominal unit positions about their centroid, `3U` (the scale direction).
     rho: DVector<f64>,
+    /// `log det(SᵀW²S)` at the static directions.
+    logdet0: f64,
 }
 
 /// The model at one `β`.
@@ -180,34 +271,71 @@ struct Params {
     a: Vec<Mat3>,
     /// The jerk density relative to the variance factor, `q̃ = q/λ`.
     q: f64,
+    /// `Z(θ)ᵀ diag(w)` (`m × N`): the projection at the rotated directions.
+    zw: DMatrix<f64>,
+    /// `½ [log det(SᵀW²S)(θ) − log det(SᵀW²S)(0)]`: the per-sample volume term of `σ_L`
+    /// integrated out (module doc), relative to the static directions.
+    volume: f64,
+}
+
+/// `log det` of a symmetric positive definite matrix, by Cholesky (`None` if it is not).
+fn logdet_spd(c: DMatrix<f64>) -> Option<f64> {
+    let ch = c.cholesky()?;
+    Some(2.0 * ch.l().diagonal().iter().map(|v| v.ln()).sum::<f64>())
+}
+
+/// `diag(w) S` (`N × 3`) for directions `dir`.
+fn weighted_directions(weight: &[f64], dir: &[Vec3]) -> DMatrix<f64> {
+    DMatrix::from_fn(dir.len(), 3, |j, i| weight[j] * dir[j][i])
+}
+
+/// The zero-sum basis of `3U` coordinates (per component), `3U × 3(U − 1)`; with `free`, the
+/// identity (every coordinate, gauges included: the gauge test).
+fn unit_vector_map(units: usize, free: bool) -> DMatrix<f64> {
+    if free {
+        return DMatrix::identity(3 * units, 3 * units);
+    }
+    let zb = zero_sum_basis(units);
+    let mut map = DMatrix::zeros(3 * units, 3 * (units - 1));
+    for u in 0..units {
+        for k in 0..units - 1 {
+            for c in 0..3 {
+                map[(3 * u + c, 3 * k + c)] = zb[(u, k)];
+            }
+        }
+    }
+    map
 }
 
 impl Geometry {
-    fn new(model: &ArrayModel, base: Vec<Vec3>, fix_scale: bool) -> Result<Self, ArrayError> {
+    /// With `free`, every position and rotation coordinate is a parameter (no gauge held, no
+    /// scale held): the gauge test.
+    fn new(
+        model: &ArrayModel,
+        base: Vec<Vec3>,
+        fix_scale: bool,
+        rotations: bool,
+        free: bool,
+    ) -> Result<Self, ArrayError> {
         let n = model.dir.len();
-        let sw = DMatrix::from_fn(n, 3, |j, i| model.weight[j] * model.dir[j][i]);
+        let sw = weighted_directions(&model.weight, &model.dir);
         let sts = sw.transpose() * &sw;
-        let inv = sts.try_inverse().ok_or_else(|| {
-            ArrayError::Degenerate("the sensitive directions do not span space".into())
-        })?;
+        let logdet0 = logdet_spd(sts.clone());
+        let inv = sts.try_inverse();
+        let (Some(inv), Some(logdet0)) = (inv, logdet0) else {
+            return Err(ArrayError::Degenerate(
+                "the sensitive directions do not span space".into(),
+            ));
+        };
         let proj = DMatrix::identity(n, n) - &sw * inv * sw.transpose();
         let eig = SymmetricEigen::new(proj);
         let mut order: Vec<usize> = (0..n).collect();
         order.sort_by(|&i, &j| eig.eigenvalues[j].total_cmp(&eig.eigenvalues[i]));
         let m = n - 3;
-        let zw = DMatrix::from_fn(m, n, |l, j| {
-            eig.eigenvectors[(j, order[l])] * model.weight[j]
-        });
+        let z0 = DMatrix::from_fn(n, m, |j, l| eig.eigenvectors[(j, order[l])]);
+        let zw = DMatrix::from_fn(m, n, |l, j| z0[(j, l)] * model.weight[j]);
         let units = model.units;
-        let zb = zero_sum_basis(units);
-        let mut map = DMatrix::zeros(3 * units, 3 * (units - 1));
-        for u in 0..units {
-            for k in 0..units - 1 {
-                for c in 0..3 {
-                    map[(3 * u + c, 3 * k + c)] = zb[(u, k)];
-                }
-            }
-        }
+        let mut map = unit_vector_map(units, free);
         let mut rho = DVector::zeros(3 * units);
         for u in 0..units {
             let j = (0..model.unit.len())
@@ -223,7 +351,7 @@ impl Geometry {
                 rho[3 * u + c] -= mean;
             }
         }
-        if fix_scale {
+        if fix_scale && !free {
             // The zero-sum shifts orthogonal to ρ (ρ has zero sum, so it lies in their span).
             let r = &rho / rho.norm();
             let projected = &map - &r * (r.transpose() * &map);
@@ -236,12 +364,16 @@ impl Geometry {
         }
         Ok(Self {
             zw,
+            z0,
+            weight: model.weight.clone(),
             dir: model.dir.clone(),
             base,
             unit: model.unit.clone(),
             units,
             map,
+            rot_map: rotations.then(|| unit_vector_map(units, free)),
             rho,
+            logdet0,
         })
     }
 
@@ -254,34 +386,87 @@ impl Geometry {
         self.map.ncols()
     }
 
-    fn shifts(&self, eta: &[f64]) -> Vec<Vec3> {
-        let d = &self.map * DVector::from_column_slice(eta);
+    /// Number of rotation coordinates (`3(U − 1)`, 0 when not fitted).
+    fn nr(&self) -> usize {
+        self.rot_map.as_ref().map_or(0, DMatrix::ncols)
+    }
+
+    /// The unit vectors (`3U`) of coordinates `eta` on the basis `map`.
+    fn vectors(&self, map: &DMatrix<f64>, eta: &[f64]) -> Vec<Vec3> {
+        let d = map * DVector::from_column_slice(eta);
         (0..self.units)
             .map(|u| Vec3::new(d[3 * u], d[3 * u + 1], d[3 * u + 2]))
             .collect()
     }
 
-    fn params(&self, beta: &[f64]) -> Params {
+    fn shifts(&self, eta: &[f64]) -> Vec<Vec3> {
+        self.vectors(&self.map, eta)
+    }
+
+    /// The unit rotations of `β` (zero when not fitted).
+    fn turns(&self, beta: &[f64]) -> Vec<Vec3> {
+        let np = self.np();
+        match &self.rot_map {
+            Some(map) => self.vectors(map, &beta[np..np + self.nr()]),
+            None => vec![Vec3::zeros(); self.units],
+        }
+    }
+
+    fn params(&self, beta: &[f64]) -> Option<Params> {
         let np = self.np();
         let shift = self.shifts(&beta[..np]);
+        let turn = self.rot_map.is_some().then(|| self.turns(beta));
+        self.params_at(&shift, turn.as_deref(), beta[np + self.nr()])
+    }
+
+    /// The model at the shifts `shift`, the unit rotations `turn` (none: the static
+    /// directions, exactly) and `log q̃`. With rotations the projection is the smooth basis
+    /// `Z(θ) = P(θ) Z₀ (Z₀ᵀ P(θ) Z₀)^{−1/2}` of the left null space of `diag(w) S(θ)` (module
+    /// doc); `None` when it degenerates (`Z₀ᵀPZ₀` nearly singular: rotations of a radian).
+    fn params_at(&self, shift: &[Vec3], turn: Option<&[Vec3]>, log_q: f64) -> Option<Params> {
+        let n = self.dir.len();
+        let (dir, zw, volume) = match turn {
+            None => (self.dir.clone(), self.zw.clone(), 0.0),
+            Some(turn) => {
+                let rot: Vec<Mat3> = turn.iter().map(crate::dynamic::exp_so3).collect();
+                let dir: Vec<Vec3> = (0..n).map(|j| rot[self.unit[j]] * self.dir[j]).collect();
+                let sw = weighted_directions(&self.weight, &dir);
+                let c = sw.transpose() * &sw;
+                let logdet = logdet_spd(c.clone())?;
+                let proj = DMatrix::identity(n, n) - &sw * c.try_inverse()? * sw.transpose();
+                let pz = proj * &self.z0;
+                let eig = SymmetricEigen::new(self.z0.transpose() * &pz);
+                if eig.eigenvalues.min() < 1e-6 {
+                    return None;
+                }
+                let inv_sqrt = &eig.eigenvectors
+                    * DMatrix::from_diagonal(&eig.eigenvalues.map(|v| 1.0 / v.sqrt()))
+                    * eig.eigenvectors.transpose();
+                let z = pz * inv_sqrt;
+                let zw = DMatrix::from_fn(z.ncols(), n, |l, j| z[(j, l)] * self.weight[j]);
+                (dir, zw, 0.5 * (logdet - self.logdet0))
+            }
+        };
         let m = self.m();
         let mut g = vec![Vec3::zeros(); m];
         let mut a = vec![Mat3::zeros(); m];
-        for j in 0..self.dir.len() {
+        for j in 0..n {
             let r = self.base[j] + shift[self.unit[j]];
-            let c = r.cross(&self.dir[j]);
-            let q = quadratic_form(&r, &self.dir[j]);
+            let c = r.cross(&dir[j]);
+            let q = quadratic_form(&r, &dir[j]);
             for l in 0..m {
-                let z = self.zw[(l, j)];
+                let z = zw[(l, j)];
                 g[l] += c * z;
                 a[l] += q * z;
             }
         }
-        Params {
+        Some(Params {
             g,
             a,
-            q: beta[np].exp(),
-        }
+            q: log_q.exp(),
+            zw,
+            volume,
+        })
     }
 }
 
@@ -415,8 +600,11 @@ impl Filter {
 /// The data of the fit.
 struct Problem<'a> {
     geom: Geometry,
-    z: Vec<DVector<f64>>,
+    /// The calibrated outputs per sample (projected per `β`: `z_n = Z(θ)ᵀ diag(w) p_n`).
+    p: Vec<DVector<f64>>,
     t: &'a [f64],
+    /// The first sample of the record used (`settled_start`).
+    first: usize,
     x0: Vector6<f64>,
     p0: Matrix6<f64>,
     iterations: usize,
@@ -435,13 +623,13 @@ impl Problem<'_> {
         }
     }
 
-    /// `(Σ νᵀS̃⁻¹ν, Σ log det S̃)` of the filter at `β`.
-    fn sums(&self, beta: &[f64]) -> Option<(f64, f64)> {
-        let par = self.geom.params(beta);
+    /// `(Σ νᵀS̃⁻¹ν, Σ log det S̃)` of the filter of the model `par`.
+    fn sums(&self, par: &Params) -> Option<(f64, f64)> {
         let mut f = self.start();
         let (mut quad, mut logdet) = (0.0, 0.0);
-        for (n, z) in self.z.iter().enumerate() {
-            let e = f.step(&par, z, self.dt(n), self.iterations)?;
+        for (n, p) in self.p.iter().enumerate() {
+            let z = &par.zw * p;
+            let e = f.step(par, &z, self.dt(n), self.iterations)?;
             if n >= self.burn_in {
                 quad += e.quad;
                 logdet += e.logdet;
@@ -452,19 +640,23 @@ impl Problem<'_> {
 
     /// The concentrated `−log L` from the sums: `½[nm(1 + log λ̂) + Σ log det S̃]`, `λ̂ =
     /// Σ νᵀS̃⁻¹ν/(nm)`.
-    fn concentrated(&self, (quad, logdet): (f64, f64)) -> f64 {
+    /// With the unit rotations, plus the volume term `½ Σ_n log det(SᵀW²S)` of `σ_L`
+    /// integrated out (relative to the static directions; module doc).
+    fn concentrated(&self, par: &Params, (quad, logdet): (f64, f64)) -> f64 {
         let nm = self.counted() as f64;
-        0.5 * (nm * (1.0 + (quad / nm).ln()) + logdet)
+        let samples = (self.p.len() - self.burn_in) as f64;
+        0.5 * (nm * (1.0 + (quad / nm).ln()) + logdet) + samples * par.volume
     }
 
     /// The number of projected equations in the likelihood.
     fn counted(&self) -> usize {
-        (self.z.len() - self.burn_in) * self.geom.m()
+        (self.p.len() - self.burn_in) * self.geom.m()
     }
 
     /// The concentrated `−log L(β)`.
     fn cost(&self, beta: &[f64]) -> Option<f64> {
-        self.sums(beta).map(|s| self.concentrated(s))
+        let par = self.geom.params(beta)?;
+        self.sums(&par).map(|s| self.concentrated(&par, s))
     }
 
     /// The concentrated `−log L`, its gradient (central differences with steps `h`), the
@@ -475,12 +667,12 @@ impl Problem<'_> {
     /// complement `I_ab − I_aλI_bλ/I_λλ`.
     fn scored(&self, beta: &[f64], h: &[f64]) -> Option<(f64, DVector<f64>, DMatrix<f64>, f64)> {
         let k = beta.len();
-        let mut pars = vec![self.geom.params(beta)];
+        let mut pars = vec![self.geom.params(beta)?];
         for a in 0..k {
             for sign in [1.0, -1.0] {
                 let mut b = beta.to_vec();
                 b[a] += sign * h[a];
-                pars.push(self.geom.params(&b));
+                pars.push(self.geom.params(&b)?);
             }
         }
         let mut filters = vec![self.start(); pars.len()];
@@ -488,10 +680,11 @@ impl Problem<'_> {
         let mut info_nu: DMatrix<f64> = DMatrix::zeros(k, k);
         let mut info_s: DMatrix<f64> = DMatrix::zeros(k, k);
         let mut cross: DVector<f64> = DVector::zeros(k);
-        for (n, z) in self.z.iter().enumerate() {
+        for (n, p) in self.p.iter().enumerate() {
             let mut inn = Vec::with_capacity(pars.len());
             for (i, (f, par)) in filters.iter_mut().zip(&pars).enumerate() {
-                let e = f.step(par, z, self.dt(n), self.iterations)?;
+                let z = &par.zw * p;
+                let e = f.step(par, &z, self.dt(n), self.iterations)?;
                 if n >= self.burn_in {
                     sums[i].0 += e.quad;
                     sums[i].1 += e.logdet;
@@ -534,7 +727,11 @@ impl Problem<'_> {
         let nm = self.counted() as f64;
         let lambda = sums[0].0 / nm;
         let info = info_nu / lambda + info_s - &cross * cross.transpose() / (0.5 * nm);
-        let costs: Vec<f64> = sums.iter().map(|s| self.concentrated(*s)).collect();
+        let costs: Vec<f64> = sums
+            .iter()
+            .zip(&pars)
+            .map(|(s, par)| self.concentrated(par, *s))
+            .collect();
         let grad = DVector::from_fn(k, |a, _| (costs[1 + 2 * a] - costs[2 + 2 * a]) * 0.5 / h[a]);
         Some((costs[0], grad, info, lambda))
     }
@@ -604,24 +801,29 @@ fn filter_error() -> ArrayError {
     )
 }
 
-/// Self-calibrates the units' positions of `a` (statics applied, positions nominal) from the
-/// calibrated outputs `p` (module `timing`'s `ArrayModel::calibrate`) of a contiguous moving
-/// record at times `t`, with the start rates `start` (`Ω` per sample, e.g. the default
-/// estimator's on the nominal layout; `Ω̇` follows by least squares): the first sample starts
-/// the filter, all of them the jerk density and the variance factor. The model and the estimator are in
-/// the module doc.
-pub fn self_calibrate(
+/// The fit's problem on the record and its start `β` (`free`: every position and rotation
+/// coordinate a parameter, the gauge test).
+fn setup<'a>(
     a: &ArrayLayout,
-    t: &[f64],
+    t: &'a [f64],
     p: &[Vec<f64>],
     start: &[Vec3],
     opts: &SelfCalOptions,
-) -> Result<SelfCalFit, ArrayError> {
+    free: bool,
+) -> Result<(Problem<'a>, Vec<f64>), ArrayError> {
     let model = ArrayModel::new(a, None)?;
     let units = model.units;
     if units < 3 {
         return Err(ArrayError::Degenerate(format!(
             "{units} units: the self-calibration needs at least three positions"
+        )));
+    }
+    if opts.fit_unit_rotations
+        && let Some(name) = crate::dynamic::unit_without_rotation(a)
+    {
+        return Err(ArrayError::Degenerate(format!(
+            "unit '{name}' has no two axes 0.1 rad apart: its rotation is not determined \
+             (self-calibrate without the unit rotations)"
         )));
     }
     if p.len() != t.len() || start.len() != t.len() {
@@ -634,13 +836,15 @@ pub fn self_calibrate(
         &model,
         a.layout.sensors().iter().map(|s| s.position()).collect(),
         opts.fix_scale,
+        opts.fit_unit_rotations,
+        free,
     )?;
     let np = geom.np();
+    let k = np + geom.nr() + 1;
     let m = geom.m();
-    if ns * m < 20 * (np + 1) || ns < 50 + opts.burn_in {
+    if ns * m < 20 * k || ns < 50 + opts.burn_in {
         return Err(ArrayError::Input(format!(
-            "{ns} samples: too few for the self-calibration of {} parameters",
-            np + 1
+            "{ns} samples: too few for the self-calibration of {k} parameters"
         )));
     }
     if p[..ns]
@@ -660,16 +864,17 @@ pub fn self_calibrate(
             "the self-calibration needs increasing times".into(),
         ));
     }
-    let z: Vec<DVector<f64>> = p[..ns]
+    let p: Vec<DVector<f64>> = p[..ns]
         .iter()
-        .map(|r| &geom.zw * DVector::from_column_slice(r))
+        .map(|r| DVector::from_column_slice(r))
         .collect();
+    let z: Vec<DVector<f64>> = p.iter().map(|r| &geom.zw * r).collect();
     // Start values, from the start rates `Ω_n` with `Ω̇_n` by least squares per sample
     // (nominal geometry): q = mean |ΔΩ̇|²/(3Δt) (white jerk: each axis's increment has
     // variance qΔt), λ = the median squared projected residual per equation (robust to the
     // start's wrong samples).
-    let mut beta = vec![0.0; np + 1];
-    let par0 = geom.params(&beta);
+    let mut beta = vec![0.0; k];
+    let par0 = geom.params(&beta).ok_or_else(filter_error)?;
     let gtg = par0
         .g
         .iter()
@@ -703,7 +908,7 @@ pub fn self_calibrate(
              self-calibration"
         )));
     }
-    let (t, z, accel) = (&t[k0..], z[k0..].to_vec(), &accel[k0..]);
+    let (t, p, accel) = (&t[k0..], p[k0..].to_vec(), &accel[k0..]);
     let dts: f64 = (t[ns_used - 1] - t[0]) / (ns_used - 1) as f64;
     let q0 = accel
         .windows(2)
@@ -712,13 +917,14 @@ pub fn self_calibrate(
         / ((ns_used - 1) as f64 * 3.0 * dts);
     let lam0 = med / (m - 3) as f64;
     let lam0 = lam0.max(1e-12);
-    beta[np] = (q0 / lam0).max(1e-12).ln();
+    beta[k - 1] = (q0 / lam0).max(1e-12).ln();
     let (s_w, s_d) = opts.start_sigma;
     let (w0, d0) = (start[k0] * sign, accel[0]);
     let prob = Problem {
         geom,
-        z,
+        p,
         t,
+        first: k0,
         x0: Vector6::new(w0.x, w0.y, w0.z, d0.x, d0.y, d0.z),
         p0: Matrix6::from_diagonal(&Vector6::new(
             s_w * s_w,
@@ -731,10 +937,37 @@ pub fn self_calibrate(
         iterations: opts.filter_iterations,
         burn_in: opts.burn_in,
     };
-    // Steps of the central differences: 1 µm for positions (the array spans tens of mm; the
-    // 1-σ are tens of µm and more), 10⁻⁴ in log q̃.
-    let mut h = vec![1e-6; np + 1];
-    h[np] = 1e-4;
+    Ok((prob, beta))
+}
+
+/// Steps of the central differences: 1 µm for positions (the array spans tens of mm; the
+/// 1-σ are tens of µm and more), 10⁻⁵ rad for the unit rotations (their 1-σ are 10⁻⁴ rad
+/// and more on the simulated arrays), 10⁻⁴ in log q̃.
+fn steps(geom: &Geometry) -> Vec<f64> {
+    let (np, nr) = (geom.np(), geom.nr());
+    let mut h = vec![1e-6; np + nr + 1];
+    h[np..np + nr].fill(1e-5);
+    h[np + nr] = 1e-4;
+    h
+}
+
+/// Self-calibrates the units' positions of `a` (statics applied, positions nominal) and,
+/// with [`SelfCalOptions::fit_unit_rotations`], the rotations of their axes, from the
+/// calibrated outputs `p` (module `timing`'s `ArrayModel::calibrate`) of a contiguous moving
+/// record at times `t`, with the start rates `start` (`Ω` per sample, e.g. the default
+/// estimator's on the nominal layout; `Ω̇` follows by least squares): the first sample starts
+/// the filter, all of them the jerk density and the variance factor. The model and the
+/// estimator are in the module doc.
+pub fn self_calibrate(
+    a: &ArrayLayout,
+    t: &[f64],
+    p: &[Vec<f64>],
+    start: &[Vec3],
+    opts: &SelfCalOptions,
+) -> Result<SelfCalFit, ArrayError> {
+    let (prob, mut beta) = setup(a, t, p, start, opts, false)?;
+    let (ns_used, k0) = (prob.p.len(), prob.first);
+    let h = steps(&prob.geom);
     let start_cost = prob.cost(&beta).ok_or_else(filter_error)?;
     let mut lambda = 1e-3;
     let mut iterations = 0;
@@ -782,24 +1015,34 @@ pub fn self_calibrate(
         )
     })?;
     let geom = &prob.geom;
+    let units = geom.units;
+    let (np, nr) = (geom.np(), geom.nr());
     let shift = geom.shifts(&beta[..np]);
-    // Δr = B η: the covariance of all 3U shifts.
-    let map = &geom.map;
-    let cov_eta = cov_b.view((0, 0), (np, np)).into_owned();
-    let cov = map * cov_eta * map.transpose();
-    let sd = |i: usize| cov[(i, i)].max(0.0).sqrt();
+    let turn = geom.turns(&beta);
+    // [Δr; θ] = blockdiag(B_r, B_θ) η: the covariance of all 6U coordinates.
+    let mut map = DMatrix::zeros(6 * units, np + nr);
+    map.view_mut((0, 0), (3 * units, np)).copy_from(&geom.map);
+    if let Some(rm) = &geom.rot_map {
+        map.view_mut((3 * units, np), (3 * units, nr)).copy_from(rm);
+    }
+    let cov_eta = cov_b.view((0, 0), (np + nr, np + nr)).into_owned();
+    let joint = &map * cov_eta * map.transpose();
+    let cov = joint.view((0, 0), (3 * units, 3 * units)).into_owned();
+    let sd = |i: usize| joint[(i, i)].max(0.0).sqrt();
+    let sd3 = |i: usize| Vec3::new(sd(i), sd(i + 1), sd(i + 2));
     // Scale: least-squares c − 1 = Σ ρ·Δr / Σ|ρ|² over the units (a linear functional).
     let l = &geom.rho / geom.rho.norm_squared();
     let d = DVector::from_fn(3 * units, |i, _| shift[i / 3][i % 3]);
     let scale = 1.0 + l.dot(&d);
     let scale_sd = (l.transpose() * &cov * &l)[0].max(0.0).sqrt();
     Ok(SelfCalFit {
-        shift_sigma: (0..units)
-            .map(|u| Vec3::new(sd(3 * u), sd(3 * u + 1), sd(3 * u + 2)))
-            .collect(),
+        shift_sigma: (0..units).map(|u| sd3(3 * u)).collect(),
         shift,
         covariance: cov,
-        jerk: beta[np].exp() * lam,
+        unit_rotation: turn,
+        unit_rotation_sigma: (0..units).map(|u| sd3(3 * units + 3 * u)).collect(),
+        joint_covariance: joint,
+        jerk: beta[np + nr].exp() * lam,
         variance_factor: lam,
         scale: (scale, scale_sd),
         cost: (start_cost / ns_used as f64, cost / ns_used as f64),
@@ -838,12 +1081,14 @@ pub fn self_calibration(
     Ok((apply_self_calibration(a, &fit)?, fit))
 }
 
-/// The layout with the self-calibrated position changes applied to every sensor of each unit.
+/// The layout with the self-calibrated position changes (and unit rotations, when fitted)
+/// applied to every sensor of each unit.
 pub fn apply_self_calibration(
     a: &ArrayLayout,
     fit: &SelfCalFit,
 ) -> Result<ArrayLayout, ArrayError> {
-    crate::dynamic::shift_units(a, &fit.shift)
+    let turned = fit.unit_rotation.iter().any(|t| *t != Vec3::zeros());
+    crate::dynamic::move_units(a, &fit.shift, turned.then_some(&fit.unit_rotation[..]))
 }
 
 #[cfg(test)]
@@ -872,8 +1117,16 @@ mod tests {
             variance_factor: Vec::new(),
         };
         for seed in 1..=DRAWS {
-            let d =
-                sim::selfcal_draw(seed, 500, 0.005, fix_scale, SelfCalMotion::Tumbling).unwrap();
+            let d = sim::selfcal_draw(
+                seed,
+                500,
+                0.005,
+                fix_scale,
+                SelfCalMotion::Tumbling,
+                0.0,
+                false,
+            )
+            .unwrap();
             eprintln!("seed {seed}: {d:?}");
             assert_eq!(d.chi2.1, if fix_scale { 20 } else { 21 }, "seed {seed}");
             out.chi2 += d.chi2.0;
@@ -945,5 +1198,164 @@ mod tests {
     #[test]
     fn the_shape_is_recovered_with_the_scale_held() {
         check_positions(&pooled(true), 20);
+    }
+
+    /// The gauges of the module doc, on the free parametrisation (every position and rotation
+    /// coordinate, none held) at a point away from zero (shifts of 0.1–0.3 mm, rotations of
+    /// 0.7–1°): a common translation, and a common rotation `q` of the units' axes and
+    /// positions (to first order `dθ_u = J_l(θ_u)⁻¹q`, `dΔr_u = q × r_u`; the body frame, i.e.
+    /// the state, turns with them) are null directions of the Fisher information and leave
+    /// the cost unchanged; the common rotation of the axes alone, and of the positions alone
+    /// about the origin, are not.
+    #[test]
+    fn the_gauges_are_null_directions_of_the_cost_and_the_information() {
+        use super::*;
+        use crate::dynamic::{exp_so3, left_jacobian};
+        let (_, a, t, p, start) = sim::selfcal_problem(
+            3,
+            150,
+            0.005,
+            false,
+            SelfCalMotion::Tumbling,
+            sim::UNIT_ROTATION_SD,
+        )
+        .unwrap();
+        let opts = SelfCalOptions {
+            fit_unit_rotations: true,
+            ..SelfCalOptions::default()
+        };
+        let (prob, mut beta) = setup(&a, &t, &p, &start, &opts, true).unwrap();
+        let units = prob.geom.units;
+        let k = 6 * units + 1;
+        assert_eq!(beta.len(), k);
+        let unit_pos: Vec<Vec3> = a
+            .units()
+            .iter()
+            .map(|(_, m)| a.layout.sensors()[m[0]].position())
+            .collect();
+        let shift: Vec<Vec3> = (0..units)
+            .map(|u| Vec3::new(2e-4, -1e-4 * u as f64, 3e-4 * (u % 2) as f64))
+            .collect();
+        let turn: Vec<Vec3> = (0..units)
+            .map(|u| Vec3::new(-0.012 + 0.003 * u as f64, 0.008, -0.01))
+            .collect();
+        let put = |b: &mut [f64], shift: &[Vec3], turn: &[Vec3]| {
+            for u in 0..units {
+                for c in 0..3 {
+                    b[3 * u + c] = shift[u][c];
+                    b[3 * units + 3 * u + c] = turn[u][c];
+                }
+            }
+        };
+        put(&mut beta, &shift, &turn);
+        let pos: Vec<Vec3> = (0..units).map(|u| unit_pos[u] + shift[u]).collect();
+        let (cost, _, info, _) = prob.scored(&beta, &steps(&prob.geom)).unwrap();
+        // The tangent: translation along e_c, rotation of the positions about e_c, rotation
+        // of the axes about e_c.
+        let tangent = |tr: Option<usize>, rp: Option<usize>, ra: Option<usize>| {
+            let mut v = DVector::zeros(k);
+            for u in 0..units {
+                let mut d = Vec3::zeros();
+                if let Some(c) = tr {
+                    d[c] = 1.0;
+                }
+                if let Some(c) = rp {
+                    d += Vec3::ith(c, 1.0).cross(&pos[u]);
+                }
+                let th = ra.map_or(Vec3::zeros(), |c| {
+                    left_jacobian(&turn[u]).try_inverse().unwrap() * Vec3::ith(c, 1.0)
+                });
+                for c in 0..3 {
+                    v[3 * u + c] = d[c];
+                    v[3 * units + 3 * u + c] = th[c];
+                }
+            }
+            v
+        };
+        // The information along v in correlation form (the coordinates are metres and
+        // radians): vᵀIv / Σ v_i² I_ii, 1 for a single coordinate.
+        let along = |v: &DVector<f64>| {
+            let scale: f64 = (0..k).map(|i| v[i] * v[i] * info[(i, i)]).sum();
+            (v.transpose() * &info * v)[0] / scale
+        };
+        let cost_at = |shift: &[Vec3], turn: &[Vec3]| {
+            let mut b = beta.clone();
+            put(&mut b, shift, turn);
+            prob.cost(&b).unwrap() - cost
+        };
+        for c in 0..3 {
+            // The gauges: 2·10⁻¹³ at most measured (the sensitivities by central
+            // differences, the filters' rounding); the non-gauge directions 0.19–1.3.
+            let (tr, rot) = (
+                tangent(Some(c), None, None),
+                tangent(None, Some(c), Some(c)),
+            );
+            let (axes, positions) = (tangent(None, None, Some(c)), tangent(None, Some(c), None));
+            for (what, v) in [("translation", &tr), ("common rotation", &rot)] {
+                assert!(along(v).abs() < 1e-9, "{what} {c}: {}", along(v));
+            }
+            for (what, v) in [("axes", &axes), ("positions", &positions)] {
+                assert!(along(v) > 0.05, "{what} {c}: {}", along(v));
+            }
+            // The cost on the exact orbits: a translation of 0.1 mm moves it by rounding
+            // (2·10⁻¹² measured, of a cost of 10⁴); a rotation of 0.01 rad (exact:
+            // r_u → Q r_u, exp([θ_u]×) → Q exp([θ_u]×)) by at most 6·10⁻⁶ measured: the filter's
+            // start state is not turned with the frame (its prior and first update). Turning
+            // the axes alone by a tenth of that angle moves it by 0.17–6.5.
+            let moved: Vec<Vec3> = shift.iter().map(|s| s + Vec3::ith(c, 1e-4)).collect();
+            let d = cost_at(&moved, &turn);
+            assert!(d.abs() < 1e-9, "translation {c}: cost moved {d}");
+            let q = exp_so3(&Vec3::ith(c, 1e-2));
+            let turned: Vec<Vec3> = turn
+                .iter()
+                .map(|t| nalgebra::Rotation3::from_matrix(&(q * exp_so3(t))).scaled_axis())
+                .collect();
+            let moved: Vec<Vec3> = (0..units).map(|u| q * pos[u] - unit_pos[u]).collect();
+            let d = cost_at(&moved, &turned);
+            assert!(d.abs() < 1e-4, "rotation {c}: cost moved {d}");
+            let turned: Vec<Vec3> = turn
+                .iter()
+                .map(|t| {
+                    nalgebra::Rotation3::from_matrix(&(exp_so3(&Vec3::ith(c, 1e-3)) * exp_so3(t)))
+                        .scaled_axis()
+                })
+                .collect();
+            let d = cost_at(&shift, &turned);
+            assert!(d.abs() > 0.05, "axes alone {c}: cost moved {d}");
+        }
+    }
+
+    /// A draw with the units' axes rotated by 0.5° RMS ([`sim::UNIT_ROTATION_SD`]: ten to a
+    /// hundred of their 1-σ) and the rotations fitted, on 300 samples (the first seed; the
+    /// Monte Carlo is `cargo xtask mc-array --draws 0 --selfcal N`): the χ² of the 21
+    /// gauge-free position errors and of the 21 rotation errors each below the one-sided
+    /// 10⁻⁴ point of `χ²_21` (54.2; a draw that goes wrong is at hundreds, and rotations left
+    /// at zero at thousands), the variance factor within [0.8, 1.25] ([`check_positions`]).
+    #[test]
+    fn unit_rotations_are_recovered_without_a_reference() {
+        let d = sim::selfcal_draw(
+            1,
+            300,
+            0.005,
+            false,
+            SelfCalMotion::Tumbling,
+            sim::UNIT_ROTATION_SD,
+            true,
+        )
+        .unwrap();
+        eprintln!("{d:?}");
+        let one = 21.0 * sim::chi2_ratio_quantile(21, 3.719);
+        assert_eq!((d.chi2.1, d.rotation_chi2.1), (21, 21));
+        assert!(d.chi2.0 < one, "positions: χ² {}", d.chi2.0);
+        assert!(
+            d.rotation_chi2.0 < one,
+            "rotations: χ² {}",
+            d.rotation_chi2.0
+        );
+        assert!(
+            (0.8..1.25).contains(&d.variance_factor),
+            "{}",
+            d.variance_factor
+        );
     }
 }

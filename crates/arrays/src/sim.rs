@@ -561,11 +561,21 @@ pub struct SelfCalDraw {
     /// χ² of the errors with the reported covariance and its rank (`3U − 3`, one fewer with
     /// the scale held).
     pub chi2: (f64, usize),
+    /// Normalised errors of the unit rotations (zero-mean gauge, `truth_in_gauge`), 3 per
+    /// unit (empty when not fitted).
+    pub rotation_z: Vec<f64>,
+    /// χ² of the rotation errors with their block of the reported covariance and its rank
+    /// (`3U − 3`; zero when not fitted).
+    pub rotation_chi2: (f64, usize),
     /// The fitted scale's error over its 1-σ (true scale from the true positions; 0 with the
     /// scale held).
     pub scale_z: f64,
     /// The fitted variance factor.
     pub variance_factor: f64,
+    /// RMS of the reported 1-σ of the position changes' components, m.
+    pub position_sigma: f64,
+    /// RMS of the reported 1-σ of the unit rotations' components, rad (0 when not fitted).
+    pub rotation_sigma: f64,
 }
 
 /// The motion of a self-calibration draw.
@@ -632,19 +642,105 @@ pub fn white_jerk(
 /// positions on the tumbling motion, the true rates on white jerk (that case checks the
 /// likelihood on its own model, not the start: the default estimator's rates were on a wrong
 /// branch over most of some white-jerk records). With `fix_scale` the true array has the nominal scale (the scale component of
-/// its random shifts removed) and the fit holds it (`SelfCalOptions::fix_scale`).
+/// its random shifts removed) and the fit holds it (`SelfCalOptions::fix_scale`). With
+/// `unit_rotation_sd > 0` the units' axes are rotated on top of the true gains by that RMS
+/// angle ([`with_unit_rotations`], drawn after the truth; the layout given has the gains
+/// without them), and the fit fits the unit rotations when `fit_unit_rotations`; the truth
+/// is compared in the fit's gauges ([`truth_in_gauge`]: centroid, mean rotation zero).
 pub fn selfcal_draw(
     seed: u64,
     samples: usize,
     dt: f64,
     fix_scale: bool,
     motion: SelfCalMotion,
+    unit_rotation_sd: f64,
+    fit_unit_rotations: bool,
 ) -> Result<SelfCalDraw, crate::ArrayError> {
+    let (truth, a, t, p, start) =
+        selfcal_problem(seed, samples, dt, fix_scale, motion, unit_rotation_sd)?;
+    let opts = crate::selfcal::SelfCalOptions {
+        fix_scale,
+        fit_unit_rotations,
+        ..crate::selfcal::SelfCalOptions::default()
+    };
+    let fit = crate::selfcal::self_calibrate(&a, &t, &p, &start, &opts)?;
+    let nu = a.units().len();
+    let (shift, _, turn) = truth_in_gauge(&truth, &a);
+    let nominal: Vec<Vec3> = a
+        .units()
+        .iter()
+        .map(|(_, m)| a.layout.sensors()[m[0]].position())
+        .collect();
+    let c = nominal.iter().sum::<Vec3>() / nu as f64;
+    let rho: Vec<Vec3> = nominal.iter().map(|r| r - c).collect();
+    let norm2: f64 = rho.iter().map(Vec3::norm_squared).sum();
+    let true_scale = 1.0 + rho.iter().zip(&shift).map(|(r, s)| r.dot(s)).sum::<f64>() / norm2;
+    let err: Vec<f64> = (0..3 * nu)
+        .map(|i| fit.shift[i / 3][i % 3] - shift[i / 3][i % 3])
+        .collect();
+    let z = (0..3 * nu)
+        .map(|i| err[i] / fit.shift_sigma[i / 3][i % 3])
+        .collect();
+    let (rotation_z, rotation_chi2) = if fit_unit_rotations {
+        let e: Vec<f64> = (0..3 * nu)
+            .map(|i| fit.unit_rotation[i / 3][i % 3] - turn[i / 3][i % 3])
+            .collect();
+        let block = fit
+            .joint_covariance
+            .view((3 * nu, 3 * nu), (3 * nu, 3 * nu))
+            .into_owned();
+        (
+            (0..3 * nu)
+                .map(|i| e[i] / fit.unit_rotation_sigma[i / 3][i % 3])
+                .collect(),
+            chi2_of(&e, &block),
+        )
+    } else {
+        (Vec::new(), (0.0, 0))
+    };
+    Ok(SelfCalDraw {
+        seed,
+        z,
+        chi2: chi2_of(&err, &fit.covariance),
+        rotation_z,
+        rotation_chi2,
+        scale_z: if fix_scale {
+            0.0
+        } else {
+            (fit.scale.0 - true_scale) / fit.scale.1
+        },
+        variance_factor: fit.variance_factor,
+        position_sigma: rms(&fit.shift_sigma),
+        rotation_sigma: rms(&fit.unit_rotation_sigma),
+    })
+}
+
+/// The RMS of the components of `v`.
+fn rms(v: &[Vec3]) -> f64 {
+    (v.iter().map(Vec3::norm_squared).sum::<f64>() / (3 * v.len().max(1)) as f64).sqrt()
+}
+
+/// A simulated problem of the self-calibration ([`selfcal_draw`]): the truth, the layout
+/// given (true gains without the unit rotations, nominal positions), the times, the
+/// calibrated outputs and the start rates.
+pub type SelfCalProblem = (SimArray, ArrayLayout, Vec<f64>, Vec<Vec<f64>>, Vec<Vec3>);
+
+/// The problem of [`selfcal_draw`] (its arguments but the fit's).
+pub fn selfcal_problem(
+    seed: u64,
+    samples: usize,
+    dt: f64,
+    fix_scale: bool,
+    motion: SelfCalMotion,
+    unit_rotation_sd: f64,
+) -> Result<SelfCalProblem, crate::ArrayError> {
     use crate::estimator::{RecordOptions, Timing, reconstruct_record};
-    use crate::selfcal::{SelfCalOptions, self_calibrate};
     use rand::SeedableRng;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut truth = random_truth(&mimu_array(0.03), 1e-3, false, &mut rng);
+    if unit_rotation_sd > 0.0 {
+        with_unit_rotations(&mut truth, unit_rotation_sd, &mut rng);
+    }
     let nominal_units = truth.nominal.units();
     let unit_of = truth.nominal.unit_index();
     let nominal_pos: Vec<Vec3> = truth
@@ -705,46 +801,5 @@ pub fn selfcal_draw(
         .collect(),
         SelfCalMotion::WhiteJerk(_) => rec.truth.clone(),
     };
-    let opts = SelfCalOptions {
-        fix_scale,
-        ..SelfCalOptions::default()
-    };
-    let fit = self_calibrate(&a, &rec.t, &p, &start, &opts)?;
-    let units = a.units();
-    let nu = units.len();
-    let pos: Vec<Vec3> = units.iter().map(|(_, m)| truth.position[m[0]]).collect();
-    let nominal: Vec<Vec3> = units
-        .iter()
-        .map(|(_, m)| a.layout.sensors()[m[0]].position())
-        .collect();
-    let shift: Vec<Vec3> = pos.iter().zip(&nominal).map(|(t, n)| t - n).collect();
-    let mean = shift.iter().sum::<Vec3>() / nu as f64;
-    let c = nominal.iter().sum::<Vec3>() / nu as f64;
-    let rho: Vec<Vec3> = nominal.iter().map(|r| r - c).collect();
-    let norm2: f64 = rho.iter().map(Vec3::norm_squared).sum();
-    let true_scale = 1.0
-        + rho
-            .iter()
-            .zip(&shift)
-            .map(|(r, s)| r.dot(&(s - mean)))
-            .sum::<f64>()
-            / norm2;
-    // The truth in the fit's gauge (zero mean).
-    let err: Vec<f64> = (0..3 * nu)
-        .map(|i| fit.shift[i / 3][i % 3] - (shift[i / 3][i % 3] - mean[i % 3]))
-        .collect();
-    let z = (0..3 * nu)
-        .map(|i| err[i] / fit.shift_sigma[i / 3][i % 3])
-        .collect();
-    Ok(SelfCalDraw {
-        seed,
-        z,
-        chi2: chi2_of(&err, &fit.covariance),
-        scale_z: if fix_scale {
-            0.0
-        } else {
-            (fit.scale.0 - true_scale) / fit.scale.1
-        },
-        variance_factor: fit.variance_factor,
-    })
+    Ok((truth, a, rec.t, p, start))
 }

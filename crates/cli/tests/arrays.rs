@@ -493,7 +493,10 @@ fn unit_positions(path: &Path) -> Vec<kinematics::Vec3> {
 /// positions' shape moves and their scale about the nominal one stays exactly 1 (the
 /// least-squares scale of the written shifts, `Σ ρ_u·Δr_u / Σ |ρ_u|²`, at rounding level: the
 /// shifts are written to 17 digits, the array spans 0.04 m, so 10⁻⁹ is far above the rounding
-/// and far below the free fit's 18 % on this excerpt); the centroid stays (the gauge).
+/// and far below the free fit's 18 % on this excerpt); the centroid stays (the gauge). The
+/// unit rotations are fitted (the default) and written to --params, three per unit with a
+/// positive 1-σ, their mean zero (the gauge: to 10⁻¹², the rows written to 17 digits and the
+/// rotations about 10⁻² rad).
 /// `--hold-scale` without `--self-calibrate` is refused with exit code 2.
 #[test]
 fn self_calibration_with_the_scale_held() {
@@ -514,6 +517,8 @@ fn self_calibration_with_the_scale_held() {
             "--self-calibrate",
             "--hold-scale",
             "--no-timing",
+            "--params",
+            "held_params.csv",
             "-o",
             "held.csv",
         ],
@@ -522,10 +527,27 @@ fn self_calibration_with_the_scale_held() {
     ok(&out);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
-        stdout.contains("self-calibration of the positions")
+        stdout.contains("self-calibration of the positions and unit rotations")
             && stdout.contains("scale 1.0000 ± 0.0000"),
         "{stdout}"
     );
+    let params = std::fs::read_to_string(d.join("held_params.csv")).unwrap();
+    let mut sum = kinematics::Vec3::zeros();
+    let mut count = 0;
+    for line in params.lines() {
+        let f: Vec<&str> = line.split(',').collect();
+        if let Some(c) = ["rotation_x", "rotation_y", "rotation_z"]
+            .iter()
+            .position(|n| f[1] == *n)
+        {
+            let (v, s): (f64, f64) = (f[2].parse().unwrap(), f[3].parse().unwrap());
+            assert!(v.is_finite() && s > 0.0 && s.is_finite(), "{line}");
+            sum[c] += v;
+            count += 1;
+        }
+    }
+    assert_eq!(count, 24, "{params}");
+    assert!(sum.norm() < 1e-12, "the rotations' sum {sum:?}");
     let nominal = unit_positions(&d.join("imp/layout.csv"));
     let held = unit_positions(&d.join("held.csv"));
     let nu = nominal.len() as f64;

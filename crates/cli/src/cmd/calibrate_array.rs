@@ -4,8 +4,9 @@
 //! the accelerometers alone, then with a reference the units' positions, small rotations of
 //! their axes (`--no-unit-rotations` to keep the static directions), the reference's
 //! rotation and a common delay from the moving part (`arrays::dynamic`), or without one and
-//! with `--self-calibrate` the positions from the accelerometers alone (`arrays::selfcal`;
-//! `--hold-scale` fits their shape with the scale held at the nominal one) — written as a
+//! with `--self-calibrate` the positions and the unit rotations from the accelerometers alone
+//! (`arrays::selfcal`; `--hold-scale` fits their shape with the scale held at the nominal one)
+//! — written as a
 //! calibrated array layout, every parameter with its 1-σ on stdout (and in `--params P` as
 //! CSV), and a held-out check at the end.
 
@@ -51,8 +52,9 @@ pub struct Args {
     /// Keep the positions nominal (no dynamic fit with the reference).
     #[arg(long)]
     pub no_dynamic: bool,
-    /// In the dynamic fit, keep every unit's axes as the static fit gives them (no per-unit
-    /// rotations, written as `UNIT,rotation_x|y|z` rows of --params otherwise).
+    /// In the dynamic fit and the self-calibration, keep every unit's axes as the static fit
+    /// gives them (no per-unit rotations, written as `UNIT,rotation_x|y|z` rows of --params
+    /// otherwise).
     #[arg(long)]
     pub no_unit_rotations: bool,
     /// Without --reference: fit the units' positions from the accelerometers alone
@@ -105,6 +107,7 @@ pub fn run(args: &Args) -> CliResult {
         self_calibrate: args.self_calibrate,
         selfcal_options: SelfCalOptions {
             fix_scale: args.hold_scale,
+            fit_unit_rotations: !args.no_unit_rotations,
             ..SelfCalOptions::default()
         },
         ..CalibrateOptions::default()
