@@ -97,6 +97,14 @@
 //! `Z₀` the basis at the static directions), the orthonormal basis nearest `Z₀`, analytic in
 //! `θ` and `Z₀` at `θ = 0`.
 //!
+//! **Default: fitted.** On the simulated array (`cargo xtask mc-array --draws 0 --selfcal 30
+//! --seed 101 --unit-rotations R --fit-rotations yes|no`, 500 samples at 200 Hz): with
+//! rotations of 0.5° RMS fitted, the positions' χ²/ν is 1.003 and the rotations' 0.941 (630
+//! degrees of freedom each; 1-σ about 0.007°); left out, the positions' χ²/ν is 351 and the
+//! variance factor 40 (with 0.15° still 299, with 0.05° 107, 10 draws each). Fitted where
+//! there are none they cost 6 % of the positions' 1-σ
+//! (6.61 → 6.99 µm RMS) and about 2.5 times the CPU time (43 parameters instead of 22).
+//!
 //! # The estimator
 //! The parameters `β = (η, ξ, log q̃)` (`η` the zero-sum coordinates of `Δr`, `ξ` those of the
 //! unit rotations when fitted, `q̃ = q/λ`)
