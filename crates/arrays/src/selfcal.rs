@@ -86,10 +86,14 @@
 //! to the static directions (zero at `θ = 0`). It is small on near-orthonormal triads:
 //! `SᵀW²S = Σ_u R_u C_u R_uᵀ` with `C_u = Σ_{j∈u} w_j² s⁰_j s⁰_jᵀ`, independent of the `R_u`
 //! when every `C_u ∝ I`; its derivative `½ n tr((SᵀW²S)⁻¹ [[q]×, C_u])` is of the order of
-//! the product of the two anisotropies (the 0.5 % gain errors). Its curvature is `O(n)` per
-//! rad², against the information `O(n |σ_L|²/σ²)` (≈ 10⁵ n per rad² at 0.03 m/s² of noise),
-//! so it is left out of the scoring matrix (the Fisher information of the innovations), not
-//! out of the cost or the gradient. `L_z` is the same for every orthonormal `Z` (a rotation
+//! the product of the two anisotropies (the 0.5 % gain errors): on the simulated arrays
+//! (three draws of 300 samples, at the true rotations) its gradient moves the estimate by at
+//! most 2·10⁻⁴ of a 1-σ (`I⁻¹∇`), so it is included for the likelihood's sake and matters
+//! only for triads far from isotropic (unequal noise across a triad's axes, strongly
+//! non-orthogonal axes). Its curvature is `O(n)` per rad², against the information
+//! `O(n |σ_L|²/σ²)` (≈ 10⁵ n per rad² at 0.03 m/s² of noise), so it is left out of the
+//! scoring matrix (the Fisher information of the innovations), not out of the cost or the
+//! gradient. `L_z` is the same for every orthonormal `Z` (a rotation
 //! `O` within the null space maps `z → Oᵀz`, `G, A` alike, and the noise `λI` to itself), but
 //! the sensitivities `∂ν` compare the innovations of neighbouring `β`, so the basis must
 //! move smoothly with `θ` (an eigenvector basis of the degenerate projector can jump): the
