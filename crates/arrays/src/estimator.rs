@@ -98,8 +98,8 @@ pub struct RecordOptions {
     /// Keep the step-1 sign per sample instead of deciding the signs anew from the
     /// continuity of the refined estimates ([`signs_by_continuity`]).
     pub step1_sign: bool,
-    /// Do not solve again the samples that the dynamics of their neighbours contradict
-    /// ([`restart_inconsistent`]).
+    /// Do not solve again the samples that the dynamics of their neighbours contradict (their
+    /// trapezoidal steps beyond [`RESTART_CHI2`], after step 3 of the module doc).
     pub no_restart: bool,
 }
 
@@ -379,7 +379,7 @@ pub fn signs_by_continuity(
 }
 
 /// The χ² (6 degrees of freedom: two trapezoidal steps of 3) above which a refined sample
-/// contradicts its neighbours in [`restart_inconsistent`]: the 99.9 % point.
+/// contradicts its neighbours and is solved again from their predictions: the 99.9 % point.
 pub const RESTART_CHI2: f64 = 22.5;
 
 /// One sample solved with offsets `delta` from `start`, twice (the second pass with the first
