@@ -964,6 +964,144 @@ fn cos2(o: (f64, f64, f64), p: &WindowPattern, k: usize, f: f64) -> f64 {
     }
 }
 
+/// `x − ⌊x⌋`, bit for bit `x - x.floor()` for `|x| < 2⁵²` (the caller checks the range):
+/// `(x + 2⁵²) − 2⁵²` (for `x ≥ 0`; `−2⁵²` for `x < 0`) is `x` rounded to the nearest integer,
+/// exactly (every sum lies in `[2⁵², 2⁵³)` in magnitude, where the spacing of doubles is 1),
+/// and `⌊x⌋` is that integer or the one below. Unlike `floor`, which without SSE4.1 is a call
+/// into libm, it is a few additions the compiler vectorises. (For `x = −0` it gives `−0`
+/// where `x - x.floor()` gives `+0`: the match is the same, as a zero `f` enters it only
+/// through `f·a` added to other terms and through `f²`, so at most the sign of a zero sum
+/// differs, and a zero denominator is not counted.)
+#[inline(always)]
+fn frac_small(x: f64) -> f64 {
+    const BIG: f64 = 4_503_599_627_370_496.0; // 2⁵²
+    let t = BIG.copysign(x);
+    let r = (x + t) - t;
+    x - if r > x { r - 1.0 } else { r }
+}
+
+/// Below this magnitude the arguments of [`frac_small`] are summed from (so that the sum,
+/// too, is below `2⁵²`).
+const FRAC_SMALL: f64 = 1_125_899_906_842_624.0; // 2⁵⁰
+
+/// `x - x.floor()` bit for bit ([`frac_small`] where it applies).
+#[inline(always)]
+fn frac(x: f64) -> f64 {
+    if x.abs() < 2.0 * FRAC_SMALL {
+        frac_small(x)
+    } else {
+        x - x.floor()
+    }
+}
+
+/// The constants of one window's term of the match for unit `k` ([`cos2`] with [`others`]),
+/// laid out flat for the grid scans.
+#[derive(Clone, Copy, Debug)]
+struct UnitTerm {
+    /// `n − c`: the window's centre from the instant `c` the phase refers to.
+    at: f64,
+    weight: f64,
+    /// `Σ_{v≠k} f_v (Gd)_v`, `(Gd)_k`.
+    fg: f64,
+    gdk: f64,
+    /// `Σ_{v,w≠k} f_v G_vw f_w`, `Σ_{v≠k} G_kv f_v`, `G_kk`.
+    ff: f64,
+    gk: f64,
+    gkk: f64,
+    dgd: f64,
+    /// The smallest denominator counted (as in [`cos2`]).
+    den_min: f64,
+}
+
+impl UnitTerm {
+    /// `w·cos²` when unit `k` reads `f`: [`cos2`]'s arithmetic in the same order.
+    #[inline(always)]
+    fn value(&self, f: f64) -> f64 {
+        let num = self.fg + f * self.gdk;
+        let den = (self.ff + 2.0 * f * self.gk + self.gkk * f * f) * self.dgd;
+        // The quotient is formed whether or not it is kept (no branch: the scans vectorise).
+        let q = num * num / den;
+        self.weight
+            * if den > self.den_min && den > 0.0 {
+                q
+            } else {
+                0.0
+            }
+    }
+}
+
+/// The match of unit `k` with the other units held: per window its [`UnitTerm`] (what the
+/// other units contribute is computed once, not per trial `(beat, phase)` of unit `k`).
+struct UnitMatch {
+    terms: Vec<UnitTerm>,
+}
+
+impl UnitMatch {
+    /// Unit `k` of `patterns` with the others at `beats`, `phases` (at host sample 0); the
+    /// trial phases of unit `k` refer to host sample `c`.
+    fn new(patterns: &[WindowPattern], beats: &[f64], phases: &[f64], k: usize, c: f64) -> Self {
+        let u = beats.len();
+        let terms = patterns
+            .iter()
+            .map(|p| {
+                let (fg, ff, gk) = others(p, beats, phases, k);
+                UnitTerm {
+                    at: p.center - c,
+                    weight: p.weight,
+                    fg,
+                    gdk: p.gd[k],
+                    ff,
+                    gk,
+                    gkk: p.metric[k * u + k],
+                    dgd: p.dgd,
+                    den_min: 1e-12 * p.dgd.abs().max(1e-300),
+                }
+            })
+            .collect();
+        Self { terms }
+    }
+
+    /// Per window the weighted terms `w·cos²` at `(beat, phase at c)`.
+    fn terms(&self, beat: f64, psi: f64) -> impl Iterator<Item = f64> + '_ {
+        self.terms
+            .iter()
+            .map(move |t| t.value(frac(psi + beat * t.at)))
+    }
+
+    /// The match sum at `(beat, phase at c)`.
+    fn sum(&self, beat: f64, psi: f64) -> f64 {
+        self.terms(beat, psi).sum()
+    }
+
+    /// The match sum at every cell of the grid `beat_grid × phase_grid`, passed to `visit` as
+    /// `(beat, phase, sum)` beats outer, phases inner. Each cell's sum runs over the windows in
+    /// their order, as [`UnitMatch::sum`] does: the cells' values are [`UnitMatch::sum`]'s bit for
+    /// bit (the cells of one beat are accumulated side by side, which the compiler vectorises).
+    fn scan(&self, beat_grid: &[f64], phase_grid: &[f64], mut visit: impl FnMut(f64, f64, f64)) {
+        let small_phases = phase_grid.iter().all(|p| p.abs() < FRAC_SMALL);
+        let mut acc = vec![0.0; phase_grid.len()];
+        for &s in beat_grid {
+            acc.iter_mut().for_each(|a| *a = 0.0);
+            for t in &self.terms {
+                let y = s * t.at;
+                if small_phases && y.abs() < FRAC_SMALL {
+                    for (a, &ph) in acc.iter_mut().zip(phase_grid) {
+                        *a += t.value(frac_small(ph + y));
+                    }
+                } else {
+                    for (a, &ph) in acc.iter_mut().zip(phase_grid) {
+                        let x = ph + y;
+                        *a += t.value(x - x.floor());
+                    }
+                }
+            }
+            for (&a, &ph) in acc.iter().zip(phase_grid) {
+                visit(s, ph, a);
+            }
+        }
+    }
+}
+
 /// The weighted mean squared cosine between the window patterns and the offsets of clocks with
 /// signed `beats` and `phases` (at host sample 0): 1 when every pattern is the model's (the
 /// period `T` and the global sign do not enter).
@@ -992,23 +1130,12 @@ fn best_for_unit(
     beat_grid: &[f64],
     phase_grid: &[f64],
 ) -> (f64, f64, f64) {
-    let o: Vec<(f64, f64, f64)> = patterns
-        .iter()
-        .map(|p| others(p, beats, phases, k))
-        .collect();
     let mut best = (f64::NEG_INFINITY, beats[k], phases[k]);
-    for &s in beat_grid {
-        for &ph in phase_grid {
-            let mut score = 0.0;
-            for (p, oi) in patterns.iter().zip(&o) {
-                let x = ph + s * p.center;
-                score += p.weight * cos2(*oi, p, k, x - x.floor());
-            }
-            if score > best.0 {
-                best = (score, s, ph);
-            }
+    UnitMatch::new(patterns, beats, phases, k, 0.0).scan(beat_grid, phase_grid, |s, ph, sc| {
+        if sc > best.0 {
+            best = (sc, s, ph);
         }
-    }
+    });
     best
 }
 
@@ -1166,40 +1293,15 @@ fn golden_max(f: &dyn Fn(f64) -> f64, mut a: f64, mut b: f64, tol: f64) -> (f64,
     (x, f(x))
 }
 
-/// Per window the weighted match terms `w·cos²` of unit `k` at `(beat, phase at centre c)`,
-/// the others given by `o` ([`others`]).
-fn unit_terms(
-    patterns: &[WindowPattern],
-    o: &[(f64, f64, f64)],
-    k: usize,
-    beat: f64,
-    psi: f64,
-    c: f64,
-) -> impl Iterator<Item = f64> {
-    patterns.iter().zip(o).map(move |(p, oi)| {
-        let x = psi + beat * (p.center - c);
-        p.weight * cos2(*oi, p, k, x - x.floor())
-    })
-}
-
-/// Unit `k`'s `(beat, phase at c)` refined continuously from `(beat, psi)` by golden sections,
-/// the phase on `±1/128` cycle, then the beat on `±step/4`, twice; the others held (`o`).
-/// Returns the refined pair and its match sum.
-#[allow(clippy::too_many_arguments)]
-fn refine_unit(
-    patterns: &[WindowPattern],
-    o: &[(f64, f64, f64)],
-    k: usize,
-    mut beat: f64,
-    mut psi: f64,
-    c: f64,
-    step: f64,
-) -> (f64, f64, f64) {
+/// A unit's `(beat, phase at c)` refined continuously from `(beat, psi)` by golden sections,
+/// the phase on `±1/128` cycle, then the beat on `±step/4`, twice; the others held (`um`, its
+/// phases at `c`). Returns the refined pair and its match sum.
+fn refine_unit(um: &UnitMatch, mut beat: f64, mut psi: f64, step: f64) -> (f64, f64, f64) {
     let mut score = 0.0;
     for _ in 0..2 {
-        let fp = |x: f64| unit_terms(patterns, o, k, beat, x, c).sum::<f64>();
+        let fp = |x: f64| um.sum(beat, x);
         (psi, _) = golden_max(&fp, psi - 1.0 / 128.0, psi + 1.0 / 128.0, 1e-13);
-        let fb = |x: f64| unit_terms(patterns, o, k, x, psi, c).sum::<f64>();
+        let fb = |x: f64| um.sum(x, psi);
         (beat, score) = golden_max(&fb, beat - step / 4.0, beat + step / 4.0, 1e-13 * step);
     }
     (beat, psi, score)
@@ -1214,13 +1316,10 @@ fn refine_clocks(patterns: &[WindowPattern], beats: &mut [f64], phases: &mut [f6
     for _ in 0..30 {
         let mut moved: f64 = 0.0;
         for k in 0..beats.len() {
-            let o: Vec<(f64, f64, f64)> = patterns
-                .iter()
-                .map(|p| others(p, beats, phases, k))
-                .collect();
+            let um = UnitMatch::new(patterns, beats, phases, k, c);
             let psi = phases[k] + beats[k] * c;
             let psi = psi - psi.floor();
-            let (b, ps, _) = refine_unit(patterns, &o, k, beats[k], psi, c, step);
+            let (b, ps, _) = refine_unit(&um, beats[k], psi, step);
             let dpsi = ps - psi;
             moved = moved.max((b - beats[k]).abs() / step).max(dpsi.abs());
             beats[k] = b;
@@ -1272,35 +1371,29 @@ pub fn pattern_margins(patterns: &[WindowPattern], beats: &[f64], phases: &[f64]
     let step = 0.25 / span;
     let c = weighted_centre(patterns);
     let m = (MAX_BEAT / step).ceil() as i64;
+    let beat_grid: Vec<f64> = (-m..=m).map(|i| i as f64 * step).collect();
+    let phase32: Vec<f64> = (0..32).map(|j| j as f64 / 32.0).collect();
     let w: Vec<f64> = patterns.iter().map(|p| p.weight).collect();
     (0..u)
         .map(|k| {
-            let o: Vec<(f64, f64, f64)> = patterns
-                .iter()
-                .map(|p| others(p, beats, phases, k))
-                .collect();
+            let um = UnitMatch::new(patterns, beats, phases, k, c);
             let psi0 = phases[k] + beats[k] * c;
-            let best: Vec<f64> = unit_terms(patterns, &o, k, beats[k], psi0, c).collect();
+            let best: Vec<f64> = um.terms(beats[k], psi0).collect();
             let mut alt = (f64::NEG_INFINITY, 0.0, 0.0);
-            for i in -m..=m {
-                let s = i as f64 * step;
-                for j in 0..32 {
-                    let psi = j as f64 / 32.0;
-                    let dpsi = psi - psi0 - (psi - psi0).round();
-                    if (s - beats[k]).abs() <= 4.0 * step && dpsi.abs() <= 0.25 {
-                        continue;
-                    }
-                    let sc: f64 = unit_terms(patterns, &o, k, s, psi, c).sum();
-                    if sc > alt.0 {
-                        alt = (sc, s, psi);
-                    }
+            um.scan(&beat_grid, &phase32, |s, psi, sc| {
+                let dpsi = psi - psi0 - (psi - psi0).round();
+                if (s - beats[k]).abs() <= 4.0 * step && dpsi.abs() <= 0.25 {
+                    return;
                 }
-            }
+                if sc > alt.0 {
+                    alt = (sc, s, psi);
+                }
+            });
             if alt.0 == f64::NEG_INFINITY {
                 return f64::INFINITY;
             }
-            let (s, psi, _) = refine_unit(patterns, &o, k, alt.1, alt.2, c, step);
-            let other: Vec<f64> = unit_terms(patterns, &o, k, s, psi, c).collect();
+            let (s, psi, _) = refine_unit(&um, alt.1, alt.2, step);
+            let other: Vec<f64> = um.terms(s, psi).collect();
             margin_z(&best, &other, &w)
         })
         .collect()
@@ -1403,9 +1496,8 @@ pub fn track_phases_fit_with(
             for _ in 0..30 {
                 let mut moved: f64 = 0.0;
                 for k in 0..u {
-                    let o: Vec<(f64, f64, f64)> =
-                        block.iter().map(|p| others(p, beats, &cur, k)).collect();
-                    let f = |x: f64| unit_terms(block, &o, k, beats[k], x, 0.0).sum::<f64>();
+                    let um = UnitMatch::new(block, beats, &cur, k, 0.0);
+                    let f = |x: f64| um.sum(beats[k], x);
                     let (ph, _) = golden_max(&f, cur[k] - 1.0 / 256.0, cur[k] + 1.0 / 256.0, 1e-13);
                     moved = moved.max((ph - cur[k]).abs());
                     cur[k] = ph;
