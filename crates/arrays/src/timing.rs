@@ -431,10 +431,10 @@ pub fn window_patterns(
             let pdh = &dh - &q0 * (q0.transpose() * &dh);
             let mut rhs = DVector::zeros(WINDOW * n);
             let mut left = 0.0;
+            // One factorisation for the window's samples (they share `P D_δ H`).
+            let pdh_svd = pdh.clone().svd(true, true);
             for (w, r) in rows.iter().enumerate() {
-                let z = pdh
-                    .clone()
-                    .svd(true, true)
+                let z = pdh_svd
                     .solve(r, 1e-12)
                     .unwrap_or_else(|_| DVector::zeros(6));
                 left += (r - &pdh * &z).norm_squared();
@@ -964,30 +964,29 @@ fn cos2(o: (f64, f64, f64), p: &WindowPattern, k: usize, f: f64) -> f64 {
     }
 }
 
-/// `x − ⌊x⌋`, bit for bit `x - x.floor()` for `|x| < 2⁵²` (the caller checks the range):
-/// `(x + 2⁵²) − 2⁵²` (for `x ≥ 0`; `−2⁵²` for `x < 0`) is `x` rounded to the nearest integer,
-/// exactly (every sum lies in `[2⁵², 2⁵³)` in magnitude, where the spacing of doubles is 1),
-/// and `⌊x⌋` is that integer or the one below. Unlike `floor`, which without SSE4.1 is a call
-/// into libm, it is a few additions the compiler vectorises. (For `x = −0` it gives `−0`
-/// where `x - x.floor()` gives `+0`: the match is the same, as a zero `f` enters it only
-/// through `f·a` added to other terms and through `f²`, so at most the sign of a zero sum
-/// differs, and a zero denominator is not counted.)
+/// `x − ⌊x⌋`, bit for bit `x - x.floor()` for `|x| < 2⁵¹` (the caller checks the range):
+/// with `M = 1.5·2⁵²`, `x + M` lies in `(2⁵², 2⁵³)`, where the spacing of doubles is 1, so
+/// `(x + M) − M` is `x` rounded to the nearest integer, exactly, and `⌊x⌋` is that integer or
+/// the one below. Unlike `floor`, which without SSE4.1 is a call into libm, it is four
+/// operations the compiler vectorises. (For `x = −0` it gives `−0` where `x - x.floor()` gives
+/// `+0`: the match is the same, as a zero `f` enters it only through `f·a` added to other terms
+/// and through `f²`, so at most the sign of a zero sum differs, and a zero denominator is not
+/// counted.)
 #[inline(always)]
-fn frac_small(x: f64) -> f64 {
-    const BIG: f64 = 4_503_599_627_370_496.0; // 2⁵²
-    let t = BIG.copysign(x);
-    let r = (x + t) - t;
-    x - if r > x { r - 1.0 } else { r }
+pub(crate) fn frac_small(x: f64) -> f64 {
+    const M: f64 = 6_755_399_441_055_744.0; // 1.5·2⁵²
+    let r = (x + M) - M;
+    x - (r - if r > x { 1.0 } else { 0.0 })
 }
 
-/// Below this magnitude the arguments of [`frac_small`] are summed from (so that the sum,
-/// too, is below `2⁵²`).
-const FRAC_SMALL: f64 = 1_125_899_906_842_624.0; // 2⁵⁰
+/// Below this magnitude the arguments of [`frac_small`] are summed from (so that the sum is
+/// below `2⁵¹`).
+pub(crate) const FRAC_SMALL: f64 = 562_949_953_421_312.0; // 2⁴⁹
 
 /// `x - x.floor()` bit for bit ([`frac_small`] where it applies).
 #[inline(always)]
 fn frac(x: f64) -> f64 {
-    if x.abs() < 2.0 * FRAC_SMALL {
+    if x.abs() < 4.0 * FRAC_SMALL {
         frac_small(x)
     } else {
         x - x.floor()
@@ -1009,7 +1008,7 @@ struct UnitTerm {
     gk: f64,
     gkk: f64,
     dgd: f64,
-    /// The smallest denominator counted (as in [`cos2`]).
+    /// The denominators [`cos2`] counts are above this (positive: `den > 0` follows).
     den_min: f64,
 }
 
@@ -1021,12 +1020,7 @@ impl UnitTerm {
         let den = (self.ff + 2.0 * f * self.gk + self.gkk * f * f) * self.dgd;
         // The quotient is formed whether or not it is kept (no branch: the scans vectorise).
         let q = num * num / den;
-        self.weight
-            * if den > self.den_min && den > 0.0 {
-                q
-            } else {
-                0.0
-            }
+        self.weight * if den > self.den_min { q } else { 0.0 }
     }
 }
 
