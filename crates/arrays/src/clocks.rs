@@ -28,7 +28,9 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::ArrayError;
 use crate::layout::ClockModel;
-use crate::timing::{ArrayModel, BLOCK, ClockFit, MAX_BEAT, PhaseTrack, coordinate_sweeps};
+use crate::timing::{
+    ArrayModel, BLOCK, ClockFit, FRAC_SMALL, MAX_BEAT, PhaseTrack, coordinate_sweeps, frac_small,
+};
 
 /// The timing statistics of one sample (module doc).
 #[derive(Clone, Debug)]
@@ -193,16 +195,33 @@ fn best_for_unit(
         o.push((ob, of, ok, s.b[k], s.f[k * u + k]));
     }
     let mut best = (f64::NEG_INFINITY, beats[k], phases[k]);
+    // The sums of every phase of one beat side by side, each over the samples in their order
+    // (the same sums as one cell at a time, bit for bit: `frac_small` is `x - x.floor()`).
+    let small_phases = phase_grid.iter().all(|p| p.abs() < FRAC_SMALL);
+    let mut fb = vec![0.0; phase_grid.len()];
+    let mut ff = vec![0.0; phase_grid.len()];
     for &sk in beat_grid {
-        for &ph in phase_grid {
-            let (mut fb, mut ff) = (0.0, 0.0);
-            for (s, &(ob, of, ok, bk, fkk)) in stats.iter().zip(&o) {
-                let x = ph + sk * s.n;
-                let fk = x - x.floor();
-                fb += ob + fk * bk;
-                ff += of + 2.0 * fk * ok + fkk * fk * fk;
+        fb.iter_mut().for_each(|v| *v = 0.0);
+        ff.iter_mut().for_each(|v| *v = 0.0);
+        for (s, &(ob, of, ok, bk, fkk)) in stats.iter().zip(&o) {
+            let y = sk * s.n;
+            let cell = |fb: &mut f64, ff: &mut f64, fk: f64| {
+                *fb += ob + fk * bk;
+                *ff += of + 2.0 * fk * ok + fkk * fk * fk;
+            };
+            if small_phases && y.abs() < FRAC_SMALL {
+                for ((b, f), &ph) in fb.iter_mut().zip(ff.iter_mut()).zip(phase_grid) {
+                    cell(b, f, frac_small(ph + y));
+                }
+            } else {
+                for ((b, f), &ph) in fb.iter_mut().zip(ff.iter_mut()).zip(phase_grid) {
+                    let x = ph + y;
+                    cell(b, f, x - x.floor());
+                }
             }
-            let (_, red) = reduction(fb, ff);
+        }
+        for ((&b, &f), &ph) in fb.iter().zip(&ff).zip(phase_grid) {
+            let (_, red) = reduction(b, f);
             if red > best.0 {
                 best = (red, sk, ph);
             }
