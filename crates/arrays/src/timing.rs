@@ -967,8 +967,8 @@ fn cos2(o: (f64, f64, f64), p: &WindowPattern, k: usize, f: f64) -> f64 {
 /// `x − ⌊x⌋`, bit for bit `x - x.floor()` for `|x| < 2⁵¹` (the caller checks the range):
 /// with `M = 1.5·2⁵²`, `x + M` lies in `(2⁵², 2⁵³)`, where the spacing of doubles is 1, so
 /// `(x + M) − M` is `x` rounded to the nearest integer, exactly, and `⌊x⌋` is that integer or
-/// the one below. Unlike `floor`, which without SSE4.1 is a call into libm, it is four
-/// operations the compiler vectorises. (For `x = −0` it gives `−0` where `x - x.floor()` gives
+/// the one below. Unlike `floor`, which without SSE4.1 is a call to a software floor, it is
+/// four operations the compiler vectorises. (For `x = −0` it gives `−0` where `x - x.floor()` gives
 /// `+0`: the match is the same, as a zero `f` enters it only through `f·a` added to other terms
 /// and through `f²`, so at most the sign of a zero sum differs, and a zero denominator is not
 /// counted.)
