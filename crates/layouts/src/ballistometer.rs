@@ -491,16 +491,7 @@ impl Solver for BallistometerSolver {
 mod tests {
     use super::*;
 
-    /// A small xorshift generator of numbers in [−1, 1) (deterministic, no dependency).
-    fn numbers(seed: u64) -> impl FnMut() -> f64 {
-        let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-        }
-    }
+    use crate::tests::numbers;
 
     /// The paired solve of the step against two plain solves of `ang_accel`, on random
     /// geometries, readings and candidates. The two routes group the same products

@@ -134,3 +134,18 @@ pub fn build_solver(
         _ => None,
     }
 }
+
+#[cfg(test)]
+pub(crate) mod tests {
+    /// A deterministic stream of numbers in [−1, 1) (xorshift; the unit tests of this crate
+    /// need no RNG crate).
+    pub fn numbers(seed: u64) -> impl FnMut() -> f64 {
+        let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        }
+    }
+}
