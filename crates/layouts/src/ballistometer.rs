@@ -441,29 +441,23 @@ impl Solver for BallistometerSolver {
         let (plus, minus) = (v + u, v - u);
         let (a_plus, a_minus) = g.ang_accel_pm(&p, &v, &u);
         // Squared distances (the same order as the distances, without the roots) to the
-        // trapezoidal prediction `Ω₀ + (Ω̇₀ + Ω̇_k) dt/2`, or to the initial rate: with
-        // `g = Ω₀ + Ω̇₀ dt/2 + Ω̇_k dt/2`, candidate `±c` is `|c ∓ g|²` away.
-        let distances = match (self.previous, dt) {
+        // trapezoidal prediction `Ω₀ + (Ω̇₀ + Ω̇_k) dt/2` (`t₊`, `t₋` for the Ω̇ of `±(v + u)`
+        // and `±(v − u)`), or to the initial rate: candidate `±c` is `|c ∓ t|²` away.
+        let targets = match (self.previous, dt) {
             (Some((_, w0, a0)), Some(dt)) => {
                 let h = dt / 2.0;
-                let (gp, gm) = (w0 + (a0 + a_plus) * h, w0 + (a0 + a_minus) * h);
-                [
-                    (plus - gp).norm_squared(),
-                    (minus - gm).norm_squared(),
-                    (-minus - gm).norm_squared(),
-                    (-plus - gp).norm_squared(),
-                ]
+                Some((w0 + (a0 + a_plus) * h, w0 + (a0 + a_minus) * h))
             }
-            _ => match self.initial_rate {
-                Some(w0) => [
-                    (plus - w0).norm_squared(),
-                    (minus - w0).norm_squared(),
-                    (-minus - w0).norm_squared(),
-                    (-plus - w0).norm_squared(),
-                ],
-                None => [0.0; 4],
-            },
+            _ => self.initial_rate.map(|w0| (w0, w0)),
         };
+        let distances = targets.map_or([0.0; 4], |(tp, tm)| {
+            [
+                (plus - tp).norm_squared(),
+                (minus - tm).norm_squared(),
+                (minus + tm).norm_squared(),
+                (plus + tp).norm_squared(),
+            ]
+        });
         // The first candidate wins ties, which makes the no-initial-rate rule the principal one.
         let mut best = 0;
         for k in 1..4 {
