@@ -61,6 +61,14 @@ pub(crate) struct Core {
     pub(crate) rejected_run: usize,
     /// Samples rejected in all.
     pub(crate) rejected: usize,
+    /// The last accepted update's correction `x − x̄`.
+    last: Option<Vec6>,
+    /// The start of the next update's iterations relative to its prediction: the last
+    /// correction when it agreed with the one before to 10 % (smooth motion measured with
+    /// little noise: the corrections follow the model's misfit, which changes slowly, and the
+    /// iterations start next to the minimum, one fewer of them); `None` otherwise (noise makes
+    /// neighbouring corrections independent, and `x̄` is as good a start and costs nothing).
+    carry: Option<Vec6>,
     /// Scratch of the update (kept here so that no large value is moved per sample).
     scratch: Scratch,
 }
@@ -106,6 +114,8 @@ impl Core {
             ll_n: 0,
             rejected_run: 0,
             rejected: 0,
+            last: None,
+            carry: None,
             scratch: Scratch {
                 xbar: Vec6::zeros(),
                 pbar: Mat6::zeros(),
@@ -150,6 +160,8 @@ impl Core {
         self.x = x;
         self.p = p;
         self.rejected_run = 0;
+        self.last = None;
+        self.carry = None;
     }
 
     /// Processes the projected sample `z` at time `t`.
@@ -177,6 +189,12 @@ impl Core {
                     self.reject();
                     Outcome::Rejected { cost }
                 } else {
+                    let c = self.scratch.x - self.scratch.xbar;
+                    self.carry = self
+                        .last
+                        .filter(|l| (c - l).norm_squared() <= 0.01 * c.norm_squared())
+                        .map(|_| c);
+                    self.last = Some(c);
                     self.x = self.scratch.x;
                     self.p = self.scratch.p;
                     self.sum_cost += cost;
@@ -200,6 +218,8 @@ impl Core {
 
     /// Keeps the prediction.
     fn reject(&mut self) {
+        self.last = None;
+        self.carry = None;
         self.x = self.scratch.xbar;
         self.p = self.scratch.pbar;
         self.rejected_run += 1;
@@ -221,6 +241,12 @@ impl Core {
         let xbar = sc.xbar;
         let mut x = xbar;
         let mut jtr = Vec6::zeros();
+        // The start: the prediction moved by the last accepted correction when the last two
+        // corrections agreed (see `carry`); the minimum and its tolerance are the same from
+        // either start.
+        if let Some(c) = self.carry {
+            x += c;
+        }
         let mut cost = 0.0;
         let mut factored = false;
         for _ in 0..MAX_ITERATIONS {
