@@ -33,7 +33,9 @@ const MIN_DIRECTION_SPREAD: f64 = 1e-6;
 pub struct Model {
     n: usize,
     m: usize,
-    /// Rows `0..m`: `Zᵀ diag(w/k)`; rows `m..m+3`: `E diag(1/k)`, row-major, `(m+3) × N`.
+    /// Rows `0..m`: `Zᵀ diag(w/k)`; rows `m..m+3`: `E diag(1/k)`; stored by columns (column
+    /// `j`, the coefficients of output `j`, at `j(m+3)..(j+1)(m+3)`), so that the reduction
+    /// adds one output's column at a time over contiguous memory.
     reduce: Vec<f64>,
     /// Offsets subtracted after `reduce` (the bias terms), length `m + 3`.
     offset: Vec<f64>,
@@ -123,7 +125,7 @@ impl Model {
         for r in 0..m + 3 {
             for j in 0..n {
                 let coef = if r < m { zt[(r, j)] } else { e[(r - m, j)] } / sensors[j].scale();
-                reduce[r * n + j] = coef;
+                reduce[j * (m + 3) + r] = coef;
                 offset[r] += coef * sensors[j].bias();
             }
         }
@@ -168,17 +170,24 @@ impl Model {
     /// Reduces raw outputs `y` (layout order, finite) into `out` (no allocation when `out`
     /// has the right length).
     pub fn reduce_into(&self, y: &[f64], out: &mut Reduced) {
-        let n = self.n;
-        out.z.resize(self.m, 0.0);
-        for (r, zr) in out.z.iter_mut().enumerate() {
-            let row = &self.reduce[r * n..(r + 1) * n];
-            *zr = row.iter().zip(y).map(|(a, b)| a * b).sum::<f64>() - self.offset[r];
+        let m = self.m;
+        out.z.resize(m, 0.0);
+        let z = &mut out.z[..m];
+        for (zr, o) in z.iter_mut().zip(&self.offset) {
+            *zr = -o;
         }
-        for i in 0..3 {
-            let r = self.m + i;
-            let row = &self.reduce[r * n..(r + 1) * n];
-            out.d[i] = row.iter().zip(y).map(|(a, b)| a * b).sum::<f64>() - self.offset[r];
+        let mut d = [-self.offset[m], -self.offset[m + 1], -self.offset[m + 2]];
+        // Column by column: the inner loop over the `m` equations is contiguous in both
+        // operands (vectorised), the sum for each row in the order of the outputs.
+        for (col, &yj) in self.reduce.chunks_exact(m + 3).zip(y) {
+            for (zr, c) in z.iter_mut().zip(&col[..m]) {
+                *zr += c * yj;
+            }
+            for (di, c) in d.iter_mut().zip(&col[m..]) {
+                *di += c * yj;
+            }
         }
+        out.d = Vec3::new(d[0], d[1], d[2]);
     }
 
     /// [`Model::reduce_into`] into a new value.
