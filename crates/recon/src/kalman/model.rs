@@ -28,14 +28,20 @@ pub type Mat6 = Matrix6<f64>;
 /// `S_w` accepted: below it `σ_L` cannot be separated from the data.
 const MIN_DIRECTION_SPREAD: f64 = 1e-6;
 
+/// Rows of the reduction (`N`, that is up to 13 sensors) up to which its columns are padded to
+/// this length: the loop over the rows then has a constant length and unrolls into packed
+/// operations.
+const PADDED: usize = 16;
+
 /// A layout set up for the filter (per-layout work done once).
 #[derive(Clone, Debug)]
 pub struct Model {
     n: usize,
     m: usize,
     /// Rows `0..m`: `Zᵀ diag(w/k)`; rows `m..m+3`: `E diag(1/k)`; stored by columns (column
-    /// `j`, the coefficients of output `j`, at `j(m+3)..(j+1)(m+3)`), so that the reduction
-    /// adds one output's column at a time over contiguous memory.
+    /// `j`, the coefficients of output `j`, at `j·s..j·s + m + 3` for the stride `s`), so that
+    /// the reduction adds one output's column at a time over contiguous memory. Up to
+    /// [`PADDED`] rows the stride is [`PADDED`] and the columns are padded with zeros.
     reduce: Vec<f64>,
     /// Offsets subtracted after `reduce` (the bias terms), length `m + 3`.
     offset: Vec<f64>,
@@ -49,6 +55,11 @@ pub struct Model {
     em: [Mat3; 3],
     /// Whether the weights came from known noise levels (then the noise is unit).
     known_noise: bool,
+}
+
+/// The stored length of a column of the reduction with `k` rows.
+fn stride(k: usize) -> usize {
+    if k <= PADDED { PADDED } else { k }
 }
 
 /// One sample reduced for the filter: `z` (length `N − 3`) and `d = E p`.
@@ -120,12 +131,13 @@ impl Model {
             .collect();
         let ec = Mat3::from_fn(|i, k| (0..n).map(|j| e[(i, j)] * c[j][k]).sum());
         let em = [0, 1, 2].map(|i| (0..n).fold(Mat3::zeros(), |acc, j| acc + mm[j] * e[(i, j)]));
-        let mut reduce = vec![0.0; (m + 3) * n];
+        let stride = stride(m + 3);
+        let mut reduce = vec![0.0; stride * n];
         let mut offset = vec![0.0; m + 3];
         for r in 0..m + 3 {
             for j in 0..n {
                 let coef = if r < m { zt[(r, j)] } else { e[(r - m, j)] } / sensors[j].scale();
-                reduce[j * (m + 3) + r] = coef;
+                reduce[j * stride + r] = coef;
                 offset[r] += coef * sensors[j].bias();
             }
         }
@@ -171,23 +183,36 @@ impl Model {
     /// has the right length).
     pub fn reduce_into(&self, y: &[f64], out: &mut Reduced) {
         let m = self.m;
+        let k = m + 3;
+        // Column by column, each row's sum in the order of the outputs.
+        let mut acc = [0.0; PADDED];
+        let mut wide = Vec::new();
+        let acc: &mut [f64] = if k <= PADDED {
+            for (col, &yj) in self.reduce.chunks_exact(PADDED).zip(y) {
+                let col: &[f64; PADDED] = col.try_into().expect("padded columns");
+                for (a, c) in acc.iter_mut().zip(col) {
+                    *a += c * yj;
+                }
+            }
+            &mut acc
+        } else {
+            wide.resize(k, 0.0);
+            for (col, &yj) in self.reduce.chunks_exact(k).zip(y) {
+                for (a, c) in wide.iter_mut().zip(col) {
+                    *a += c * yj;
+                }
+            }
+            &mut wide
+        };
         out.z.resize(m, 0.0);
-        let z = &mut out.z[..m];
-        for (zr, o) in z.iter_mut().zip(&self.offset) {
-            *zr = -o;
+        for (zr, (a, o)) in out.z.iter_mut().zip(acc.iter().zip(&self.offset)) {
+            *zr = a - o;
         }
-        let mut d = [-self.offset[m], -self.offset[m + 1], -self.offset[m + 2]];
-        // Column by column: the inner loop over the `m` equations is contiguous in both
-        // operands (vectorised), the sum for each row in the order of the outputs.
-        for (col, &yj) in self.reduce.chunks_exact(m + 3).zip(y) {
-            for (zr, c) in z.iter_mut().zip(&col[..m]) {
-                *zr += c * yj;
-            }
-            for (di, c) in d.iter_mut().zip(&col[m..]) {
-                *di += c * yj;
-            }
-        }
-        out.d = Vec3::new(d[0], d[1], d[2]);
+        out.d = Vec3::new(
+            acc[m] - self.offset[m],
+            acc[m + 1] - self.offset[m + 1],
+            acc[m + 2] - self.offset[m + 2],
+        );
     }
 
     /// [`Model::reduce_into`] into a new value.
@@ -309,7 +334,14 @@ mod tests {
 
     #[test]
     fn projected_model_reproduces_the_outputs_and_sigma_l() {
-        let layout = simgen::random_layout(8, 0.3, 11);
+        // 8 sensors take the padded columns of the reduction, 20 the plain ones.
+        for n in [8, 20] {
+            projected_model_case(n);
+        }
+    }
+
+    fn projected_model_case(n: usize) {
+        let layout = simgen::random_layout(n, 0.3, 11);
         let truth = Motion::new(
             Vec3::new(1.0, -2.0, 9.8),
             Vec3::new(3.0, 0.5, -1.0),
