@@ -194,3 +194,99 @@ mod tests {
         assert!(matches!(svd(&nan, "m"), Err(ReconError::NonFinite { .. })));
     }
 }
+
+/// A fixed linear map `x ↦ B x` applied once per sample (the reductions of the solvers: `Kᵀ`,
+/// `Zᵀ diag(w)`, …), stored by columns so that every pass adds one input's column over
+/// contiguous memory, each output's sum in the order of the inputs (the same sums as
+/// `Σ_j B_ij x_j` from `j = 0`, bit for bit). Up to 16 rows the columns are padded with zeros
+/// to 8, 12 or 16 rows: the loop over the rows then has a constant length, unrolls and runs on
+/// packed operations instead of a loop of a handful of iterations with its set-up per column.
+#[derive(Clone, Debug)]
+pub(crate) struct ColumnMap {
+    rows: usize,
+    stride: usize,
+    data: Vec<f64>,
+}
+
+impl ColumnMap {
+    /// The map with `rows` rows and entries `b(i, j)` for `j < cols`.
+    pub(crate) fn new(rows: usize, cols: usize, b: impl Fn(usize, usize) -> f64) -> Self {
+        let stride = match rows {
+            0..=8 => 8,
+            9..=12 => 12,
+            13..=16 => 16,
+            _ => rows,
+        };
+        let mut data = vec![0.0; stride * cols];
+        for j in 0..cols {
+            for i in 0..rows {
+                data[j * stride + i] = b(i, j);
+            }
+        }
+        Self { rows, stride, data }
+    }
+
+    /// `out = B x` (`out.len()` is the number of rows, `x.len()` the number of columns).
+    #[inline]
+    pub(crate) fn apply(&self, x: &[f64], out: &mut [f64]) {
+        debug_assert_eq!(out.len(), self.rows);
+        debug_assert_eq!(x.len() * self.stride, self.data.len());
+        match self.stride {
+            8 => self.fixed::<8>(x, out),
+            12 => self.fixed::<12>(x, out),
+            16 => self.fixed::<16>(x, out),
+            _ => {
+                out.fill(0.0);
+                for (col, &xj) in self.data.chunks_exact(self.stride).zip(x) {
+                    for (o, c) in out.iter_mut().zip(col) {
+                        *o += c * xj;
+                    }
+                }
+            }
+        }
+    }
+
+    #[inline]
+    fn fixed<const W: usize>(&self, x: &[f64], out: &mut [f64]) {
+        let mut acc = [0.0; W];
+        for (col, &xj) in self.data.chunks_exact(W).zip(x) {
+            let col: &[f64; W] = col.try_into().expect("columns of the stride");
+            for (a, c) in acc.iter_mut().zip(col) {
+                *a += c * xj;
+            }
+        }
+        out.copy_from_slice(&acc[..self.rows]);
+    }
+}
+
+#[cfg(test)]
+mod column_map_tests {
+    use super::ColumnMap;
+
+    /// Every stride (8, 12, 16 and unpadded) against the sum written out, bit for bit.
+    #[test]
+    fn column_map_is_the_plain_product_bit_for_bit() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for rows in [1, 6, 8, 9, 12, 13, 16, 17, 30] {
+            let cols = 11;
+            let b: Vec<f64> = (0..rows * cols).map(|_| next()).collect();
+            let x: Vec<f64> = (0..cols).map(|_| next() * 1e3).collect();
+            let map = ColumnMap::new(rows, cols, |i, j| b[i * cols + j]);
+            let mut out = vec![f64::NAN; rows];
+            map.apply(&x, &mut out);
+            for i in 0..rows {
+                let mut s = 0.0;
+                for j in 0..cols {
+                    s += b[i * cols + j] * x[j];
+                }
+                assert_eq!(out[i].to_bits(), s.to_bits(), "rows {rows}, row {i}");
+            }
+        }
+    }
+}

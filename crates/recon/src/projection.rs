@@ -24,7 +24,7 @@ use kinematics::{Layout, Mat3, Motion, Vec3};
 use nalgebra::DMatrix;
 
 use crate::error::ReconError;
-use crate::linalg::{MAX_CONDITION, h_matrix, svd};
+use crate::linalg::{ColumnMap, MAX_CONDITION, h_matrix, svd};
 use crate::solver::check_noise;
 
 /// Everything one weighted split of `H` gives.
@@ -35,6 +35,8 @@ struct Split {
     k: DMatrix<f64>,
     /// `B = Kᵀ diag(w)`, (N−6)×N.
     b: DMatrix<f64>,
+    /// `B` again, as the per-sample map of [`Split::project`].
+    b_map: ColumnMap,
     /// `E = H_w⁺ diag(w)`, 6×N.
     e: DMatrix<f64>,
     /// `A_ℓ`, one per row of `B`.
@@ -111,10 +113,12 @@ impl Split {
         let a = (0..eq)
             .map(|l| (0..n).fold(Mat3::zeros(), |acc, j| acc + m[j] * b[(l, j)]))
             .collect();
+        let b_map = ColumnMap::new(eq, n, |l, j| b[(l, j)]);
         let split = Self {
             h,
             k,
             b,
+            b_map,
             e,
             a,
             m,
@@ -164,13 +168,7 @@ impl Split {
     fn project(&self, p: &[f64], out: &mut [f64]) {
         assert_eq!(p.len(), self.bias.len(), "one output per sensor");
         assert_eq!(out.len(), self.a.len(), "one slot per equation");
-        // Column by column: `b` is stored by columns, so every pass is contiguous.
-        out.fill(0.0);
-        for (column, pj) in self.b.as_slice().chunks_exact(out.len()).zip(p) {
-            for (o, b) in out.iter_mut().zip(column) {
-                *o += b * pj;
-            }
-        }
+        self.b_map.apply(p, out);
     }
 
     fn back_substitute(&self, p: &[f64], omega: &Vec3) -> (Vec3, Vec3) {

@@ -18,6 +18,7 @@ use kinematics::{Layout, Mat3, Motion, Vec3};
 use nalgebra::{DMatrix, Matrix6, SymmetricEigen, Vector6};
 
 use crate::ReconError;
+use crate::linalg::ColumnMap;
 
 /// The filter state `(Ω, τ·Ω̇)` (the second half scaled by the filter's time unit `τ`).
 pub type Vec6 = Vector6<f64>;
@@ -28,21 +29,13 @@ pub type Mat6 = Matrix6<f64>;
 /// `S_w` accepted: below it `σ_L` cannot be separated from the data.
 const MIN_DIRECTION_SPREAD: f64 = 1e-6;
 
-/// Rows of the reduction (`N`, that is up to 13 sensors) up to which its columns are padded to
-/// this length: the loop over the rows then has a constant length and unrolls into packed
-/// operations.
-const PADDED: usize = 16;
-
 /// A layout set up for the filter (per-layout work done once).
 #[derive(Clone, Debug)]
 pub struct Model {
     n: usize,
     m: usize,
-    /// Rows `0..m`: `Zᵀ diag(w/k)`; rows `m..m+3`: `E diag(1/k)`; stored by columns (column
-    /// `j`, the coefficients of output `j`, at `j·s..j·s + m + 3` for the stride `s`), so that
-    /// the reduction adds one output's column at a time over contiguous memory. Up to
-    /// [`PADDED`] rows the stride is [`PADDED`] and the columns are padded with zeros.
-    reduce: Vec<f64>,
+    /// Rows `0..m`: `Zᵀ diag(w/k)`; rows `m..m+3`: `E diag(1/k)`, `(m+3) × N`.
+    reduce: ColumnMap,
     /// Offsets subtracted after `reduce` (the bias terms), length `m + 3`.
     offset: Vec<f64>,
     /// Rows of `G`.
@@ -55,11 +48,6 @@ pub struct Model {
     em: [Mat3; 3],
     /// Whether the weights came from known noise levels (then the noise is unit).
     known_noise: bool,
-}
-
-/// The stored length of a column of the reduction with `k` rows.
-fn stride(k: usize) -> usize {
-    if k <= PADDED { PADDED } else { k }
 }
 
 /// One sample reduced for the filter: `z` (length `N − 3`) and `d = E p`.
@@ -131,16 +119,13 @@ impl Model {
             .collect();
         let ec = Mat3::from_fn(|i, k| (0..n).map(|j| e[(i, j)] * c[j][k]).sum());
         let em = [0, 1, 2].map(|i| (0..n).fold(Mat3::zeros(), |acc, j| acc + mm[j] * e[(i, j)]));
-        let stride = stride(m + 3);
-        let mut reduce = vec![0.0; stride * n];
-        let mut offset = vec![0.0; m + 3];
-        for r in 0..m + 3 {
-            for j in 0..n {
-                let coef = if r < m { zt[(r, j)] } else { e[(r - m, j)] } / sensors[j].scale();
-                reduce[j * stride + r] = coef;
-                offset[r] += coef * sensors[j].bias();
-            }
-        }
+        let coef = |r: usize, j: usize| {
+            (if r < m { zt[(r, j)] } else { e[(r - m, j)] }) / sensors[j].scale()
+        };
+        let reduce = ColumnMap::new(m + 3, n, coef);
+        let offset: Vec<f64> = (0..m + 3)
+            .map(|r| (0..n).map(|j| coef(r, j) * sensors[j].bias()).sum())
+            .collect();
         Ok(Self {
             n,
             m,
@@ -183,27 +168,15 @@ impl Model {
     /// has the right length).
     pub fn reduce_into(&self, y: &[f64], out: &mut Reduced) {
         let m = self.m;
-        let k = m + 3;
-        // Column by column, each row's sum in the order of the outputs.
-        let mut acc = [0.0; PADDED];
+        let mut buf = [0.0; 16];
         let mut wide = Vec::new();
-        let acc: &mut [f64] = if k <= PADDED {
-            for (col, &yj) in self.reduce.chunks_exact(PADDED).zip(y) {
-                let col: &[f64; PADDED] = col.try_into().expect("padded columns");
-                for (a, c) in acc.iter_mut().zip(col) {
-                    *a += c * yj;
-                }
-            }
-            &mut acc
+        let acc: &mut [f64] = if m + 3 <= buf.len() {
+            &mut buf[..m + 3]
         } else {
-            wide.resize(k, 0.0);
-            for (col, &yj) in self.reduce.chunks_exact(k).zip(y) {
-                for (a, c) in wide.iter_mut().zip(col) {
-                    *a += c * yj;
-                }
-            }
+            wide.resize(m + 3, 0.0);
             &mut wide
         };
+        self.reduce.apply(y, acc);
         out.z.resize(m, 0.0);
         for (zr, (a, o)) in out.z.iter_mut().zip(acc.iter().zip(&self.offset)) {
             *zr = a - o;
