@@ -36,26 +36,37 @@ impl SlotMap {
     }
 
     /// The ideal slot readings of one sample (checked for length and finiteness).
+    #[inline(always)]
     pub fn ideal(&self, n: usize, y: &[f64]) -> Result<[f64; 9], ReconError> {
-        if y.len() != n {
-            return Err(ReconError::WrongLength {
-                expected: n,
-                got: y.len(),
-            });
-        }
         // Layouts listed in slot order (the presets, most real files) need no gather: a fixed
         // array the compiler can read without bounds checks, a tenth of a closed form's cost.
+        // Inline in the solver's step, so the nine readings stay in registers.
         if let Ok(y9) = <&[f64; 9]>::try_from(y)
             && self.in_order
+            && n == 9
         {
-            // One test for the nine outputs instead of nine, the search for the culprit only
-            // when it fails.
-            if y9.iter().map(|&v| zero_if_finite(v)).sum::<f64>() != 0.0 {
+            // One test of the outputs' sum instead of nine: a sum of finite numbers is finite
+            // unless it overflows, one with an infinite or NaN term is not. Only where it
+            // fails are the outputs tested one by one (finite outputs near 1e308 pass there).
+            let sum = y9.iter().sum::<f64>();
+            if zero_if_finite(sum) != 0.0 && y9.iter().any(|v| !v.is_finite()) {
                 return Err(non_finite(y));
             }
             return Ok(std::array::from_fn(|i| {
                 (y9[i] - self.bias[i]) * self.gain[i]
             }));
+        }
+        self.ideal_gathered(n, y)
+    }
+
+    /// [`ideal`](Self::ideal) for a layout in any order (or a sample of the wrong length).
+    #[inline(never)]
+    fn ideal_gathered(&self, n: usize, y: &[f64]) -> Result<[f64; 9], ReconError> {
+        if y.len() != n {
+            return Err(ReconError::WrongLength {
+                expected: n,
+                got: y.len(),
+            });
         }
         if y.iter().any(|v| !v.is_finite()) {
             return Err(non_finite(y));

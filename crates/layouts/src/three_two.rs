@@ -173,6 +173,7 @@ impl ThreeTwoGeometry {
 
     /// The ideal readings in slot order ([`THREE_TWO_NAMES`](crate::THREE_TWO_NAMES)) along the
     /// nominal `+e_k` directions, from raw outputs in layout order.
+    #[inline]
     pub fn ideal_readings(&self, y: &[f64]) -> Result<[f64; 9], ReconError> {
         self.map.ideal(self.n, y)
     }
