@@ -53,6 +53,8 @@ pub struct ThreeTwoGeometry {
     pub arm: f64,
     map: SlotMap,
     n: usize,
+    /// `1/2L`, the weight of the paired differences (once per layout, not per sample).
+    half_inverse_arm: f64,
     /// Rows: `Ω̇_x, Ω̇_y, Ω̇_z` as combinations of the slot readings.
     w_ang_accel: Mat39,
     /// Rows: `Ω_yΩ_z, Ω_zΩ_x, Ω_xΩ_y`.
@@ -166,6 +168,7 @@ impl ThreeTwoGeometry {
             arm,
             map,
             n,
+            half_inverse_arm: 0.5 / arm,
             w_ang_accel,
             w_products,
         }
@@ -184,7 +187,7 @@ impl ThreeTwoGeometry {
     pub fn linear_part(&self, p: &[f64; 9]) -> (Vec3, Vec3, Vec3) {
         // The rows of `w_ang_accel` and `w_products` have four entries ±h each (see
         // `from_parts`): written out instead of two dense 3×9 products.
-        let h = 0.5 / self.arm;
+        let h = self.half_inverse_arm;
         let mut ang_accel = Vec3::zeros();
         let mut prods = Vec3::zeros();
         for i in 0..3 {
@@ -230,7 +233,9 @@ struct State {
     omega: Vec3,
     cov: Sym3,
     ang_accel: Vec3,
-    /// The sample before: its `Ω̇` and the interval to the last one.
+    /// The divided difference `(Ω̇ − Ω̇_before)/dt` over the last interval, and that `dt`
+    /// (the next sample's second divided difference reuses it: the same operands, so the
+    /// same value as computing it again).
     before: Option<(Vec3, f64)>,
     /// The last update's first Gauss–Newton step was below [`NEAR_PRIOR`]: this one tries the
     /// shortcut near the prediction first (see [`ThreeTwoSolver::update`]).
@@ -686,10 +691,10 @@ impl ThreeTwoSolver {
             (Some(s), Some(dt)) => {
                 let prior = s.omega + (s.ang_accel + ang_accel) * (dt / 2.0);
                 // Local error of the trapezoid, dt³ Ω⃛ / 12, with Ω⃛ from the divided differences.
+                let diff = (ang_accel - s.ang_accel) / dt;
                 let err = match s.before {
-                    Some((a2, dt2)) => {
-                        let third = ((ang_accel - s.ang_accel) / dt - (s.ang_accel - a2) / dt2)
-                            * (2.0 / (dt + dt2));
+                    Some((diff2, dt2)) => {
+                        let third = (diff - diff2) * (2.0 / (dt + dt2));
                         third * (dt.powi(3) / 12.0)
                     }
                     None => (ang_accel - s.ang_accel) * (dt / 4.0),
@@ -698,7 +703,7 @@ impl ThreeTwoSolver {
                 cov.0[0] += err.x * err.x;
                 cov.0[3] += err.y * err.y;
                 cov.0[5] += err.z * err.z;
-                (prior, cov, Some((s.ang_accel, dt)))
+                (prior, cov, Some((diff, dt)))
             }
             _ => match self.initial_rate {
                 Some(w0) => (w0, Sym3([0.0; 6]), None),
