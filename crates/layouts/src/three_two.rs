@@ -607,8 +607,8 @@ impl Sym3 {
         m
     }
 
-    /// The inverse by cofactors; `None` unless the determinant is a finite number that is not
-    /// negligible against the entries (as for the generic inverse it replaces, a singular
+    /// The inverse by cofactors; `None` unless the determinant is a finite number other than
+    /// zero and the inverse is finite (as for the generic inverse it replaces, a singular
     /// matrix is refused, not inverted into infinities).
     #[inline]
     fn inverse(&self) -> Option<Sym3> {
@@ -624,9 +624,12 @@ impl Sym3 {
             (b * c - a * e) * inv,
             (a * d - b * b) * inv,
         ];
-        // Zero exactly when the determinant and every entry are finite: one test, not seven.
-        let probe = zero_if_finite(det) + out.iter().map(|&v| zero_if_finite(v)).sum::<f64>();
-        (det != 0.0 && probe == 0.0).then_some(Sym3(out))
+        // One test of a sum instead of seven (`v − v` of each): a sum with an infinite or NaN
+        // term is not finite, and a sum of finite terms is, unless they reach 1e307 (then it
+        // overflows and the matrix is refused too; the inverses here are of `P + floor`, at most
+        // 1/floor ≈ 1e24, and of `JᵀWJ + P⁻¹ (+ λ diag)`, at most the covariance's scale).
+        let sum = det + out[0] + out[1] + out[2] + out[3] + out[4] + out[5];
+        (det != 0.0 && zero_if_finite(sum) == 0.0).then_some(Sym3(out))
     }
 
     /// `A⁻¹ g` by the inverse.
