@@ -628,8 +628,10 @@ impl Sym3 {
         // term is not finite, and a sum of finite terms is, unless they reach 1e307 (then it
         // overflows and the matrix is refused too; the inverses here are of `P + floor`, at most
         // 1/floor ≈ 1e24, and of `JᵀWJ + P⁻¹ (+ λ diag)`, at most the covariance's scale).
+        // A zero determinant needs no test of its own: `1/0` is infinite, and so is or NaN
+        // each entry it scales.
         let sum = det + out[0] + out[1] + out[2] + out[3] + out[4] + out[5];
-        (det != 0.0 && zero_if_finite(sum) == 0.0).then_some(Sym3(out))
+        (zero_if_finite(sum) == 0.0).then_some(Sym3(out))
     }
 
     /// `A⁻¹ g` by the inverse.
