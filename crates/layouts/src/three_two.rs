@@ -53,6 +53,8 @@ pub struct ThreeTwoGeometry {
     pub arm: f64,
     map: SlotMap,
     n: usize,
+    /// `1/2L`, the weight of the paired differences (once per layout, not per sample).
+    half_inverse_arm: f64,
     /// Rows: `Ω̇_x, Ω̇_y, Ω̇_z` as combinations of the slot readings.
     w_ang_accel: Mat39,
     /// Rows: `Ω_yΩ_z, Ω_zΩ_x, Ω_xΩ_y`.
@@ -166,6 +168,7 @@ impl ThreeTwoGeometry {
             arm,
             map,
             n,
+            half_inverse_arm: 0.5 / arm,
             w_ang_accel,
             w_products,
         }
@@ -173,6 +176,7 @@ impl ThreeTwoGeometry {
 
     /// The ideal readings in slot order ([`THREE_TWO_NAMES`](crate::THREE_TWO_NAMES)) along the
     /// nominal `+e_k` directions, from raw outputs in layout order.
+    #[inline]
     pub fn ideal_readings(&self, y: &[f64]) -> Result<[f64; 9], ReconError> {
         self.map.ideal(self.n, y)
     }
@@ -183,7 +187,7 @@ impl ThreeTwoGeometry {
     pub fn linear_part(&self, p: &[f64; 9]) -> (Vec3, Vec3, Vec3) {
         // The rows of `w_ang_accel` and `w_products` have four entries ±h each (see
         // `from_parts`): written out instead of two dense 3×9 products.
-        let h = 0.5 / self.arm;
+        let h = self.half_inverse_arm;
         let mut ang_accel = Vec3::zeros();
         let mut prods = Vec3::zeros();
         for i in 0..3 {
@@ -229,7 +233,9 @@ struct State {
     omega: Vec3,
     cov: Sym3,
     ang_accel: Vec3,
-    /// The sample before: its `Ω̇` and the interval to the last one.
+    /// The divided difference `(Ω̇ − Ω̇_before)/dt` over the last interval, and that `dt`
+    /// (the next sample's second divided difference reuses it: the same operands, so the
+    /// same value as computing it again).
     before: Option<(Vec3, f64)>,
     /// The last update's first Gauss–Newton step was below [`NEAR_PRIOR`]: this one tries the
     /// shortcut near the prediction first (see [`ThreeTwoSolver::update`]).
@@ -601,8 +607,8 @@ impl Sym3 {
         m
     }
 
-    /// The inverse by cofactors; `None` unless the determinant is a finite number that is not
-    /// negligible against the entries (as for the generic inverse it replaces, a singular
+    /// The inverse by cofactors; `None` unless the determinant is a finite number other than
+    /// zero and the inverse is finite (as for the generic inverse it replaces, a singular
     /// matrix is refused, not inverted into infinities).
     #[inline]
     fn inverse(&self) -> Option<Sym3> {
@@ -618,9 +624,14 @@ impl Sym3 {
             (b * c - a * e) * inv,
             (a * d - b * b) * inv,
         ];
-        // Zero exactly when the determinant and every entry are finite: one test, not seven.
-        let probe = zero_if_finite(det) + out.iter().map(|&v| zero_if_finite(v)).sum::<f64>();
-        (det != 0.0 && probe == 0.0).then_some(Sym3(out))
+        // One test of a sum instead of seven (`v − v` of each): a sum with an infinite or NaN
+        // term is not finite, and a sum of finite terms is, unless they reach 1e307 (then it
+        // overflows and the matrix is refused too; the inverses here are of `P + floor`, at most
+        // 1/floor ≈ 1e24, and of `JᵀWJ + P⁻¹ (+ λ diag)`, at most the covariance's scale).
+        // A zero determinant needs no test of its own: `1/0` is infinite, and so is or NaN
+        // each entry it scales.
+        let sum = det + out[0] + out[1] + out[2] + out[3] + out[4] + out[5];
+        (zero_if_finite(sum) == 0.0).then_some(Sym3(out))
     }
 
     /// `A⁻¹ g` by the inverse.
@@ -685,10 +696,10 @@ impl ThreeTwoSolver {
             (Some(s), Some(dt)) => {
                 let prior = s.omega + (s.ang_accel + ang_accel) * (dt / 2.0);
                 // Local error of the trapezoid, dt³ Ω⃛ / 12, with Ω⃛ from the divided differences.
+                let diff = (ang_accel - s.ang_accel) / dt;
                 let err = match s.before {
-                    Some((a2, dt2)) => {
-                        let third = ((ang_accel - s.ang_accel) / dt - (s.ang_accel - a2) / dt2)
-                            * (2.0 / (dt + dt2));
+                    Some((diff2, dt2)) => {
+                        let third = (diff - diff2) * (2.0 / (dt + dt2));
                         third * (dt.powi(3) / 12.0)
                     }
                     None => (ang_accel - s.ang_accel) * (dt / 4.0),
@@ -697,7 +708,7 @@ impl ThreeTwoSolver {
                 cov.0[0] += err.x * err.x;
                 cov.0[3] += err.y * err.y;
                 cov.0[5] += err.z * err.z;
-                (prior, cov, Some((s.ang_accel, dt)))
+                (prior, cov, Some((diff, dt)))
             }
             _ => match self.initial_rate {
                 Some(w0) => (w0, Sym3([0.0; 6]), None),
