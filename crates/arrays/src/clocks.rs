@@ -466,8 +466,17 @@ pub(crate) mod tests {
         /// `p`, `omega` and `ang_accel` each perturbed by up to 10⁻¹² relative (a change at
         /// the rounding level, like an upstream solver's), drawn from `seed` in that order.
         pub(crate) fn perturbed(&self, seed: u64) -> (Vec<Vec<f64>>, Vec<Vec3>, Vec<Vec3>) {
+            self.perturbed_by(seed, 1e-12)
+        }
+
+        /// [`Clocked::perturbed`] by up to `size` relative (the same draws scaled).
+        pub(crate) fn perturbed_by(
+            &self,
+            seed: u64,
+            size: f64,
+        ) -> (Vec<Vec<f64>>, Vec<Vec3>, Vec<Vec3>) {
             let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
-            let mut shake = |v: f64| v * (1.0 + 1e-12 * rng.random_range(-1.0..1.0));
+            let mut shake = |v: f64| v * (1.0 + size * rng.random_range(-1.0..1.0));
             let p: Vec<Vec<f64>> = self
                 .p
                 .iter()

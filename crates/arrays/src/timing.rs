@@ -49,12 +49,19 @@
 //! difference of the matched means (the windows, or the scoring samples, as independent
 //! draws), are reported ([`ClockFit::margin`], [`Margins`]); below [`AMBIGUOUS`] the data do
 //! not make the choice. The window patterns themselves come from a fixed number of
-//! alternating least-squares steps on a flat per-window problem: they are continuous in the
-//! data but amplify changes of the residuals (which are small differences of large outputs)
-//! by several orders of magnitude, so a perturbation of the input at 1e-12 moves the beats by
-//! far more than 1e-12 of the resolution (see the rounding test); fitted to convergence the
+//! alternating least-squares steps on a flat per-window problem, each step two linear least
+//! squares solved by Householder QR ([`LeastSquares`]): they are continuous in the data and
+//! move in proportion to a change of it, amplified (the residuals are small differences of
+//! large outputs): an input perturbed by 1e-12 relative moves them by 2e-10 in the median
+//! window and 7e-9 in the worst. (Solved by nalgebra's SVD they jumped instead: by up to
+//! 3.4e-2 whatever the perturbation's size down to 1e-16, where the iterative decomposition
+//! stopped on an inaccurate factorisation; test
+//! `window_patterns_move_in_proportion_to_the_perturbation`.) Fitted to convergence the
 //! per-window problem runs off to patterns concentrated on one or two units (no well
 //! separated minimum without a prior on the per-sample rates), so the fixed count stays.
+//! Downstream, the match has small jumps (each window's term jumps where a unit's sawtooth
+//! wraps), so a golden section can end on either side of one: such moves of the fitted
+//! clocks do not shrink with the perturbation (see the rounding test).
 
 use kinematics::{Mat3, Vec3};
 use nalgebra::{DMatrix, DVector};
@@ -405,6 +412,7 @@ pub fn window_patterns(
     };
     let mut prev: Vec<f64> = (0..u).map(|k| (k as f64 * 1.7).sin()).collect();
     center_normalise(&mut prev);
+    let centred = centred_basis(u);
     let mut out = Vec::new();
     for start in (0..p.len().saturating_sub(WINDOW - 1)).step_by(WINDOW) {
         let rows: Vec<DVector<f64>> = (start..start + WINDOW)
@@ -432,11 +440,9 @@ pub fn window_patterns(
             let mut rhs = DVector::zeros(WINDOW * n);
             let mut left = 0.0;
             // One factorisation for the window's samples (they share `P D_δ H`).
-            let pdh_svd = pdh.clone().svd(true, true);
+            let pdh_ls = LeastSquares::new(&pdh, 1e-12);
             for (w, r) in rows.iter().enumerate() {
-                let z = pdh_svd
-                    .solve(r, 1e-12)
-                    .unwrap_or_else(|_| DVector::zeros(6));
+                let z = pdh_ls.solve(r);
                 left += (r - &pdh * &z).norm_squared();
                 // For fixed z: columns per unit of P diag(H z) E.
                 let hz = &h * &z;
@@ -451,9 +457,10 @@ pub fn window_patterns(
             explained = base - left;
             let g = a.transpose() * &a;
             metric = (0..u * u).map(|i| g[(i / u, i % u)]).collect();
-            let Ok(sol) = a.svd(true, true).solve(&rhs, 1e-9) else {
-                break;
-            };
+            // `A 1 = P H z = 0` (a common offset is a common `σ̇_L`): the pattern is solved on
+            // the centred subspace `δ = B y`, where `A B` has full column rank unless the data
+            // do not separate the units.
+            let sol = &centred * LeastSquares::new(&(&a * &centred), 1e-9).solve(&rhs);
             let mut next: Vec<f64> = sol.iter().copied().collect();
             if !center_normalise(&mut next) {
                 break;
@@ -474,6 +481,68 @@ pub fn window_patterns(
         prev = delta;
     }
     out
+}
+
+/// An orthonormal basis (`u×(u−1)`, Helmert's) of the vectors with zero sum.
+fn centred_basis(u: usize) -> DMatrix<f64> {
+    DMatrix::from_fn(u, u.saturating_sub(1), |i, k| {
+        let m = (k + 1) as f64;
+        let s = 1.0 / (m * (m + 1.0)).sqrt();
+        match i.cmp(&(k + 1)) {
+            std::cmp::Ordering::Less => s,
+            std::cmp::Ordering::Equal => -m * s,
+            std::cmp::Ordering::Greater => 0.0,
+        }
+    })
+}
+
+/// Linear least squares `min |M x − b|` by Householder QR: a fixed sequence of reflections,
+/// backward stable, so the solution is a continuous function of `M` and `b` wherever `M` has
+/// full column rank. (nalgebra's iterative SVD occasionally stops on an inaccurate
+/// decomposition: on the window patterns' `P D_δ H`, singular values 0.07–33, it returned
+/// factors that recompose `M` only to 8e-4 where a rounding-sized change of the input gave
+/// 6e-14, and a solution off by 0.13 of its norm of 80: a jump of the pattern on a change
+/// of the data at 1e-16.) Where the triangular factor's diagonal falls below `rcond` of its
+/// largest entry (`M` numerically rank deficient), the solution is the SVD's minimum-norm one
+/// with the singular values below `rcond` of the largest dropped.
+struct LeastSquares {
+    factor: Factor,
+    cols: usize,
+}
+
+/// `Q` (thin) and `R`, or the SVD with its cut-off where `M` is rank deficient.
+enum Factor {
+    Qr(DMatrix<f64>, DMatrix<f64>),
+    Svd(Box<nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>>, f64),
+}
+
+impl LeastSquares {
+    fn new(m: &DMatrix<f64>, rcond: f64) -> Self {
+        let cols = m.ncols();
+        let qr = m.clone().qr();
+        let r = qr.r();
+        let diag: Vec<f64> = (0..r.nrows().min(cols)).map(|i| r[(i, i)].abs()).collect();
+        let max = diag.iter().copied().fold(0.0, f64::max);
+        let factor = if m.nrows() >= cols && diag.iter().all(|&d| d > rcond * max) && max > 0.0 {
+            Factor::Qr(qr.q(), r)
+        } else {
+            let svd = m.clone().svd(true, true);
+            let eps = rcond * svd.singular_values.max();
+            Factor::Svd(Box::new(svd), eps)
+        };
+        Self { factor, cols }
+    }
+
+    fn solve(&self, b: &DVector<f64>) -> DVector<f64> {
+        match &self.factor {
+            Factor::Qr(q, r) => r
+                .solve_upper_triangular(&(q.transpose() * b))
+                .unwrap_or_else(|| DVector::zeros(self.cols)),
+            Factor::Svd(svd, eps) => svd
+                .solve(b, *eps)
+                .unwrap_or_else(|_| DVector::zeros(self.cols)),
+        }
+    }
 }
 
 fn center_normalise(v: &mut [f64]) -> bool {
@@ -1629,6 +1698,40 @@ mod tests {
         assert!(m >= at_truth - 1e-4, "{m} {at_truth}");
     }
 
+    /// The window patterns are continuous in the data: on draw 4 of the rounding test's array
+    /// every input perturbed by up to 1e-12 and by the same draws scaled to 1e-14 relative,
+    /// the largest move of a pattern entry must shrink with the perturbation. To first order
+    /// it shrinks by the ratio of the sizes, 1e-2 (measured: 7.3e-9 and 7.2e-11, the median
+    /// window 2.0e-10 and 1.9e-12); the bound 0.1 leaves the second order and the rounding of
+    /// the computation itself (at 1e-15 the move is still 7.7e-12, in proportion) a factor
+    /// ten. A jump fails it: when the per-window least squares were solved by nalgebra's SVD,
+    /// the worst window moved by 3.4e-2 at 1e-12, 1e-13, 1e-14 and 1e-15 alike (an inaccurate
+    /// decomposition on one of the perturbed inputs: [`LeastSquares`]).
+    #[test]
+    fn window_patterns_move_in_proportion_to_the_perturbation() {
+        let c = crate::clocks::tests::clocked_record(4, 1500);
+        let base = window_patterns(&c.model, &c.p, &c.omega, &c.index);
+        let worst = |size: f64| -> f64 {
+            let (p, o, _) = c.perturbed_by(4, size);
+            let moved = window_patterns(&c.model, &p, &o, &c.index);
+            assert_eq!(
+                moved.len(),
+                base.len(),
+                "the windows kept changed at {size:e}"
+            );
+            base.iter()
+                .zip(&moved)
+                .flat_map(|(a, b)| a.pattern.iter().zip(&b.pattern).map(|(x, y)| (x - y).abs()))
+                .fold(0.0, f64::max)
+        };
+        let (large, small) = (worst(1e-12), worst(1e-14));
+        assert!(large > 0.0, "the perturbation did not reach the patterns");
+        assert!(
+            small <= 0.1 * large,
+            "moves {large:e} at 1e-12, {small:e} at 1e-14"
+        );
+    }
+
     /// The rounding test of the window-pattern route (module doc, "Stability") on the fixed
     /// draws 1 ..= 4 of the simulated MIMU4444BT-like array of `clocks`' test (none left
     /// out): every input value perturbed by up to 1e-12 relative and the clocks estimated
@@ -1640,10 +1743,16 @@ mod tests {
     ///   continuous too, so a decision that flips sits near zero in both);
     /// - otherwise every unit whose beat decision both runs report as separated must keep
     ///   its beat to 2 % of the resolution and its phase to 1e-3 cycle. Not to 1e-12: the
-    ///   residuals the window patterns are fitted to are differences of outputs ~10⁴ times
-    ///   larger, and the patterns' fixed count of alternating least-squares steps amplifies
-    ///   them further (measured: patterns moved by 4e-6 in the median window, 1.5e-2 in the
-    ///   worst; beats of separated units by up to 1e-2 of the resolution, phases by 2e-4);
+    ///   patterns move in proportion to the perturbation (module doc), but the match has
+    ///   small jumps, and where a golden section ends on the other side of one the clocks
+    ///   move by an amount that does not shrink with the perturbation. Measured on draw 4
+    ///   (the only one with separated units), perturbation draws 4, 5, 6 and 14 at 1e-12 and
+    ///   4, 5, 6 at 1e-14 alike: beats of separated units by up to 6e-3 of the resolution,
+    ///   phases by up to 1.8e-4 cycle. Before the window patterns were solved by QR, the
+    ///   patterns themselves jumped (nalgebra's SVD, module doc) and moved draw 4's unit 0 by
+    ///   2.0e-3 cycle at 1e-12, 1e-13 and 1e-14 alike, which this test caught. The bounds
+    ///   are not derived from the jumps' size (not bounded here): the moves measured are
+    ///   three (beats) and five (phases) times below them;
     /// - the sign must be kept where both runs report it separated.
     ///
     /// Before the grid winners were refined continuously and the starts compared, the draws
