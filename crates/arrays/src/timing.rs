@@ -1752,7 +1752,14 @@ mod tests {
     ///   patterns themselves jumped (nalgebra's SVD, module doc) and moved draw 4's unit 0 by
     ///   2.0e-3 cycle at 1e-12, 1e-13 and 1e-14 alike, which this test caught. The bounds
     ///   are not derived from the jumps' size (not bounded here): the moves measured are
-    ///   three (beats) and five (phases) times below them;
+    ///   three (beats) and five (phases) times below them. They do not always hold: on the
+    ///   input before that commit (the same draw, Ω from the smoother as it was), with the
+    ///   QR patterns, perturbation draw 6 at 1e-14 moved unit 6 (beat 0.039 cycle a sample,
+    ///   margin 4.66) by 0.13 resolution and 2.9e-3 cycle: its refinement from the same grid
+    ///   cell ended at the cell in one run (match 0.3322) and 0.13 step away in the other
+    ///   (0.3331). On the golden section's bracket of ±step/4 a fast unit's sawtooth wraps in
+    ///   several percent of the windows, so the comparisons of the search are decisions
+    ///   between jumps rather than a unimodal search; an open defect of the refinement;
     /// - the sign must be kept where both runs report it separated.
     ///
     /// Before the grid winners were refined continuously and the starts compared, the draws
