@@ -165,18 +165,29 @@ impl Model {
     }
 
     /// Reduces raw outputs `y` (layout order, finite) into `out` (no allocation when `out`
-    /// has the right length).
+    /// has the right length and `N ≤ 64`).
     pub fn reduce_into(&self, y: &[f64], out: &mut Reduced) {
-        let m = self.m;
-        let mut buf = [0.0; 16];
-        let mut wide = Vec::new();
-        let acc: &mut [f64] = if m + 3 <= buf.len() {
-            &mut buf[..m + 3]
+        // The map's result on the stack up to 64 rows (no allocation per sample).
+        let k = self.m + 3;
+        if k <= 16 {
+            let mut acc = [0.0; 16];
+            self.reduce.apply(y, &mut acc[..k]);
+            self.finish_reduce(&acc[..k], out);
+        } else if k <= 64 {
+            let mut acc = [0.0; 64];
+            self.reduce.apply(y, &mut acc[..k]);
+            self.finish_reduce(&acc[..k], out);
         } else {
-            wide.resize(m + 3, 0.0);
-            &mut wide
-        };
-        self.reduce.apply(y, acc);
+            let mut acc = vec![0.0; k];
+            self.reduce.apply(y, &mut acc);
+            self.finish_reduce(&acc, out);
+        }
+    }
+
+    /// `z` and `d` from the reduction's rows `acc` (the offsets subtracted).
+    #[inline]
+    fn finish_reduce(&self, acc: &[f64], out: &mut Reduced) {
+        let m = self.m;
         out.z.resize(m, 0.0);
         for (zr, (a, o)) in out.z.iter_mut().zip(acc.iter().zip(&self.offset)) {
             *zr = a - o;
@@ -307,8 +318,9 @@ mod tests {
 
     #[test]
     fn projected_model_reproduces_the_outputs_and_sigma_l() {
-        // 8 sensors take the padded columns of the reduction, 20 the plain ones.
-        for n in [8, 20] {
+        // 8 sensors take the padded columns of the reduction, 20 the plain ones on the stack,
+        // 70 the plain ones in an allocated buffer.
+        for n in [8, 20, 70] {
             projected_model_case(n);
         }
     }
