@@ -61,14 +61,15 @@ pub(crate) struct Core {
     pub(crate) rejected_run: usize,
     /// Samples rejected in all.
     pub(crate) rejected: usize,
-    /// The last accepted update's correction `x − x̄`.
+    /// The last accepted update's correction `x − x̄` (`None` after a rejection or a reset).
     last: Option<Vec6>,
-    /// The start of the next update's iterations relative to its prediction: the last
-    /// correction when it agreed with the one before to 10 % (smooth motion measured with
-    /// little noise: the corrections follow the model's misfit, which changes slowly, and the
-    /// iterations start next to the minimum, one fewer of them); `None` otherwise (noise makes
-    /// neighbouring corrections independent, and `x̄` is as good a start and costs nothing).
-    carry: Option<Vec6>,
+    /// Whether the next update's iterations start at its prediction moved by `last`: when
+    /// that correction agreed with the one before to 10 % (smooth motion measured with little
+    /// noise: the corrections follow the model's misfit, which changes slowly, and the
+    /// iterations start next to the minimum, one fewer of them). Otherwise they start at `x̄`
+    /// (noise makes neighbouring corrections independent, and `x̄` is as good a start and
+    /// costs nothing).
+    carry: bool,
     /// Scratch of the update (kept here so that no large value is moved per sample).
     scratch: Scratch,
 }
@@ -115,7 +116,7 @@ impl Core {
             rejected_run: 0,
             rejected: 0,
             last: None,
-            carry: None,
+            carry: false,
             scratch: Scratch {
                 xbar: Vec6::zeros(),
                 pbar: Mat6::zeros(),
@@ -161,7 +162,6 @@ impl Core {
         self.p = p;
         self.rejected_run = 0;
         self.last = None;
-        self.carry = None;
     }
 
     /// Processes the projected sample `z` at time `t`.
@@ -192,8 +192,7 @@ impl Core {
                     let c = self.scratch.x - self.scratch.xbar;
                     self.carry = self
                         .last
-                        .filter(|l| (c - l).norm_squared() <= 0.01 * c.norm_squared())
-                        .map(|_| c);
+                        .is_some_and(|l| (c - l).norm_squared() <= 0.01 * c.norm_squared());
                     self.last = Some(c);
                     self.x = self.scratch.x;
                     self.p = self.scratch.p;
@@ -219,7 +218,6 @@ impl Core {
     /// Keeps the prediction.
     fn reject(&mut self) {
         self.last = None;
-        self.carry = None;
         self.x = self.scratch.xbar;
         self.p = self.scratch.pbar;
         self.rejected_run += 1;
@@ -244,7 +242,7 @@ impl Core {
         // The start: the prediction moved by the last accepted correction when the last two
         // corrections agreed (see `carry`); the minimum and its tolerance are the same from
         // either start.
-        if let Some(c) = self.carry {
+        if let Some(c) = self.last.filter(|_| self.carry) {
             x += c;
         }
         let mut cost = 0.0;
