@@ -261,18 +261,15 @@ impl ColumnMap {
 
 #[cfg(test)]
 mod column_map_tests {
+    use rand::RngExt;
+
     use super::ColumnMap;
 
     /// Every stride (8, 12, 16 and unpadded) against the sum written out, bit for bit.
     #[test]
     fn column_map_is_the_plain_product_bit_for_bit() {
-        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut next = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rng = simgen::rng(17, simgen::Stream::Design);
+        let mut next = || rng.random_range(-0.5f64..0.5);
         for rows in [1, 6, 8, 9, 12, 13, 16, 17, 30] {
             let cols = 11;
             let b: Vec<f64> = (0..rows * cols).map(|_| next()).collect();
