@@ -3,8 +3,8 @@
 //!
 //! With [`Mode::Threads`] the three stages overlap on separate threads: a reader thread parses
 //! chunks of [`CHUNK_ROWS`] rows, the calling thread solves, a writer thread formats (and the
-//! calling thread formats a chunk itself whenever the writer has one waiting already, so at
-//! the end of a smoother's record both format); chunks go
+//! calling thread formats a chunk itself whenever the writer has [`WRITER_QUEUE`] waiting
+//! already, so at the end of a smoother's record both format); chunks go
 //! through bounded channels ([`IN_FLIGHT`] each way) and are recycled, so memory is constant for
 //! an estimator that emits as it goes (a smoother holds its record itself). [`Mode::Inline`]
 //! runs the same stages one after the other on the calling thread (used when a batch already
@@ -26,6 +26,20 @@ use crate::progress::Progress;
 pub const CHUNK_ROWS: usize = 2048;
 /// Chunks in flight between two stages.
 pub const IN_FLIGHT: usize = 4;
+/// Batches the solver thread leaves queued for the writer before it formats one itself.
+///
+/// With one, the writer runs dry: at the end of a smoother's record the solver smooths a piece
+/// in about 2/3 of the time the writer takes to format one, so the writer soon has a piece
+/// queued, the solver formats the next (a full formatting time), and the writer, done with its
+/// own, waits for the piece after that. The solver then formatted about half of the rows
+/// where its share is about a fifth (smoothing `S` and formatting `F` a piece, the writer
+/// never idle: `n S + f n F = (1 − f) n F`, `f = (F − S)/2F`). With two queued the writer
+/// always has the next piece at hand.
+pub const WRITER_QUEUE: usize = 2;
+/// Rows per piece of the estimates an estimator hands out at the end of its record: fine
+/// enough that the writer's last pieces (it may hold [`WRITER_QUEUE`] of them when the solver
+/// is done) are a small tail.
+pub const PLACED_ROWS: usize = 512;
 
 /// How the stages run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -126,11 +140,12 @@ impl ToWriter<'_> {
         self.offer(Batch::Placed(row, out))
     }
 
-    /// Sends `batch` as it is while the writer has nothing waiting; otherwise (or when its
-    /// queue is full) formats it here first: the writer is behind, and this thread would only
-    /// wait for it later (at the end of the record, for all that is queued).
+    /// Sends `batch` as it is while the writer has fewer than [`WRITER_QUEUE`] batches waiting;
+    /// otherwise (or when its channel is full) formats it here first: the writer is behind,
+    /// and this thread would only wait for it later (at the end of the record, for all that is
+    /// queued).
     fn offer(&self, batch: Batch) -> bool {
-        let attempt = if self.waiting.load(Ordering::Acquire) == 0 {
+        let attempt = if self.waiting.load(Ordering::Acquire) < WRITER_QUEUE {
             self.waiting.fetch_add(1, Ordering::AcqRel);
             match self.send.try_send(batch) {
                 Ok(()) => return true,
@@ -153,7 +168,7 @@ impl ToWriter<'_> {
             }
             TrySendError::Full(Batch::Placed(row, out)) => {
                 // Held by the writer until its turn: a fresh buffer, not a recycled one.
-                let mut text = Vec::new();
+                let mut text = placed_text(out.len(), self.columns);
                 let rows = format_rows(&out, self.columns, &mut text);
                 drop(out);
                 self.send_counted(Batch::PlacedText(row, text, rows))
@@ -167,6 +182,13 @@ impl ToWriter<'_> {
         self.waiting.fetch_add(1, Ordering::AcqRel);
         self.send.send(batch).is_ok()
     }
+}
+
+/// A buffer for the text of `rows` rows with `columns` diagnostic values, large enough for
+/// typical numbers (up to 24 bytes each with its separator) so that it is not grown while
+/// the rows are formatted.
+fn placed_text(rows: usize, columns: usize) -> Vec<u8> {
+    Vec::with_capacity(rows * (10 + columns) * 24)
 }
 
 /// Appends the rows of `out` (with `columns` diagnostic values) formatted to `text`; their
@@ -289,7 +311,7 @@ where
                                 continue;
                             }
                             Batch::Placed(row, mut out) => {
-                                let mut text = Vec::new();
+                                let mut text = placed_text(out.len(), columns);
                                 let rows = format_rows(&out, columns, &mut text);
                                 out.clear();
                                 let _ = recycle_out.send(out);
@@ -392,15 +414,15 @@ fn solve_stage<E: Estimator>(
     // The estimates still held go to the writer chunk by chunk, in recycled buffers: the
     // memory in flight stays bounded however long the record (a smoother emits it all here).
     let mut writer_gone = false;
-    // (In pieces of the pipeline's chunk size, however large the estimator's chunks: the
-    // finer the pieces, the more evenly the two threads share the formatting.) In any order:
-    // the smoother's newest estimates are formatted while it smooths the older ones.
+    // (In pieces of `PLACED_ROWS`, however large the estimator's chunks: the finer the
+    // pieces, the more evenly the two threads share the formatting.) In any order: the
+    // smoother's newest estimates are formatted while it smooths the older ones.
     let finished = driver.finish_placed(&mut |place, chunk| {
-        for (k, piece) in chunk.chunks(CHUNK_ROWS).enumerate() {
+        for (k, piece) in chunk.chunks(PLACED_ROWS).enumerate() {
             let mut out = to_writer.fresh_out();
             out.extend_from_slice(piece);
             finish_outputs(&mut out, stages);
-            let row = rows + (place + k * CHUNK_ROWS) as u64;
+            let row = rows + (place + k * PLACED_ROWS) as u64;
             if !to_writer.send_placed(row, out) {
                 writer_gone = true;
                 return Err(sink_stopped());
