@@ -81,6 +81,7 @@
 //! ```
 
 mod acquire;
+mod ahead;
 mod core;
 mod linalg;
 pub mod model;
@@ -93,6 +94,7 @@ pub use model::{Mat6, Model, Reduced, Vec6};
 pub use pcrb::PosteriorCrb;
 
 use self::acquire::{Branches, batch_start};
+use self::ahead::{Ahead, GAIN, JOB};
 use self::core::{Core, Outcome};
 use self::model::Scaled;
 use self::store::{CHUNK, Store};
@@ -160,9 +162,10 @@ pub struct KalmanOptions {
     pub jerk: Option<f64>,
     /// A known prior at the first sample (overrides `initial_rate`).
     pub prior: Option<Prior>,
-    /// Tune on the calling thread alone (by default the tuning's independent runs are split
-    /// over two threads when the machine has two cores): for a caller that keeps every core
-    /// busy already. The estimates are the same either way.
+    /// Run on the calling thread alone (by default, when the machine has two cores, the
+    /// tuning's independent runs are split over two threads and the smoother's gains are
+    /// computed on a second thread during the forward pass): for a caller that keeps every
+    /// core busy already. The estimates are the same either way, bit for bit.
     pub serial: bool,
 }
 
@@ -1307,6 +1310,13 @@ fn unpack(rec: &[f64]) -> Step {
 pub struct Smoother {
     engine: Engine,
     forward: Store,
+    /// The gains computed ahead on a second thread (`None` before the first job, without a
+    /// second core or with `serial`, and once the record spilled).
+    ahead: Option<Ahead>,
+    /// Whether the worker is not to be (re)started: no second core, `serial`, or spilled.
+    ahead_off: bool,
+    /// Jobs the forward pass has filled and not yet handed to the worker.
+    filled: Vec<usize>,
 }
 
 impl Smoother {
@@ -1315,6 +1325,10 @@ impl Smoother {
         Ok(Self {
             engine: Engine::new("smoother", layout, opts, TUNING_SAMPLES_SMOOTHER)?,
             forward: Store::new(FWD),
+            ahead: None,
+            ahead_off: opts.serial
+                || !std::thread::available_parallelism().is_ok_and(|n| n.get() >= 2),
+            filled: Vec::new(),
         })
     }
 
@@ -1407,7 +1421,39 @@ impl Smoother {
         self.engine.finish(&mut |s| {
             pack(s, &mut rec);
             forward.push(&rec)
-        })
+        })?;
+        if let Some(a) = &mut self.ahead {
+            a.close();
+        }
+        Ok(())
+    }
+
+    /// Hands the jobs the forward pass filled to the worker (started at the first), while the
+    /// whole record is in memory; drops the worker once it spilled.
+    fn hand_ahead(&mut self) {
+        if !self.forward.in_memory() {
+            self.ahead = None;
+            self.ahead_off = true;
+        }
+        let tuned = self.engine.run.as_ref().map(|r| (r.1.tau, r.1.q));
+        if let (false, Some((tau, q))) = (self.ahead_off, tuned) {
+            if self.ahead.is_none() {
+                self.ahead = Ahead::start();
+                self.ahead_off = self.ahead.is_none();
+            }
+            if let Some(a) = &mut self.ahead {
+                for &j in &self.filled {
+                    let (b, off) = (j * JOB / CHUNK, j * JOB % CHUNK);
+                    a.send(
+                        j,
+                        &self.forward.block(b)[off * FWD..(off + JOB) * FWD],
+                        tau,
+                        q,
+                    );
+                }
+            }
+        }
+        self.filled.clear();
     }
 
     /// The RTS pass over the forward records, newest first: `emit(k, output)` for the sample
@@ -1429,9 +1475,10 @@ impl Smoother {
             .expect("started by end_forward");
         let mut next: Option<(Step, Vec6, Mat6)> = None; // (forward record k+1, x_s, P_s)
         let mut k = n;
+        let mut gains = Gains::new(self.ahead.as_mut());
         let mut process = |r: &[f64]| -> Result<(), ReconError> {
             k -= 1;
-            let o = smooth_record(engine, tau, q, r, &mut next);
+            let o = smooth_record(engine, tau, q, r, &mut next, gains.at(k));
             emit(k, &o)
         };
         let forward = &mut self.forward;
@@ -1454,6 +1501,7 @@ impl Smoother {
             }
         }
         forward.clear();
+        self.ahead = None;
         Ok(())
     }
 }
@@ -1477,6 +1525,7 @@ impl Smoother {
             .expect("started by end_forward");
         let engine = &self.engine;
         let forward = &mut self.forward;
+        let mut gains = Gains::new(self.ahead.as_mut());
         let mut next: Option<(Step, Vec6, Mat6)> = None;
         let mut block_start = forward.len();
         for b in (0..forward.blocks()).rev() {
@@ -1488,8 +1537,9 @@ impl Smoother {
             while end > 0 {
                 let start = end.saturating_sub(PLACED_PIECE);
                 let piece = &mut block[start * FWD..end * FWD];
-                for r in piece.chunks_exact_mut(FWD).rev() {
-                    let o = smooth_record(engine, tau, q, r, &mut next);
+                for (i, r) in piece.chunks_exact_mut(FWD).enumerate().rev() {
+                    let g = gains.at(block_start + start + i);
+                    let o = smooth_record(engine, tau, q, r, &mut next, g);
                     pack_output(&o, (&mut r[..OUT]).try_into().expect("OUT values"));
                 }
                 done(block_start + start, piece)?;
@@ -1497,7 +1547,41 @@ impl Smoother {
             }
         }
         debug_assert_eq!(block_start, 0);
+        self.ahead = None;
         Ok(())
+    }
+}
+
+/// The gains computed ahead, as the backward pass reaches their jobs (newest first).
+struct Gains<'a> {
+    ahead: Option<&'a mut Ahead>,
+    /// The job of `gains`.
+    job: usize,
+    gains: Option<Vec<f64>>,
+}
+
+impl<'a> Gains<'a> {
+    fn new(ahead: Option<&'a mut Ahead>) -> Self {
+        Self {
+            ahead,
+            job: usize::MAX,
+            gains: None,
+        }
+    }
+
+    /// The gain of record `k` to `k + 1` if the worker computed it.
+    #[inline]
+    fn at(&mut self, k: usize) -> Option<Mat6> {
+        let ahead = self.ahead.as_mut()?;
+        let (j, i) = (k / JOB, k % JOB);
+        if j != self.job {
+            self.job = j;
+            self.gains = ahead.take(j);
+        }
+        self.gains
+            .as_ref()?
+            .get(i * GAIN..(i + 1) * GAIN)
+            .map(Mat6::from_column_slice)
     }
 }
 
@@ -1510,11 +1594,18 @@ fn smooth_record(
     q: f64,
     r: &[f64],
     next: &mut Option<(Step, Vec6, Mat6)>,
+    gain: Option<Mat6>,
 ) -> Output {
     let cur = unpack(r);
     let (xs, ps) = match next {
         Some((nx, xs1, ps1)) if nx.flag != 2 => {
-            rts(&cur, nx.t - cur.t, tau, q, xs1, ps1).unwrap_or((cur.x, cur.p))
+            let dt = nx.t - cur.t;
+            match gain {
+                // Computed ahead: the same function of the same records as `rts` computes.
+                Some(g) => ahead::rts_apply(&cur, dt, tau, q, &g, xs1, ps1),
+                None => rts(&cur, dt, tau, q, xs1, ps1),
+            }
+            .unwrap_or((cur.x, cur.p))
         }
         _ => (cur.x, cur.p),
     };
@@ -1542,22 +1633,11 @@ fn output_record(r: &[f64]) -> Output {
     }
 }
 
-/// One RTS step: the smoothed `(x_s, P_s)` at `cur` from those at the next sample.
+/// One RTS step: the smoothed `(x_s, P_s)` at `cur` from those at the next sample (its gain
+/// and its application, [`ahead`]).
 fn rts(cur: &Step, dt: f64, tau: f64, q: f64, xs1: &Vec6, ps1: &Mat6) -> Option<(Vec6, Mat6)> {
-    let (xbar, pbar) = core::predict(&cur.x, &cur.p, dt, tau, q);
-    let pinv = linalg::Chol6::new(&pbar)?.inverse();
-    // G = P Fᵀ P̄⁻¹; P Fᵀ = (F P)ᵀ, and F P adds u × the rows of the Ω̇ block to those of Ω.
-    let u = dt / tau;
-    let mut pft = cur.p;
-    for j in 0..3 {
-        for i in 0..6 {
-            pft[(i, j)] += u * cur.p[(i, j + 3)];
-        }
-    }
-    let g = linalg::mul(&pft, &pinv);
-    let xs = cur.x + g * (xs1 - xbar);
-    let ps = cur.p + linalg::sandwich(&g, &(ps1 - pbar));
-    core::all_finite(&xs, &ps).then_some((xs, ps))
+    let g = ahead::rts_gain(cur, dt, tau, q)?;
+    ahead::rts_apply(cur, dt, tau, q, &g, xs1, ps1)
 }
 
 impl Estimator for Smoother {
@@ -1571,11 +1651,20 @@ impl Estimator for Smoother {
 
     fn push(&mut self, t: f64, y: &[f64], _out: &mut Vec<Output>) -> Result<(), ReconError> {
         let forward = &mut self.forward;
+        let filled = &mut self.filled;
         let mut rec = [0.0; FWD];
         self.engine.push(t, y, &mut |s| {
             pack(s, &mut rec);
-            forward.push(&rec)
-        })
+            forward.push(&rec)?;
+            if forward.len().is_multiple_of(JOB) {
+                filled.push(forward.len() / JOB - 1);
+            }
+            Ok(())
+        })?;
+        if !self.filled.is_empty() {
+            self.hand_ahead();
+        }
+        Ok(())
     }
 
     fn finish(&mut self, out: &mut Vec<Output>) -> Result<(), ReconError> {

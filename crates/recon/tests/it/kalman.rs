@@ -372,3 +372,71 @@ fn impact_pulses_at_n9_with_nothing_given() {
         );
     }
 }
+
+/// The smoother's gains computed ahead on a second thread (by default) give the same
+/// estimates, bit for bit, as the smoother on one thread (`serial`), through both of its ways
+/// out (all at once, and in placed pieces newest first); 3½ jobs of the worker, noisy data,
+/// and the start, q and noise given so that the forward pass hands out jobs from the start.
+#[test]
+fn the_gains_computed_ahead_change_no_bit() {
+    let layout = simgen::random_layout(12, 0.3, 911);
+    let rec = smooth(12, 7300);
+    let w0 = rec[0].1.ang_rate;
+    let opts = |serial| KalmanOptions {
+        initial_rate: Some(w0),
+        noise: Some(vec![0.01; 12]),
+        jerk: Some(1e3),
+        serial,
+        ..KalmanOptions::default()
+    };
+    let bits = |out: &[Output]| -> Vec<u64> {
+        out.iter()
+            .flat_map(|o| {
+                let mut v = vec![o.t.to_bits()];
+                v.extend(o.motion.to_array().iter().map(|x| x.to_bits()));
+                v.extend(o.diag.iter().map(|x| x.to_bits()));
+                v
+            })
+            .collect()
+    };
+    let one = run(
+        &mut Smoother::new(&layout, &opts(true)).unwrap(),
+        &layout,
+        &rec,
+        0.01,
+        3,
+    );
+    let two = run(
+        &mut Smoother::new(&layout, &opts(false)).unwrap(),
+        &layout,
+        &rec,
+        0.01,
+        3,
+    );
+    assert!(bits(&one) == bits(&two), "finish: the estimates differ");
+    // Placed pieces, newest first.
+    let ys = simgen::sensor_outputs(
+        &layout,
+        &motions(&rec),
+        SensorNoise::Gaussian { sigma: 0.01 },
+        3,
+    );
+    let mut s = Smoother::new(&layout, &opts(false)).unwrap();
+    let mut none = Vec::new();
+    for ((t, _), y) in rec.iter().zip(&ys) {
+        s.push(*t, y, &mut none).unwrap();
+    }
+    let mut placed = vec![None; rec.len()];
+    s.finish_placed_with(&mut |place, piece| {
+        for (k, o) in piece.iter().enumerate() {
+            placed[place + k] = Some(*o);
+        }
+        Ok(())
+    })
+    .unwrap();
+    let placed: Vec<Output> = placed.into_iter().map(|o| o.expect("every row")).collect();
+    assert!(
+        bits(&one) == bits(&placed),
+        "placed pieces: the estimates differ"
+    );
+}
