@@ -15,9 +15,9 @@
 //! way ([`rts_gain`]), so the smoothed output is bit for bit the same whichever thread
 //! computed it.
 //!
-//! Memory: 36 values a record held (a forward record is 33) until the backward pass uses them.
-//! The worker is used only while the whole record is in memory, and is dropped when the record
-//! spills to its temporary file.
+//! Memory: 36 values a record held (a forward record is 33) until the backward pass uses them,
+//! for the first [`MAX_JOBS`] jobs. The worker is used only while the whole record is in
+//! memory, and is dropped when the record spills to its temporary file.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -32,6 +32,10 @@ pub(crate) const GAIN: usize = 36;
 /// block).
 pub(crate) const JOB: usize = 2048;
 const _: () = assert!(super::CHUNK.is_multiple_of(JOB));
+/// Jobs handed to the worker at most: the gains of the first 2¹⁹ records (151 MB), so that the
+/// smoother's memory stays within the store's in-memory limit plus that (a record beyond it
+/// has the rest of its gains computed by the backward pass).
+pub(crate) const MAX_JOBS: usize = (1 << 19) / JOB;
 
 /// The RTS gain `G = P Fᵀ P̄⁻¹` of the step from `cur` over `dt`; `None` when the prediction's
 /// covariance is not positive definite.

@@ -143,6 +143,17 @@ impl Core {
         }
     }
 
+    /// Whether the gate rejects an update of cost `cost` at the noise variance `lambda`.
+    #[inline]
+    pub(crate) fn gates(&self, cost: f64, lambda: f64) -> bool {
+        cost > self.gate * lambda
+    }
+
+    /// Fixes the noise variance at `lambda` from here on.
+    pub(crate) fn fix_noise(&mut self, lambda: f64) {
+        self.fixed = Some(lambda);
+    }
+
     /// The prediction to `t`: `(F x, F P Fᵀ + Q)`.
     #[inline]
     pub(crate) fn predict(&self, t: f64) -> (Vec6, Mat6) {
@@ -180,7 +191,7 @@ impl Core {
         match self.update(z) {
             Some((cost, logdet)) => {
                 let lambda = self.lambda();
-                let gated = lambda.is_some_and(|l| cost > self.gate * l);
+                let gated = lambda.is_some_and(|l| self.gates(cost, l));
                 let cap = lambda.map_or(cost, |l| cost.min(LIKELIHOOD_CAP * self.gate * l));
                 self.ll_cost += cap;
                 self.ll_logdet += logdet;

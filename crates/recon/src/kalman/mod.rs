@@ -554,6 +554,35 @@ struct Tuned {
     q: f64,
     lambda: f64,
     lines: Vec<String>,
+    /// The tuning's run over the whole window with the chosen start and `q`, with its steps.
+    kept: Option<Kept>,
+}
+
+/// A tuning run over the whole window with its steps. The chosen run replays the window with
+/// the same start and `q` but with the noise variance fixed at the estimate, where the tuning
+/// run had it estimated on the way; the two differ only where one of them gates a sample and
+/// the other does not ([`Kept::is_the_replay`]), and otherwise the chosen run takes this one
+/// over instead of replaying the window (a tenth of the forward pass on a 100 000-sample
+/// record).
+#[derive(Clone, Debug)]
+struct Kept {
+    runner: Runner,
+    steps: Vec<Step>,
+}
+
+impl Kept {
+    /// Whether the run with the noise variance fixed at `lambda` takes every step this run
+    /// took: the update of a sample does not depend on the noise variance (`q` is per unit
+    /// variance), only the gate does, so the runs are the same when each sample was gated
+    /// here exactly when the gate at `lambda` gates it (a failed update, of infinite cost,
+    /// fails in both), and no sample re-acquired (whose tolerance depends on the variance).
+    fn is_the_replay(&self, lambda: f64) -> bool {
+        self.steps.iter().all(|s| match s.flag {
+            0 => !self.runner.core.gates(s.nis, lambda),
+            1 => self.runner.core.gates(s.nis, lambda),
+            _ => false,
+        })
+    }
 }
 
 /// `−2 log L` of a run over the window, with the noise variance (fixed or concentrated).
@@ -565,10 +594,34 @@ fn score(
     q: f64,
     fixed: Option<f64>,
 ) -> (f64, f64) {
+    let (s, l, _) = score_kept(setup, window, hyp, tau, q, fixed, false);
+    (s, l)
+}
+
+/// [`score`], and with `keep` the run itself with its steps.
+fn score_kept(
+    setup: &mut Setup,
+    window: &[Sample],
+    hyp: &Hypothesis,
+    tau: f64,
+    q: f64,
+    fixed: Option<f64>,
+    keep: bool,
+) -> (f64, f64, Option<Kept>) {
     let mut r = Runner::new(setup, hyp, window[0].t, tau, q, fixed);
+    let mut steps = Vec::with_capacity(if keep { window.len() } else { 0 });
     for s in window {
-        r.step(setup, s.t, &s.y, &s.red.z, s.gap);
+        let (flag, cost) = r.step(setup, s.t, &s.y, &s.red.z, s.gap);
+        if keep {
+            steps.push(make_step(&r, s.t, s.red.d, flag, cost));
+        }
     }
+    let (s, l) = run_score(setup, &r, fixed);
+    (s, l, keep.then_some(Kept { runner: r, steps }))
+}
+
+/// `−2 log L` of the run `r` over its samples, with the noise variance.
+fn run_score(setup: &Setup, r: &Runner, fixed: Option<f64>) -> (f64, f64) {
     let c = &r.core;
     let nm = (c.ll_n * setup.model.equations()) as f64;
     match fixed {
@@ -587,24 +640,22 @@ fn score(
     }
 }
 
-/// [`score`] of each `(hypothesis, log10 ratio)` of `jobs` over `over`, in order. Each score
+/// A tuning run: `(setup, hypothesis, log10 ratio)` to its score, noise variance and (when
+/// kept) the run itself.
+type TuningRun<'a> = dyn Fn(&mut Setup, usize, f64) -> (f64, f64, Option<Kept>) + Sync + 'a;
+
+/// `run` of each `(hypothesis, log10 ratio)` of `jobs`, in order. Each score
 /// is a function of its inputs alone (the setup's per-sample branches keep nothing between
 /// calls), so on a machine with two cores the second half runs on a second thread with a copy
 /// of the setup: the same numbers, in about half the time (the tuning is a third of the
 /// smoother's forward pass on a 100 000-sample record).
 fn scores(
     setup: &mut Setup,
-    pair: &[Hypothesis],
     jobs: &[(usize, f64)],
-    over: &[Sample],
-    tau: f64,
-    q_of: &(dyn Fn(f64) -> f64 + Sync),
-    fixed: Option<f64>,
-) -> Vec<(f64, f64)> {
-    let run = |setup: &mut Setup, part: &[(usize, f64)]| -> Vec<(f64, f64)> {
-        part.iter()
-            .map(|&(k, e)| score(setup, over, &pair[k], tau, q_of(e), fixed))
-            .collect()
+    one: &TuningRun<'_>,
+) -> Vec<(f64, f64, Option<Kept>)> {
+    let run = |setup: &mut Setup, part: &[(usize, f64)]| -> Vec<(f64, f64, Option<Kept>)> {
+        part.iter().map(|&(k, e)| one(setup, k, e)).collect()
     };
     let two =
         !setup.opts.serial && std::thread::available_parallelism().is_ok_and(|n| n.get() >= 2);
@@ -754,7 +805,7 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
     // The sign margin (half the difference of −2 log L) and the samples it was measured on.
     let mut margin: Option<(f64, usize)> = None;
     // The jerk density and the noise variance.
-    let (q, lambda, choice, idx) = if let Some(qa) = setup.opts.jerk {
+    let (q, lambda, choice, idx, kept) = if let Some(qa) = setup.opts.jerk {
         let (lambda, idx) = if known && pair.len() == 1 {
             (1.0, 0)
         } else if known {
@@ -801,50 +852,46 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
             }
             (lambda, idx)
         };
-        (qa / lambda, lambda, "given (--jerk)".to_string(), idx)
+        (qa / lambda, lambda, "given (--jerk)".to_string(), idx, None)
     } else {
         // The coarse grid on the short window with both signs; then, on the whole window, a
         // walk in steps of one decade from the short window's optimum to a local minimum and
         // one parabolic step (for the winner alone when the short window settled the sign).
-        let mut cache: Vec<(usize, f64, usize, f64, f64)> = Vec::new(); // (hyp, e, len, s, λ)
-        // Scores not yet known, computed together (on two threads when there are two).
-        let prefetch = |setup: &mut Setup,
-                        cache: &mut Vec<(usize, f64, usize, f64, f64)>,
-                        jobs: &[(usize, f64)],
-                        over: &[Sample]| {
-            let todo: Vec<(usize, f64)> = jobs
-                .iter()
-                .copied()
-                .filter(|&(k, e)| {
-                    !cache
-                        .iter()
-                        .any(|c| c.0 == k && c.1 == e && c.2 == over.len())
-                })
-                .collect();
-            let got = scores(setup, &pair, &todo, over, tau, &q_of, fixed);
-            for (&(k, e), (s, l)) in todo.iter().zip(got) {
-                cache.push((k, e, over.len(), s, l));
-            }
-        };
+        let mut cache = Cache::default();
+        // Scores not yet known, computed together (on two threads when there are two). The
+        // runs over the whole window are kept with their steps (the best one so far).
+        let prefetch =
+            |setup: &mut Setup, cache: &mut Cache, jobs: &[(usize, f64)], over: &[Sample]| {
+                let todo: Vec<(usize, f64)> = jobs
+                    .iter()
+                    .copied()
+                    .filter(|&(k, e)| cache.get(k, e, over.len()).is_none())
+                    .collect();
+                let keep = over.len() == window.len();
+                let got = scores(setup, &todo, &|setup, k, e| {
+                    score_kept(setup, over, &pair[k], tau, q_of(e), fixed, keep)
+                });
+                for (&(k, e), (s, l, kept)) in todo.iter().zip(got) {
+                    cache.add(k, e, over.len(), s, l, kept);
+                }
+            };
         let grid_jobs: Vec<(usize, f64)> = GRID
             .iter()
             .flat_map(|&e| (0..pair.len()).map(move |k| (k, e)))
             .collect();
         prefetch(setup, &mut cache, &grid_jobs, short);
         let eval = |setup: &mut Setup,
-                    cache: &mut Vec<(usize, f64, usize, f64, f64)>,
+                    cache: &mut Cache,
                     k: usize,
                     e: f64,
                     over: &[Sample]|
          -> (f64, f64) {
-            if let Some(c) = cache
-                .iter()
-                .find(|c| c.0 == k && c.1 == e && c.2 == over.len())
-            {
-                return (c.3, c.4);
+            if let Some(c) = cache.get(k, e, over.len()) {
+                return c;
             }
-            let (s, l) = score(setup, over, &pair[k], tau, q_of(e), fixed);
-            cache.push((k, e, over.len(), s, l));
+            let keep = over.len() == window.len();
+            let (s, l, kept) = score_kept(setup, over, &pair[k], tau, q_of(e), fixed, keep);
+            cache.add(k, e, over.len(), s, l, kept);
             (s, l)
         };
         let mut best = (f64::INFINITY, GRID[0], 0usize);
@@ -954,6 +1001,7 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
                 window.len()
             ),
             best.0,
+            cache.take_kept(best.0, e_best),
         )
     };
     lines.push(format!(
@@ -1004,7 +1052,43 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
         q,
         lambda,
         lines,
+        kept,
     })
+}
+
+/// The tuning's scores by `(hypothesis, log10 ratio, samples)`, and the best run over the
+/// whole window kept so far with its score, hypothesis and ratio.
+#[derive(Default)]
+struct Cache {
+    scores: Vec<(usize, f64, usize, f64, f64)>,
+    kept: Option<(f64, usize, f64, Kept)>,
+}
+
+impl Cache {
+    /// The score and noise variance of a run, if known.
+    fn get(&self, k: usize, e: f64, len: usize) -> Option<(f64, f64)> {
+        self.scores
+            .iter()
+            .find(|c| c.0 == k && c.1 == e && c.2 == len)
+            .map(|c| (c.3, c.4))
+    }
+
+    fn add(&mut self, k: usize, e: f64, len: usize, s: f64, l: f64, kept: Option<Kept>) {
+        self.scores.push((k, e, len, s, l));
+        if let Some(run) = kept
+            && self.kept.as_ref().is_none_or(|b| s < b.0)
+        {
+            self.kept = Some((s, k, e, run));
+        }
+    }
+
+    /// The kept run of hypothesis `k` at ratio `e`, if it is the one kept.
+    fn take_kept(&mut self, k: usize, e: f64) -> Option<Kept> {
+        match self.kept.take() {
+            Some((_, kk, ee, run)) if kk == k && ee == e => Some(run),
+            _ => None,
+        }
+    }
 }
 
 fn argmin(v: &[f64]) -> usize {
@@ -1103,17 +1187,30 @@ impl Engine {
         if self.window.is_empty() {
             return Ok(());
         }
-        let tuned = tune(&mut self.setup, &self.window)?;
+        let mut tuned = tune(&mut self.setup, &self.window)?;
+        let window = std::mem::take(&mut self.window);
+        // The tuning's own run over the window when it is the replay's (`Kept`).
+        if let Some(kept) = tuned.kept.take().filter(|k| k.is_the_replay(tuned.lambda)) {
+            let mut run = kept.runner;
+            run.core.fix_noise(tuned.lambda);
+            for s in &kept.steps {
+                if s.flag == 1 {
+                    self.rejected += 1;
+                }
+                emit(s)?;
+            }
+            self.run = Some((run, tuned));
+            return Ok(());
+        }
         let fixed = Some(tuned.lambda);
         let mut run = Runner::new(
             &self.setup,
             &tuned.hyp,
-            self.window[0].t,
+            window[0].t,
             tuned.tau,
             tuned.q,
             fixed,
         );
-        let window = std::mem::take(&mut self.window);
         for s in &window {
             let (flag, cost) = run.step(&mut self.setup, s.t, &s.y, &s.red.z, s.gap);
             if flag == 1 {
@@ -1442,7 +1539,7 @@ impl Smoother {
                 self.ahead_off = self.ahead.is_none();
             }
             if let Some(a) = &mut self.ahead {
-                for &j in &self.filled {
+                for &j in self.filled.iter().filter(|&&j| j < ahead::MAX_JOBS) {
                     let (b, off) = (j * JOB / CHUNK, j * JOB % CHUNK);
                     a.send(
                         j,
@@ -1826,7 +1923,9 @@ mod tests {
         let jobs: Vec<(usize, f64)> = (0..hyps.len())
             .flat_map(|k| [-6.0, -2.0, 0.0, 2.0, 5.0].map(|e| (k, e)))
             .collect();
-        let together = scores(&mut setup, &hyps, &jobs, &window, 0.002, &q_of, None);
+        let together = scores(&mut setup, &jobs, &|setup, k, e| {
+            score_kept(setup, &window, &hyps[k], 0.002, q_of(e), None, false)
+        });
         let one_by_one: Vec<(f64, f64)> = jobs
             .iter()
             .map(|&(k, e)| score(&mut setup, &window, &hyps[k], 0.002, q_of(e), None))
@@ -1836,5 +1935,88 @@ mod tests {
             assert_eq!(a.0.to_bits(), b.0.to_bits());
             assert_eq!(a.1.to_bits(), b.1.to_bits());
         }
+    }
+
+    /// The tuning's kept run is the chosen run's replay of the window, step for step and bit
+    /// for bit, exactly when `Kept::is_the_replay` says so: on a noisy record without shocks
+    /// (the replay is skipped), and not with shocks in the window that the two runs gate
+    /// differently (the window is replayed).
+    #[test]
+    fn the_kept_tuning_run_is_the_replay() {
+        let layout = simgen::random_layout(12, 0.3, 41);
+        let opts = simgen::MotionOptions {
+            samples: 1500,
+            dt: 0.002,
+            initial_rate: Vec3::new(1.0, -2.0, 0.5),
+            seed: 6,
+            ..simgen::MotionOptions::default()
+        };
+        let p = simgen::MotionProfile::random_sines(6, 3, 2.0, 10.0, 2.0);
+        let rec = simgen::generate_motion(&p, &opts).unwrap();
+        let mut taken = 0;
+        for shocks in [false, true] {
+            let mut ys = simgen::sensor_outputs(
+                &layout,
+                &rec.motion,
+                simgen::SensorNoise::Gaussian { sigma: 0.01 },
+                4,
+            );
+            if shocks {
+                for k in [10, 11, 400, 900] {
+                    ys[k][3] += 0.3;
+                }
+            }
+            let mut setup = Setup::new("smoother", &layout, &KalmanOptions::default()).unwrap();
+            let window: Vec<Sample> = rec
+                .t
+                .iter()
+                .zip(&ys)
+                .map(|(&t, y)| Sample {
+                    t,
+                    y: y.clone(),
+                    red: setup.model.reduce(y),
+                    gap: false,
+                })
+                .collect();
+            let tuned = tune(&mut setup, &window).unwrap();
+            let kept = tuned.kept.clone().expect("a run over the whole window");
+            let mut run = Runner::new(
+                &setup,
+                &tuned.hyp,
+                window[0].t,
+                tuned.tau,
+                tuned.q,
+                Some(tuned.lambda),
+            );
+            let replay: Vec<Step> = window
+                .iter()
+                .map(|s| {
+                    let (flag, cost) = run.step(&mut setup, s.t, &s.y, &s.red.z, s.gap);
+                    make_step(&run, s.t, s.red.d, flag, cost)
+                })
+                .collect();
+            let same = kept.steps.len() == replay.len()
+                && kept.steps.iter().zip(&replay).all(|(a, b)| {
+                    let mut pa = vec![a.t, a.nis, f64::from(a.flag)];
+                    let mut pb = vec![b.t, b.nis, f64::from(b.flag)];
+                    pa.extend(a.x.iter().chain(a.p.iter()).chain(a.d.iter()));
+                    pb.extend(b.x.iter().chain(b.p.iter()).chain(b.d.iter()));
+                    pa.iter().zip(&pb).all(|(u, v)| u.to_bits() == v.to_bits())
+                });
+            // Both ways: where the check fails, the replay is indeed another run (here the
+            // two shocks the tuning run gated at its running variance pass the fixed one's
+            // gate, or the other way round).
+            assert_eq!(kept.is_the_replay(tuned.lambda), same, "shocks {shocks}");
+            taken += usize::from(same);
+            if shocks {
+                assert!(
+                    kept.steps.iter().any(|s| s.flag == 1),
+                    "the shocks are gated"
+                );
+            } else {
+                assert!(same, "no shock: the replay is skipped");
+            }
+        }
+        assert_eq!(taken, 1);
     }
 }
