@@ -2,9 +2,11 @@
 //! `str::parse::<f64>`, on bytes) and [`fmt_f64`]/[`write_f64`] (the shortest text that reads
 //! back to the same `f64`).
 //!
-//! The shortest digits come from `zmij` (Schubfach), parsing from `fast-float2`
-//! (Eisel–Lemire with a correct fallback); both were picked by measurement
-//! (`docs/benchmarks.md`). The layout of the digits is gyrofree's own and identical to the
+//! The shortest digits come from `zmij` (Schubfach). A plain decimal of at most 19 digits
+//! (what a data file holds) is parsed here, with one correctly rounded step from its digits
+//! (Clinger's exact quotient or Eisel–Lemire, [`parse_partial`]); anything else goes to
+//! `fast-float2` (Eisel–Lemire with a big-integer fallback), whose results these are bit for
+//! bit. All were picked by measurement (`docs/benchmarks.md`). The layout of the digits is gyrofree's own and identical to the
 //! standard library's: `format!("{x}")` for `x = 0` and `1e-4 ≤ |x| < 1e15`, `format!("{x:e}")`
 //! otherwise (a property test checks the bytes against the standard library).
 
@@ -12,7 +14,183 @@
 /// included: the caller decides about finiteness); `None` when the bytes are not a number.
 #[inline]
 pub fn parse_f64(bytes: &[u8]) -> Option<f64> {
-    fast_float2::parse::<f64, _>(bytes).ok()
+    match parse_plain(bytes) {
+        Some((x, n)) if n == bytes.len() => Some(x),
+        _ => fast_float2::parse::<f64, _>(bytes).ok(),
+    }
+}
+
+/// Parses the number at the start of `bytes` like `fast_float2::parse_partial` (the grammar of
+/// `str::parse::<f64>`, `inf` and `NaN` included): the value and the bytes it took, `None`
+/// when `bytes` does not start with a number.
+///
+/// A plain decimal (`[+-]digits[.digits]`, at most 19 digits, no exponent) is read here: its
+/// digits eight at a time into an integer `w`, then `w·10^-f` rounded once, either exactly in
+/// `f64` (Clinger: `w < 2^53` and `f ≤ 22`, both factors exact) or by Eisel–Lemire on
+/// [`ParseTable`]'s 128-bit powers of five. Anything else (an exponent, more digits, a case
+/// Eisel–Lemire cannot settle) goes to `fast_float2`, so the result is always its result.
+#[inline]
+pub(crate) fn parse_partial(bytes: &[u8]) -> Option<(f64, usize)> {
+    match parse_plain(bytes) {
+        Some(r) => Some(r),
+        None => fast_float2::parse_partial::<f64, _>(bytes).ok(),
+    }
+}
+
+/// Most digits of a plain decimal read by [`parse_plain`]: `w < 10^19 < 2^64`.
+const PLAIN_DIGITS: usize = 19;
+
+/// Whether the eight bytes of `v` (little-endian) are all ASCII digits.
+#[inline]
+fn is_8digits(v: u64) -> bool {
+    let a = v.wrapping_add(0x4646_4646_4646_4646);
+    let b = v.wrapping_sub(0x3030_3030_3030_3030);
+    (a | b) & 0x8080_8080_8080_8080 == 0
+}
+
+/// The value of eight ASCII digits (the first in the lowest byte of `v`): pairs, then
+/// quadruples, then the whole, each a multiply-add of neighbouring lanes.
+#[inline]
+fn parse_8digits(v: u64) -> u64 {
+    let v = v - 0x3030_3030_3030_3030;
+    let v = (v * 10) + (v >> 8); // lanes 10a + b (even bytes valid)
+    let v1 = (v & 0x0000_00FF_0000_00FF).wrapping_mul(0x000F_4240_0000_0064);
+    let v2 = ((v >> 16) & 0x0000_00FF_0000_00FF).wrapping_mul(0x0000_2710_0000_0001);
+    u64::from((v1.wrapping_add(v2) >> 32) as u32)
+}
+
+/// Reads decimal digits from `s[i..]` into `w`: eight at a time while eight bytes are left
+/// and all digits, then one by one. Returns the index after the last digit.
+#[inline]
+fn read_digits(s: &[u8], mut i: usize, w: &mut u64) -> usize {
+    while let Some(chunk) = s.get(i..i + 8) {
+        let v = u64::from_le_bytes(chunk.try_into().expect("eight bytes"));
+        if !is_8digits(v) {
+            break;
+        }
+        *w = w.wrapping_mul(100_000_000).wrapping_add(parse_8digits(v));
+        i += 8;
+    }
+    while let Some(&c) = s.get(i) {
+        let d = c.wrapping_sub(b'0');
+        if d > 9 {
+            break;
+        }
+        *w = w.wrapping_mul(10).wrapping_add(u64::from(d));
+        i += 1;
+    }
+    i
+}
+
+/// The fast road of [`parse_partial`]; `None` when it does not apply (not a failure).
+#[inline]
+fn parse_plain(s: &[u8]) -> Option<(f64, usize)> {
+    let neg = s.first() == Some(&b'-');
+    let start = usize::from(matches!(s.first(), Some(b'-' | b'+')));
+    let mut w = 0u64;
+    // The integer part one digit at a time (it is short in a data file), the fraction
+    // eight at a time.
+    let mut int_end = start;
+    while let Some(&c) = s.get(int_end) {
+        let d = c.wrapping_sub(b'0');
+        if d > 9 {
+            break;
+        }
+        w = w.wrapping_mul(10).wrapping_add(u64::from(d));
+        int_end += 1;
+    }
+    let mut end = int_end;
+    let mut fraction = 0;
+    if s.get(end) == Some(&b'.') {
+        end = read_digits(s, end + 1, &mut w);
+        fraction = end - int_end - 1;
+    }
+    let digits = int_end - start + fraction;
+    if digits == 0 || digits > PLAIN_DIGITS || matches!(s.get(end), Some(b'e' | b'E')) {
+        return None;
+    }
+    let a = if w == 0 {
+        0.0
+    } else if w < 1 << 53 && fraction <= 22 {
+        // Clinger: both exact, one rounding.
+        w as f64 / POW10_EXACT[fraction]
+    } else {
+        eisel_lemire(w, -(fraction as i32))?
+    };
+    Some((if neg { -a } else { a }, end))
+}
+
+/// `10^k` for `k ≤ 22`, exact in `f64`.
+static POW10_EXACT: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
+
+/// The 128-bit powers of five of Eisel–Lemire for `5^q`, `q = -27 … 0`, as `fast_float2`
+/// tabulates them: the significand of `5^q` normalised to `[2^127, 2^128)`, for `q < 0`
+/// rounded up (`⌊2^(127+b)/5^-q⌋ + 1` with `2^(b−1) < 5^-q < 2^b`), exact for `q = 0`.
+struct ParseTable;
+
+/// [`ParseTable`]'s entries, `5^0 … 5^-27`.
+static PARSE_TABLE: [u128; 28] = parse_table();
+
+impl ParseTable {
+    const MIN_Q: i32 = -27;
+
+    /// `(high word, low word)` of the entry for `5^q`, `MIN_Q ≤ q ≤ 0`.
+    #[inline]
+    fn get(q: i32) -> (u64, u64) {
+        let e = PARSE_TABLE[(-q) as usize];
+        ((e >> 64) as u64, e as u64)
+    }
+}
+
+/// `w·10^q` correctly rounded for `w ≠ 0`, `−27 ≤ q ≤ 0` (Eisel & Lemire, "Number parsing at
+/// a gigabyte per second", as `fast_float2::binary::compute_float` computes it for `f64`);
+/// `None` where the 128-bit product cannot settle the rounding (the caller then asks
+/// `fast_float2`, which settles it with big integers). In this range the result is a normal
+/// number: `10^-27 ≤ w·10^q < 2^64`.
+#[inline]
+fn eisel_lemire(w: u64, q: i32) -> Option<f64> {
+    if q < ParseTable::MIN_Q {
+        return None;
+    }
+    let lz = w.leading_zeros();
+    let w = w << lz;
+    let (hi5, lo5) = ParseTable::get(q);
+    // The top 128 bits of w·5^q: the high word's product, and the low word's when the bits
+    // below the 55 kept ones are all ones (a carry could reach them).
+    let r = u128::from(w) * u128::from(hi5);
+    let (mut lo, mut hi) = (r as u64, (r >> 64) as u64);
+    const MASK: u64 = u64::MAX >> 55;
+    if hi & MASK == MASK {
+        let second = ((u128::from(w) * u128::from(lo5)) >> 64) as u64;
+        lo = lo.wrapping_add(second);
+        if second > lo {
+            hi += 1;
+        }
+    }
+    // `lo == u64::MAX` (still ambiguous) is settled for −27 ≤ q ≤ 55 (the table is exact
+    // enough there), so no fall-back is needed on that account in this range.
+    let upper = (hi >> 63) as i32;
+    let mut mantissa = hi >> (upper + 64 - 52 - 3);
+    // ⌊q·log₂ 10⌋ + 63 as fast_float2's `power`, biased by 1023.
+    let mut power2 = ((q.wrapping_mul(152_170 + 65_536) >> 16) + 63) + upper - lz as i32 + 1023;
+    if power2 <= 0 {
+        return None;
+    }
+    // An exact halfway case (round to even instead of up) is possible only for −4 ≤ q ≤ 23.
+    if lo <= 1 && q >= -4 && mantissa & 3 == 1 && (mantissa << (upper + 64 - 52 - 3)) == hi {
+        mantissa &= !1;
+    }
+    mantissa += mantissa & 1;
+    mantissa >>= 1;
+    if mantissa >= 2 << 52 {
+        mantissa = 1 << 52;
+        power2 += 1;
+    }
+    mantissa &= !(1 << 52);
+    Some(f64::from_bits(mantissa | (power2 as u64) << 52))
 }
 
 /// Formats a number in the shortest text that parses back to the same `f64`: plain decimal for
@@ -27,7 +205,9 @@ pub fn fmt_f64(x: f64) -> String {
 /// Appends [`fmt_f64`]`(x)` to `out` without allocating (beyond `out`'s growth).
 #[inline]
 pub fn write_f64(out: &mut Vec<u8>, x: f64) {
-    if !x.is_finite() || x == 0.0 {
+    // Zero, infinite or NaN, in one test of the bits without the sign: zero wraps around to
+    // the top, and the others have every exponent bit set.
+    if (x.to_bits() << 1).wrapping_sub(1) >= (0x7ff << 53) - 1 {
         out.extend_from_slice(match x {
             _ if x.is_nan() => b"NaN",
             f64::INFINITY => b"inf",
@@ -295,6 +475,51 @@ impl Digits {
     }
 }
 
+/// Limbs of the big integer of [`parse_table`] (little-endian, 64 bits each).
+const LIMBS: usize = 4;
+
+/// The top 128 bits of the big integer `x` (not zero), rounded down.
+const fn top128(x: &[u64; LIMBS]) -> u128 {
+    let mut i = LIMBS - 1;
+    while x[i] == 0 {
+        i -= 1;
+    }
+    let lz = x[i].leading_zeros();
+    let l2 = x[i] as u128;
+    let l1 = if i >= 1 { x[i - 1] as u128 } else { 0 };
+    let l0 = if i >= 2 { x[i - 2] as u128 } else { 0 };
+    let top = (l2 << 64) | l1;
+    if lz == 0 {
+        top
+    } else {
+        (top << lz) | (l0 >> (64 - lz))
+    }
+}
+
+/// [`ParseTable`] computed at compile time: `⌊2^255 / 5^j⌋` by repeated exact division by
+/// five (`⌊⌊a/b⌋/c⌋ = ⌊a/(bc)⌋`; at least 192 bits remain down to `5^27`), its top 128 bits
+/// (the rounded-down significand of `5^-j`) plus one.
+const fn parse_table() -> [u128; 28] {
+    let mut table = [0u128; 28];
+    table[0] = 1 << 127;
+    let mut x = [0u64; LIMBS];
+    x[LIMBS - 1] = 1 << 63;
+    let mut j = 1;
+    while j < 28 {
+        let mut rem = 0u128;
+        let mut i = LIMBS;
+        while i > 0 {
+            i -= 1;
+            let cur = (rem << 64) | x[i] as u128;
+            x[i] = (cur / 5) as u64;
+            rem = cur % 5;
+        }
+        table[j] = top128(&x) + 1;
+        j += 1;
+    }
+    table
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -388,6 +613,186 @@ mod tests {
         }
     }
 
+    /// `⌊2^s / d⌋` for `d < 2^63`, when it is below `2^128`, by long division one bit at a time
+    /// (independent of the table's limb arithmetic).
+    fn floor_pow2_div(s: u32, d: u64) -> u128 {
+        let (mut q, mut r) = (0u128, 0u128);
+        for bit in (0..=s).rev() {
+            r = 2 * r + u128::from(bit == s);
+            q <<= 1;
+            if r >= u128::from(d) {
+                r -= u128::from(d);
+                q |= 1;
+            }
+        }
+        q
+    }
+
+    #[test]
+    fn parse_table_is_fast_float2s() {
+        // 5^-j rounded up: ⌊2^(L+127)/5^j⌋ + 1 with 2^(L−1) < 5^j < 2^L (long division, a
+        // route independent of the table's limbs), for every j of the table.
+        let mut p = 1u64;
+        for j in 1..=27 {
+            p *= 5;
+            let l = 64 - p.leading_zeros();
+            let expect = floor_pow2_div(l + 127, p) + 1;
+            let (hi, lo) = ParseTable::get(-j);
+            assert_eq!((u128::from(hi) << 64) | u128::from(lo), expect, "5^-{j}");
+        }
+        assert_eq!(ParseTable::get(0), (1 << 63, 0));
+        // Three entries as fast_float2's table lists them.
+        assert_eq!(
+            ParseTable::get(-1),
+            (0xcccc_cccc_cccc_cccc, 0xcccc_cccc_cccc_cccd)
+        );
+        assert_eq!(
+            ParseTable::get(-2),
+            (0xa3d7_0a3d_70a3_d70a, 0x3d70_a3d7_0a3d_70a4)
+        );
+        assert_eq!(
+            ParseTable::get(-27),
+            (0x9e74_d1b7_91e0_7e48, 0x775e_a264_cf55_347e)
+        );
+    }
+
+    fn std_parse(s: &str) -> Option<f64> {
+        s.parse().ok()
+    }
+
+    fn same(a: Option<f64>, b: Option<f64>) -> bool {
+        match (a, b) {
+            (Some(a), Some(b)) => a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+            (None, None) => true,
+            _ => false,
+        }
+    }
+
+    #[test]
+    fn plain_decimals_of_every_length_and_point_parse_as_the_standard_library() {
+        // Deterministic: 1 … 20 digits (20 leaves the fast road), the point anywhere or
+        // absent, leading zeros, both signs, and the text followed by a comma or an exponent
+        // for the partial parse.
+        let mut s = 0x0123_4567_89ab_cdefu64;
+        for round in 0..60_000 {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            let n = (round % 20) + 1;
+            let mut digits: String = (0..n)
+                .map(|k| char::from(b'0' + ((s >> (3 * k)) % 10) as u8))
+                .collect();
+            if round % 7 == 0 {
+                digits.insert_str(0, "000");
+            }
+            let point = (s >> 60) as usize % (digits.len() + 2);
+            let mut text = digits.clone();
+            if point <= digits.len() {
+                text.insert(point, '.');
+            }
+            if s & 1 == 1 {
+                text.insert(0, '-');
+            } else if s & 2 == 2 {
+                text.insert(0, '+');
+            }
+            assert!(same(parse_f64(text.as_bytes()), std_parse(&text)), "{text}");
+            for tail in [",1.5", "e3", "E-2", " ", "x"] {
+                let t = format!("{text}{tail}");
+                let ours = parse_partial(t.as_bytes());
+                let theirs = fast_float2::parse_partial::<f64, _>(t.as_bytes()).ok();
+                assert_eq!(
+                    ours.map(|(x, n)| (x.to_bits(), n)),
+                    theirs.map(|(x, n)| (x.to_bits(), n)),
+                    "{t}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn halfway_decimals_round_to_even() {
+        // Exact midpoints m = (2c + 1)·2^(e−1) between neighbouring doubles, written in full
+        // (at most 19 digits: integers below 10^19 and up to three fraction digits near
+        // 2^50 … 2^53): the one rounding must go to the even neighbour, as the standard
+        // library's does.
+        let mut s = 0x5eed_f00d_dead_beefu64;
+        for _ in 0..20_000 {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            let c = (1u64 << 52) | (s & ((1 << 52) - 1));
+            // Integers: e − 1 ≥ 0, the midpoint below 10^19.
+            let e = 1 + (s >> 58) as u32 % 11;
+            let m = u128::from(2 * c + 1) << (e - 1);
+            if m < 10_000_000_000_000_000_000 {
+                let text = m.to_string();
+                assert!(same(parse_f64(text.as_bytes()), std_parse(&text)), "{text}");
+            }
+            // Fractions: e − 1 = −k, m = (2c + 1)·5^k / 10^k.
+            for k in 1..=3u32 {
+                let scaled = u128::from(2 * c + 1) * 5u128.pow(k);
+                let digits = scaled.to_string();
+                let (int, frac) = digits.split_at(digits.len() - k as usize);
+                let text = format!("{int}.{frac}");
+                assert!(same(parse_f64(text.as_bytes()), std_parse(&text)), "{text}");
+            }
+        }
+        assert_eq!(parse_f64(b"9007199254740993"), Some(9007199254740992.0));
+        assert_eq!(parse_f64(b"9007199254740995"), Some(9007199254740996.0));
+    }
+
+    #[test]
+    fn refused_and_special_texts_stay_as_they_were() {
+        for t in [
+            "",
+            "-",
+            "+",
+            ".",
+            "-.",
+            "+.",
+            "e5",
+            ".e1",
+            "1e",
+            "1e+",
+            "--1",
+            "1..2",
+            "0x10",
+            " 1",
+            "1 ",
+            "1,5",
+            "inf",
+            "-inf",
+            "+infinity",
+            "NaN",
+            "nan",
+            "-NaN",
+            "1e400",
+            "-1e400",
+            "1e-400",
+            "0",
+            "-0",
+            "-0.0",
+            "00000000000000000000000001",
+            "1.",
+            ".5",
+            "-.5",
+            "123456789012345678901234567890",
+            "0.000000000000000000000000000001",
+        ] {
+            assert!(
+                same(
+                    parse_f64(t.as_bytes()),
+                    fast_float2::parse::<f64, _>(t.as_bytes()).ok()
+                ),
+                "{t:?}"
+            );
+        }
+        assert_eq!(
+            parse_f64(b"-0").map(f64::to_bits),
+            Some((-0.0f64).to_bits())
+        );
+    }
+
     proptest::proptest! {
         #[test]
         fn same_bytes_as_the_standard_library(bits in proptest::prelude::any::<u64>()) {
@@ -399,6 +804,13 @@ mod tests {
         fn same_bytes_on_moderate_values(x in -1e6..1e6f64, k in -30i32..30) {
             let x = x * 10f64.powi(k);
             proptest::prop_assert_eq!(fmt_f64(x), std_fmt(x));
+        }
+
+        #[test]
+        fn partial_parse_agrees_with_fast_float2(s in "[-+]?[0-9]{0,22}(\\.[0-9]{0,22})?([eE][-+]?[0-9]{0,3})?[, x.]?[0-9]{0,3}") {
+            let ours = parse_partial(s.as_bytes()).map(|(x, n)| (x.to_bits(), n));
+            let theirs = fast_float2::parse_partial::<f64, _>(s.as_bytes()).ok().map(|(x, n)| (x.to_bits(), n));
+            proptest::prop_assert_eq!(ours, theirs);
         }
 
         #[test]

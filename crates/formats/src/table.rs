@@ -14,7 +14,7 @@ use std::io::{self, BufReader, Read, Write};
 use std::path::Path;
 
 use crate::FormatError;
-use crate::number::{fmt_f64, parse_f64, write_f64};
+use crate::number::{fmt_f64, parse_f64, parse_partial, write_f64};
 
 /// Longest line accepted, bytes (1 MiB: a row of 40 000 numbers).
 pub const MAX_LINE: usize = 1 << 20;
@@ -66,7 +66,10 @@ impl<R: Read> Lines<R> {
     fn new(src: R) -> Self {
         Self {
             src,
-            buf: vec![0; CHUNK],
+            // Two chunks: after the unread rest of a line moves to the front, a read still
+            // asks for at least a chunk, and a `BufReader` of a chunk (as `open` makes) then
+            // reads straight into this buffer instead of copying through its own.
+            buf: vec![0; 2 * CHUNK],
             start: 0,
             end: 0,
             eof: false,
@@ -638,7 +641,7 @@ fn parse_numbers(line: &[u8], out: &mut [f64]) -> bool {
         while i < n && line[i].is_ascii_whitespace() {
             i += 1;
         }
-        let Ok((x, used)) = fast_float2::parse_partial::<f64, _>(&line[i..]) else {
+        let Some((x, used)) = parse_partial(&line[i..]) else {
             return false;
         };
         if !x.is_finite() {
