@@ -16,7 +16,13 @@
 //!
 //! Readers of data and motion stream one row at a time ([`DataReader`], [`MotionReader`]), so a
 //! file of any length is read in constant memory; [`read_data`] and [`read_motion`] collect.
-//! Numbers are written in the shortest form that reads back to the same `f64` ([`fmt_f64`]).
+//! Numbers are written in the shortest form that reads back to the same `f64` ([`fmt_f64`]),
+//! and read correctly rounded with the grammar of `str::parse::<f64>` ([`parse_f64`]): a plain
+//! decimal `w·10^-f` of at most 19 digits is rounded once, by Clinger's exact quotient
+//! `w / 10^f` when `w < 2^53` and `f ≤ 22` (both operands exact in `f64`, so the division's
+//! one rounding is the only one), otherwise by Eisel–Lemire (the top bits of `w` times a
+//! 128-bit significand of `5^-f` decide the rounding; for `f ≤ 27` that product is always
+//! close enough); every other text by `fast-float2`.
 //!
 //! The profile TOML ([`parse_profile`]) describes a motion for `gyrofree simulate --profile`:
 //!
