@@ -1821,6 +1821,49 @@ mod tests {
             .collect()
     }
 
+    /// A noisy 500 Hz record (σ = 0.01 m/s², noise seed `noise`) of random sines (seed
+    /// `seed`) on the random layout of `n` sensors (seed `layout_seed`), `shock` applied to
+    /// its outputs, as a tuning window with its setup.
+    fn noisy_window(
+        n: usize,
+        layout_seed: u64,
+        samples: usize,
+        seed: u64,
+        noise: u64,
+        shock: impl Fn(&mut [Vec<f64>]),
+    ) -> (Setup, Vec<Sample>) {
+        let layout = simgen::random_layout(n, 0.3, layout_seed);
+        let opts = simgen::MotionOptions {
+            samples,
+            dt: 0.002,
+            initial_rate: Vec3::new(1.0, -2.0, 0.5),
+            seed,
+            ..simgen::MotionOptions::default()
+        };
+        let p = simgen::MotionProfile::random_sines(seed, 3, 2.0, 10.0, 2.0);
+        let rec = simgen::generate_motion(&p, &opts).unwrap();
+        let mut ys = simgen::sensor_outputs(
+            &layout,
+            &rec.motion,
+            simgen::SensorNoise::Gaussian { sigma: 0.01 },
+            noise,
+        );
+        shock(&mut ys);
+        let setup = Setup::new("smoother", &layout, &KalmanOptions::default()).unwrap();
+        let window = rec
+            .t
+            .iter()
+            .zip(&ys)
+            .map(|(&t, y)| Sample {
+                t,
+                y: y.clone(),
+                red: setup.model.reduce(y),
+                gap: false,
+            })
+            .collect();
+        (setup, window)
+    }
+
     /// The bound of pure white noise is `BOUND_FACTOR` times its variance to within the
     /// median's scatter (6 000 correlated differences: a few per cent; 10 % allowed); a slow
     /// signal on top leaves it there; a shock on 3 % of the samples moves it by less than
@@ -1884,39 +1927,13 @@ mod tests {
     /// branches are used, so their scratch space is exercised on both copies).
     #[test]
     fn scores_together_equal_scores_one_by_one() {
-        let layout = simgen::random_layout(10, 0.3, 77);
-        let opts = simgen::MotionOptions {
-            samples: 400,
-            dt: 0.002,
-            initial_rate: Vec3::new(1.0, -2.0, 0.5),
-            seed: 5,
-            ..simgen::MotionOptions::default()
-        };
-        let p = simgen::MotionProfile::random_sines(5, 3, 2.0, 10.0, 2.0);
-        let rec = simgen::generate_motion(&p, &opts).unwrap();
-        let mut ys = simgen::sensor_outputs(
-            &layout,
-            &rec.motion,
-            simgen::SensorNoise::Gaussian { sigma: 0.01 },
-            9,
-        );
-        for k in [100, 101, 102, 103, 250] {
-            for v in ys[k].iter_mut() {
-                *v += 50.0;
+        let (mut setup, window) = noisy_window(10, 77, 400, 5, 9, |ys| {
+            for k in [100, 101, 102, 103, 250] {
+                for v in ys[k].iter_mut() {
+                    *v += 50.0;
+                }
             }
-        }
-        let mut setup = Setup::new("smoother", &layout, &KalmanOptions::default()).unwrap();
-        let window: Vec<Sample> = rec
-            .t
-            .iter()
-            .zip(&ys)
-            .map(|(&t, y)| Sample {
-                t,
-                y: y.clone(),
-                red: setup.model.reduce(y),
-                gap: false,
-            })
-            .collect();
+        });
         let hyps = setup.hypotheses(&window);
         assert!(!hyps.is_empty());
         let q_of = |e: f64| 10f64.powf(e);
@@ -1943,41 +1960,15 @@ mod tests {
     /// differently (the window is replayed).
     #[test]
     fn the_kept_tuning_run_is_the_replay() {
-        let layout = simgen::random_layout(12, 0.3, 41);
-        let opts = simgen::MotionOptions {
-            samples: 1500,
-            dt: 0.002,
-            initial_rate: Vec3::new(1.0, -2.0, 0.5),
-            seed: 6,
-            ..simgen::MotionOptions::default()
-        };
-        let p = simgen::MotionProfile::random_sines(6, 3, 2.0, 10.0, 2.0);
-        let rec = simgen::generate_motion(&p, &opts).unwrap();
         let mut taken = 0;
         for shocks in [false, true] {
-            let mut ys = simgen::sensor_outputs(
-                &layout,
-                &rec.motion,
-                simgen::SensorNoise::Gaussian { sigma: 0.01 },
-                4,
-            );
-            if shocks {
-                for k in [10, 11, 400, 900] {
-                    ys[k][3] += 0.3;
+            let (mut setup, window) = noisy_window(12, 41, 1500, 6, 4, |ys| {
+                if shocks {
+                    for k in [10, 11, 400, 900] {
+                        ys[k][3] += 0.3;
+                    }
                 }
-            }
-            let mut setup = Setup::new("smoother", &layout, &KalmanOptions::default()).unwrap();
-            let window: Vec<Sample> = rec
-                .t
-                .iter()
-                .zip(&ys)
-                .map(|(&t, y)| Sample {
-                    t,
-                    y: y.clone(),
-                    red: setup.model.reduce(y),
-                    gap: false,
-                })
-                .collect();
+            });
             let tuned = tune(&mut setup, &window).unwrap();
             let kept = tuned.kept.clone().expect("a run over the whole window");
             let mut run = Runner::new(
