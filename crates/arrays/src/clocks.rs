@@ -28,6 +28,7 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::ArrayError;
 use crate::layout::ClockModel;
+use crate::lsq::{LeastSquares, centred_basis};
 use crate::timing::{
     ArrayModel, BLOCK, ClockFit, FRAC_SMALL, MAX_BEAT, PhaseTrack, coordinate_sweeps, frac_small,
 };
@@ -381,13 +382,17 @@ pub fn estimate_clocks_ls(
     let span = stats[stats.len() - 1].n - stats[0].n;
     let df = 0.25 / span.max(1.0);
     let nf = (MAX_BEAT / df) as usize;
+    // `F = C F_n C` has the null vector 1 (a common offset is a common σ̇_L): the minimum-norm
+    // solution is the one on the centred subspace `x = B y`, by Householder QR of `F B`.
+    // (nalgebra's SVD of F recomposed it only to 6.7e-4 on some samples: module `lsq`.)
+    let centred = centred_basis(u);
     let offs: Vec<(f64, Vec<f64>)> = stats
         .iter()
-        .filter_map(|s| {
+        .map(|s| {
             let fm = DMatrix::from_row_slice(u, u, &s.f);
             let b = DVector::from_column_slice(&s.b);
-            let x = fm.svd(true, true).solve(&b, 1e-9).ok()?;
-            Some((s.n, x.iter().copied().collect()))
+            let x = &centred * LeastSquares::new(&(&fm * &centred), 1e-9).solve(&b);
+            (s.n, x.iter().copied().collect())
         })
         .collect();
     let start: Vec<f64> = (0..u)

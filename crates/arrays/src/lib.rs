@@ -43,6 +43,7 @@ pub mod estimator;
 pub mod evaluate;
 pub mod import;
 pub mod layout;
+mod lsq;
 pub mod mimu;
 pub mod selfcal;
 #[cfg(any(test, feature = "sim"))]

@@ -50,7 +50,7 @@
 //! draws), are reported ([`ClockFit::margin`], [`Margins`]); below [`AMBIGUOUS`] the data do
 //! not make the choice. The window patterns themselves come from a fixed number of
 //! alternating least-squares steps on a flat per-window problem, each step two linear least
-//! squares solved by Householder QR ([`LeastSquares`]): they are continuous in the data and
+//! squares solved by Householder QR (module `lsq`): they are continuous in the data and
 //! move in proportion to a change of it, amplified (the residuals are small differences of
 //! large outputs): an input perturbed by 1e-12 relative moves them by 2e-10 in the median
 //! window and 7e-9 in the worst. (Solved by nalgebra's SVD they jumped instead: by up to
@@ -68,6 +68,7 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::ArrayError;
 use crate::layout::{ArrayLayout, ClockModel};
+use crate::lsq::{LeastSquares, centred_basis};
 
 /// Samples per window of the pattern fit.
 pub const WINDOW: usize = 4;
@@ -197,7 +198,9 @@ impl ArrayModel {
 
 /// An orthonormal basis of the column space of `h` (thin SVD, columns below `1e-9` of the
 /// largest singular value dropped: equal offsets make the timing columns dependent), or
-/// `None` when the rank is below 6 (`σ_L`, `Ω̇` not separable).
+/// `None` when the rank is below 6 (`σ_L`, `Ω̇` not separable). (nalgebra's SVD is accurate
+/// here, unlike on the solves of module `lsq`: over the crate's tests, 112 948 calls, the kept
+/// columns are orthonormal to 3.1e-15 and span `H` to 2.2e-15 relative, `‖H − UUᵀH‖`.)
 fn basis(h: &DMatrix<f64>) -> Option<DMatrix<f64>> {
     let svd = h.clone().svd(true, false);
     let u = svd.u?;
@@ -312,13 +315,10 @@ fn finish(
     omega: Vec3,
     cost: f64,
 ) -> SampleFit {
-    // x = H⁺ d (minimum norm where the timing columns are dependent); σ_L and Ω̇ are
-    // determined whenever H's first six columns are independent.
-    let x = h
-        .clone()
-        .svd(true, true)
-        .solve(d, 1e-9 * h.norm())
-        .unwrap_or_else(|_| DVector::zeros(h.ncols()));
+    // x = H⁺ d by Householder QR (minimum norm where the timing columns are dependent: the
+    // SVD, `lsq::LeastSquares`); σ_L and Ω̇ are determined whenever H's first six columns are
+    // independent. (nalgebra's SVD left ‖Hᵀr‖ at up to 5e-13 of its scale here, QR 2e-16.)
+    let x = LeastSquares::new(h, 1e-9).solve(d);
     let rates = if x.len() >= 12 {
         (Vec3::new(x[6], x[7], x[8]), Vec3::new(x[9], x[10], x[11]))
     } else {
@@ -481,68 +481,6 @@ pub fn window_patterns(
         prev = delta;
     }
     out
-}
-
-/// An orthonormal basis (`u×(u−1)`, Helmert's) of the vectors with zero sum.
-fn centred_basis(u: usize) -> DMatrix<f64> {
-    DMatrix::from_fn(u, u.saturating_sub(1), |i, k| {
-        let m = (k + 1) as f64;
-        let s = 1.0 / (m * (m + 1.0)).sqrt();
-        match i.cmp(&(k + 1)) {
-            std::cmp::Ordering::Less => s,
-            std::cmp::Ordering::Equal => -m * s,
-            std::cmp::Ordering::Greater => 0.0,
-        }
-    })
-}
-
-/// Linear least squares `min |M x − b|` by Householder QR: a fixed sequence of reflections,
-/// backward stable, so the solution is a continuous function of `M` and `b` wherever `M` has
-/// full column rank. (nalgebra's iterative SVD occasionally stops on an inaccurate
-/// decomposition: on the window patterns' `P D_δ H`, singular values 0.07–33, it returned
-/// factors that recompose `M` only to 8e-4 where a rounding-sized change of the input gave
-/// 6e-14, and a solution off by 0.13 of its norm of 80: a jump of the pattern on a change
-/// of the data at 1e-16.) Where the triangular factor's diagonal falls below `rcond` of its
-/// largest entry (`M` numerically rank deficient), the solution is the SVD's minimum-norm one
-/// with the singular values below `rcond` of the largest dropped.
-struct LeastSquares {
-    factor: Factor,
-    cols: usize,
-}
-
-/// `Q` (thin) and `R`, or the SVD with its cut-off where `M` is rank deficient.
-enum Factor {
-    Qr(DMatrix<f64>, DMatrix<f64>),
-    Svd(Box<nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>>, f64),
-}
-
-impl LeastSquares {
-    fn new(m: &DMatrix<f64>, rcond: f64) -> Self {
-        let cols = m.ncols();
-        let qr = m.clone().qr();
-        let r = qr.r();
-        let diag: Vec<f64> = (0..r.nrows().min(cols)).map(|i| r[(i, i)].abs()).collect();
-        let max = diag.iter().copied().fold(0.0, f64::max);
-        let factor = if m.nrows() >= cols && diag.iter().all(|&d| d > rcond * max) && max > 0.0 {
-            Factor::Qr(qr.q(), r)
-        } else {
-            let svd = m.clone().svd(true, true);
-            let eps = rcond * svd.singular_values.max();
-            Factor::Svd(Box::new(svd), eps)
-        };
-        Self { factor, cols }
-    }
-
-    fn solve(&self, b: &DVector<f64>) -> DVector<f64> {
-        match &self.factor {
-            Factor::Qr(q, r) => r
-                .solve_upper_triangular(&(q.transpose() * b))
-                .unwrap_or_else(|| DVector::zeros(self.cols)),
-            Factor::Svd(svd, eps) => svd
-                .solve(b, *eps)
-                .unwrap_or_else(|_| DVector::zeros(self.cols)),
-        }
-    }
 }
 
 fn center_normalise(v: &mut [f64]) -> bool {
@@ -1706,7 +1644,7 @@ mod tests {
     /// the computation itself (at 1e-15 the move is still 7.7e-12, in proportion) a factor
     /// ten. A jump fails it: when the per-window least squares were solved by nalgebra's SVD,
     /// the worst window moved by 3.4e-2 at 1e-12, 1e-13, 1e-14 and 1e-15 alike (an inaccurate
-    /// decomposition on one of the perturbed inputs: [`LeastSquares`]).
+    /// decomposition on one of the perturbed inputs: module `lsq`).
     #[test]
     fn window_patterns_move_in_proportion_to_the_perturbation() {
         let c = crate::clocks::tests::clocked_record(4, 1500);
