@@ -30,13 +30,14 @@
 //! 4. The signed beats and the phases of all units by the direct match of the model to the
 //!    patterns ([`fit_pattern_clocks`]: the weighted mean squared cosine between each pattern
 //!    and the model offsets in the window's metric `G`, coordinate sweeps on grids, each grid
-//!    winner then refined continuously by golden sections, from [`STARTS`] starts, the best
-//!    kept); the period `T` and the global sign together (neither is observable to first
+//!    winner then refined continuously (the match's pieces between the sawtooths' wraps
+//!    located, the best piece refined by a golden section: [`match_max`]), from [`STARTS`]
+//!    starts, the best kept); the period `T` and the global sign together (neither is observable to first
 //!    order: scaling the offsets leaves the span of the timing columns unchanged) by a
 //!    golden-section search per sign of the model cost with the second-order term on the
 //!    most excited samples.
 //! 5. The phases drift: they are tracked per block of [`BLOCK`] samples by the same match
-//!    ([`track_phases_fit`]; grid, then golden sections).
+//!    ([`track_phases_fit`]; grid, then [`match_max`]).
 //! 6. `Ω` is solved again with the offsets.
 //!
 //! # Stability
@@ -60,8 +61,12 @@
 //! per-window problem runs off to patterns concentrated on one or two units (no well
 //! separated minimum without a prior on the per-sample rates), so the fixed count stays.
 //! Downstream, the match has small jumps (each window's term jumps where a unit's sawtooth
-//! wraps), so a golden section can end on either side of one: such moves of the fitted
-//! clocks do not shrink with the perturbation (see the rounding test).
+//! wraps): a golden section across them decided between pieces on values a rounding-sized
+//! change reorders, and the clocks moved by up to 0.14 of a beat step whatever the
+//! perturbation's size. The refinement ([`match_max`]) therefore locates the wraps and
+//! searches the smooth pieces between them: the fitted clocks now move by rounding-sized
+//! amounts (tests `the_refinement_moves_by_rounding_on_rounding_sized_changes` and the
+//! rounding test).
 
 use kinematics::{Mat3, Vec3};
 use nalgebra::{DMatrix, DVector};
@@ -1074,6 +1079,14 @@ impl UnitMatch {
         self.terms(beat, psi).sum()
     }
 
+    /// [`UnitMatch::sum`] at coordinate `x` along `along`.
+    fn sum_along(&self, along: Along, x: f64) -> f64 {
+        match along {
+            Along::Beat(psi) => self.sum(x, psi),
+            Along::Phase(beat) => self.sum(beat, x),
+        }
+    }
+
     /// The match sum at every cell of the grid `beat_grid × phase_grid`, passed to `visit` as
     /// `(beat, phase, sum)` beats outer, phases inner. Each cell's sum runs over the windows in
     /// their order, as [`UnitMatch::sum`] does: the cells' values are [`UnitMatch::sum`]'s bit for
@@ -1294,16 +1307,155 @@ fn golden_max(f: &dyn Fn(f64) -> f64, mut a: f64, mut b: f64, tol: f64) -> (f64,
     (x, f(x))
 }
 
-/// A unit's `(beat, phase at c)` refined continuously from `(beat, psi)` by golden sections,
-/// the phase on `±1/128` cycle, then the beat on `±step/4`, twice; the others held (`um`, its
+/// The coordinate of a unit's match ([`UnitMatch`]) searched by [`match_max`], the other one
+/// held: per window the sawtooth's argument is `x_w = ψ + s·t_w` (`t_w` the window's centre
+/// from the instant the phase refers to), linear in either.
+#[derive(Clone, Copy, Debug)]
+enum Along {
+    /// The beat `s`, the phase `ψ` held.
+    Beat(f64),
+    /// The phase `ψ`, the beat `s` held.
+    Phase(f64),
+}
+
+impl Along {
+    /// `x_w` at coordinate `x`, in the arithmetic of [`UnitMatch::sum`] (the same operations
+    /// on the same operands: the same bits).
+    #[inline(always)]
+    fn arg(self, t: &UnitTerm, x: f64) -> f64 {
+        match self {
+            Along::Beat(psi) => psi + x * t.at,
+            Along::Phase(beat) => x + beat * t.at,
+        }
+    }
+
+    /// `dx_w/dx`.
+    fn slope(self, t: &UnitTerm) -> f64 {
+        match self {
+            Along::Beat(_) => t.at,
+            Along::Phase(_) => 1.0,
+        }
+    }
+
+    /// The coordinate where `x_w` is the integer `m`.
+    fn at_wrap(self, t: &UnitTerm, m: f64) -> f64 {
+        match self {
+            Along::Beat(psi) => (m - psi) / t.at,
+            Along::Phase(beat) => m - beat * t.at,
+        }
+    }
+}
+
+/// How far (in cycles of a window's sawtooth argument) [`match_max`] keeps its result from a
+/// wrap: far above the rounding of the argument (`|x_w| ≲ 10³`, so 1e-13) and far below any
+/// resolution of the clocks (a phase step of 1e-9 cycle is 1e-12 s at 1 kHz).
+const WRAP_GUARD: f64 = 1e-9;
+
+/// The maximum of unit `k`'s match (`um`) along one coordinate on `[a, b]`, to `tol`: the
+/// abscissa and the match there.
+///
+/// Each window's term is smooth in its sawtooth's argument except where that wraps (the unit's
+/// model offset jumps by a period, and the term with it): the match is piecewise smooth, with
+/// a jump wherever `x_w` crosses an integer, a few percent of the windows on the brackets of
+/// [`refine_unit`] for a fast unit. A golden section over the whole bracket assumes one
+/// maximum; across jumps its comparisons choose between pieces on values that a
+/// rounding-sized change of the data can reorder, and it ended up to 0.13 of a beat step away
+/// on one such change. Here the jumps are the pieces' ends: every wrap in the bracket is
+/// located (`x_w = m`), on each piece the match is continued smoothly (each window's sawtooth
+/// unwrapped by the integer it has inside the piece, so at the piece's ends it takes the
+/// one-sided limits), each piece's maximum estimated from its ends and middle (the largest of
+/// the three, or the parabola's vertex through them when that lies inside and is a maximum),
+/// and the best piece refined by a golden section, inside which the match is smooth. The
+/// pieces are shrunk by [`WRAP_GUARD`] at each end, so that the result is not on a wrap and the
+/// match evaluated there later (with `frac`) is the piece's. The result is a continuous
+/// function of the data except where two pieces' maxima tie, a decision between distinct
+/// maxima (at a jump between two pieces of nearly equal height the two candidates are within
+/// `2·WRAP_GUARD` of each other).
+fn match_max(um: &UnitMatch, along: Along, a: f64, b: f64, tol: f64) -> (f64, f64) {
+    // The wraps inside (a, b), with the guard in the coordinate (|dx_w/dx| ≥ 1e-300).
+    let mut wraps: Vec<(f64, f64)> = Vec::new();
+    for t in &um.terms {
+        let s = along.slope(t);
+        if s == 0.0 {
+            continue;
+        }
+        let (ya, yb) = (along.arg(t, a), along.arg(t, b));
+        let (lo, hi) = (ya.min(yb), ya.max(yb));
+        let mut m = lo.floor() + 1.0;
+        while m <= hi {
+            let x = along.at_wrap(t, m);
+            if x > a && x < b {
+                wraps.push((x, WRAP_GUARD / s.abs()));
+            }
+            m += 1.0;
+        }
+    }
+    wraps.sort_by(|p, q| p.0.total_cmp(&q.0));
+    let mut ends = Vec::with_capacity(wraps.len() + 2);
+    ends.push((a, 0.0));
+    ends.extend(wraps);
+    ends.push((b, 0.0));
+    // Per piece: the integer each window's argument has inside it.
+    let unwrapped = |lo: f64, hi: f64| -> Vec<f64> {
+        let mid = 0.5 * (lo + hi);
+        um.terms.iter().map(|t| along.arg(t, mid).floor()).collect()
+    };
+    let smooth = |x: f64, m: &[f64]| -> f64 {
+        um.terms
+            .iter()
+            .zip(m)
+            .map(|(t, m)| t.value(along.arg(t, x) - m))
+            .sum()
+    };
+    let mut best: Option<(f64, f64, f64)> = None;
+    for w in ends.windows(2) {
+        let (lo, hi) = (w[0].0 + w[0].1, w[1].0 - w[1].1);
+        if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
+            continue;
+        }
+        let m = unwrapped(lo, hi);
+        let mid = 0.5 * (lo + hi);
+        let (fl, fm, fh) = (smooth(lo, &m), smooth(mid, &m), smooth(hi, &m));
+        let mut est = fl.max(fm).max(fh);
+        // The parabola through the three: vertex at mid + h(fl − fh)/(2c), value
+        // fm − (fh − fl)²/(8c), with c = fl − 2fm + fh < 0 and h = (hi − lo)/2.
+        let c = fl - 2.0 * fm + fh;
+        if c < 0.0 && (fl - fh).abs() < -2.0 * c {
+            est = est.max(fm - (fh - fl) * (fh - fl) / (8.0 * c));
+        }
+        if best.is_none_or(|b| est > b.0) {
+            best = Some((est, lo, hi));
+        }
+    }
+    let Some((_, lo, hi)) = best else {
+        // Every piece shorter than its guards (not met: a bracket of 1e-9 cycle).
+        let x = 0.5 * (a + b);
+        return (x, um.sum_along(along, x));
+    };
+    let m = unwrapped(lo, hi);
+    golden_max(&|x| smooth(x, &m), lo, hi, tol)
+}
+
+/// A unit's `(beat, phase at c)` refined continuously from `(beat, psi)` by [`match_max`], the
+/// phase on `±1/128` cycle, then the beat on `±step/4`, twice; the others held (`um`, its
 /// phases at `c`). Returns the refined pair and its match sum.
 fn refine_unit(um: &UnitMatch, mut beat: f64, mut psi: f64, step: f64) -> (f64, f64, f64) {
     let mut score = 0.0;
     for _ in 0..2 {
-        let fp = |x: f64| um.sum(beat, x);
-        (psi, _) = golden_max(&fp, psi - 1.0 / 128.0, psi + 1.0 / 128.0, 1e-13);
-        let fb = |x: f64| um.sum(x, psi);
-        (beat, score) = golden_max(&fb, beat - step / 4.0, beat + step / 4.0, 1e-13 * step);
+        (psi, _) = match_max(
+            um,
+            Along::Phase(beat),
+            psi - 1.0 / 128.0,
+            psi + 1.0 / 128.0,
+            1e-13,
+        );
+        (beat, score) = match_max(
+            um,
+            Along::Beat(psi),
+            beat - step / 4.0,
+            beat + step / 4.0,
+            1e-13 * step,
+        );
     }
     (beat, psi, score)
 }
@@ -1491,15 +1643,20 @@ pub fn track_phases_fit_with(
                     cur[k] = ph;
                 }
             }
-            // The grid's winners refined continuously (golden sections on ±1/256 cycle, sweeps
+            // The grid's winners refined continuously ([`match_max`] on ±1/256 cycle, sweeps
             // until no phase moves by 1e-9 cycle): a cell of the grid is a decision a
             // rounding-sized change of the data can flip to its neighbour.
             for _ in 0..30 {
                 let mut moved: f64 = 0.0;
                 for k in 0..u {
                     let um = UnitMatch::new(block, beats, &cur, k, 0.0);
-                    let f = |x: f64| um.sum(beats[k], x);
-                    let (ph, _) = golden_max(&f, cur[k] - 1.0 / 256.0, cur[k] + 1.0 / 256.0, 1e-13);
+                    let (ph, _) = match_max(
+                        &um,
+                        Along::Phase(beats[k]),
+                        cur[k] - 1.0 / 256.0,
+                        cur[k] + 1.0 / 256.0,
+                        1e-13,
+                    );
                     moved = moved.max((ph - cur[k]).abs());
                     cur[k] = ph;
                 }
@@ -1636,6 +1793,79 @@ mod tests {
         assert!(m >= at_truth - 1e-4, "{m} {at_truth}");
     }
 
+    /// The continuous refinement of the grid winners ([`refine_clocks`]) on matches with wraps:
+    /// 20 draws each of noisy patterns (0.3 and 1.0 per entry of a unit vector of 5; at 1.0
+    /// the patterns are noise-dominated, as the real array's are) of five clocks with two fast
+    /// units (beats 0.04 cycle a sample: their sawtooths wrap in several percent of the windows
+    /// across the brackets), refined from the same grid winners before and after every pattern
+    /// entry is perturbed by up to 1e-14 relative (two draws of the perturbation). No beat may
+    /// move by 1e-5 of a grid step, no phase by 1e-5 cycle. A rounding-sized change of the
+    /// match moves a golden section's end at a smooth maximum by about `√(ε f/f″)` (the match
+    /// falls by a fraction of itself over the peak's half width of four steps: about 1e-7
+    /// step), and the coordinate sweeps pass such moves on between the units; measured: up to
+    /// 7.4e-7 step and 1.1e-7 cycle, at 1e-12 as at 1e-14. A decision between the match's jumps
+    /// fails it by orders of magnitude: with golden sections over the whole brackets (before
+    /// [`match_max`]) 35 of the 80 perturbed runs moved, by up to 0.12 step and 2.3e-2 cycle
+    /// at 1e-14 (0.14 step, 2.4e-2 cycle at 1e-12: the size of the perturbation did not matter).
+    #[test]
+    fn the_refinement_moves_by_rounding_on_rounding_sized_changes() {
+        let truth = [
+            (0.0405, 0.15),
+            (-0.0360, 0.62),
+            (0.0053, 0.33),
+            (0.0133, 0.81),
+            (-0.0006, 0.47),
+        ];
+        let clocks: Vec<ClockModel> = truth
+            .iter()
+            .map(|&(beat, phase)| ClockModel {
+                period: 1e-3,
+                beat,
+                phase,
+            })
+            .collect();
+        let (mut worst_beat, mut worst_phase): (f64, f64) = (0.0, 0.0);
+        for (noise, first) in [(0.3, 100), (1.0, 200)] {
+            for seed in first..first + 20 {
+                let pats = patterns(&clocks, 300, noise, seed);
+                let span = pats[pats.len() - 1].center - pats[0].center;
+                let step = 0.25 / span;
+                let mut beats: Vec<f64> = truth.iter().map(|t| t.0).collect();
+                let mut phases: Vec<f64> = truth.iter().map(|t| t.1).collect();
+                coordinate_sweeps(&mut beats, &mut phases, step, 1e-6, &|b, p, k, bg, pg| {
+                    best_for_unit(&pats, b, p, k, bg, pg)
+                });
+                let (mut b1, mut p1) = (beats.clone(), phases.clone());
+                refine_clocks(&pats, &mut b1, &mut p1, step);
+                let mut rng = ChaCha8Rng::seed_from_u64(1000 + seed);
+                for _ in 0..2 {
+                    let moved: Vec<WindowPattern> = pats
+                        .iter()
+                        .map(|p| {
+                            let d: Vec<f64> = p
+                                .pattern
+                                .iter()
+                                .map(|v| v * (1.0 + 1e-14 * rng.random_range(-1.0..1.0)))
+                                .collect();
+                            WindowPattern::new(p.center, d, p.weight, None)
+                        })
+                        .collect();
+                    let (mut b2, mut p2) = (beats.clone(), phases.clone());
+                    refine_clocks(&moved, &mut b2, &mut p2, step);
+                    for k in 0..truth.len() {
+                        worst_beat = worst_beat.max((b2[k] - b1[k]).abs() / step);
+                        let d = p2[k] - p1[k];
+                        worst_phase = worst_phase.max((d - d.round()).abs());
+                    }
+                }
+            }
+        }
+        assert!(
+            worst_beat < 1e-5 && worst_phase < 1e-5,
+            "beat moved by {worst_beat:e} step, phase by {worst_phase:e} cycle"
+        );
+    }
+
     /// The window patterns are continuous in the data: on draw 4 of the rounding test's array
     /// every input perturbed by up to 1e-12 and by the same draws scaled to 1e-14 relative,
     /// the largest move of a pattern entry must shrink with the perturbation. To first order
@@ -1680,30 +1910,24 @@ mod tests {
     ///   have reported the joint decision as ambiguous in at least one run (its margin is
     ///   continuous too, so a decision that flips sits near zero in both);
     /// - otherwise every unit whose beat decision both runs report as separated must keep
-    ///   its beat to 2 % of the resolution and its phase to 1e-3 cycle. Not to 1e-12: the
-    ///   patterns move in proportion to the perturbation (module doc), but the match has
-    ///   small jumps, and where a golden section ends on the other side of one the clocks
-    ///   move by an amount that does not shrink with the perturbation. Measured on draw 4
-    ///   (the only one with separated units), perturbation draws 4, 5, 6 and 14 at 1e-12 and
-    ///   4, 5, 6 at 1e-14 alike: beats of separated units by up to 6e-3 of the resolution,
-    ///   phases by up to 1.8e-4 cycle. Before the window patterns were solved by QR, the
-    ///   patterns themselves jumped (nalgebra's SVD, module doc) and moved draw 4's unit 0 by
-    ///   2.0e-3 cycle at 1e-12, 1e-13 and 1e-14 alike, which this test caught. The bounds
-    ///   are not derived from the jumps' size (not bounded here): the moves measured are
-    ///   three (beats) and five (phases) times below them. They do not always hold: on the
-    ///   input before that commit (the same draw, Ω from the smoother as it was), with the
-    ///   QR patterns, perturbation draw 6 at 1e-14 moved unit 6 (beat 0.039 cycle a sample,
-    ///   margin 4.66) by 0.13 resolution and 2.9e-3 cycle: its refinement from the same grid
-    ///   cell ended at the cell in one run (match 0.3322) and 0.13 step away in the other
-    ///   (0.3331). On the golden section's bracket of ±step/4 a fast unit's sawtooth wraps in
-    ///   several percent of the windows, so the comparisons of the search are decisions
-    ///   between jumps rather than a unimodal search; an open defect of the refinement;
+    ///   its beat to 1e-5 of the resolution and its phase to 1e-5 cycle. Measured with the
+    ///   refinement by pieces ([`match_max`]), perturbation draws 1–4 (the test's) and 14 at
+    ///   1e-12, 5 and 6 at 1e-14: beats by up to 4.0e-7 of the resolution, phases by up to
+    ///   2.2e-8 cycle, on every unit of every draw, at 1e-14 as at 1e-12 (the floor of the
+    ///   golden sections' `√ε` ends at smooth maxima, passed between the units by the sweeps),
+    ///   and every draw ends on the same maximum in both runs, with the same margins to 1e-7. Before, with golden sections across the match's jumps, the moves did not shrink
+    ///   with the perturbation: on draw 4 beats by up to 6e-3 of the resolution and phases by
+    ///   1.8e-4 cycle at 1e-12 and 1e-14 alike, draw 3 ended on another maximum (reported:
+    ///   joint margins 1.77 and 0.68), and on the input before commit 2fba492 perturbation
+    ///   draw 6 at 1e-14 moved unit 6 by 0.13 resolution and 2.9e-3 cycle (the bounds were
+    ///   then 2 % of the resolution and 1e-3 cycle, which that draw broke). Before the window
+    ///   patterns were solved by QR, the patterns themselves jumped (nalgebra's SVD, module
+    ///   doc) and moved draw 4's unit 0 by 2.0e-3 cycle at 1e-12, 1e-13 and 1e-14 alike;
     /// - the sign must be kept where both runs report it separated.
     ///
     /// Before the grid winners were refined continuously and the starts compared, the draws
     /// 3, 5 and 7 of 1–8 changed beats by 13–356 resolutions without any report; now the
-    /// joint margins of draws 1–4 are 0.07–3.2 and draw 3 ends on another maximum with its
-    /// joint margin at 1.77 and 0.68.
+    /// joint margins of draws 1–4 are 0.30, 0.37, 1.09 and 2.99 (the same in both runs).
     #[test]
     fn pattern_clocks_do_not_flip_on_rounding_or_report_the_ambiguity() {
         let mut checked = 0;
@@ -1779,7 +2003,7 @@ mod tests {
             if m1.beat[k] >= AMBIGUOUS && m2.beat[k] >= AMBIGUOUS {
                 checked += 1;
                 assert!(
-                    db < 0.02 && dp < 1e-3,
+                    db < 1e-5 && dp < 1e-5,
                     "seed {seed}, unit {k}: beat moved by {db:.2e} resolutions, phase by \
                      {dp:.2e} cycle ({m1:?} / {m2:?})"
                 );
