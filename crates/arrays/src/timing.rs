@@ -31,13 +31,13 @@
 //!    patterns ([`fit_pattern_clocks`]: the weighted mean squared cosine between each pattern
 //!    and the model offsets in the window's metric `G`, coordinate sweeps on grids, each grid
 //!    winner then refined continuously (the match's pieces between the sawtooths' wraps
-//!    located, the best piece refined by a golden section: [`match_max`]), from [`STARTS`]
-//!    starts, the best kept); the period `T` and the global sign together (neither is observable to first
-//!    order: scaling the offsets leaves the span of the timing columns unchanged) by a
-//!    golden-section search per sign of the model cost with the second-order term on the
-//!    most excited samples.
+//!    located, the best piece refined by a golden section: `match_max`), from [`STARTS`]
+//!    starts, the best kept); the period `T` and the global sign together (neither is
+//!    observable to first order: scaling the offsets leaves the span of the timing columns
+//!    unchanged) by a golden-section search per sign of the model cost with the second-order
+//!    term on the most excited samples.
 //! 5. The phases drift: they are tracked per block of [`BLOCK`] samples by the same match
-//!    ([`track_phases_fit`]; grid, then [`match_max`]).
+//!    ([`track_phases_fit`]; grid, then `match_max`).
 //! 6. `Ω` is solved again with the offsets.
 //!
 //! # Stability
@@ -63,7 +63,7 @@
 //! Downstream, the match has small jumps (each window's term jumps where a unit's sawtooth
 //! wraps): a golden section across them decided between pieces on values a rounding-sized
 //! change reorders, and the clocks moved by up to 0.14 of a beat step whatever the
-//! perturbation's size. The refinement ([`match_max`]) therefore locates the wraps and
+//! perturbation's size. The refinement (`match_max`) therefore locates the wraps and
 //! searches the smooth pieces between them: the fitted clocks now move by rounding-sized
 //! amounts (tests `the_refinement_moves_by_rounding_on_rounding_sized_changes` and the
 //! rounding test).
@@ -1915,7 +1915,8 @@ mod tests {
     ///   1e-12, 5 and 6 at 1e-14: beats by up to 4.0e-7 of the resolution, phases by up to
     ///   2.2e-8 cycle, on every unit of every draw, at 1e-14 as at 1e-12 (the floor of the
     ///   golden sections' `√ε` ends at smooth maxima, passed between the units by the sweeps),
-    ///   and every draw ends on the same maximum in both runs, with the same margins to 1e-7. Before, with golden sections across the match's jumps, the moves did not shrink
+    ///   and every draw ends on the same maximum in both runs, with the same margins to 1e-7.
+    ///   Before, with golden sections across the match's jumps, the moves did not shrink
     ///   with the perturbation: on draw 4 beats by up to 6e-3 of the resolution and phases by
     ///   1.8e-4 cycle at 1e-12 and 1e-14 alike, draw 3 ended on another maximum (reported:
     ///   joint margins 1.77 and 0.68), and on the input before commit 2fba492 perturbation
