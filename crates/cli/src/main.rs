@@ -78,6 +78,15 @@ fn run(cli: Cli) -> CliResult {
     }
 }
 
+/// The allocator: mimalloc instead of the system's. A `reconstruct` of 100 000 samples touches
+/// about 100 MB of fresh memory (the smoother's records, its gains, the output's text), and
+/// with the system allocator every 4 KiB page of it was a page fault (24 800 a run, a quarter of
+/// the CPU time as system time); mimalloc takes memory from the system in large regions and
+/// keeps what is freed for reuse (270 faults a run), and the default `reconstruct` of the
+/// bench-e2e file ran 15 % faster (docs/benchmarks.md, "End to end").
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     // Last resort of the failure contract: a panic is a bug, but the user still gets one
     // sentence and exit code 1, not a backtrace.
