@@ -28,13 +28,12 @@ pub const CHUNK_ROWS: usize = 2048;
 pub const IN_FLIGHT: usize = 4;
 /// Batches the solver thread leaves queued for the writer before it formats one itself.
 ///
-/// With one, the writer runs dry: at the end of a smoother's record the solver smooths a piece
-/// in about 2/3 of the time the writer takes to format one, so the writer soon has a piece
-/// queued, the solver formats the next (a full formatting time), and the writer, done with its
-/// own, waits for the piece after that. The solver then formatted about half of the rows
-/// where its share is about a fifth (smoothing `S` and formatting `F` a piece, the writer
-/// never idle: `n S + f n F = (1 − f) n F`, `f = (F − S)/2F`). With two queued the writer
-/// always has the next piece at hand.
+/// With one, the writer runs dry whenever the solver has other work between two batches: the
+/// writer soon has a batch queued, the solver formats the next (a full formatting time), and
+/// the writer, done with its own, waits for the batch after that. With two queued the writer
+/// always has the next batch at hand when it finishes one. (Measured when the smoother still
+/// handed out its estimates during its backward pass: the solver formatted 39–57 k of 100 k
+/// rows with one, where its share was about a fifth, and 25–33 k with two.)
 pub const WRITER_QUEUE: usize = 2;
 /// Rows per piece of the estimates an estimator hands out at the end of its record: fine
 /// enough that the writer's last pieces (it may hold [`WRITER_QUEUE`] of them when the solver
@@ -99,11 +98,12 @@ impl Chunk {
 /// the smoother); this way both threads format when the solver has nothing else to do, as at
 /// the end of a smoother's record, and the bytes are the same either way.
 ///
-/// At the end of the record the estimates may come in any order (the smoother hands out its
-/// newest first, as its backward pass completes them): each placed batch carries the row number
-/// of its first estimate, the writer formats it at once and holds the text until every row
-/// before it is written, so the formatting overlaps the rest of the backward pass and the file
-/// is still written in order.
+/// At the end of the record the estimates may come in any order (an estimator that completes
+/// its last estimates first may hand them out as they are done): each placed batch carries the
+/// row number of its first estimate, the writer formats it at once and holds the text until
+/// every row before it is written, so the file is still written in order. (The smoother hands
+/// out its estimates in time order after its backward pass: holding the text of newer pieces
+/// until the oldest came was slower, `kalman::Smoother`.)
 enum Batch {
     Rows(Vec<Output>),
     Text(Vec<u8>, u64),
@@ -415,8 +415,8 @@ fn solve_stage<E: Estimator>(
     // memory in flight stays bounded however long the record (a smoother emits it all here).
     let mut writer_gone = false;
     // (In pieces of `PLACED_ROWS`, however large the estimator's chunks: the finer the
-    // pieces, the more evenly the two threads share the formatting.) In any order: the
-    // smoother's newest estimates are formatted while it smooths the older ones.
+    // pieces, the more evenly the two threads share the formatting.) In any order the
+    // estimator hands them out.
     let finished = driver.finish_placed(&mut |place, chunk| {
         for (k, piece) in chunk.chunks(PLACED_ROWS).enumerate() {
             let mut out = to_writer.fresh_out();

@@ -3,8 +3,8 @@
 //! needs the whole record), and is flushed at the end by [`Estimator::finish`] (into one vector)
 //! or [`Estimator::finish_into`] (chunk by chunk into a sink, so a caller that writes as it goes
 //! never holds a whole record's estimates: the smoother emits all of them at the end), or
-//! [`Estimator::finish_placed`] (chunks in any order with their places: the smoother's backward
-//! pass completes its newest estimates first, and a caller may format them meanwhile).
+//! [`Estimator::finish_placed`] (chunks in any order with their places, for an estimator that
+//! completes its last estimates first: a caller may format them meanwhile).
 //!
 //! Every solver is driven through this interface: a per-sample [`Solver`] becomes an estimator
 //! with [`PerSample`], which emits every estimate at once. The checks every record needs (time

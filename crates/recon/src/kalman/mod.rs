@@ -101,9 +101,6 @@ use self::store::{CHUNK, Store};
 use crate::sequence::{Estimator, MAX_DIAG, Output};
 use crate::{Options, ReconError};
 
-/// Estimates a piece handed out by [`Smoother::finish_placed_with`] (the pipeline's chunk
-/// of rows: the finer the pieces, the sooner a caller's second thread has work).
-pub const PLACED_PIECE: usize = 2048;
 /// Samples the smoother uses to choose `q` and the start.
 pub const TUNING_SAMPLES_SMOOTHER: usize = 10_000;
 /// Samples the filter holds back to choose `q` and the start.
@@ -1357,9 +1354,6 @@ impl Estimator for Filter {
     }
 }
 
-/// What [`Smoother::backward_pieces`] calls with each smoothed piece: its place and records.
-type PieceDone<'a> = dyn FnMut(usize, &[f64]) -> Result<(), ReconError> + 'a;
-
 /// Width of a forward record: t, x (6), P (21), d (3), flag, nis.
 const FWD: usize = 33;
 /// Width of an output record: t, motion (9), diag (8).
@@ -1437,29 +1431,6 @@ impl Smoother {
     ) -> Result<(), ReconError> {
         self.end_forward()?;
         self.finish_ended(sink)
-    }
-
-    /// Ends the record and hands the smoothed estimates to `sink` as the backward pass
-    /// completes them, newest first, in pieces of [`PLACED_PIECE`] estimates with their places
-    /// ([`Estimator::finish_placed`]): a caller can format the newer pieces while the older
-    /// ones are smoothed. A record spilled to its temporary file goes out in time order
-    /// instead, as by [`Smoother::finish_with`] (its places counted in order).
-    pub fn finish_placed_with(
-        &mut self,
-        sink: &mut crate::sequence::PlacedSink<'_>,
-    ) -> Result<(), ReconError> {
-        self.end_forward()?;
-        if !self.forward.in_memory() {
-            return self.finish_ended(&mut crate::sequence::in_order(sink));
-        }
-        let mut piece: Vec<Output> = Vec::with_capacity(PLACED_PIECE);
-        self.backward_pieces(&mut |place, records| {
-            piece.clear();
-            piece.extend(records.chunks_exact(FWD).map(output_record));
-            sink(place, &piece)
-        })?;
-        self.forward.clear();
-        Ok(())
     }
 
     /// [`Smoother::finish_with`] after the forward pass.
@@ -1606,14 +1577,14 @@ impl Smoother {
 impl Smoother {
     /// The backward pass over the in-memory forward records, each overwritten by its smoothed
     /// output ([`pack_output`] in its first [`OUT`] values).
+    ///
+    /// The whole pass comes before any estimate goes out, oldest first. Handing the pieces out
+    /// as the pass completed them (newest first, so that a caller formats the newer ones while
+    /// the older ones are smoothed) was slower end to end: the caller held all of the text until
+    /// the first piece came, and wrote and synced it all at the end (bench-e2e default,
+    /// 12 interleaved runs: 0.215 s on the disk and 0.167 s on tmpfs against 0.183 s and
+    /// 0.162 s in time order).
     fn backward_in_place(&mut self) -> Result<(), ReconError> {
-        self.backward_pieces(&mut |_, _| Ok(()))
-    }
-
-    /// [`Smoother::backward_in_place`] in pieces of at most [`PLACED_PIECE`] records from the
-    /// end: when a piece is smoothed, `done(place, records)` gets its records (overwritten by
-    /// their outputs) and the place of the first one; its error stops the pass.
-    fn backward_pieces(&mut self, done: &mut PieceDone<'_>) -> Result<(), ReconError> {
         let (tau, q) = self
             .engine
             .run
@@ -1629,18 +1600,10 @@ impl Smoother {
             let block = forward.block_mut(b);
             let records = block.len() / FWD;
             block_start -= records;
-            // Pieces of the block from its end; each is smoothed newest first.
-            let mut end = records;
-            while end > 0 {
-                let start = end.saturating_sub(PLACED_PIECE);
-                let piece = &mut block[start * FWD..end * FWD];
-                for (i, r) in piece.chunks_exact_mut(FWD).enumerate().rev() {
-                    let g = gains.at(block_start + start + i);
-                    let o = smooth_record(engine, tau, q, r, &mut next, g);
-                    pack_output(&o, (&mut r[..OUT]).try_into().expect("OUT values"));
-                }
-                done(block_start + start, piece)?;
-                end = start;
+            for (i, r) in block.chunks_exact_mut(FWD).enumerate().rev() {
+                let g = gains.at(block_start + i);
+                let o = smooth_record(engine, tau, q, r, &mut next, g);
+                pack_output(&o, (&mut r[..OUT]).try_into().expect("OUT values"));
             }
         }
         debug_assert_eq!(block_start, 0);
@@ -1782,13 +1745,6 @@ impl Estimator for Smoother {
 
     fn finish_into(&mut self, sink: &mut crate::sequence::Sink<'_>) -> Result<(), ReconError> {
         self.finish_with(sink)
-    }
-
-    fn finish_placed(
-        &mut self,
-        sink: &mut crate::sequence::PlacedSink<'_>,
-    ) -> Result<(), ReconError> {
-        self.finish_placed_with(sink)
     }
 
     fn report(&self) -> Vec<String> {

@@ -357,8 +357,8 @@ fn finish_into_delivers_checks_and_stops() {
 /// The smoother's streaming end gives, bit for bit, the estimates of its collecting end, in
 /// bounded chunks (a record of 40 000 samples: several of its internal chunks and of the
 /// store's blocks of 2¹⁴ records, the last one partial), and stops at the sink's first error.
-/// Its placed end (newest pieces first, each with its place) gives them too once the pieces
-/// are put in place: every place once, pieces in time order within themselves.
+/// Its placed end (pieces each with its place; in time order, after the backward pass) gives
+/// them too once the pieces are put in place: every place once.
 #[test]
 fn smoother_streams_what_it_collects() {
     use recon::kalman::{KalmanOptions, Smoother};
@@ -415,7 +415,7 @@ fn smoother_streams_what_it_collects() {
     })
     .unwrap();
     assert!(
-        places.len() > 2 && places.windows(2).all(|w| w[1] < w[0]),
+        places.len() > 2 && places.windows(2).all(|w| w[1] > w[0]),
         "{places:?}"
     );
     let placed: Vec<Output> = placed
