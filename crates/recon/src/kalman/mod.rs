@@ -1406,8 +1406,6 @@ pub struct Smoother {
     ahead: Option<Ahead>,
     /// Whether the worker is not to be (re)started: no second core, `serial`, or spilled.
     ahead_off: bool,
-    /// Jobs the forward pass has filled and not yet handed to the worker.
-    filled: Vec<usize>,
 }
 
 impl Smoother {
@@ -1419,7 +1417,6 @@ impl Smoother {
             ahead: None,
             ahead_off: opts.serial
                 || !std::thread::available_parallelism().is_ok_and(|n| n.get() >= 2),
-            filled: Vec::new(),
         })
     }
 
@@ -1496,9 +1493,9 @@ impl Smoother {
         Ok(())
     }
 
-    /// Hands the jobs the forward pass filled to the worker (started at the first), while the
-    /// whole record is in memory; drops the worker once it spilled.
-    fn hand_ahead(&mut self) {
+    /// Hands the jobs `jobs` the forward pass filled to the worker (started at the first),
+    /// while the whole record is in memory; drops the worker once it spilled.
+    fn hand_ahead(&mut self, jobs: std::ops::Range<usize>) {
         if !self.forward.in_memory() {
             self.ahead = None;
             self.ahead_off = true;
@@ -1510,7 +1507,7 @@ impl Smoother {
                 self.ahead_off = self.ahead.is_none();
             }
             if let Some(a) = &mut self.ahead {
-                for &j in self.filled.iter().filter(|&&j| j < ahead::MAX_JOBS) {
+                for j in jobs.start..jobs.end.min(ahead::MAX_JOBS) {
                     let (b, off) = (j * JOB / CHUNK, j * JOB % CHUNK);
                     a.send(
                         j,
@@ -1521,7 +1518,6 @@ impl Smoother {
                 }
             }
         }
-        self.filled.clear();
     }
 
     /// The RTS pass over the forward records, newest first: `emit(k, output)` for the sample
@@ -1711,18 +1707,16 @@ impl Estimator for Smoother {
 
     fn push(&mut self, t: f64, y: &[f64], _out: &mut Vec<Output>) -> Result<(), ReconError> {
         let forward = &mut self.forward;
-        let filled = &mut self.filled;
+        let before = forward.len() / JOB;
         let mut rec = [0.0; FWD];
         self.engine.push(t, y, &mut |s| {
             pack(s, &mut rec);
-            forward.push(&rec)?;
-            if forward.len().is_multiple_of(JOB) {
-                filled.push(forward.len() / JOB - 1);
-            }
-            Ok(())
+            forward.push(&rec)
         })?;
-        if !self.filled.is_empty() {
-            self.hand_ahead();
+        // The jobs this sample's records completed (the tuning's end emits many at once).
+        let after = self.forward.len() / JOB;
+        if after > before {
+            self.hand_ahead(before..after);
         }
         Ok(())
     }
