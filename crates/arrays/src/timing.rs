@@ -1683,6 +1683,28 @@ mod tests {
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
+    /// Five clocks `(beat, phase)` like the MIMU4444BT's (beats 0.0006–0.04 cycles a sample,
+    /// two of them fast, two negative).
+    const FIVE_CLOCKS: [(f64, f64); 5] = [
+        (0.0405, 0.15),
+        (-0.0360, 0.62),
+        (0.0053, 0.33),
+        (0.0133, 0.81),
+        (-0.0006, 0.47),
+    ];
+
+    /// Clock models of period 1 ms with the beats and phases of `truth`.
+    fn clock_models(truth: &[(f64, f64)]) -> Vec<ClockModel> {
+        truth
+            .iter()
+            .map(|&(beat, phase)| ClockModel {
+                period: 1e-3,
+                beat,
+                phase,
+            })
+            .collect()
+    }
+
     /// Patterns of clocks `(beat, phase)` every 4 host samples: the normalised model offsets
     /// with Gaussian noise of `noise` per entry, re-normalised.
     fn patterns(
@@ -1750,21 +1772,8 @@ mod tests {
         // Five clocks like the MIMU4444BT's (beats 0.0006–0.04 cycles per sample), noisy
         // patterns (noise 0.3 per entry of a unit vector of 5: |cos| with the truth ≈ 0.83),
         // two of the five starting beats wrong.
-        let truth = [
-            (0.0405, 0.15),
-            (-0.0360, 0.62),
-            (0.0053, 0.33),
-            (0.0133, 0.81),
-            (-0.0006, 0.47),
-        ];
-        let clocks: Vec<ClockModel> = truth
-            .iter()
-            .map(|&(beat, phase)| ClockModel {
-                period: 1e-3,
-                beat,
-                phase,
-            })
-            .collect();
+        let truth = FIVE_CLOCKS;
+        let clocks = clock_models(&truth);
         let pats = patterns(&clocks, 800, 0.3, 7);
         let start = [0.008, 0.0034, 0.0053, 0.0133, 0.0006];
         let (beats, _, m) = fit_pattern_clocks(&pats, &start);
@@ -1809,21 +1818,8 @@ mod tests {
     /// at 1e-14 (0.14 step, 2.4e-2 cycle at 1e-12: the size of the perturbation did not matter).
     #[test]
     fn the_refinement_moves_by_rounding_on_rounding_sized_changes() {
-        let truth = [
-            (0.0405, 0.15),
-            (-0.0360, 0.62),
-            (0.0053, 0.33),
-            (0.0133, 0.81),
-            (-0.0006, 0.47),
-        ];
-        let clocks: Vec<ClockModel> = truth
-            .iter()
-            .map(|&(beat, phase)| ClockModel {
-                period: 1e-3,
-                beat,
-                phase,
-            })
-            .collect();
+        let truth = FIVE_CLOCKS;
+        let clocks = clock_models(&truth);
         let (mut worst_beat, mut worst_phase): (f64, f64) = (0.0, 0.0);
         for (noise, first) in [(0.3, 100), (1.0, 200)] {
             for seed in first..first + 20 {
