@@ -1,5 +1,5 @@
-//! `cargo xtask mc-array [--draws N] [--seed S] [--samples N] [--selfcal N] [--white-jerk Q]
-//! [--unit-rotations DEG] [--fit-rotations yes|no]`:
+//! `cargo xtask mc-array [--draws N] [--seed S] [--samples N] [--selfcal N]
+//! [--selfcal-samples N] [--white-jerk Q] [--unit-rotations DEG] [--fit-rotations yes|no]`:
 //! the Monte Carlo of the array's dynamic fit (`arrays::dynamic`) on simulated MIMU4444BT-like arrays (`arrays::sim`), with
 //! and without the units' clocks: per parameter group (positions, reference rotation, delay,
 //! unit rotations) the mean z², the share within 1σ and the pooled χ² per degree of freedom, the χ² of all
@@ -25,7 +25,8 @@
 //! rate seen is one in 400: with `D = 200` six or more flagged has probability about 10⁻⁵),
 //! and a draw the fit refuses fails the check.
 //!
-//! `--selfcal N` adds `N` draws of the self-calibration without a reference (`arrays::selfcal`):
+//! `--selfcal N` adds `N` draws of the self-calibration without a reference (`arrays::selfcal`,
+//! `--selfcal-samples` samples at 200 Hz each, default 500):
 //! the positions' pooled χ² and share within 1σ with the same bounds, the scale's z (mean z²
 //! bounded as a χ² of `N` degrees of freedom, and its mean within `±3.29/√N`: a bias), on the
 //! smooth tumbling motion (sums of sines) or, with `--white-jerk Q`, on the filter's own
@@ -50,6 +51,7 @@ struct Args {
     seed: u64,
     samples: usize,
     selfcal: usize,
+    selfcal_samples: usize,
     motion: SelfCalMotion,
     /// RMS angle of the simulated unit rotations, rad.
     unit_rotations: f64,
@@ -58,6 +60,7 @@ struct Args {
 
 fn parse(args: &[String]) -> Result<Args> {
     let (mut draws, mut seed, mut samples, mut selfcal) = (200usize, 1u64, 400usize, 0usize);
+    let mut selfcal_samples = 500usize;
     let mut motion = SelfCalMotion::Tumbling;
     let mut unit_rotations = 0.0;
     let mut fit_rotations = arrays::selfcal::SelfCalOptions::default().fit_unit_rotations;
@@ -69,6 +72,7 @@ fn parse(args: &[String]) -> Result<Args> {
             "--seed" => seed = v.parse().context("--seed")?,
             "--samples" => samples = v.parse().context("--samples")?,
             "--selfcal" => selfcal = v.parse().context("--selfcal")?,
+            "--selfcal-samples" => selfcal_samples = v.parse().context("--selfcal-samples")?,
             "--white-jerk" => {
                 let q: f64 = v.parse().context("--white-jerk")?;
                 if !(q.is_finite() && q > 0.0) {
@@ -92,14 +96,18 @@ fn parse(args: &[String]) -> Result<Args> {
             }
             other => bail!(
                 "unknown argument {other} (use --draws, --seed, --samples, --selfcal, \
-                 --white-jerk, --unit-rotations, --fit-rotations)"
+                 --selfcal-samples, --white-jerk, --unit-rotations, --fit-rotations)"
             ),
         }
     }
-    if (draws > 0 && draws < 20) || samples < 100 || (selfcal > 0 && selfcal < 10) {
+    if (draws > 0 && draws < 20)
+        || samples < 100
+        || (selfcal > 0 && selfcal < 10)
+        || selfcal_samples < 100
+    {
         bail!(
-            "need --draws 0 or ≥ 20 (the χ² bounds assume ν ≥ 20), --samples ≥ 100 and \
-             --selfcal 0 or ≥ 10"
+            "need --draws 0 or ≥ 20 (the χ² bounds assume ν ≥ 20), --samples ≥ 100, \
+             --selfcal 0 or ≥ 10 and --selfcal-samples ≥ 100"
         );
     }
     Ok(Args {
@@ -107,6 +115,7 @@ fn parse(args: &[String]) -> Result<Args> {
         seed,
         samples,
         selfcal,
+        selfcal_samples,
         motion,
         unit_rotations,
         fit_rotations,
@@ -208,6 +217,7 @@ pub fn run(args: &[String]) -> Result<()> {
         seed,
         samples,
         selfcal,
+        selfcal_samples,
         motion,
         unit_rotations,
         fit_rotations,
@@ -226,6 +236,7 @@ pub fn run(args: &[String]) -> Result<()> {
         bad.extend(self_calibration(
             seed,
             selfcal,
+            selfcal_samples,
             motion,
             unit_rotations,
             fit_rotations,
@@ -294,14 +305,15 @@ impl Pool {
     }
 }
 
-/// The self-calibration's Monte Carlo (`arrays::selfcal`, `sim::selfcal_draw`: no clocks, 500
-/// samples at 200 Hz, the units' axes rotated by `unit_rotations` RMS, rad): the pooled χ² of
+/// The self-calibration's Monte Carlo (`arrays::selfcal`, `sim::selfcal_draw`: no clocks,
+/// `samples` at 200 Hz, the units' axes rotated by `unit_rotations` RMS, rad): the pooled χ² of
 /// the 21 gauge-free position errors per draw with the reported covariance (and of the 21
 /// unit rotations', when `fit_rotations`), bounded as the dynamic fit's; the share within
 /// 1σ; the scale's z.
 fn self_calibration(
     seed: u64,
     draws: usize,
+    samples: usize,
     motion: SelfCalMotion,
     unit_rotations: f64,
     fit_rotations: bool,
@@ -312,7 +324,15 @@ fn self_calibration(
     let (mut pos_sd, mut rot_sd) = (0.0, 0.0);
     for d in 0..draws as u64 {
         let s = seed.wrapping_add(d);
-        match sim::selfcal_draw(s, 500, 0.005, false, motion, unit_rotations, fit_rotations) {
+        match sim::selfcal_draw(
+            s,
+            samples,
+            0.005,
+            false,
+            motion,
+            unit_rotations,
+            fit_rotations,
+        ) {
             Ok(x) => {
                 positions.add(x.chi2, &x.z);
                 rotations.add(x.rotation_chi2, &x.rotation_z);
