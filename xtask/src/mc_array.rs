@@ -26,7 +26,8 @@
 //! and a draw the fit refuses fails the check.
 //!
 //! `--selfcal N` adds `N` draws of the self-calibration without a reference (`arrays::selfcal`,
-//! `--selfcal-samples` samples at 200 Hz each, default 500):
+//! `--selfcal-samples` samples at 200 Hz each, default 500, at most 4000: the fit's
+//! `SelfCalOptions::max_samples`):
 //! the positions' pooled χ² and share within 1σ with the same bounds, the scale's z (mean z²
 //! bounded as a χ² of `N` degrees of freedom, and its mean within `±3.29/√N`: a bias), on the
 //! smooth tumbling motion (sums of sines) or, with `--white-jerk Q`, on the filter's own
@@ -103,11 +104,11 @@ fn parse(args: &[String]) -> Result<Args> {
     if (draws > 0 && draws < 20)
         || samples < 100
         || (selfcal > 0 && selfcal < 10)
-        || selfcal_samples < 100
+        || !(100..=4000).contains(&selfcal_samples)
     {
         bail!(
             "need --draws 0 or ≥ 20 (the χ² bounds assume ν ≥ 20), --samples ≥ 100, \
-             --selfcal 0 or ≥ 10 and --selfcal-samples ≥ 100"
+             --selfcal 0 or ≥ 10 and --selfcal-samples in 100 … 4000 (the fit uses at most 4000)"
         );
     }
     Ok(Args {
@@ -360,7 +361,7 @@ fn self_calibration(
     }
     println!(
         "\n## Self-calibration without a reference (arrays::selfcal): {counted} of {draws} draws \
-         from seed {seed}, 500 samples at 200 Hz, no clocks, motion {motion:?}, unit rotations \
+         from seed {seed}, {samples} samples at 200 Hz, no clocks, motion {motion:?}, unit rotations \
          {:.2}° RMS, {}\n",
         unit_rotations.to_degrees(),
         if fit_rotations {
