@@ -28,6 +28,58 @@ fn json_number(text: &str, key: &str) -> f64 {
     rest[..end].trim().parse().expect(key)
 }
 
+/// A reference that covers only the still start (no sample above `--fast`): the statistics
+/// on fast samples are undefined, so the table has dashes and the JSON nulls, never NaN, and
+/// the reference is not reported as fitted.
+#[test]
+fn evaluate_without_fast_samples_says_so_instead_of_nan() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let fx = fixture();
+    let out = gyrofree(
+        &["import", "mimu4444bt", fx.to_str().unwrap(), "--out", "imp"],
+        d,
+    );
+    assert!(out.status.success());
+    let reference = std::fs::read_to_string(d.join("imp/reference.csv")).unwrap();
+    let still: String = reference
+        .lines()
+        .take(100)
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(d.join("still.csv"), still).unwrap();
+    let out = gyrofree(
+        &[
+            "evaluate",
+            "--layout",
+            "imp/layout.csv",
+            "--data",
+            "imp/data.csv",
+            "--reference",
+            "still.csv",
+            "--json",
+            "e.json",
+        ],
+        d,
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!stdout.contains("NaN"), "{stdout}");
+    assert!(stdout.contains("none with |Ω| > 5 rad/s"), "{stdout}");
+    assert!(stdout.contains("reference not fitted"), "{stdout}");
+    let j = std::fs::read_to_string(d.join("e.json")).unwrap();
+    assert!(!j.contains("NaN"), "{j}");
+    for key in ["median_fast", "p90_fast", "sign_agreement", "crb_fast"] {
+        assert!(j.contains(&format!("\"{key}\": null")), "{key}: {j}");
+    }
+    assert!(j.contains("\"reference_delay\": null"), "{j}");
+    assert!(json_number(&j, "median_all").is_finite(), "{j}");
+}
+
 #[test]
 fn import_calibrate_and_evaluate_the_real_excerpt() {
     let dir = tempfile::tempdir().unwrap();

@@ -313,19 +313,49 @@ pub fn run(args: &Args) -> CliResult {
             ))
         );
     }
-    println!(
-        "evaluated {} samples ({} saturated excluded), {} with |Ω| > {} rad/s (median |Ω| {:.1})",
-        ev.samples, ev.saturated, ev.fast_samples, args.fast, ev.typical_rate
-    );
+    // Without fast samples the statistics on them are not defined: a dash in the table (null
+    // in the JSON), and the sentence says why, instead of NaN.
+    let fast = ev.fast_samples > 0;
+    let cell = |v: f64, text: String| {
+        if fast && v.is_finite() {
+            text
+        } else {
+            "—".into()
+        }
+    };
+    if fast {
+        println!(
+            "evaluated {} samples ({} saturated excluded), {} with |Ω| > {} rad/s (median |Ω| \
+             {:.1})",
+            ev.samples, ev.saturated, ev.fast_samples, args.fast, ev.typical_rate
+        );
+    } else {
+        println!(
+            "evaluated {} samples ({} saturated excluded), none with |Ω| > {} rad/s: the \
+             statistics on fast samples are not defined (a lower --fast, or a faster part of the \
+             record)",
+            ev.samples, ev.saturated, args.fast
+        );
+    }
     println!(
         "| median abs(ΔΩ), abs(Ω) > {f} | 90 % | relative | sign agreement | median, all | CRB (median) |\n\
-         |---|---|---|---|---|---|\n| {:.3} rad/s | {:.3} | {:.1} % | {:.2} % | {:.3} | {} |",
-        ev.median_fast,
-        ev.p90_fast,
-        100.0 * ev.relative_fast,
-        100.0 * ev.sign_agreement,
-        ev.median_all,
-        crb_text,
+         |---|---|---|---|---|---|\n| {} | {} | {} | {} | {} | {} |",
+        cell(ev.median_fast, format!("{:.3} rad/s", ev.median_fast)),
+        cell(ev.p90_fast, format!("{:.3}", ev.p90_fast)),
+        cell(
+            ev.relative_fast,
+            format!("{:.1} %", 100.0 * ev.relative_fast)
+        ),
+        cell(
+            ev.sign_agreement,
+            format!("{:.2} %", 100.0 * ev.sign_agreement)
+        ),
+        if ev.median_all.is_finite() {
+            format!("{:.3}", ev.median_all)
+        } else {
+            "—".into()
+        },
+        if fast { crb_text } else { "—".into() },
         f = args.fast
     );
     if let Some((r, d)) = reference_map {
@@ -338,6 +368,8 @@ pub fn run(args: &Args) -> CliResult {
             r.norm().to_degrees(),
             1e3 * d
         );
+    } else if !args.no_fit_reference && !fast {
+        println!("reference not fitted: it is fitted on the fast samples, and there are none");
     } else if !args.no_fit_reference {
         println!(
             "reference fitted: rotation [{:.5}, {:.5}, {:.5}] rad ({:.3}°), delay {:.3} ms",
@@ -372,14 +404,17 @@ pub fn run(args: &Args) -> CliResult {
             "  \"crb_fast\": {},",
             ev.crb_fast.map_or("null".into(), num)
         );
+        // Not fitted for want of fast samples: null, not the zeros the fit started from.
+        let unfitted = !fast && reference_map.is_none() && !args.no_fit_reference;
+        let fitted = |v: f64| if unfitted { "null".into() } else { num(v) };
         let _ = writeln!(
             s,
             "  \"reference_rotation\": [{}, {}, {}],",
-            num(ev.rotation.x),
-            num(ev.rotation.y),
-            num(ev.rotation.z)
+            fitted(ev.rotation.x),
+            fitted(ev.rotation.y),
+            fitted(ev.rotation.z)
         );
-        let _ = writeln!(s, "  \"reference_delay\": {}", num(ev.delay));
+        let _ = writeln!(s, "  \"reference_delay\": {}", fitted(ev.delay));
         s.push_str("}\n");
         write_all(&out, j, s.as_bytes())?;
     }
