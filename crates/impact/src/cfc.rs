@@ -119,6 +119,22 @@ pub fn parse_cfc(text: &str) -> Result<f64, ImpactError> {
     }
 }
 
+/// The smallest prewarped half design frequency `wa = tan(ωd·T/2)` accepted (see
+/// [`Coefficients::new`]): the difference equation's DC gain is then right to 5e-7 (measured
+/// 4.9e-7 at 1e-5, 7e-9 at 1e-4). For CFC 60 that is a sample rate up to 39 MHz, for CFC 1000
+/// 650 MHz.
+pub const MIN_WARPED: f64 = 1e-5;
+
+/// A frequency in Hz as text: one decimal up to 10 MHz, three significant digits and an
+/// exponent beyond (a rate from an absurd time step would otherwise print 300 digits).
+pub fn hz(f: f64) -> String {
+    if f.abs() < 1e7 {
+        format!("{f:.1}")
+    } else {
+        format!("{f:.3e}")
+    }
+}
+
 /// The coefficients of the standard's difference equation for one class and sample interval.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Coefficients {
@@ -156,16 +172,38 @@ impl Coefficients {
                 "CFC",
                 cfc,
                 format!(
-                    "its design frequency {:.1} Hz is not below the Nyquist frequency {:.1} Hz \
-                     of the record (sample rate {:.1} Hz): record faster, or filter with a lower \
+                    "its design frequency {:.1} Hz is not below the Nyquist frequency {} Hz \
+                     of the record (sample rate {} Hz): record faster, or filter with a lower \
                      class",
                     cfc * constant.value(),
-                    0.5 / dt,
-                    1.0 / dt
+                    hz(0.5 / dt),
+                    hz(1.0 / dt)
                 ),
             ));
         }
         let wa = half.tan();
+        if wa < MIN_WARPED {
+            // Far above the class the poles are within `wa` of 1 and the coefficients
+            // `b1 ≈ 2`, `b2 ≈ −1` hold them only to `ε/wa²` (the DC gain is off by 5e-7 at
+            // `wa` = 1e-5, 6e-5 at 1e-6, 10 % at 1e-8; with `wa²` below the smallest double the
+            // filter returns garbage).
+            let limit = MIN_WARPED.atan() * 2.0 / wd;
+            return Err(ImpactError::bad(
+                "sample interval",
+                format!("{dt:e} s"),
+                format!(
+                    "the sample rate {} Hz is more than {:.0} times the design frequency {:.1} Hz \
+                     of CFC {}: the difference equation cannot hold a response that narrow in \
+                     double precision (DC gain off by more than 1e-6); resample the record to at \
+                     most {} Hz first",
+                    hz(1.0 / dt),
+                    1.0 / (limit * cfc * constant.value()),
+                    cfc * constant.value(),
+                    cfc,
+                    hz(1.0 / limit)
+                ),
+            ));
+        }
         let s2 = std::f64::consts::SQRT_2;
         let d = 1.0 + s2 * wa + wa * wa;
         let a0 = wa * wa / d;
@@ -273,13 +311,54 @@ pub fn filter_uniform(
     if x.is_empty() {
         return Ok(Vec::new());
     }
+    // A channel of magnitudes beyond 2^±512 is filtered scaled by a power of two to about 1:
+    // the filter is linear, and a power of two scales every product and sum exactly (no
+    // intermediate is then near overflow or subnormal), so the result is the same as
+    // unscaled wherever that does not overflow, and a channel near the largest double (whose
+    // padding `2x₀ − x` and overshoot would overflow to NaN) is filtered too.
+    let (scale, unscale) = power_of_two_scale(x);
     let m = padding_samples(opts.padding, dt).min(x.len() - 1);
-    let mut y = pad(x, m, opts.padding);
+    let mut y = match scale {
+        Some(s) => pad(
+            &x.iter().map(|v| v * s).collect::<Vec<_>>(),
+            m,
+            opts.padding,
+        ),
+        None => pad(x, m, opts.padding),
+    };
     c.pass(&mut y);
     y.reverse();
     c.pass(&mut y);
     y.reverse();
-    Ok(y[m..m + x.len()].to_vec())
+    let mut out = y[m..m + x.len()].to_vec();
+    if scale.is_some() {
+        for v in &mut out {
+            *v *= unscale;
+        }
+    }
+    if let Some(i) = out.iter().position(|v| !v.is_finite()) {
+        return Err(ImpactError::OutOfRange {
+            what: "the filtered channel",
+            reason: format!(
+                "sample {i} exceeds the largest double ({:e}): the filter's overshoot on a \
+                 channel near it",
+                f64::MAX
+            ),
+        });
+    }
+    Ok(out)
+}
+
+/// `(2^−e, 2^e)` with `2^e` about the largest magnitude of `x`, when that is beyond `2^±512`
+/// (`None` otherwise: nothing to gain, and the unscaled arithmetic is the same bit for bit).
+fn power_of_two_scale(x: &[f64]) -> (Option<f64>, f64) {
+    let peak = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if peak == 0.0 || (2f64.powi(-512)..=2f64.powi(512)).contains(&peak) {
+        return (None, 1.0);
+    }
+    let e = (peak.log2().floor() as i32).clamp(-1000, 1000);
+    let power = |k: i32| f64::from_bits(((1023 + k) as u64) << 52);
+    (Some(power(-e)), power(e))
 }
 
 /// Filters the channel `x` at times `t` (uniformly sampled) with class `cfc`.
@@ -319,6 +398,68 @@ mod tests {
         assert!(parse_cfc("E").is_err());
         assert!(parse_cfc("-5").is_err());
         assert!(parse_cfc("nan").is_err());
+    }
+
+    #[test]
+    fn refuses_a_sample_rate_beyond_double_precision() {
+        // At 1e-300 s the coefficients underflowed and a ramp came out as −1, −1, −1.
+        let e = filter_uniform(&[1.0, 2.0, 3.0], 1e-300, 1000.0, &FilterOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("resample the record to at most"), "{e}");
+        assert!(!e.contains("0000000000"), "a rate of 300 digits: {e}");
+        // Just inside the limit the filter still does its job: DC gain 1 to 1e-6 (two passes
+        // of a gain within 5e-7), and a constant record stays constant to that.
+        let wd = 2.0 * std::f64::consts::PI * 60.0 * DesignConstant::SaeJ211.value();
+        let dt = 1.001 * 2.0 * MIN_WARPED.atan() / wd;
+        let c = Coefficients::new(60.0, dt, DesignConstant::SaeJ211).unwrap();
+        let dc = (c.a0 + c.a1 + c.a2) / (1.0 - c.b1 - c.b2);
+        assert!((dc - 1.0).abs() < 1e-6, "{dc}");
+        let y = filter_uniform(&[2.5; 300], dt, 60.0, &FilterOptions::default()).unwrap();
+        assert!(y.iter().all(|v| (v / 2.5 - 1.0).abs() < 1e-6));
+        assert!(Coefficients::new(60.0, dt / 1.01, DesignConstant::SaeJ211).is_err());
+    }
+
+    #[test]
+    fn channels_near_the_largest_double_are_filtered_exactly_scaled() {
+        // An ordinary channel, and the same times 2^1000 and 2^-1040 (near the largest double
+        // and among the subnormals): the filtered channel is the ordinary one's times the same
+        // power of two, bit for bit (a power of two scales every product and sum exactly),
+        // where unscaled the padding 2x₀ − x and the overshoot overflowed to NaN.
+        let x: Vec<f64> = (0..2000)
+            .map(|i| {
+                let t = i as f64 * 1e-4;
+                (2.0 * std::f64::consts::PI * 300.0 * t).sin() + if i % 7 == 0 { 0.3 } else { 0.0 }
+            })
+            .collect();
+        let opts = FilterOptions::default();
+        let y = filter_uniform(&x, 1e-4, 1000.0, &opts).unwrap();
+        for k in [1000, -1040] {
+            let s = 2f64.powi(k);
+            let xs: Vec<f64> = x.iter().map(|v| v * s).collect();
+            let ys = filter_uniform(&xs, 1e-4, 1000.0, &opts).unwrap();
+            let back: Vec<f64> = ys.iter().map(|v| v / s).collect();
+            if k > 0 {
+                assert_eq!(back, y, "scaled by 2^{k}");
+            } else {
+                // The subnormal inputs themselves lost digits: agreement to their precision.
+                let worst = back
+                    .iter()
+                    .zip(&y)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                assert!(worst < 1e-6, "scaled by 2^{k}: {worst:e}");
+            }
+        }
+        let huge: Vec<f64> = (0..200)
+            .map(|i| if i % 2 == 0 { 1e308 } else { -1e308 })
+            .collect();
+        let y = filter_uniform(&huge, 1e-4, 1000.0, &opts).unwrap();
+        let peak = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(
+            y.iter().all(|v| v.is_finite()) && peak <= 1.5e308,
+            "{peak:e}"
+        );
     }
 
     #[test]

@@ -58,6 +58,14 @@ pub enum ImpactError {
         /// The relative tolerance.
         tolerance: f64,
     },
+    /// A result does not fit in a double (a channel near the largest finite value).
+    #[error("{what}: {reason}")]
+    OutOfRange {
+        /// Which result.
+        what: &'static str,
+        /// Why, with the numbers.
+        reason: String,
+    },
     /// An option or parameter is out of its range.
     #[error("{what} = {value}: {reason}")]
     BadOption {

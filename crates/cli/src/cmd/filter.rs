@@ -244,16 +244,17 @@ pub fn run(args: &Args) -> CliResult {
         w.write_all(line.as_bytes()).map_err(&err)?;
     }
     w.commit()?;
+    let columns = table
+        .header
+        .iter()
+        .filter(|h| *h != "t" && !args.keep.contains(h))
+        .count();
     eprintln!(
-        "filtered {} columns of {} samples with CFC {} (sample rate {:.0} Hz): {}",
-        table
-            .header
-            .iter()
-            .filter(|h| *h != "t" && !args.keep.contains(h))
-            .count(),
+        "filtered {columns} column{} of {} samples with CFC {} (sample rate {} Hz): {}",
+        if columns == 1 { "" } else { "s" },
         t.len(),
         formats::fmt_f64(cfc),
-        1.0 / dt,
+        cfc::hz(1.0 / dt),
         args.output.display()
     );
     Ok(())
