@@ -272,7 +272,11 @@ pub fn write_error(path: &Path) -> impl Fn(io::Error) -> CliError + use<> {
 
 /// An `io::Error` as the end of a sentence (no trailing "(os error N)" noise kept apart).
 fn io_reason(e: &io::Error) -> String {
+    // The reason alone: the temporary file's error appends its own path (`… at path
+    // "dir/.x.csv.LCju6R.tmp"`, tempfile's `PathError`, which keeps the system error out of
+    // reach of `source`), a name the user never asked for.
     let s = e.to_string();
+    let s = s.find(" at path \"").map_or(s.as_str(), |at| &s[..at]);
     s.trim_end_matches('.').to_string()
 }
 
@@ -554,6 +558,13 @@ mod tests {
             .unwrap_err();
         assert_eq!(e.code, 2);
         assert!(e.message.starts_with("cannot create"), "{}", e.message);
+        // The reason is the system's, without the temporary file's name.
+        assert!(
+            e.message.contains("No such file or directory"),
+            "{}",
+            e.message
+        );
+        assert!(!e.message.contains("at path"), "{}", e.message);
     }
 
     #[cfg(unix)]
