@@ -99,8 +99,16 @@ fn main() -> ExitCode {
             .unwrap_or_else(|| "unknown cause".to_string());
         let what = what.lines().next().unwrap_or("").trim_end_matches('.');
         eprintln!("gyrofree: internal error ({what}); this is a bug, please report it");
+        output::remove_temporaries();
         std::process::exit(1);
     }));
+    // Ctrl-C, SIGTERM, SIGHUP: the outputs not yet finished are removed (their targets keep
+    // what they had), then the conventional 128 + SIGINT.
+    let _ = ctrlc::set_handler(|| {
+        output::remove_temporaries();
+        eprintln!("gyrofree: interrupted: the outputs not yet finished were removed");
+        std::process::exit(130);
+    });
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {

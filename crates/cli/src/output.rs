@@ -14,9 +14,12 @@
 //! ```
 //!
 //! * **Atomic.** [`Outputs::create`] opens a temporary file in the target's folder; only
-//!   [`Output::commit`] renames it into place. A run that fails (an error returned early, a
-//!   panic) drops the [`Output`], which deletes the temporary file: an earlier good file at the
-//!   target is left untouched.
+//!   [`Output::commit`] renames it into place. A run that fails with an error drops the
+//!   [`Output`], which deletes the temporary file: an earlier good file at the target is left
+//!   untouched. A run that ends without unwinding (Ctrl-C, `SIGTERM`, `SIGHUP`, a panic, whose
+//!   hook exits at once) runs no destructor, so every temporary file not yet committed is also
+//!   kept in a list that [`remove_temporaries`] deletes from the signal handler and the panic
+//!   hook (an interrupted `simulate` had left hidden `.data.csv.*.tmp` files of gigabytes).
 //! * **Never an input.** [`Outputs::new`] resolves every input and output path and refuses an
 //!   output that is the same file as an input: the same path after canonicalisation (`./x`,
 //!   `x`, `dir/../x`, symbolic links), or, for files that exist, the same device and inode
@@ -34,6 +37,7 @@
 
 use std::io::{self, BufWriter, Write};
 use std::path::{Component, Path, PathBuf};
+use std::sync::{Mutex, TryLockError};
 
 use crate::error::{CliError, CliResult, bad_input, failure};
 
@@ -213,6 +217,7 @@ impl Outputs {
                 file: Some(Sink::Direct(BufWriter::new(file))),
                 target: path.to_path_buf(),
                 shown: path.to_path_buf(),
+                temporary: None,
             });
         }
         // Write beside the file a symbolic link points to, so the rename replaces that file
@@ -250,10 +255,13 @@ impl Outputs {
                 io_reason(&e)
             ))
         })?;
+        let temporary = tmp.path().to_path_buf();
+        live(|files| files.push(temporary.clone()));
         Ok(Output {
             file: Some(Sink::Temporary(BufWriter::new(WriteBehind::new(tmp)))),
             target,
             shown: path.to_path_buf(),
+            temporary: Some(temporary),
         })
     }
 }
@@ -286,6 +294,42 @@ pub struct Output {
     file: Option<Sink>,
     target: PathBuf,
     shown: PathBuf,
+    /// The temporary file, while it is in [`LIVE`].
+    temporary: Option<PathBuf>,
+}
+
+/// The temporary files of the outputs created and not yet committed or dropped.
+static LIVE: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+/// `f` on the list of live temporary files (a poisoned lock is still the list).
+fn live(f: impl FnOnce(&mut Vec<PathBuf>)) {
+    let mut files = LIVE.lock().unwrap_or_else(|p| p.into_inner());
+    f(&mut files);
+}
+
+/// Deletes the temporary file of every output not yet committed: for a run that ends without
+/// unwinding (the signal handler, the panic hook), where no [`Output`] is dropped. Does not
+/// wait for the list: a panic while it is held (in this thread) leaves the files, rather than
+/// deadlocking the hook.
+pub fn remove_temporaries() {
+    let files = match LIVE.try_lock() {
+        Ok(files) => files,
+        Err(TryLockError::Poisoned(p)) => p.into_inner(),
+        Err(TryLockError::WouldBlock) => return,
+    };
+    for f in files.iter() {
+        let _ = std::fs::remove_file(f);
+    }
+}
+
+impl Drop for Output {
+    fn drop(&mut self) {
+        // Committed: renamed into place (the path is gone); otherwise the temporary file's own
+        // drop, after this, deletes it.
+        if let Some(t) = self.temporary.take() {
+            live(|files| files.retain(|f| *f != t));
+        }
+    }
 }
 
 /// Bytes of a temporary output between two background syncs.
@@ -383,6 +427,9 @@ impl Output {
                 let tmp = file.into_inner().map_err(|e| err(e.into_error()))?.finish();
                 tmp.as_file().sync_all().map_err(&err)?;
                 tmp.persist(&self.target).map_err(|e| err(e.error))?;
+                if let Some(t) = self.temporary.take() {
+                    live(|files| files.retain(|f| *f != t));
+                }
             }
             Sink::Direct(mut file) => file.flush().map_err(&err)?,
         }

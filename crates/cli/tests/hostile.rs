@@ -629,6 +629,71 @@ fn a_failed_run_leaves_earlier_outputs_untouched() {
     assert!(names.iter().all(|n| !n.ends_with(".tmp")), "{names:?}");
 }
 
+/// Ctrl-C, `SIGTERM` and `SIGHUP` in the middle of writing: exit code 130, the earlier files at
+/// the targets untouched, and no temporary file left (destructors do not run on a signal; an
+/// interrupted 10¹²-sample `simulate` had left hidden `.d.csv.*.tmp` files of gigabytes).
+#[cfg(unix)]
+#[test]
+fn an_interrupted_run_removes_its_temporary_files() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "L.csv", LAYOUT);
+    let profile = "samples = 1000000000000\n[accel_x]\nkind = \"constant\"\nvalue = 1\n";
+    write(dir.path(), "p.toml", profile);
+    let temporaries = |d: &Path| -> Vec<String> {
+        std::fs::read_dir(d)
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(".tmp"))
+            .collect()
+    };
+    for signal in ["INT", "TERM", "HUP"] {
+        write(dir.path(), "d.csv", "old data\n");
+        write(dir.path(), "m.csv", "old motion\n");
+        let mut child = spawn(
+            &[
+                "simulate",
+                "--layout",
+                "L.csv",
+                "--profile",
+                "p.toml",
+                "--motion",
+                "m.csv",
+                "--data",
+                "d.csv",
+            ],
+            dir.path(),
+        );
+        // Wait until both temporary files exist (the run is writing), then interrupt it.
+        let start = Instant::now();
+        while temporaries(dir.path()).len() < 2 {
+            assert!(start.elapsed() < HANG, "no temporary files appeared");
+            assert!(child.try_wait().unwrap().is_none(), "the run ended early");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let killed = Command::new("kill")
+            .args([format!("-{signal}"), child.id().to_string()])
+            .status()
+            .expect("kill runs");
+        assert!(killed.success());
+        let start = Instant::now();
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break s;
+            }
+            assert!(start.elapsed() < HANG, "SIG{signal} did not end the run");
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        let out = child.wait_with_output().unwrap();
+        assert_eq!(status.code(), Some(130), "SIG{signal}: {}", stderr(&out));
+        assert!(stderr(&out).contains("interrupted"), "{}", stderr(&out));
+        assert_eq!(temporaries(dir.path()), Vec::<String>::new(), "SIG{signal}");
+        let read = |f: &str| std::fs::read_to_string(dir.path().join(f)).unwrap();
+        assert_eq!(read("d.csv"), "old data\n");
+        assert_eq!(read("m.csv"), "old motion\n");
+    }
+}
+
 #[test]
 fn demo_and_paper_replace_their_files_only_when_done() {
     let dir = tempfile::tempdir().unwrap();
