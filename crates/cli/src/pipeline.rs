@@ -11,7 +11,6 @@
 //! keeps every core busy with whole files). Both modes write the same bytes, and report the
 //! first failure in file order: a bad row is reported after every row before it was solved.
 
-use std::collections::BTreeMap;
 use std::io::Write;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, Sender, SyncSender, TrySendError, channel, sync_channel};
@@ -35,10 +34,11 @@ pub const IN_FLIGHT: usize = 4;
 /// handed out its estimates during its backward pass: the solver formatted 39–57 k of 100 k
 /// rows with one, where its share was about a fifth, and 25–33 k with two.)
 pub const WRITER_QUEUE: usize = 2;
-/// Rows per piece of the estimates an estimator hands out at the end of its record: fine
-/// enough that the writer's last pieces (it may hold [`WRITER_QUEUE`] of them when the solver
-/// is done) are a small tail.
-pub const PLACED_ROWS: usize = 512;
+/// Rows per batch of the estimates an estimator hands out at the end of its record (its
+/// chunks, 2¹⁴ rows for the smoother, are cut to this size): fine enough that the writer's
+/// last batches (it may hold [`WRITER_QUEUE`] of them when the solver is done) are a small
+/// tail, and that the two threads share the formatting evenly meanwhile.
+pub const FLUSH_ROWS: usize = 512;
 
 /// How the stages run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -97,18 +97,9 @@ impl Chunk {
 /// number. Formatting is the writer's largest cost (18 shortest round-trip numbers a row for
 /// the smoother); this way both threads format when the solver has nothing else to do, as at
 /// the end of a smoother's record, and the bytes are the same either way.
-///
-/// At the end of the record the estimates may come in any order (an estimator that completes
-/// its last estimates first may hand them out as they are done): each placed batch carries the
-/// row number of its first estimate, the writer formats it at once and holds the text until
-/// every row before it is written, so the file is still written in order. (The smoother hands
-/// out its estimates in time order after its backward pass: holding the text of newer pieces
-/// until the oldest came was slower, `kalman::Smoother`.)
 enum Batch {
     Rows(Vec<Output>),
     Text(Vec<u8>, u64),
-    Placed(u64, Vec<Output>),
-    PlacedText(u64, Vec<u8>, u64),
 }
 
 /// The solver side of the channel to the writer, with the buffers it recycles.
@@ -130,24 +121,15 @@ impl ToWriter<'_> {
 
     /// Hands `out` to the writer; formats it here first when the writer's queue is full.
     /// `false` when the writer has gone (it failed; the caller reports its error).
-    fn send(&self, out: Vec<Output>) -> bool {
-        self.offer(Batch::Rows(out))
-    }
-
-    /// [`ToWriter::send`] of rows whose first one is row `row` of the output, sent in any
-    /// order (the writer holds their text until the rows before them are written).
-    fn send_placed(&self, row: u64, out: Vec<Output>) -> bool {
-        self.offer(Batch::Placed(row, out))
-    }
-
-    /// Sends `batch` as it is while the writer has fewer than [`WRITER_QUEUE`] batches waiting;
+    ///
+    /// Sends it as it is while the writer has fewer than [`WRITER_QUEUE`] batches waiting;
     /// otherwise (or when its channel is full) formats it here first: the writer is behind,
     /// and this thread would only wait for it later (at the end of the record, for all that is
     /// queued).
-    fn offer(&self, batch: Batch) -> bool {
+    fn send(&self, out: Vec<Output>) -> bool {
         let attempt = if self.waiting.load(Ordering::Acquire) < WRITER_QUEUE {
             self.waiting.fetch_add(1, Ordering::AcqRel);
-            match self.send.try_send(batch) {
+            match self.send.try_send(Batch::Rows(out)) {
                 Ok(()) => return true,
                 Err(e) => {
                     self.waiting.fetch_sub(1, Ordering::AcqRel);
@@ -155,7 +137,7 @@ impl ToWriter<'_> {
                 }
             }
         } else {
-            TrySendError::Full(batch)
+            TrySendError::Full(Batch::Rows(out))
         };
         match attempt {
             TrySendError::Disconnected(_) => false,
@@ -166,14 +148,7 @@ impl ToWriter<'_> {
                 drop(out);
                 self.send_counted(Batch::Text(text, rows))
             }
-            TrySendError::Full(Batch::Placed(row, out)) => {
-                // Held by the writer until its turn: a fresh buffer, not a recycled one.
-                let mut text = placed_text(out.len(), self.columns);
-                let rows = format_rows(&out, self.columns, &mut text);
-                drop(out);
-                self.send_counted(Batch::PlacedText(row, text, rows))
-            }
-            TrySendError::Full(_) => unreachable!("only rows are offered"),
+            TrySendError::Full(Batch::Text(..)) => unreachable!("only rows are offered"),
         }
     }
 
@@ -182,13 +157,6 @@ impl ToWriter<'_> {
         self.waiting.fetch_add(1, Ordering::AcqRel);
         self.send.send(batch).is_ok()
     }
-}
-
-/// A buffer for the text of `rows` rows with `columns` diagnostic values, large enough for
-/// typical numbers (up to 24 bytes each with its separator) so that it is not grown while
-/// the rows are formatted.
-fn placed_text(rows: usize, columns: usize) -> Vec<u8> {
-    Vec::with_capacity(rows * (10 + columns) * 24)
 }
 
 /// Appends the rows of `out` (with `columns` diagnostic values) formatted to `text`; their
@@ -293,40 +261,21 @@ where
                 let columns = stages.columns;
                 let writer_thread = s.spawn(move || -> std::io::Result<(MotionWriter<W>, u64)> {
                     let mut samples = 0;
-                    // Placed text waiting for the rows before it: (first row, text, rows).
-                    let mut held: BTreeMap<u64, (Vec<u8>, u64)> = BTreeMap::new();
                     for batch in from_solver {
                         waiting.fetch_sub(1, Ordering::AcqRel);
                         // The solver may have stopped: a recycled buffer is then simply dropped.
-                        let placed = match batch {
+                        match batch {
                             Batch::Rows(mut out) => {
                                 samples += write_outputs(&mut writer, &mut out, columns)?;
                                 let _ = recycle_out.send(out);
-                                continue;
                             }
                             Batch::Text(text, rows) => {
                                 writer.write_formatted(&text)?;
                                 samples += rows;
                                 let _ = recycle_text.send(text);
-                                continue;
                             }
-                            Batch::Placed(row, mut out) => {
-                                let mut text = placed_text(out.len(), columns);
-                                let rows = format_rows(&out, columns, &mut text);
-                                out.clear();
-                                let _ = recycle_out.send(out);
-                                (row, text, rows)
-                            }
-                            Batch::PlacedText(row, text, rows) => (row, text, rows),
-                        };
-                        held.insert(placed.0, (placed.1, placed.2));
-                        while let Some((text, rows)) = held.remove(&samples) {
-                            writer.write_formatted(&text)?;
-                            samples += rows;
                         }
                     }
-                    // Text still held means the solver stopped early (its error is reported);
-                    // nothing of it is written.
                     Ok((writer, samples))
                 });
                 let solved = solve_stage(
@@ -395,13 +344,10 @@ fn solve_stage<E: Estimator>(
     stages: &Stages<'_>,
     progress: &Progress,
 ) -> CliResult {
-    // Rows handed to the writer so far: the first place of the flush is this row.
-    let mut rows = 0u64;
     for mut chunk in from_reader.iter() {
         let mut out = to_writer.fresh_out();
         solve(&chunk, width, driver, stages, &mut out)?;
         progress.add_samples(chunk.t.len() as u64);
-        rows += out.len() as u64;
         if !to_writer.send(out) {
             // The writer failed; its error is reported by the caller.
             return Ok(());
@@ -413,17 +359,15 @@ fn solve_stage<E: Estimator>(
     }
     // The estimates still held go to the writer chunk by chunk, in recycled buffers: the
     // memory in flight stays bounded however long the record (a smoother emits it all here).
+    // (In batches of `FLUSH_ROWS`, however large the estimator's chunks: the finer the
+    // batches, the more evenly the two threads share the formatting.)
     let mut writer_gone = false;
-    // (In pieces of `PLACED_ROWS`, however large the estimator's chunks: the finer the
-    // pieces, the more evenly the two threads share the formatting.) In any order the
-    // estimator hands them out.
-    let finished = driver.finish_placed(&mut |place, chunk| {
-        for (k, piece) in chunk.chunks(PLACED_ROWS).enumerate() {
+    let finished = driver.finish_into(&mut |chunk| {
+        for piece in chunk.chunks(FLUSH_ROWS) {
             let mut out = to_writer.fresh_out();
             out.extend_from_slice(piece);
             finish_outputs(&mut out, stages);
-            let row = rows + (place + k * PLACED_ROWS) as u64;
-            if !to_writer.send_placed(row, out) {
+            if !to_writer.send(out) {
                 writer_gone = true;
                 return Err(sink_stopped());
             }

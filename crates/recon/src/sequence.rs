@@ -1,10 +1,9 @@
 //! The sequence-level interface above the per-sample [`Solver`]: an [`Estimator`] takes the
 //! samples of a record in time order, may emit each estimate later than its sample (a smoother
 //! needs the whole record), and is flushed at the end by [`Estimator::finish`] (into one vector)
-//! or [`Estimator::finish_into`] (chunk by chunk into a sink, so a caller that writes as it goes
-//! never holds a whole record's estimates: the smoother emits all of them at the end), or
-//! [`Estimator::finish_placed`] (chunks in any order with their places, for an estimator that
-//! completes its last estimates first: a caller may format them meanwhile).
+//! or [`Estimator::finish_into`] (chunk by chunk into a sink, in time order, so a caller that
+//! writes as it goes never holds a whole record's estimates: the smoother emits all of them at
+//! the end).
 //!
 //! Every solver is driven through this interface: a per-sample [`Solver`] becomes an estimator
 //! with [`PerSample`], which emits every estimate at once. The checks every record needs (time
@@ -63,25 +62,6 @@ pub struct Output {
 /// that fails keeps its own error and returns a placeholder, see the CLI's pipeline).
 pub type Sink<'a> = dyn FnMut(&[Output]) -> Result<(), ReconError> + 'a;
 
-/// Where [`Estimator::finish_placed`] and [`Driver::finish_placed`] hand the final estimates:
-/// each chunk with the place of its first estimate among those still held at the end of the
-/// record (0 the oldest). The chunks come in any order, each in time order within itself, and
-/// together they cover every place once. An error stops the flush, as for [`Sink`].
-pub type PlacedSink<'a> = dyn FnMut(usize, &[Output]) -> Result<(), ReconError> + 'a;
-
-/// A [`Sink`] of chunks in time order that hands each to `sink` with its place, counted from
-/// the first chunk (0).
-pub(crate) fn in_order<'s>(
-    sink: &'s mut PlacedSink<'_>,
-) -> impl FnMut(&[Output]) -> Result<(), ReconError> + 's {
-    let mut at = 0;
-    move |chunk: &[Output]| {
-        let place = at;
-        at += chunk.len();
-        sink(place, chunk)
-    }
-}
-
 /// A reconstruction over a whole record: samples go in by [`push`](Estimator::push) in time
 /// order, estimates come out in time order, possibly later, and [`finish`](Estimator::finish)
 /// emits what is still held. Each sample yields exactly one [`Output`] in the end.
@@ -110,15 +90,6 @@ pub trait Estimator: Send {
         let mut out = Vec::new();
         self.finish(&mut out)?;
         if out.is_empty() { Ok(()) } else { sink(&out) }
-    }
-
-    /// End of the record, streaming in any order: like [`finish_into`](Estimator::finish_into),
-    /// but each chunk comes with its place ([`PlacedSink`]), so an estimator that computes its
-    /// last estimates first (the smoother's backward pass) can hand them out as they are done,
-    /// and a caller can format them while the rest is computed. The default is `finish_into`
-    /// with the places counted in time order.
-    fn finish_placed(&mut self, sink: &mut PlacedSink<'_>) -> Result<(), ReconError> {
-        self.finish_into(&mut in_order(sink))
     }
 
     /// What the estimator decided that a user should know (a chosen tuning, the sign decision
@@ -302,37 +273,6 @@ impl<E: Estimator> Driver<E> {
         })
     }
 
-    /// Ends the record, streaming in any order ([`Estimator::finish_placed`]): each chunk is
-    /// checked before `sink` sees it, as by [`finish_into`](Driver::finish_into). A chunk with a
-    /// non-finite motion is not delivered, nor is any chunk after it; the flush runs on to its
-    /// end, and the error returned is that of the oldest such output, so the failure reported
-    /// is the first in time order whatever order the chunks came in. The first error of `sink`
-    /// stops the flush and is returned.
-    pub fn finish_placed(&mut self, sink: &mut PlacedSink<'_>) -> Result<(), ReconError> {
-        let Self { estimator, .. } = self;
-        let name = estimator.name().to_owned();
-        let mut failed: Option<(usize, ReconError)> = None;
-        estimator.finish_placed(&mut |place: usize, chunk: &[Output]| {
-            // The first bad output of the chunk and its error, in one pass.
-            let bad = chunk.iter().enumerate().find_map(|(k, o)| {
-                check_outputs(&name, std::slice::from_ref(o))
-                    .err()
-                    .map(|e| (place + k, e))
-            });
-            if let Some((at, e)) = bad {
-                if failed.as_ref().is_none_or(|f| at < f.0) {
-                    failed = Some((at, e));
-                }
-                return Ok(());
-            }
-            if failed.is_some() {
-                return Ok(());
-            }
-            sink(place, chunk)
-        })?;
-        failed.map_or(Ok(()), |(_, e)| Err(e))
-    }
-
     /// The estimator's report and the driver's own (gaps), one sentence a line.
     pub fn report(&self) -> Vec<String> {
         let mut lines = self.estimator.report();
@@ -404,9 +344,6 @@ impl<E: Estimator + ?Sized> Estimator for Box<E> {
     }
     fn finish_into(&mut self, sink: &mut Sink<'_>) -> Result<(), ReconError> {
         (**self).finish_into(sink)
-    }
-    fn finish_placed(&mut self, sink: &mut PlacedSink<'_>) -> Result<(), ReconError> {
-        (**self).finish_placed(sink)
     }
     fn report(&self) -> Vec<String> {
         (**self).report()

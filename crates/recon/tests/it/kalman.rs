@@ -375,7 +375,7 @@ fn impact_pulses_at_n9_with_nothing_given() {
 
 /// The smoother's gains computed ahead on a second thread (by default) give the same
 /// estimates, bit for bit, as the smoother on one thread (`serial`), through both of its ways
-/// out (all at once, and in placed pieces); 3½ jobs of the worker, noisy data,
+/// out (all at once, and streamed in chunks); 3½ jobs of the worker, noisy data,
 /// and the start, q and noise given so that the forward pass hands out jobs from the start.
 #[test]
 fn the_gains_computed_ahead_change_no_bit() {
@@ -414,7 +414,7 @@ fn the_gains_computed_ahead_change_no_bit() {
         3,
     );
     assert!(bits(&one) == bits(&two), "finish: the estimates differ");
-    // Placed pieces.
+    // Streamed in chunks.
     let ys = simgen::sensor_outputs(
         &layout,
         &motions(&rec),
@@ -426,17 +426,14 @@ fn the_gains_computed_ahead_change_no_bit() {
     for ((t, _), y) in rec.iter().zip(&ys) {
         s.push(*t, y, &mut none).unwrap();
     }
-    let mut placed = vec![None; rec.len()];
-    s.finish_placed(&mut |place, piece| {
-        for (k, o) in piece.iter().enumerate() {
-            placed[place + k] = Some(*o);
-        }
+    let mut streamed = Vec::new();
+    s.finish_into(&mut |chunk| {
+        streamed.extend_from_slice(chunk);
         Ok(())
     })
     .unwrap();
-    let placed: Vec<Output> = placed.into_iter().map(|o| o.expect("every row")).collect();
     assert!(
-        bits(&one) == bits(&placed),
-        "placed pieces: the estimates differ"
+        bits(&one) == bits(&streamed),
+        "streamed chunks: the estimates differ"
     );
 }

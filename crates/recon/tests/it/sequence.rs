@@ -227,12 +227,12 @@ impl recon::Estimator for HoldAll {
     }
 }
 
-/// [`HoldAll`] whose end hands out pieces of two estimates, newest first, with their places.
-struct HoldAllBackwards(HoldAll);
+/// [`HoldAll`] whose streaming end hands out pieces of two estimates, in time order.
+struct HoldAllInPieces(HoldAll);
 
-impl recon::Estimator for HoldAllBackwards {
+impl recon::Estimator for HoldAllInPieces {
     fn name(&self) -> &str {
-        "hold-all-backwards"
+        "hold-all-in-pieces"
     }
     fn columns(&self) -> &[&'static str] {
         &[]
@@ -243,72 +243,68 @@ impl recon::Estimator for HoldAllBackwards {
     fn finish(&mut self, out: &mut Vec<Output>) -> Result<(), ReconError> {
         self.0.finish(out)
     }
-    fn finish_placed(
-        &mut self,
-        sink: &mut recon::sequence::PlacedSink<'_>,
-    ) -> Result<(), ReconError> {
+    fn finish_into(&mut self, sink: &mut recon::sequence::Sink<'_>) -> Result<(), ReconError> {
         let all = std::mem::take(&mut self.0.0);
-        let mut end = all.len();
-        while end > 0 {
-            let start = end.saturating_sub(2);
-            sink(start, &all[start..end])?;
-            end = start;
-        }
-        Ok(())
+        all.chunks(2).try_for_each(sink)
     }
 }
 
-/// The placed end of a record: the default `finish_placed` places `finish_into`'s chunks in
-/// order; pieces handed out newest first are checked each, none after a bad one is delivered,
-/// and the failure returned is the oldest (the first in time order), not the first met.
+/// The streaming end of a record in several chunks: the driver checks each before the sink
+/// sees it, so the chunks before the first bad estimate are delivered, that chunk and every
+/// one after it are not, and the error is that of the first bad estimate in time order (not
+/// of a later one); without a bad estimate every chunk goes out, and a sink's error stops it.
 #[test]
-fn finish_placed_reports_the_oldest_failure() {
-    let mut d = Driver::new(HoldAll(Vec::new()), 2);
+fn finish_into_in_pieces_stops_at_the_first_failure() {
+    // NaN at samples 3 and 6 of 9: pieces [0, 2), [2, 4) (bad), [4, 6), [6, 8) (bad), [8, 9).
     let mut out = Vec::new();
-    for k in 0..5 {
-        d.push(k as f64, &[k as f64, 0.0], &mut out).unwrap();
-    }
-    let mut got = Vec::new();
-    d.finish_placed(&mut |at, c| {
-        got.push((at, c.len()));
-        Ok(())
-    })
-    .unwrap();
-    assert_eq!(got, vec![(0, 5)]);
-
-    // NaN at samples 2 and 7 of 9: pieces [7, 9), [5, 7), [3, 5), [1, 3), [0, 1).
-    let mut d = Driver::new(HoldAllBackwards(HoldAll(Vec::new())), 2);
+    let mut d = Driver::new(HoldAllInPieces(HoldAll(Vec::new())), 2);
     for k in 0..9 {
-        let bad = if k == 2 || k == 7 { 1.0 } else { 0.0 };
+        let bad = if k == 3 || k == 6 { 1.0 } else { 0.0 };
         d.push(k as f64, &[k as f64, bad], &mut out).unwrap();
     }
     let mut delivered = Vec::new();
     let e = d
-        .finish_placed(&mut |at, _| {
-            delivered.push(at);
+        .finish_into(&mut |c| {
+            delivered.extend(c.iter().map(|o| o.t));
             Ok(())
         })
         .unwrap_err();
     assert!(
-        matches!(e, ReconError::NonFiniteOutput { t, .. } if t == 2.0),
+        matches!(e, ReconError::NonFiniteOutput { t, .. } if t == 3.0),
         "{e}"
     );
-    assert!(delivered.is_empty(), "{delivered:?}");
+    assert_eq!(delivered, [0.0, 1.0]);
 
-    // Without a bad estimate every piece goes out, newest first; a sink's error stops it.
-    let mut d = Driver::new(HoldAllBackwards(HoldAll(Vec::new())), 2);
+    let mut d = Driver::new(HoldAllInPieces(HoldAll(Vec::new())), 2);
     for k in 0..5 {
         d.push(k as f64, &[k as f64, 0.0], &mut out).unwrap();
     }
     let stop = ReconError::bad_option("the sink", "full", "a test");
     let mut calls = Vec::new();
     let e = d
-        .finish_placed(&mut |at, _| {
-            calls.push(at);
-            if at == 1 { Err(stop.clone()) } else { Ok(()) }
+        .finish_into(&mut |c| {
+            calls.push(c[0].t);
+            if c[0].t == 2.0 {
+                Err(stop.clone())
+            } else {
+                Ok(())
+            }
         })
         .unwrap_err();
-    assert_eq!((e, calls), (stop, vec![3, 1]));
+    assert_eq!((e, calls), (stop, vec![0.0, 2.0]));
+
+    let mut d = Driver::new(HoldAllInPieces(HoldAll(Vec::new())), 2);
+    for k in 0..5 {
+        d.push(k as f64, &[k as f64, 0.0], &mut out).unwrap();
+    }
+    let mut got = Vec::new();
+    d.finish_into(&mut |c| {
+        got.push(c.iter().map(|o| o.motion.ang_rate.x).collect::<Vec<_>>());
+        Ok(())
+    })
+    .unwrap();
+    assert_eq!(got, [vec![0.0, 1.0], vec![2.0, 3.0], vec![4.0]]);
+    assert!(out.is_empty());
 }
 
 /// The streaming end of a record: the default `finish_into` hands `finish`'s estimates to the
@@ -357,8 +353,6 @@ fn finish_into_delivers_checks_and_stops() {
 /// The smoother's streaming end gives, bit for bit, the estimates of its collecting end, in
 /// bounded chunks (a record of 40 000 samples: several of its internal chunks and of the
 /// store's blocks of 2¹⁴ records, the last one partial), and stops at the sink's first error.
-/// Its placed end (pieces each with its place; in time order, after the backward pass) gives
-/// them too once the pieces are put in place: every place once.
 #[test]
 fn smoother_streams_what_it_collects() {
     use recon::kalman::{KalmanOptions, Smoother};
@@ -399,30 +393,6 @@ fn smoother_streams_what_it_collects() {
         "{chunks:?}"
     );
     assert_eq!(streamed, collected);
-
-    let (mut d, early) = drive();
-    assert!(early.is_empty());
-    let mut placed: Vec<Option<Output>> = vec![None; rec.len()];
-    let mut places = Vec::new();
-    d.finish_placed(&mut |at, c| {
-        assert!(!c.is_empty());
-        places.push(at);
-        for (k, o) in c.iter().enumerate() {
-            assert!(placed[at + k].is_none(), "place {} twice", at + k);
-            placed[at + k] = Some(*o);
-        }
-        Ok(())
-    })
-    .unwrap();
-    assert!(
-        places.len() > 2 && places.windows(2).all(|w| w[1] > w[0]),
-        "{places:?}"
-    );
-    let placed: Vec<Output> = placed
-        .into_iter()
-        .map(|o| o.expect("every place"))
-        .collect();
-    assert_eq!(placed, collected);
 
     let (mut d, _) = drive();
     let mut calls = 0;
