@@ -93,11 +93,12 @@ fn a_batch_writes_what_single_runs_write() {
     }
 }
 
-/// The default estimator (the smoother) hands out its estimates newest first at the end of
-/// the record; the threaded pipeline formats them as they come and writes them in order. Its
-/// bytes are those of the inline pipeline of a batch, which writes them in time order.
+/// The default estimator (the smoother) hands out its estimates at the end of the record; the
+/// threaded pipeline cuts them into batches that the solver and the writer format, whichever
+/// is free. Its bytes are those of the inline pipeline of a batch, which formats them all on
+/// one thread.
 #[test]
-fn the_smoothers_placed_end_writes_what_the_inline_pipeline_writes() {
+fn the_smoothers_end_written_by_two_threads_is_what_the_inline_pipeline_writes() {
     let dir = tempfile::tempdir().unwrap();
     // Several of the smoother's pieces and of the pipeline's chunks (2048 rows), more than
     // the writer's queue holds, and a last piece that is not full.
