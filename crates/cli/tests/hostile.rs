@@ -119,6 +119,19 @@ const LAYOUT: &str = "name,x,y,z,dx,dy,dz\n\
     x1,0.1,0,0,0,1,0\nx2,0.1,0,0,0,0,1\ny1,0,0.1,0,1,0,0\n\
     y2,0,0.1,0,0,0,1\nz1,0,0,0.1,1,0,0\nz2,0,0,0.1,0,1,1e-3\n";
 
+/// `simulate` of the layout `L.csv` on the profile `p.toml`, to `m.csv` and `d.csv`.
+const SIMULATE_PROFILE: [&str; 9] = [
+    "simulate",
+    "--layout",
+    "L.csv",
+    "--profile",
+    "p.toml",
+    "--motion",
+    "m.csv",
+    "--data",
+    "d.csv",
+];
+
 fn simulate_args<'a>(extra: &[&'a str]) -> Vec<&'a str> {
     let mut a = vec![
         "simulate", "--layout", "L.csv", "--paper", "--motion", "m.csv", "--data", "d.csv",
@@ -148,20 +161,7 @@ fn huge_sample_counts_are_refused_at_once() {
     let profile = "samples = 9223372036854775807\n[accel_x]\nkind = \"constant\"\nvalue = 1\n";
     write(dir.path(), "p.toml", profile);
     let before = snapshot(dir.path());
-    let out = run(
-        &[
-            "simulate",
-            "--layout",
-            "L.csv",
-            "--profile",
-            "p.toml",
-            "--motion",
-            "m.csv",
-            "--data",
-            "d.csv",
-        ],
-        dir.path(),
-    );
+    let out = run(&SIMULATE_PROFILE, dir.path());
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
     assert_eq!(snapshot(dir.path()), before);
 }
@@ -211,20 +211,7 @@ fn extreme_profile_values_are_refused_with_the_reason() {
         let dir = tempfile::tempdir().unwrap();
         write(dir.path(), "L.csv", LAYOUT);
         write(dir.path(), "p.toml", p);
-        let out = run(
-            &[
-                "simulate",
-                "--layout",
-                "L.csv",
-                "--profile",
-                "p.toml",
-                "--motion",
-                "m.csv",
-                "--data",
-                "d.csv",
-            ],
-            dir.path(),
-        );
+        let out = run(&SIMULATE_PROFILE, dir.path());
         if out.status.success() {
             assert_ok_and_finite(&out, dir.path());
         } else {
@@ -325,20 +312,7 @@ fn calibration_set(dir: &Path) {
         [ang_accel_y]\nkind = \"sines\"\nterms = [{ amplitude = 15, frequency = 0.9, phase = 2 }]\n\
         [ang_accel_z]\nkind = \"sines\"\nterms = [{ amplitude = 25, frequency = 1.7, phase = 0.5 }]\n";
     write(dir, "p.toml", profile);
-    let out = run(
-        &[
-            "simulate",
-            "--layout",
-            "L.csv",
-            "--profile",
-            "p.toml",
-            "--motion",
-            "m.csv",
-            "--data",
-            "d.csv",
-        ],
-        dir,
-    );
+    let out = run(&SIMULATE_PROFILE, dir);
     assert!(out.status.success(), "{}", stderr(&out));
 }
 
@@ -650,20 +624,7 @@ fn an_interrupted_run_removes_its_temporary_files() {
     for signal in ["INT", "TERM", "HUP"] {
         write(dir.path(), "d.csv", "old data\n");
         write(dir.path(), "m.csv", "old motion\n");
-        let mut child = spawn(
-            &[
-                "simulate",
-                "--layout",
-                "L.csv",
-                "--profile",
-                "p.toml",
-                "--motion",
-                "m.csv",
-                "--data",
-                "d.csv",
-            ],
-            dir.path(),
-        );
+        let mut child = spawn(&SIMULATE_PROFILE, dir.path());
         // Wait until both temporary files exist (the run is writing), then interrupt it.
         let start = Instant::now();
         while temporaries(dir.path()).len() < 2 {
