@@ -46,8 +46,27 @@ pub struct LayoutClass {
 /// non-finite entry).
 pub fn classify(layout: &Layout) -> Result<LayoutClass, ReconError> {
     let n = layout.len();
-    let h = conditioning(&h_matrix(layout))?;
-    let g = conditioning(&crate::linear::system_matrix(layout))?;
+    // Positions near the largest double overflow the matrices' products: named by the
+    // largest position, not by the matrix entry that came out infinite.
+    let overflow = |e: ReconError| match e {
+        ReconError::NonFinite { what } => {
+            let far = layout
+                .sensors()
+                .iter()
+                .map(|s| s.position().amax())
+                .fold(0.0, f64::max);
+            ReconError::NonFinite {
+                what: format!("{what}, from a position coordinate of {far:e} m (an overflow),"),
+            }
+        }
+        other => other,
+    };
+    let h = conditioning(&h_matrix(layout), "H = [s, r × s]").map_err(overflow)?;
+    let g = conditioning(
+        &crate::linear::system_matrix(layout),
+        "the 12-column system [H G]",
+    )
+    .map_err(overflow)?;
     let linear_note = if n < 12 {
         " (the linear solver needs N >= 12)"
     } else if g.rank < 12 {

@@ -358,7 +358,7 @@ mod tests {
             // The outputs are quadratic: central differences are exact up to rounding
             // (~ε·|y|/h ≈ 1e-9 relative), so F·cov = I to ~cond(F)·1e-9.
             let prod = &f * DMatrix::from_fn(9, 9, |i, j| b.covariance[(i, j)]);
-            let cond = crate::linalg::conditioning(&f).unwrap().condition;
+            let cond = crate::linalg::conditioning(&f, "f").unwrap().condition;
             prop_assume!(cond < 1e6);
             let err = (prod - DMatrix::<f64>::identity(9, 9)).norm();
             prop_assert!(err <= 1e-8 * cond, "‖F·cov − I‖ = {err}, cond {cond}");

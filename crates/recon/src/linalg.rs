@@ -138,9 +138,10 @@ pub struct Conditioning {
     pub singular_values: Vec<f64>,
 }
 
-/// Rank and condition number of `m`; an error for a non-finite entry or a failed SVD.
-pub fn conditioning(m: &DMatrix<f64>) -> Result<Conditioning, ReconError> {
-    let f = svd(m, "the matrix")?;
+/// Rank and condition number of `m` (`what` names it in the error); an error for a
+/// non-finite entry or a failed SVD.
+pub fn conditioning(m: &DMatrix<f64>, what: &str) -> Result<Conditioning, ReconError> {
+    let f = svd(m, what)?;
     Ok(Conditioning {
         rank: f.rank(),
         condition: f.condition(),

@@ -266,3 +266,32 @@ fn vreeburg_stops_where_a_pair_system_is_singular_on_the_papers_motion() {
         assert!(p.iter().all(|&c| c > 1e-2), "{p:?}");
     }
 }
+
+/// A layout whose positions reach the largest doubles: its matrices' products overflow, and
+/// the classification says so by the position, not by an anonymous matrix entry.
+#[test]
+fn classifying_a_layout_at_the_largest_doubles_names_the_position() {
+    let dirs = [
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [1.0, 1.0, 0.0],
+        [0.0, 1.0, 1.0],
+        [1.0, 0.0, 1.0],
+        [1.0, 1.0, 1.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 0.0, 1.0],
+    ];
+    let sensors = (0..9)
+        .map(|j| {
+            let mut r = kinematics::Vec3::new(j as f64, (j * j % 5) as f64, (j % 3) as f64);
+            r[j % 3] = if j % 2 == 0 { 1e308 } else { -1e308 };
+            let d = kinematics::Vec3::from(dirs[j]);
+            kinematics::Sensor::new(format!("s{j}"), r, d).unwrap()
+        })
+        .collect();
+    let layout = kinematics::Layout::new(sensors).unwrap();
+    let e = recon::class::classify(&layout).unwrap_err().to_string();
+    assert!(e.contains("position coordinate of 1e308 m"), "{e}");
+    assert!(e.contains("is not finite"), "{e}");
+}
