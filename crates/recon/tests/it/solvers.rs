@@ -284,9 +284,9 @@ fn classifying_a_layout_at_the_largest_doubles_names_the_position() {
     ];
     let sensors = (0..9)
         .map(|j| {
-            let mut r = kinematics::Vec3::new(j as f64, (j * j % 5) as f64, (j % 3) as f64);
+            let mut r = Vec3::new(j as f64, (j * j % 5) as f64, (j % 3) as f64);
             r[j % 3] = if j % 2 == 0 { 1e308 } else { -1e308 };
-            let d = kinematics::Vec3::from(dirs[j]);
+            let d = Vec3::from(dirs[j]);
             kinematics::Sensor::new(format!("s{j}"), r, d).unwrap()
         })
         .collect();
