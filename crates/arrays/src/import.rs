@@ -184,7 +184,13 @@ pub fn from_csv(
     let mut t_col = None;
     let mut sensor_col = vec![None; layout.layout.len()];
     let mut rate_col = [None; 3];
-    for m in map {
+    for (k, m) in map.iter().enumerate() {
+        if map[..k].iter().any(|e| e.target == m.target) {
+            return Err(ArrayError::Input(format!(
+                "the map names the target '{}' twice",
+                m.target
+            )));
+        }
         let c = (source(m)?, m.scale, m.offset);
         match m.target.as_str() {
             "t" => t_col = Some(c),
@@ -221,18 +227,29 @@ pub fn from_csv(
     for (i, l) in lines {
         let cells: Vec<&str> = l.split(',').map(str::trim).collect();
         let get = |(k, s, o): (usize, f64, f64)| -> Result<f64, ArrayError> {
-            cells
+            let value = cells
                 .get(k)
                 .and_then(|c| c.parse::<f64>().ok())
                 .filter(|v| v.is_finite())
-                .map(|v| s * v + o)
                 .ok_or_else(|| {
                     ArrayError::Input(format!(
                         "{name}, line {}, column '{}': not a finite number",
                         i + 1,
                         header[k]
                     ))
-                })
+                })?;
+            // The map's scale and offset can take a finite value beyond the doubles.
+            let mapped = s * value + o;
+            if mapped.is_finite() {
+                Ok(mapped)
+            } else {
+                Err(ArrayError::Input(format!(
+                    "{name}, line {}, column '{}': {value:?} × {s:?} + {o:?} (the map's scale \
+                     and offset) overflows",
+                    i + 1,
+                    header[k]
+                )))
+            }
         };
         let ti = get(t_col)?;
         if let Some(&prev) = t.last()
@@ -313,9 +330,21 @@ mod tests {
             .to_string();
         assert!(e.contains("no column 'ch3'"), "{e}");
         let short = parse_column_map("source,target\ntime_ms,t\n", "m.csv").unwrap();
-        let e = from_csv(&text, "log.csv", layout, &short)
+        let e = from_csv(&text, "log.csv", layout.clone(), &short)
             .unwrap_err()
             .to_string();
         assert!(e.contains("no column for sensor"), "{e}");
+        // A target mapped twice, and a scale that takes a value beyond the doubles (it had
+        // written `inf` into the data).
+        let twice = parse_column_map(&format!("{map}ch0,{}\n", names[0]), "m.csv").unwrap();
+        let e = from_csv(&text, "log.csv", layout.clone(), &twice)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("twice"), "{e}");
+        let huge = parse_column_map(&map.replace(",2\n", ",1e308\n"), "m.csv").unwrap();
+        let e = from_csv(&text, "log.csv", layout, &huge)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 2, column 'ch2': 2.0 × 1e308 + 0.0"), "{e}");
     }
 }
