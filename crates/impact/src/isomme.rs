@@ -80,12 +80,12 @@ pub fn channel_code(
     direction: char,
     filter: char,
 ) -> Result<String, ImpactError> {
-    if prefix.len() != 12 {
+    if prefix.len() != 12 || !prefix.bytes().all(|b| b.is_ascii_alphanumeric()) {
         return Err(ImpactError::bad(
             "channel-code prefix",
             prefix,
-            "must have 12 characters (test object, position, main location, fine locations \
-             1–3), e.g. 11HEAD000000",
+            "must be 12 ASCII letters or digits (test object, position, main location, fine \
+             locations 1–3), e.g. 11HEAD000000",
         ));
     }
     let code = format!("{prefix}{dimension}{direction}{filter}");
