@@ -34,8 +34,9 @@
 //!    located, the best piece refined by a golden section: `match_max`), from [`STARTS`]
 //!    starts, the best kept); the period `T` and the global sign together (neither is
 //!    observable to first order: scaling the offsets leaves the span of the timing columns
-//!    unchanged) by a golden-section search per sign of the model cost with the second-order
-//!    term on the most excited samples.
+//!    unchanged) from the model cost with the second-order term on the most excited
+//!    samples, which is a convex quadratic in `±T` with the beats and phases held
+//!    ([`SecondOrder`]): its minimiser in closed form, clamped to `[0.2, 3]·T₀` per sign.
 //! 5. The phases drift: they are tracked per block of [`BLOCK`] samples by the same match
 //!    ([`track_phases_fit`]; grid, then `match_max`).
 //! 6. `Ω` is solved again with the offsets.
@@ -685,7 +686,9 @@ fn fixed_sample_cost(
     project_out(&q1, &d).norm_squared()
 }
 
-/// Mean cost of the timing-aware model at the no-timing `Ω` on the picked samples.
+/// Mean cost of the timing-aware model at the no-timing `Ω` on the picked samples (the direct
+/// route, against which the tests check [`SecondOrder`]).
+#[cfg(test)]
 #[allow(clippy::too_many_arguments)]
 fn fixed_cost(
     model: &ArrayModel,
@@ -798,82 +801,31 @@ pub fn estimate_clocks(
     order.sort_by(|&a, &b| excitation[b].total_cmp(&excitation[a]));
     let mut pick: Vec<usize> = order.into_iter().take(SCORE_SAMPLES).collect();
     pick.sort_unstable();
-    // The clocks of the fitted beats with the global sign and a period (phases from a track).
-    let clocks_at = |sign: f64, period: f64| -> Vec<ClockModel> {
-        beats
-            .iter()
-            .map(|&beat| ClockModel {
-                period,
-                beat: sign * beat,
-                phase: 0.0,
-            })
-            .collect()
-    };
-    let cost_of = |sign: f64, period: f64, second: bool| -> f64 {
-        let mut track = base_track.clone();
-        track
-            .phase
-            .iter_mut()
-            .for_each(|ph| ph.iter_mut().for_each(|v| *v *= sign));
-        let clocks = clocks_at(sign, period);
-        fixed_cost(
-            model, p, omega, ang_accel, index, &pick, &clocks, &track, second,
-        )
-    };
-    // The first-order cost does not see the period: scaling every offset scales the timing
-    // columns, whose span (with σ̇_L, Ω̈ free) is unchanged. Only the second-order term
-    // `δ·2ΩᵀMΩ̇` sees the scale and the sign of the offsets, so the period and the global
-    // sign are chosen together on the cost with it: a golden section on [0.2, 3]·nominal per
-    // sign, the lower of the two.
-    let golden = |sign: f64| -> (f64, f64) {
-        let (mut a, mut b) = (0.2 * nominal_period, 3.0 * nominal_period);
-        let g = (5f64.sqrt() - 1.0) / 2.0;
-        let mut x1 = b - g * (b - a);
-        let mut x2 = a + g * (b - a);
-        let mut f1 = cost_of(sign, x1, true);
-        let mut f2 = cost_of(sign, x2, true);
-        for _ in 0..30 {
-            if f1 < f2 {
-                b = x2;
-                x2 = x1;
-                f2 = f1;
-                x1 = b - g * (b - a);
-                f1 = cost_of(sign, x1, true);
-            } else {
-                a = x1;
-                x1 = x2;
-                f1 = f2;
-                x2 = a + g * (b - a);
-                f2 = cost_of(sign, x2, true);
-            }
-        }
-        let period = 0.5 * (a + b);
-        (cost_of(sign, period, true), period)
-    };
-    let (keep, p_keep, flip, p_flip) = if fit_period {
-        let (k, pk) = golden(1.0);
-        let (f, pf) = golden(-1.0);
-        (k, pk, f, pf)
-    } else {
-        (
-            cost_of(1.0, nominal_period, true),
-            nominal_period,
-            cost_of(-1.0, nominal_period, true),
-            nominal_period,
-        )
-    };
-    let (sign, period) = if flip < keep {
-        (-1.0, p_flip)
-    } else {
-        (1.0, p_keep)
-    };
-    // Curvature of the cost in T for its 1-σ (the cost is a χ² sum per sample when weighted).
-    let h = 0.05 * period;
-    let c0 = cost_of(sign, period, true);
-    let cp = cost_of(sign, period + h, true);
-    let cm = cost_of(sign, period - h, true);
-    let curv = (cp - 2.0 * c0 + cm) / (h * h) * pick.len() as f64;
-    // A period held at its nominal value has no 1-σ of its own (0).
+    let scoring = SecondOrder::new(
+        model,
+        p,
+        omega,
+        ang_accel,
+        &pick,
+        &beats,
+        &base_track,
+        index,
+        nominal_period,
+    )?;
+    let PeriodChoice {
+        sign,
+        period,
+        other: other_period,
+        curvature,
+    } = scoring.choose(nominal_period, fit_period);
+    let t_of = |sign: f64, period: f64| sign * period / nominal_period;
+    let (keep, flip) = (
+        scoring.mean(t_of(sign, period)),
+        scoring.mean(t_of(-sign, other_period)),
+    );
+    // A period held at its nominal value has no 1-σ of its own (0); the cost is a χ² sum per
+    // sample when weighted.
+    let curv = curvature * pick.len() as f64;
     let period_sigma = if !fit_period {
         0.0
     } else if curv > 0.0 {
@@ -901,18 +853,9 @@ pub fn estimate_clocks(
         s / pick.len() as f64
     };
     // The margins of the decisions: each unit's beat against its runner-up maximum, the sign
-    // against the other sign (per-sample costs at the chosen period).
-    let per_sample = |sign: f64, period: f64| -> Vec<f64> {
-        let clocks = clocks_at(sign, period);
-        pick.iter()
-            .map(|&i| {
-                let d = offsets_at(&clocks, |u, n| sign * base_track.phase(u, n), index[i]);
-                fixed_sample_cost(model, &p[i], &omega[i], &ang_accel[i], Some(&d), true)
-            })
-            .collect()
-    };
-    let chosen = per_sample(sign, period);
-    let other = per_sample(-sign, if sign > 0.0 { p_flip } else { p_keep });
+    // against the other sign (per-sample costs at the chosen period and at the other sign's).
+    let chosen = scoring.per_sample(t_of(sign, period));
+    let other = scoring.per_sample(t_of(-sign, other_period));
     let ones = vec![1.0; pick.len()];
     let margin = Margins {
         joint,
@@ -927,6 +870,134 @@ pub fn estimate_clocks(
         cost: (zero, keep.min(flip)),
         margin: Some(margin),
     })
+}
+
+/// The model cost with the second-order term on the scoring samples as a function of the
+/// scale of the offsets (module doc, step 4). With the beats and the phase track fixed, the
+/// offsets of a sign `±` and a period `T` are `δ = t·δ⁰`, `t = ±T/T₀`, where `δ⁰` are those of
+/// the sign `+` and the nominal period `T₀` (`T·frac(−x) = T − T·frac(x)`: the flipped sign
+/// reverses every age about the mean, so `δ → −δ`). The timing columns `δ_u s_jᵀ`, `δ_u c_jᵀ`
+/// span the same space for every `t ≠ 0`, so the projector `P = I − Q₁Q₁ᵀ` does not depend on
+/// `t`, and only the second-order term `δ_u·2ΩᵀM_jΩ̇` does, linearly: per sample the cost is
+/// `‖r_i − t v_i‖²` with `r_i = P W (p − ΩᵀMΩ)` and `v_i = P W (2δ⁰_u ΩᵀM_jΩ̇)`, a
+/// convex quadratic in `t` on the whole line. Its minimiser is `t* = Σ v_i·r_i / Σ |v_i|²`;
+/// over `T ∈ [0.2, 3]·T₀` per sign the best is `t*` clamped to the sign's interval, and of
+/// the two the lower. (Before, a golden section per sign on the cost searched the same
+/// quadratic: its end lies on a lattice of 2³⁰ points fixed by the comparisons, so the
+/// chosen period was a step function of the data with steps of `1.5·10⁻⁶ T₀`, and it took
+/// 64 evaluations of the cost per sign.)
+struct SecondOrder {
+    /// `r_i`.
+    r: Vec<DVector<f64>>,
+    /// `v_i`.
+    v: Vec<DVector<f64>>,
+}
+
+/// The period and the global sign chosen by [`SecondOrder::choose`].
+struct PeriodChoice {
+    /// `±1`.
+    sign: f64,
+    /// `T`, s.
+    period: f64,
+    /// The best period of the other sign, s.
+    other: f64,
+    /// The second derivative of the mean cost in `T` (s⁻²), at any `T`.
+    curvature: f64,
+}
+
+impl SecondOrder {
+    /// `r_i`, `v_i` on the samples `pick` for the clocks of `beats` (sign `+`), the phases of
+    /// `track` and the period `nominal`.
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        model: &ArrayModel,
+        p: &[Vec<f64>],
+        omega: &[Vec3],
+        ang_accel: &[Vec3],
+        pick: &[usize],
+        beats: &[f64],
+        track: &PhaseTrack,
+        index: &[f64],
+        nominal: f64,
+    ) -> Result<Self, ArrayError> {
+        let clocks: Vec<ClockModel> = beats
+            .iter()
+            .map(|&beat| ClockModel {
+                period: nominal,
+                beat,
+                phase: 0.0,
+            })
+            .collect();
+        let n = model.len();
+        let (mut r, mut v) = (
+            Vec::with_capacity(pick.len()),
+            Vec::with_capacity(pick.len()),
+        );
+        for &i in pick {
+            let d = offsets_at(&clocks, |u, m| track.phase(u, m), index[i]);
+            let Some(q1) = basis(&model.h(Some(&d))) else {
+                return Err(ArrayError::Degenerate(format!(
+                    "sample {i}: σ_L and Ω̇ are not separable on the array (rank of H below 6)"
+                )));
+            };
+            let (w, wd) = (omega[i], ang_accel[i]);
+            let data = DVector::from_fn(n, |j, _| {
+                model.weight[j] * (p[i][j] - w.dot(&(model.form[j] * w)))
+            });
+            let second = DVector::from_fn(n, |j, _| {
+                model.weight[j] * d[model.unit[j]] * 2.0 * w.dot(&(model.form[j] * wd))
+            });
+            r.push(project_out(&q1, &data));
+            v.push(project_out(&q1, &second));
+        }
+        Ok(Self { r, v })
+    }
+
+    /// Per sample, the cost at scale `t`.
+    fn per_sample(&self, t: f64) -> Vec<f64> {
+        self.r
+            .iter()
+            .zip(&self.v)
+            .map(|(r, v)| (r - v * t).norm_squared())
+            .collect()
+    }
+
+    /// The mean cost at scale `t`.
+    fn mean(&self, t: f64) -> f64 {
+        self.per_sample(t).iter().sum::<f64>() / self.r.len().max(1) as f64
+    }
+
+    /// The sign and the period of the lowest cost (`fit_period`: over `[0.2, 3]·nominal` per
+    /// sign; else at `nominal`). Where the second-order term vanishes on every sample the cost
+    /// does not depend on `t`: the nominal period and the sign `+` are kept (with zero
+    /// curvature, an infinite 1-σ, and a zero margin of the sign).
+    fn choose(&self, nominal: f64, fit_period: bool) -> PeriodChoice {
+        let a: f64 = self.v.iter().map(|v| v.norm_squared()).sum();
+        let b: f64 = self.r.iter().zip(&self.v).map(|(r, v)| r.dot(v)).sum();
+        let curvature = 2.0 * a / self.r.len().max(1) as f64 / (nominal * nominal);
+        let (plus, minus) = if fit_period && a > 0.0 && (b / a).is_finite() {
+            let t = b / a;
+            (t.clamp(0.2, 3.0), (-t).clamp(0.2, 3.0))
+        } else {
+            (1.0, 1.0)
+        };
+        let (keep, flip) = (self.mean(plus), self.mean(-minus));
+        if flip < keep {
+            PeriodChoice {
+                sign: -1.0,
+                period: minus * nominal,
+                other: plus * nominal,
+                curvature,
+            }
+        } else {
+            PeriodChoice {
+                sign: 1.0,
+                period: plus * nominal,
+                other: minus * nominal,
+                curvature,
+            }
+        }
+    }
 }
 
 /// Largest beat the pattern fit considers, cycles per host sample (below the windows'
@@ -2007,5 +2078,179 @@ mod tests {
             }
         }
         (checked, reported)
+    }
+
+    /// The scoring samples of [`estimate_clocks`] on a clocked record, with its true beats and
+    /// a constant phase track of its true phases.
+    fn true_scoring(
+        c: &crate::clocks::tests::Clocked,
+        ang_accel: &[Vec3],
+        omega: &[Vec3],
+    ) -> (Vec<usize>, Vec<f64>, PhaseTrack) {
+        let truth = c.truth.clocks.as_ref().unwrap();
+        let mut order: Vec<usize> = (0..c.p.len()).collect();
+        let excitation: Vec<f64> = (0..c.p.len())
+            .map(|i| ang_accel[i].norm() + omega[i].norm_squared())
+            .collect();
+        order.sort_by(|&a, &b| excitation[b].total_cmp(&excitation[a]));
+        let mut pick: Vec<usize> = order.into_iter().take(SCORE_SAMPLES).collect();
+        pick.sort_unstable();
+        let beats = truth.iter().map(|k| k.beat).collect();
+        let track = PhaseTrack {
+            at: vec![0.0],
+            phase: truth.iter().map(|k| vec![k.phase]).collect(),
+        };
+        (pick, beats, track)
+    }
+
+    /// The direct cost (`fixed_cost`, the offsets of each sign and period from `offsets_at`,
+    /// the projector from each one's own `H`) at sign `±` and period `period`.
+    #[allow(clippy::too_many_arguments)]
+    fn direct_cost(
+        c: &crate::clocks::tests::Clocked,
+        pick: &[usize],
+        beats: &[f64],
+        track: &PhaseTrack,
+        sign: f64,
+        period: f64,
+    ) -> f64 {
+        let mut track = track.clone();
+        track
+            .phase
+            .iter_mut()
+            .for_each(|ph| ph.iter_mut().for_each(|v| *v *= sign));
+        let clocks: Vec<ClockModel> = beats
+            .iter()
+            .map(|&beat| ClockModel {
+                period,
+                beat: sign * beat,
+                phase: 0.0,
+            })
+            .collect();
+        fixed_cost(
+            &c.model,
+            &c.p,
+            &c.omega,
+            &c.ang_accel,
+            &c.index,
+            pick,
+            &clocks,
+            &track,
+            true,
+        )
+    }
+
+    /// Independent route for the period and sign of [`estimate_clocks`] ([`SecondOrder`]): on
+    /// the fixed draws 1 ..= 4 of `clocks`' simulated array, with the true beats and phases,
+    /// the direct cost at both signs and scales `t` of 0.3, 1 and 2.5 must equal the quadratic
+    /// `‖r_i − t v_i‖²` (the two differ by their projectors' rounding, each from its own
+    /// `H`: relative 1e-10 leaves a factor 1e4 over the rounding of sums of 800 projections
+    /// of 24 entries; measured 1.3e-14), and the chosen period must be the vertex of the
+    /// parabola through the direct cost at `0.9 T`, `T`, `1.1 T` to 1e-9 relative (rounding
+    /// of that three-point vertex, `ε·cost/(cost″·(0.1T)²)` relative, at most 1e-12 here;
+    /// measured 4.7e-15). Nominal periods 0.6 to 1.6 ms must give the same period to 1e-12
+    /// relative (measured 4.4e-15). The golden section of before failed both: its ends lie on
+    /// a lattice fixed by its comparisons, off the vertex by up to 8.1e-7 relative and moving
+    /// with the nominal period by as much. (On these draws the minimum lies at 0.83–0.89 ms
+    /// against the simulation's 1 ms, with the true clocks: a bias of the route, whose `Ω`
+    /// and `Ω̇` are held at the no-timing solution; not investigated further, as the period
+    /// is held at its nominal value by default.)
+    #[test]
+    fn the_period_is_the_minimum_of_the_direct_cost() {
+        let (mut worst_quad, mut worst_vertex, mut worst_nominal): (f64, f64, f64) =
+            (0.0, 0.0, 0.0);
+        for seed in 1..=4 {
+            let c = crate::clocks::tests::clocked_record(seed, 1500);
+            let (pick, beats, track) = true_scoring(&c, &c.ang_accel, &c.omega);
+            let so = |nominal: f64| {
+                SecondOrder::new(
+                    &c.model,
+                    &c.p,
+                    &c.omega,
+                    &c.ang_accel,
+                    &pick,
+                    &beats,
+                    &track,
+                    &c.index,
+                    nominal,
+                )
+                .unwrap()
+            };
+            let s1 = so(1e-3);
+            for sign in [1.0, -1.0] {
+                for scale in [0.3, 1.0, 2.5] {
+                    let direct = direct_cost(&c, &pick, &beats, &track, sign, scale * 1e-3);
+                    let quad = s1.mean(sign * scale);
+                    worst_quad = worst_quad.max((quad - direct).abs() / direct);
+                }
+            }
+            let choice = s1.choose(1e-3, true);
+            let (sign, t) = (choice.sign, choice.period);
+            let f = |x: f64| direct_cost(&c, &pick, &beats, &track, sign, x);
+            let h = 0.1 * t;
+            let (fm, f0, fp) = (f(t - h), f(t), f(t + h));
+            let vertex = t - 0.5 * h * (fp - fm) / (fp - 2.0 * f0 + fm);
+            worst_vertex = worst_vertex.max((vertex - t).abs() / t);
+            for nominal in [0.6e-3, 0.8e-3, 1.25e-3, 1.6e-3] {
+                let other = so(nominal).choose(nominal, true);
+                assert_eq!(
+                    other.sign, sign,
+                    "seed {seed}: the sign changed at {nominal:e}"
+                );
+                worst_nominal = worst_nominal.max((other.period - t).abs() / t);
+            }
+        }
+        eprintln!(
+            "quadratic vs direct {worst_quad:e}, period vs vertex {worst_vertex:e}, over the \
+             nominal periods {worst_nominal:e}"
+        );
+        assert!(
+            worst_quad < 1e-10 && worst_vertex < 1e-9 && worst_nominal < 1e-12,
+            "quadratic vs direct {worst_quad:e}, period vs vertex {worst_vertex:e}, over the \
+             nominal periods {worst_nominal:e}"
+        );
+    }
+
+    /// The property test of the period's continuity: on the fixed draws 1 ..= 4 of `clocks`'
+    /// simulated array with the true beats and phases, nominal periods 0.6 to 1.6 ms, every
+    /// input perturbed three times by up to 1e-12 relative and by the same draws scaled to
+    /// 1e-14, the largest relative move of the chosen period must shrink with the
+    /// perturbation (to first order by the ratio of the sizes, 1e-2; measured 1.8e-11 and
+    /// 1.9e-13; bound 0.1 as in `window_patterns_move_in_proportion_to_the_perturbation`) and
+    /// stay below 1e-11 at 1e-14 (measured 1.9e-13: the period amplifies the input's change
+    /// about twenty times). The sign must not change. Measured on the golden section of
+    /// before, on the same 120 perturbed runs: no move at all (its end is a step function
+    /// of the data, with steps of about 1e-6 of the period that a rounding-sized change
+    /// crosses with a probability of about 1e-6), so the golden section did not jump on
+    /// rounding either; it stood off the minimum instead (previous test).
+    #[test]
+    fn the_period_moves_in_proportion_to_the_perturbation() {
+        let (mut large, mut small): (f64, f64) = (0.0, 0.0);
+        for seed in 1..=4 {
+            let c = crate::clocks::tests::clocked_record(seed, 1500);
+            let (pick, beats, track) = true_scoring(&c, &c.ang_accel, &c.omega);
+            for nominal in [0.6e-3, 0.8e-3, 1e-3, 1.25e-3, 1.6e-3] {
+                let choose = |p: &[Vec<f64>], o: &[Vec3], a: &[Vec3]| {
+                    SecondOrder::new(&c.model, p, o, a, &pick, &beats, &track, &c.index, nominal)
+                        .unwrap()
+                        .choose(nominal, true)
+                };
+                let base = choose(&c.p, &c.omega, &c.ang_accel);
+                for draw in 0..3u64 {
+                    for (size, worst) in [(1e-12, &mut large), (1e-14, &mut small)] {
+                        let (p2, o2, a2) = c.perturbed_by(seed * 100 + draw, size);
+                        let m = choose(&p2, &o2, &a2);
+                        assert_eq!(m.sign, base.sign, "seed {seed}: the sign flipped");
+                        *worst = worst.max((m.period - base.period).abs() / base.period);
+                    }
+                }
+            }
+        }
+        eprintln!("moves {large:e} at 1e-12, {small:e} at 1e-14");
+        assert!(large > 0.0, "the perturbation did not reach the period");
+        assert!(
+            small <= 0.1 * large && small < 1e-11,
+            "moves {large:e} at 1e-12, {small:e} at 1e-14"
+        );
     }
 }
