@@ -360,29 +360,46 @@ pub fn truth_in_gauge(truth: &SimArray, a: &ArrayLayout) -> (Vec<Vec3>, Mat3, Ve
 
 /// `eᵀ C⁺ e` and the rank of `C` (gauge-singular), in correlation form: the parameters'
 /// scales differ by 10⁴, so the pseudo-inverse's relative tolerance is applied to the
-/// correlation matrix (an absolute tolerance on the covariance had zeroed a draw's χ²).
+/// correlation matrix `K = DCD` (an absolute tolerance on the covariance had zeroed a draw's
+/// χ²): with `K = VΛVᵀ` (faer's self-adjoint eigendecomposition), `χ² = Σ (v_iᵀw)²/λ_i`
+/// over `λ_i > 10⁻⁹ λ_max`, `w = De`. (nalgebra's SVD and `pseudo_inverse` did this before;
+/// audited over the Monte Carlo's covariances — 100 draws of the dynamic fit with clocks and
+/// 100 without, 5 matrices each, 52×52 down to 1×1, and 43 of the self-calibration's 24×24 —
+/// the SVD recomposed 8 of the 1 043 correlation matrices only to 1e-10 … 2.5e-5 of their
+/// largest entry, putting χ² off by up to 8.1e-8 relative; the eigendecomposition's residual
+/// `‖KV − VΛ‖_max` stayed below 3.4e-13 on all of them, and the two routes chose the same
+/// rank on every matrix, the kept eigenvalues at least 8.2e-6 of the largest, the dropped
+/// at most 3.6e-15. Harmless for the χ²/ν bounds of `cargo xtask mc-array`, but no reason
+/// to keep an inaccurate route: test `chi2_is_the_quadratic_form_on_the_range`.)
 pub fn chi2_of(err: &[f64], cov: &nalgebra::DMatrix<f64>) -> (f64, usize) {
-    use nalgebra::{DMatrix, DVector};
     let k = err.len();
+    if k == 0 || cov.nrows() != k || cov.ncols() != k {
+        return (f64::NAN, 0);
+    }
     let d: Vec<f64> = (0..k)
         .map(|i| {
             let v = cov[(i, i)];
             if v > 0.0 { 1.0 / v.sqrt() } else { 0.0 }
         })
         .collect();
-    let corr = DMatrix::from_fn(k, k, |i, j| cov[(i, j)] * d[i] * d[j]);
-    let svd = corr.clone().svd(false, false);
-    let max = svd.singular_values.max();
-    let rank = svd
-        .singular_values
-        .iter()
-        .filter(|&&s| s > 1e-9 * max)
-        .count();
-    let Ok(pinv) = corr.pseudo_inverse(1e-9 * max) else {
-        return (f64::NAN, rank);
+    // The lower triangle, symmetrised (the covariances are symmetric up to rounding).
+    let corr =
+        faer::Mat::<f64>::from_fn(k, k, |i, j| 0.5 * (cov[(i, j)] + cov[(j, i)]) * d[i] * d[j]);
+    let Ok(eig) = corr.self_adjoint_eigen(faer::Side::Lower) else {
+        return (f64::NAN, 0);
     };
-    let w = DVector::from_fn(k, |i, _| err[i] * d[i]);
-    ((w.transpose() * pinv * &w)[0], rank)
+    let (v, lam) = (eig.U(), eig.S().column_vector());
+    let max = (0..k).map(|i| lam[i].abs()).fold(0.0, f64::max);
+    let w: Vec<f64> = (0..k).map(|i| err[i] * d[i]).collect();
+    let (mut chi2, mut rank) = (0.0, 0);
+    for i in 0..k {
+        if lam[i] > 1e-9 * max {
+            rank += 1;
+            let c: f64 = (0..k).map(|r| v[(r, i)] * w[r]).sum();
+            chi2 += c * c / lam[i];
+        }
+    }
+    (chi2, rank)
 }
 
 /// One draw of the dynamic fit's Monte Carlo ([`dynamic_problem`], default options with the
@@ -802,4 +819,81 @@ pub fn selfcal_problem(
         SelfCalMotion::WhiteJerk(_) => rec.truth.clone(),
     };
     Ok((truth, a, rec.t, p, start))
+}
+
+#[cfg(test)]
+mod chi2_tests {
+    use super::chi2_of;
+    use nalgebra::{DMatrix, DVector};
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Independent route without any decomposition: for `e = Cy` in the range of `C`,
+    /// `eᵀC⁺e = yᵀCy = eᵀy`, and a null vector of the correlation matrix added leaves it. The covariances
+    /// are built like the dynamic fit's (8 units: positions and unit rotations on the
+    /// zero-sum gauge, 3 + 1 reference parameters; 46 of 52 identified), `C = S M R Mᵀ S` with
+    /// `R` a random SPD matrix of condition about 10⁴ on the 46 reduced coordinates and the
+    /// scales `S` 1e-4 m, 1e-3 rad, 1e-4 s as the fits' 1-σ. Relative 1e-10: the rounding of
+    /// the eigendecomposition, `ε·cond(K)` with `K` the correlation matrix, leaves a factor of
+    /// about 10² (measured 1.4e-15 on these draws; rank 46 on every draw).
+    #[test]
+    fn chi2_is_the_quadratic_form_on_the_range() {
+        let units = 8;
+        let zb = crate::lsq::centred_basis(units);
+        let (full, reduced) = (6 * units + 4, 6 * (units - 1) + 4);
+        let mut map = DMatrix::zeros(full, reduced);
+        let t0 = 3 * units + 4;
+        for u in 0..units {
+            for k in 0..units - 1 {
+                for a in 0..3 {
+                    map[(3 * u + a, 3 * k + a)] = zb[(u, k)];
+                    map[(t0 + 3 * u + a, 3 * (units - 1) + 4 + 3 * k + a)] = zb[(u, k)];
+                }
+            }
+        }
+        for i in 0..4 {
+            map[(3 * units + i, 3 * (units - 1) + i)] = 1.0;
+        }
+        let scale: Vec<f64> = (0..full)
+            .map(|i| match i {
+                i if i < 3 * units => 1e-4,
+                i if i < 3 * units + 3 => 1e-3,
+                i if i == 3 * units + 3 => 1e-4,
+                _ => 1e-3,
+            })
+            .collect();
+        let mut worst: f64 = 0.0;
+        for seed in 1..=20 {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let a = DMatrix::from_fn(reduced, reduced, |_, _| rng.random_range(-1.0..1.0));
+            let r = &a * a.transpose() + DMatrix::identity(reduced, reduced) * 1e-2;
+            let c0 = &map * r * map.transpose();
+            let cov = DMatrix::from_fn(full, full, |i, j| c0[(i, j)] * scale[i] * scale[j]);
+            let y = DVector::from_fn(full, |i, _| rng.random_range(-1.0..1.0) / scale[i]);
+            let e = &cov * &y;
+            let exact = e.dot(&y);
+            let (chi2, rank) = chi2_of(e.as_slice(), &cov);
+            assert_eq!(rank, reduced, "seed {seed}");
+            worst = worst.max((chi2 - exact).abs() / exact);
+            // A null vector of the correlation matrix `K = DCD` added to `w = De`: `D⁻¹u` with
+            // `u` a null vector of `C` (a common shift of the positions' x), i.e. `diag(C)·u`
+            // added to `e`. (In correlation form the pseudo-inverse ignores `K`'s null space,
+            // `D⁻¹ null(C)`: on the range of `C`, where the Monte Carlo's errors lie, both in
+            // the fits' gauges, the χ² is `eᵀC⁺e`.)
+            let mut shifted = e.clone();
+            for u in 0..units {
+                shifted[3 * u] += 1e-3 * cov[(3 * u, 3 * u)];
+            }
+            let (chi2s, _) = chi2_of(shifted.as_slice(), &cov);
+            worst = worst.max((chi2s - exact).abs() / exact);
+        }
+        eprintln!("worst relative error {worst:e}");
+        assert!(worst < 1e-10, "{worst:e}");
+    }
+
+    #[test]
+    fn chi2_of_a_mismatched_or_empty_input_is_nan() {
+        assert!(chi2_of(&[], &DMatrix::zeros(0, 0)).0.is_nan());
+        assert!(chi2_of(&[1.0, 2.0], &DMatrix::identity(3, 3)).0.is_nan());
+    }
 }
