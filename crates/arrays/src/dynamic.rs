@@ -80,7 +80,7 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::ArrayError;
 use crate::layout::ArrayLayout;
-use crate::lsq::LeastSquares;
+use crate::lsq::{LeastSquares, centred_basis};
 use crate::timing::ArrayModel;
 
 /// Options of [`fit_dynamic`].
@@ -271,16 +271,16 @@ impl<'a> Problem<'a> {
         }
         // x = H⁺d, e = d − HH⁺d and, for the Jacobian, H⁺ᵀ: by Householder QR where H has full
         // column rank (H = QR, H⁺ = R⁻¹Qᵀ, H⁺ᵀ = QR⁻ᵀ), else by the SVD with the singular
-        // values below 1e-9 of the largest dropped. (nalgebra's SVD alone recomposed some
-        // samples' H only to 3.7e-6 and put their x 3.2e-4 off: module `lsq`.)
-        let range = match LeastSquares::new(&h, 1e-9).qr() {
-            Some((q, r)) => Range::Qr(q.clone(), r.clone()),
-            None => Range::svd(&h)?,
-        };
+        // values below 1e-9 of the largest dropped (module `lsq`; nalgebra's SVD alone
+        // recomposed some samples' H only to 3.7e-6 and put their x 3.2e-4 off).
+        let range = LeastSquares::new(&h, 1e-9);
+        if range.rank() < 6 {
+            return None;
+        }
         let uk = range.basis();
         let r = uk.ncols();
         let utd = uk.transpose() * &d;
-        let x = range.coefficients(&utd)?;
+        let x = range.coefficients(&utd);
         let e = &d - uk * &utd;
         let ang_accel = Vec3::new(x[3], x[4], x[5]);
         let jac = jacobian.then(|| {
@@ -362,72 +362,6 @@ impl<'a> Problem<'a> {
             jac,
         })
     }
-}
-
-/// The column space of a sample's `H` and its pseudo-inverse (see [`Problem::eval`]).
-enum Range {
-    /// `H = QR` (thin), full column rank.
-    Qr(DMatrix<f64>, DMatrix<f64>),
-    /// `U_k`, `V_k`, `1/σ_i` of the kept singular values.
-    Svd(DMatrix<f64>, DMatrix<f64>, Vec<f64>),
-}
-
-impl Range {
-    fn svd(h: &DMatrix<f64>) -> Option<Self> {
-        let (nj, k) = h.shape();
-        let svd = h.clone().svd(true, true);
-        let (u, vt) = (svd.u?, svd.v_t?);
-        let sv = svd.singular_values;
-        let max = sv.max();
-        let keep: Vec<usize> = (0..sv.len()).filter(|&i| sv[i] > 1e-9 * max).collect();
-        if keep.len() < 6 {
-            return None;
-        }
-        let r = keep.len();
-        Some(Range::Svd(
-            DMatrix::from_fn(nj, r, |i, c| u[(i, keep[c])]),
-            DMatrix::from_fn(k, r, |i, c| vt[(keep[c], i)]),
-            keep.iter().map(|&i| 1.0 / sv[i]).collect(),
-        ))
-    }
-
-    /// An orthonormal basis of the column space (`Q` or `U_k`).
-    fn basis(&self) -> &DMatrix<f64> {
-        match self {
-            Range::Qr(q, _) | Range::Svd(q, _, _) => q,
-        }
-    }
-
-    /// `x = H⁺d` from the basis' coordinates `Bᵀd`: `R⁻¹Qᵀd` or `V_k Σ⁻¹ U_kᵀd`.
-    fn coefficients(&self, btd: &DVector<f64>) -> Option<DVector<f64>> {
-        match self {
-            Range::Qr(_, r) => r.solve_upper_triangular(btd),
-            Range::Svd(_, v, inv) => Some(v * DVector::from_fn(inv.len(), |i, _| btd[i] * inv[i])),
-        }
-    }
-
-    /// `M` with `H⁺ᵀ E = B M` for `E` (`k` rows): `R⁻ᵀE` or `Σ⁻¹ V_kᵀ E`.
-    fn pinv_t(&self, e: &DMatrix<f64>) -> DMatrix<f64> {
-        match self {
-            Range::Qr(_, r) => r
-                .tr_solve_upper_triangular(e)
-                .unwrap_or_else(|| DMatrix::zeros(e.nrows(), e.ncols())),
-            Range::Svd(_, v, inv) => {
-                let vte = v.transpose() * e;
-                DMatrix::from_fn(inv.len(), e.ncols(), |i, c| vte[(i, c)] * inv[i])
-            }
-        }
-    }
-}
-
-/// An orthonormal basis (`U × (U−1)`) of the vectors of `R^U` with zero sum.
-fn zero_sum_basis(u: usize) -> DMatrix<f64> {
-    let c = DMatrix::from_fn(u, u, |i, j| f64::from(u8::from(i == j)) - 1.0 / u as f64);
-    let svd = c.svd(true, false);
-    let uu = svd.u.expect("requested");
-    let mut idx: Vec<usize> = (0..u).collect();
-    idx.sort_by(|&a, &b| svd.singular_values[b].total_cmp(&svd.singular_values[a]));
-    DMatrix::from_fn(u, u - 1, |i, k| uu[(i, idx[k])])
 }
 
 fn huber(x: f64, k: f64) -> (f64, f64) {
@@ -604,7 +538,7 @@ pub fn fit_dynamic(
     let prob = Problem::new(&model, a, p, reference, offsets);
     // Map from the reduced parameters to [Δr (3U), φ, τ, θ_u (3U)]: positions and unit
     // rotations each on the zero-sum basis (the gauges).
-    let zb = zero_sum_basis(units);
+    let zb = centred_basis(units);
     let full = full_len(units);
     let t0 = 3 * units + 4;
     let mut map = DMatrix::zeros(full, np);

@@ -17,7 +17,7 @@
 //! | `clocks`: `H`'s basis and solve (24×6) | 36 000 | 0 | 9e-15 |
 //! | `statics`: the polar factor (3×3), the null space (≤ 78×78) | 804, 402 | 0 | 1.8e-15, 3.1e-16 |
 //! | `selfcal`: the projected shifts' basis (24×21) | 32 | 0 | 1.3e-15 |
-//! | `dynamic`: the zero-sum basis (8×8) | 16 | 0 | 1.3e-15 |
+//! | `dynamic`: the zero-sum basis (8×8) | 16 | 0 | 1.3e-15 (now [`centred_basis`], below) |
 //!
 //! The inaccurate uses are replaced by [`LeastSquares`] (Householder QR; the SVD's
 //! minimum-norm solution only where the triangular factor shows a rank deficiency, which the
@@ -25,6 +25,14 @@
 //! uses are this module's test cases (`tests/data/svd_cases.txt`): there the SVD's solutions
 //! leave `‖Aᵀr‖/(‖A‖(‖A‖‖x‖ + ‖r‖))` (Frobenius norms) at 1.6e-7 (clocks), 1.2e-8
 //! (dynamic) and 1.7e-13 (timing), QR's at 1e-16 or below.
+//!
+//! The dynamic fit's per-sample elimination uses the same factorisation (its column basis,
+//! the solution from the basis' coordinates and `H⁺ᵀ`, [`LeastSquares`]), and the gauges of
+//! the dynamic fit and of the self-calibration use [`centred_basis`], a closed-form
+//! orthonormal basis of the zero-sum vectors, where each had computed one of its own by an
+//! SVD or a symmetric eigendecomposition of the centring matrix (a different basis of the
+//! same subspace: the fits' results move by their rounding, and their iterations, whose
+//! damping is not invariant under a change of basis, by a little more).
 
 use nalgebra::{DMatrix, DVector};
 
@@ -51,15 +59,21 @@ pub(crate) fn centred_basis(u: usize) -> DMatrix<f64> {
 /// largest entry (`M` numerically rank deficient), the solution is the SVD's minimum-norm one
 /// with the singular values below `rcond` of the largest dropped (not reached on the crate's
 /// tests).
+///
+/// Besides the solution, the factorisation gives an orthonormal basis `B` of `M`'s column
+/// space ([`LeastSquares::basis`]: `Q`, or `U_k` of the kept singular values), the solution
+/// from the coordinates `Bᵀb` ([`LeastSquares::coefficients`]) and `M⁺ᵀ` applied to a matrix
+/// in the basis' coordinates ([`LeastSquares::pinv_t`]), which the dynamic fit's
+/// elimination of the per-sample nuisances and its Jacobian use.
 pub(crate) struct LeastSquares {
     factor: Factor,
-    cols: usize,
 }
 
-/// `Q` (thin) and `R`, or the SVD with its cut-off where `M` is rank deficient.
+/// `Q` (thin) and `R`, or, where `M` is rank deficient, `U_k`, `V_k` and `1/σ_i` of the
+/// singular values kept.
 enum Factor {
     Qr(DMatrix<f64>, DMatrix<f64>),
-    Svd(Box<nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>>, f64),
+    Svd(DMatrix<f64>, DMatrix<f64>, Vec<f64>),
 }
 
 impl LeastSquares {
@@ -72,14 +86,26 @@ impl LeastSquares {
         let factor = if m.nrows() >= cols && diag.iter().all(|&d| d > rcond * max) && max > 0.0 {
             Factor::Qr(qr.q(), r)
         } else {
+            let rows = m.nrows();
             let svd = m.clone().svd(true, true);
-            let eps = rcond * svd.singular_values.max();
-            Factor::Svd(Box::new(svd), eps)
+            let sv = &svd.singular_values;
+            let eps = rcond * sv.max();
+            let keep: Vec<usize> = (0..sv.len()).filter(|&i| sv[i] > eps).collect();
+            let (u, vt) = (
+                svd.u.as_ref().expect("requested"),
+                svd.v_t.as_ref().expect("requested"),
+            );
+            Factor::Svd(
+                DMatrix::from_fn(rows, keep.len(), |i, c| u[(i, keep[c])]),
+                DMatrix::from_fn(cols, keep.len(), |i, c| vt[(keep[c], i)]),
+                keep.iter().map(|&i| 1.0 / sv[i]).collect(),
+            )
         };
-        Self { factor, cols }
+        Self { factor }
     }
 
     /// The thin `Q` and `R` (`M = QR`) where `M` has full column rank (else `None`: the SVD).
+    #[cfg(test)]
     pub(crate) fn qr(&self) -> Option<(&DMatrix<f64>, &DMatrix<f64>)> {
         match &self.factor {
             Factor::Qr(q, r) => Some((q, r)),
@@ -87,17 +113,46 @@ impl LeastSquares {
         }
     }
 
-    /// The least-squares solution for `b` (zeros if the triangular solve fails, which the
-    /// rank test excludes).
-    pub(crate) fn solve(&self, b: &DVector<f64>) -> DVector<f64> {
+    /// The numerical rank: the columns of `M`, or the singular values kept.
+    pub(crate) fn rank(&self) -> usize {
+        self.basis().ncols()
+    }
+
+    /// An orthonormal basis `B` of the column space (`Q`, or `U_k`).
+    pub(crate) fn basis(&self) -> &DMatrix<f64> {
         match &self.factor {
-            Factor::Qr(q, r) => r
-                .solve_upper_triangular(&(q.transpose() * b))
-                .unwrap_or_else(|| DVector::zeros(self.cols)),
-            Factor::Svd(svd, eps) => svd
-                .solve(b, *eps)
-                .unwrap_or_else(|_| DVector::zeros(self.cols)),
+            Factor::Qr(q, _) | Factor::Svd(q, _, _) => q,
         }
+    }
+
+    /// `x = M⁺b` from the basis' coordinates `Bᵀb`: `R⁻¹Qᵀb` or `V_k Σ⁻¹ U_kᵀb` (zeros if the
+    /// triangular solve fails, which the rank test excludes).
+    pub(crate) fn coefficients(&self, btb: &DVector<f64>) -> DVector<f64> {
+        match &self.factor {
+            Factor::Qr(_, r) => r
+                .solve_upper_triangular(btb)
+                .unwrap_or_else(|| DVector::zeros(r.ncols())),
+            Factor::Svd(_, v, inv) => v * DVector::from_fn(inv.len(), |i, _| btb[i] * inv[i]),
+        }
+    }
+
+    /// `C` with `M⁺ᵀ E = B C` for `E` (one row per column of `M`): `R⁻ᵀE` or `Σ⁻¹ V_kᵀ E`
+    /// (zeros if the triangular solve fails, which the rank test excludes).
+    pub(crate) fn pinv_t(&self, e: &DMatrix<f64>) -> DMatrix<f64> {
+        match &self.factor {
+            Factor::Qr(_, r) => r
+                .tr_solve_upper_triangular(e)
+                .unwrap_or_else(|| DMatrix::zeros(e.nrows(), e.ncols())),
+            Factor::Svd(_, v, inv) => {
+                let vte = v.transpose() * e;
+                DMatrix::from_fn(inv.len(), e.ncols(), |i, c| vte[(i, c)] * inv[i])
+            }
+        }
+    }
+
+    /// The least-squares solution for `b` (minimum-norm where `M` is rank deficient).
+    pub(crate) fn solve(&self, b: &DVector<f64>) -> DVector<f64> {
+        self.coefficients(&(self.basis().transpose() * b))
     }
 }
 

@@ -176,6 +176,7 @@ use nalgebra::{DMatrix, DVector, Matrix6, SymmetricEigen, Vector6};
 
 use crate::ArrayError;
 use crate::layout::ArrayLayout;
+use crate::lsq::centred_basis;
 use crate::timing::ArrayModel;
 
 /// Options of [`self_calibrate`].
@@ -307,7 +308,7 @@ fn unit_vector_map(units: usize, free: bool) -> DMatrix<f64> {
     if free {
         return DMatrix::identity(3 * units, 3 * units);
     }
-    let zb = zero_sum_basis(units);
+    let zb = centred_basis(units);
     let mut map = DMatrix::zeros(3 * units, 3 * (units - 1));
     for u in 0..units {
         for k in 0..units - 1 {
@@ -480,15 +481,6 @@ impl Geometry {
             volume,
         })
     }
-}
-
-/// An orthonormal basis (`U × (U−1)`) of the vectors of `R^U` with zero sum.
-fn zero_sum_basis(u: usize) -> DMatrix<f64> {
-    let c = DMatrix::from_fn(u, u, |i, j| f64::from(u8::from(i == j)) - 1.0 / u as f64);
-    let eig = SymmetricEigen::new(c);
-    let mut idx: Vec<usize> = (0..u).collect();
-    idx.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-    DMatrix::from_fn(u, u - 1, |i, k| eig.eigenvectors[(i, idx[k])])
 }
 
 /// One filter's state.
