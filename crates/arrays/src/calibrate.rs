@@ -186,6 +186,16 @@ pub fn calibrate_array(
         statics.rms_fitted,
         statics.rms_nominal
     ));
+    if statics.unidentified > 0 {
+        notes.push(format!(
+            "static fit: the {} poses leave {} combination(s) of all the gains and biases \
+             undetermined (9 orientations on no common quadric are needed: module statics), \
+             so the gains and biases are one of a family that fits equally well and their \
+             1-σ are reported infinite; hold the array still in more orientations",
+            iv.len(),
+            statics.unidentified
+        ));
+    }
     let mut layout = apply_static(a, &statics)?;
     let mut params = Vec::new();
     for (j, s) in a.layout.sensors().iter().enumerate() {

@@ -22,6 +22,19 @@
 //! **Uncertainty.** The Gauss–Newton covariance `s²·Z(ZᵀJᵀJZ)⁻¹Zᵀ`, with `Z` a basis of the
 //! directions that keep the gauge condition (3 linear constraints) and `s²` the residual
 //! variance of the pose means (`RSS/(m − p + 3)`), so the 1-σ includes what the model misses.
+//!
+//! **Identifiability.** Beyond the gauge, one transformation is common to the whole array:
+//! `g_j ↦ (I + S)g_j`, `b_j ↦ b_j − g_j·w`, `f_k ↦ f_k + w − S f_k` with `S` symmetric leaves
+//! every reading unchanged to first order, and it keeps `|f_k| = g` when `f_kᵀ S f_k = f_kᵀ w`
+//! for every pose. That is one linear condition per pose on the 9 numbers `(S, w)` (the
+//! quadric through the poses of a triad's classical ellipsoid fit): the poses determine every
+//! gain and bias only if the `k×9` matrix of rows `[f_x², f_y², f_z², 2f_xf_y, 2f_xf_z,
+//! 2f_yf_z, −g f_x, −g f_y, −g f_z]/g²` has rank 9 — at least 9 poses, on no common quadric of
+//! that form. With fewer (4 to 8 spanning poses are accepted) `9 − rank` combinations of all
+//! the gains and biases are free: the fit returns one member of a family that fits the data
+//! equally well, [`StaticFit::unidentified`] counts them, and every gain and bias 1-σ is
+//! reported infinite (each moves along them; the singular `ZᵀJᵀJZ` had given 1-σ anywhere
+//! from 0 to 10⁴ on the 8 poses of the repository's excerpt).
 
 use kinematics::{Mat3, Vec3};
 use nalgebra::DMatrix;
@@ -142,6 +155,43 @@ pub struct StaticFit {
     pub rms_fitted: f64,
     /// Alternating iterations used.
     pub iterations: usize,
+    /// Combinations of the gains and biases the poses do not determine (module doc,
+    /// "Identifiability"; 0 with at least 9 well-spread poses). Where non-zero, every gain and
+    /// bias 1-σ is infinite.
+    pub unidentified: usize,
+}
+
+/// The number of the common transformations `(S, w)` of the module doc ("Identifiability")
+/// the poses `f_k` (`|f_k| = g`) leave free: `9 −` the rank of the `k×9` matrix of the
+/// conditions, counted with singular values above `1e-3` of the largest (the threshold of the
+/// span test of [`static_fit`]).
+pub fn unidentified_combinations(poses: &[Vec3], g: f64) -> usize {
+    let k = poses.len();
+    if k == 0 {
+        return 9;
+    }
+    let m = DMatrix::from_fn(k, 9, |i, c| {
+        let f = poses[i] / g;
+        match c {
+            0 => f.x * f.x,
+            1 => f.y * f.y,
+            2 => f.z * f.z,
+            3 => 2.0 * f.x * f.y,
+            4 => 2.0 * f.x * f.z,
+            5 => 2.0 * f.y * f.z,
+            _ => -f[c - 6],
+        }
+    });
+    // The singular values as the square roots of the eigenvalues of the 9×9 Gram matrix
+    // (squaring halves the digits, which a decision at 1e-3 does not need).
+    let eig = (m.transpose() * &m).symmetric_eigen();
+    let max = eig.eigenvalues.max().max(0.0);
+    let rank = eig
+        .eigenvalues
+        .iter()
+        .filter(|&&l| l > 0.0 && l.sqrt() > 1e-3 * max.sqrt())
+        .count();
+    9 - rank.min(9)
 }
 
 fn solve_on_sphere(a: &nalgebra::Matrix3<f64>, b: &Vec3, radius: f64) -> Vec3 {
@@ -183,7 +233,10 @@ fn solve_on_sphere(a: &nalgebra::Matrix3<f64>, b: &Vec3, radius: f64) -> Vec3 {
 /// given the nominal directions `nominal[j]` and the gravity `g` (m/s²).
 ///
 /// Needs at least 4 poses whose specific forces span space (fewer cannot separate a gain row
-/// from the bias); a set that does not is refused with the reason.
+/// from the bias); a set that does not is refused with the reason. Every gain and bias is
+/// determined only from 9 well-spread poses on (module doc, "Identifiability"); with 4 to 8
+/// the fit is one of a family that fits equally, flagged by [`StaticFit::unidentified`] and
+/// infinite 1-σ.
 pub fn static_fit(nominal: &[Vec3], means: &[Vec<f64>], g: f64) -> Result<StaticFit, ArrayError> {
     let (n, k) = (nominal.len(), means.len());
     if k < 4 {
@@ -345,7 +398,14 @@ pub fn static_fit(nominal: &[Vec3], means: &[Vec<f64>], g: f64) -> Result<Static
             ));
         }
     };
-    let sd = |i: usize| cov[(i, i)].max(0.0).sqrt();
+    let unidentified = unidentified_combinations(&poses, g);
+    let sd = |i: usize| {
+        if unidentified > 0 {
+            f64::INFINITY
+        } else {
+            cov[(i, i)].max(0.0).sqrt()
+        }
+    };
     Ok(StaticFit {
         gain_sigma: (0..n)
             .map(|j| Vec3::new(sd(4 * j), sd(4 * j + 1), sd(4 * j + 2)))
@@ -357,6 +417,7 @@ pub fn static_fit(nominal: &[Vec3], means: &[Vec<f64>], g: f64) -> Result<Static
         rms_nominal,
         rms_fitted,
         iterations,
+        unidentified,
     })
 }
 
@@ -496,6 +557,100 @@ mod tests {
         let (zg, zb) = (z2_gain / count_g as f64, z2_bias / count_b as f64);
         assert!((0.8..1.25).contains(&zg), "mean z² of the gains {zg}");
         assert!((0.8..1.25).contains(&zb), "mean z² of the biases {zb}");
+    }
+
+    /// Exact readings of 12 axes in `poses` random poses (seed 9).
+    fn exact_problem(poses: usize) -> (Vec<Vec3>, Vec<Vec<f64>>, f64) {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let nominal: Vec<Vec3> = (0..12).map(|j| Vec3::ith(j % 3, 1.0)).collect();
+        let gain: Vec<Vec3> = nominal
+            .iter()
+            .map(|s| s * rng.random_range(0.97..1.03))
+            .collect();
+        let bias: Vec<f64> = (0..12).map(|_| rng.random_range(-0.5..0.5)).collect();
+        let g = 9.81;
+        let means = (0..poses)
+            .map(|_| {
+                let f = random_unit(&mut rng) * g;
+                (0..12).map(|j| gain[j].dot(&f) + bias[j]).collect()
+            })
+            .collect();
+        (nominal, means, g)
+    }
+
+    /// The identifiability of the module doc: 8 poses leave one combination free (flagged,
+    /// every 1-σ infinite), 9 and 12 none (finite 1-σ). Independent route for the free
+    /// combination: the null vector `(S, w)` of the 8×9 conditions, applied to the fitted
+    /// solution by `ε = 1e-3` (`g ↦ (I + εS)g`, `b ↦ b − εg·w`, `f ↦ f + ε(w − Sf)` put back
+    /// on the sphere), must leave the RMS residual of the exact data at the second order in
+    /// `ε`, below a hundredth of what the change of the same size along the most determined
+    /// combination does at the first order (measured: 3.7e-6 against 4.5e-3 m/s²; a free
+    /// combination that were not free would move it at the first order like the other).
+    #[test]
+    fn too_few_poses_leave_a_common_combination_free_and_say_so() {
+        for (k, free) in [(8, 1), (9, 0), (12, 0)] {
+            let (nominal, means, g) = exact_problem(k);
+            let fit = static_fit(&nominal, &means, g).unwrap();
+            assert_eq!(fit.unidentified, free, "{k} poses");
+            let finite = fit
+                .gain_sigma
+                .iter()
+                .all(|s| s.iter().all(|v| v.is_finite()))
+                && fit.bias_sigma.iter().all(|v| v.is_finite());
+            assert_eq!(finite, free == 0, "{k} poses: 1-σ {:?}", fit.bias_sigma);
+            if free == 0 {
+                continue;
+            }
+            // Padded with zero rows to 9×9, so that the SVD's V is complete.
+            let m = DMatrix::from_fn(k.max(9), 9, |i, c| {
+                if i >= k {
+                    return 0.0;
+                }
+                let f = fit.poses[i] / g;
+                match c {
+                    0 => f.x * f.x,
+                    1 => f.y * f.y,
+                    2 => f.z * f.z,
+                    3 => 2.0 * f.x * f.y,
+                    4 => 2.0 * f.x * f.z,
+                    5 => 2.0 * f.y * f.z,
+                    _ => -f[c - 6],
+                }
+            });
+            let svd = m.svd(false, true);
+            let vt = svd.v_t.unwrap();
+            let i0 = (0..9)
+                .min_by(|&a, &b| svd.singular_values[a].total_cmp(&svd.singular_values[b]))
+                .unwrap();
+            let i1 = (0..9)
+                .max_by(|&a, &b| svd.singular_values[a].total_cmp(&svd.singular_values[b]))
+                .unwrap();
+            let rms_after = |v: &[f64]| -> f64 {
+                let sm = Mat3::new(v[0], v[3], v[4], v[3], v[1], v[5], v[4], v[5], v[2]);
+                // `w` in units of g (the columns were scaled by 1/g).
+                let w = Vec3::new(v[6], v[7], v[8]) * g;
+                let eps = 1e-3;
+                let gain: Vec<Vec3> = fit.gain.iter().map(|gj| gj + eps * sm * gj).collect();
+                let bias: Vec<f64> = (0..12)
+                    .map(|j| fit.bias[j] - eps * fit.gain[j].dot(&w))
+                    .collect();
+                let mut s2 = 0.0;
+                for (mk, f) in means.iter().zip(&fit.poses) {
+                    let f2 = (f + eps * (w - sm * f)).normalize() * g;
+                    for j in 0..12 {
+                        s2 += (mk[j] - gain[j].dot(&f2) - bias[j]).powi(2);
+                    }
+                }
+                (s2 / (12 * k) as f64).sqrt()
+            };
+            let null: Vec<f64> = (0..9).map(|c| vt[(i0, c)]).collect();
+            let other: Vec<f64> = (0..9).map(|c| vt[(i1, c)]).collect();
+            let (along, across) = (rms_after(&null), rms_after(&other));
+            assert!(
+                along < 1e-2 * across && across > 1e-3,
+                "{k} poses: along the free combination {along:e}, across {across:e}"
+            );
+        }
     }
 
     #[test]
