@@ -241,7 +241,9 @@ pub fn static_fit(nominal: &[Vec3], means: &[Vec<f64>], g: f64) -> Result<Static
     let (n, k) = (nominal.len(), means.len());
     if k < 4 {
         return Err(ArrayError::Degenerate(format!(
-            "{k} still poses: at least 4 orientations are needed for a gain matrix and a bias"
+            "{k} still pose{}: at least 4 orientations are needed for a gain matrix and a bias \
+             (9 to determine every gain and bias)",
+            if k == 1 { "" } else { "s" }
         )));
     }
     if means.iter().any(|m| m.len() != n) {
