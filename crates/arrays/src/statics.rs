@@ -161,6 +161,23 @@ pub struct StaticFit {
     pub unidentified: usize,
 }
 
+/// The row of pose `f` in the conditions on `(S, w)` of the module doc ("Identifiability"):
+/// `[f_x², f_y², f_z², 2f_xf_y, 2f_xf_z, 2f_yf_z, −g f_x, −g f_y, −g f_z]/g²`.
+fn quadric_condition(f: &Vec3, g: f64) -> [f64; 9] {
+    let f = f / g;
+    [
+        f.x * f.x,
+        f.y * f.y,
+        f.z * f.z,
+        2.0 * f.x * f.y,
+        2.0 * f.x * f.z,
+        2.0 * f.y * f.z,
+        -f.x,
+        -f.y,
+        -f.z,
+    ]
+}
+
 /// The number of the common transformations `(S, w)` of the module doc ("Identifiability")
 /// the poses `f_k` (`|f_k| = g`) leave free: `9 −` the rank of the `k×9` matrix of the
 /// conditions, counted with singular values above `1e-3` of the largest (the threshold of the
@@ -170,18 +187,7 @@ pub fn unidentified_combinations(poses: &[Vec3], g: f64) -> usize {
     if k == 0 {
         return 9;
     }
-    let m = DMatrix::from_fn(k, 9, |i, c| {
-        let f = poses[i] / g;
-        match c {
-            0 => f.x * f.x,
-            1 => f.y * f.y,
-            2 => f.z * f.z,
-            3 => 2.0 * f.x * f.y,
-            4 => 2.0 * f.x * f.z,
-            5 => 2.0 * f.y * f.z,
-            _ => -f[c - 6],
-        }
-    });
+    let m = DMatrix::from_fn(k, 9, |i, c| quadric_condition(&poses[i], g)[c]);
     // The singular values as the square roots of the eigenvalues of the 9×9 Gram matrix
     // (squaring halves the digits, which a decision at 1e-3 does not need).
     let eig = (m.transpose() * &m).symmetric_eigen();
@@ -606,17 +612,9 @@ mod tests {
             // Padded with zero rows to 9×9, so that the SVD's V is complete.
             let m = DMatrix::from_fn(k.max(9), 9, |i, c| {
                 if i >= k {
-                    return 0.0;
-                }
-                let f = fit.poses[i] / g;
-                match c {
-                    0 => f.x * f.x,
-                    1 => f.y * f.y,
-                    2 => f.z * f.z,
-                    3 => 2.0 * f.x * f.y,
-                    4 => 2.0 * f.x * f.z,
-                    5 => 2.0 * f.y * f.z,
-                    _ => -f[c - 6],
+                    0.0
+                } else {
+                    quadric_condition(&fit.poses[i], g)[c]
                 }
             });
             let svd = m.svd(false, true);
