@@ -324,8 +324,8 @@ pub fn remove_temporaries() {
 
 impl Drop for Output {
     fn drop(&mut self) {
-        // Committed: renamed into place (the path is gone); otherwise the temporary file's own
-        // drop, after this, deletes it.
+        // Also at the end of `commit`, after the rename (the path is gone then); otherwise the
+        // temporary file's own drop, after this, deletes it.
         if let Some(t) = self.temporary.take() {
             live(|files| files.retain(|f| *f != t));
         }
@@ -427,9 +427,6 @@ impl Output {
                 let tmp = file.into_inner().map_err(|e| err(e.into_error()))?.finish();
                 tmp.as_file().sync_all().map_err(&err)?;
                 tmp.persist(&self.target).map_err(|e| err(e.error))?;
-                if let Some(t) = self.temporary.take() {
-                    live(|files| files.retain(|f| *f != t));
-                }
             }
             Sink::Direct(mut file) => file.flush().map_err(&err)?,
         }
