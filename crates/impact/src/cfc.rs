@@ -316,10 +316,10 @@ pub fn filter_uniform(
     // intermediate is then near overflow or subnormal), so the result is the same as
     // unscaled wherever that does not overflow, and a channel near the largest double (whose
     // padding `2x₀ − x` and overshoot would overflow to NaN) is filtered too.
-    let (scale, unscale) = power_of_two_scale(x);
+    let scale = power_of_two_scale(x);
     let m = padding_samples(opts.padding, dt).min(x.len() - 1);
     let mut y = match scale {
-        Some(s) => pad(
+        Some((s, _)) => pad(
             &x.iter().map(|v| v * s).collect::<Vec<_>>(),
             m,
             opts.padding,
@@ -331,7 +331,7 @@ pub fn filter_uniform(
     c.pass(&mut y);
     y.reverse();
     let mut out = y[m..m + x.len()].to_vec();
-    if scale.is_some() {
+    if let Some((_, unscale)) = scale {
         for v in &mut out {
             *v *= unscale;
         }
@@ -351,14 +351,14 @@ pub fn filter_uniform(
 
 /// `(2^−e, 2^e)` with `2^e` about the largest magnitude of `x`, when that is beyond `2^±512`
 /// (`None` otherwise: nothing to gain, and the unscaled arithmetic is the same bit for bit).
-fn power_of_two_scale(x: &[f64]) -> (Option<f64>, f64) {
+fn power_of_two_scale(x: &[f64]) -> Option<(f64, f64)> {
     let peak = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     if peak == 0.0 || (2f64.powi(-512)..=2f64.powi(512)).contains(&peak) {
-        return (None, 1.0);
+        return None;
     }
     let e = (peak.log2().floor() as i32).clamp(-1000, 1000);
     let power = |k: i32| f64::from_bits(((1023 + k) as u64) << 52);
-    (Some(power(-e)), power(e))
+    Some((power(-e), power(e)))
 }
 
 /// Filters the channel `x` at times `t` (uniformly sampled) with class `cfc`.
