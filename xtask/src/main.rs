@@ -4,6 +4,8 @@
 //!   command), run locally.
 //! - `tidy`: repository rules that code review would otherwise police: every Rust file opens with
 //!   a `//!` doc, and crates depend only downward in the layer order of `docs/ARCHITECTURE.md`.
+//!   The same rules run as this crate's test `the_repository_is_tidy`, part of the README's
+//!   test command.
 //! - `report-calib`: Monte Carlo of calibration uncertainty against the reported 1-σ.
 //! - `report-noise`: reconstruction error under noise against the Cramér–Rao bound.
 //! - `report-mounting`: special arrangements under mounting errors, closed form vs general.
@@ -163,5 +165,18 @@ fn main() -> Result<()> {
         _ => bail!(
             "usage: cargo xtask <ci|tidy|report-calib|report-noise|report-mounting|report-filter|report-mimu|mc-array|bench-e2e|fuzz> [args]"
         ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The tidy rules run with the README's test command, so CI needs no separate build of
+    /// this crate for them (`cargo run -p xtask` resolves the workspace's features without the
+    /// dev-dependencies and would compile faer and everything above it once more).
+    #[test]
+    fn the_repository_is_tidy() {
+        if let Err(e) = super::tidy() {
+            panic!("{e:#}");
+        }
     }
 }

@@ -13,8 +13,13 @@ if ! "$py" -c "import pyisomme" 2>/dev/null; then
     echo "pyisomme_read.sh: pyisomme is not installed for $py (python3 -m venv V && V/bin/pip install pyisomme)" >&2
     exit 2
 fi
-cargo build --quiet -p gyrofree --manifest-path "$root/Cargo.toml"
-bin="$root/target/debug/gyrofree"
+# The CLI: $GYROFREE_CLI when set (CI passes the one its test step built), else a debug build.
+if [ -n "${GYROFREE_CLI:-}" ]; then
+    bin=$GYROFREE_CLI
+else
+    cargo build --quiet -p gyrofree --manifest-path "$root/Cargo.toml"
+    bin="$root/target/debug/gyrofree"
+fi
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 "$bin" demo --impact --out "$tmp/demo" > /dev/null
