@@ -19,8 +19,9 @@ venv="$(mktemp -d)/venv"
 trap 'rm -rf "$(dirname "$venv")"' EXIT
 python3 -m venv "$venv"
 "$venv/bin/pip" install -q --disable-pip-version-check maturin pytest numpy
-# maturin is in the venv already: no second copy in an isolated build environment.
-"$venv/bin/pip" install -q --disable-pip-version-check --no-build-isolation "$here"
+# maturin is in the venv already: no second copy in an isolated build environment (its Python
+# hook runs the `maturin` program found on PATH).
+PATH="$venv/bin:$PATH" "$venv/bin/pip" install -q --disable-pip-version-check --no-build-isolation "$here"
 export GYROFREE_CLI
 status=0
 (cd "$here" && "$venv/bin/python" -m pytest -q tests) || status=$?
