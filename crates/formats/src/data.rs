@@ -10,7 +10,7 @@ use kinematics::Layout;
 
 use crate::FormatError;
 use crate::layout::check_label;
-use crate::table::{Table, WRITE_BLOCK, flush_rows, open, write_row};
+use crate::table::{Table, WRITE_BLOCK, flush_rows, near_name_advice, open, write_row};
 
 /// How the columns of a data file must match the layout.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -26,6 +26,11 @@ pub struct DataReader<R: Read> {
     /// File column of each layout sensor, in layout order.
     map: Vec<usize>,
     last_t: Option<f64>,
+    /// The first sample's time, then the interval to the second (for [`first_interval`]).
+    ///
+    /// [`first_interval`]: Self::first_interval
+    first_t: Option<f64>,
+    first_interval: Option<f64>,
     rows: usize,
     /// `t`'s column then `map`, and the values read from them.
     cols: Vec<usize>,
@@ -55,10 +60,21 @@ impl<R: Read> DataReader<R> {
             .filter(|n| table.column(n).is_none())
             .collect();
         if !missing.is_empty() {
+            let hint = missing
+                .iter()
+                .find_map(|n| table.near_name(n).map(|h| (n, h)))
+                .map(|(n, h)| {
+                    format!(
+                        " (column '{}' {})",
+                        crate::table::excerpt(h),
+                        near_name_advice(n, Some("m/s²"))
+                    )
+                })
+                .unwrap_or_default();
             return Err(FormatError::file(
                 path,
                 format!(
-                    "no column for layout sensor{} {}",
+                    "no column for layout sensor{} {}{hint}",
                     if missing.len() > 1 { "s" } else { "" },
                     missing
                         .iter()
@@ -93,6 +109,8 @@ impl<R: Read> DataReader<R> {
             cols,
             map,
             last_t: None,
+            first_t: None,
+            first_interval: None,
             rows: 0,
         })
     }
@@ -113,8 +131,24 @@ impl<R: Read> DataReader<R> {
             .table
             .check_time(self.t_col, self.values[0], &mut self.last_t)?;
         out.copy_from_slice(&self.values[1..]);
+        match self.rows {
+            0 => self.first_t = Some(t),
+            1 => self.first_interval = self.first_t.map(|t0| t - t0),
+            _ => {}
+        }
         self.rows += 1;
         Ok(Some(t))
+    }
+
+    /// Samples read so far.
+    pub fn samples(&self) -> usize {
+        self.rows
+    }
+
+    /// The interval between the first two samples, s, once both are read (for a caller to
+    /// question a file whose times look like milliseconds read as seconds).
+    pub fn first_interval(&self) -> Option<f64> {
+        self.first_interval
     }
 
     /// Values per sample: the number of layout sensors.

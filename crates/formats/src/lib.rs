@@ -78,4 +78,4 @@ pub use motion::{
 };
 pub use number::{fmt_f64, parse_f64, write_f64};
 pub use profile::{MAX_PROFILE, ProfileFile, ProfileGiven, parse_profile, read_profile};
-pub use table::{MAX_FIELDS, MAX_LINE};
+pub use table::{MAX_FIELDS, MAX_LINE, foreign_separator, similar_column};

@@ -203,13 +203,32 @@ impl<R: Read> Table<R> {
             })?;
             header.push(name.to_owned());
         }
+        if let [only] = header.as_slice()
+            && let Some(sep) = foreign_separator(only.as_bytes())
+        {
+            return Err(FormatError::line(
+                path,
+                t.line,
+                format!(
+                    "the header '{}' is one column whose names are separated by {sep}: gyrofree \
+                     reads comma-separated files with '.' as the decimal point (export with ',' \
+                     as the separator)",
+                    excerpt(&only.escape_debug().to_string())
+                ),
+            ));
+        }
         let mut seen = HashMap::new();
         for (i, h) in header.iter().enumerate() {
             if h.is_empty() {
+                let hint = if i + 1 == header.len() {
+                    " (a separator at the end of the line?)"
+                } else {
+                    ""
+                };
                 return Err(FormatError::line(
                     path,
                     t.line,
-                    format!("header column {} has no name", i + 1),
+                    format!("header column {} has no name{hint}", i + 1),
                 ));
             }
             if let Some(j) = seen.insert(h.as_str(), i) {
@@ -246,14 +265,30 @@ impl<R: Read> Table<R> {
 
     pub(crate) fn require(&self, name: &str, what: &str) -> Result<usize, FormatError> {
         self.column(name).ok_or_else(|| {
+            let hint = self
+                .near_name(name)
+                .map(|h| {
+                    format!(
+                        "; column '{}' {}",
+                        excerpt(h),
+                        near_name_advice(name, unit_of(name))
+                    )
+                })
+                .unwrap_or_default();
             FormatError::file(
                 &self.path,
                 format!(
-                    "the {what} has no column '{name}' (header: {})",
+                    "the {what} has no column '{name}' (header: {}){hint}",
                     self.header_summary()
                 ),
             )
         })
+    }
+
+    /// A header column that is not `name` but would be without its case or a unit after it
+    /// (`T`, `t (s)`, `a1 [m/s^2]`): named in the error about a missing `name`.
+    pub(crate) fn near_name(&self, name: &str) -> Option<&str> {
+        similar_column(&self.header, name)
     }
 
     /// Reads the next row; `Ok(false)` at the end.
@@ -334,13 +369,43 @@ impl<R: Read> Table<R> {
         };
         match split {
             Ok(()) if header || self.bounds.len() == limit => Ok(()),
-            Ok(()) => Err(self.width_error(self.bounds.len())),
+            Ok(()) => {
+                let n = self.bounds.len();
+                let hint = if n == 1
+                    && let Some(sep) = foreign_separator(&self.lines.buf[a..b])
+                {
+                    format!(
+                        " (the fields seem separated by {sep}: gyrofree reads comma-separated \
+                         files)"
+                    )
+                } else {
+                    String::new()
+                };
+                Err(FormatError::line(
+                    &self.path,
+                    self.line,
+                    format!("{}{hint}", self.width_message(n)),
+                ))
+            }
             Err(SplitError::TooMany(n)) if header => Err(FormatError::line(
                 &self.path,
                 self.line,
                 format!("the header has {n} columns, more than the {MAX_FIELDS} allowed"),
             )),
-            Err(SplitError::TooMany(n)) => Err(self.width_error(n)),
+            Err(SplitError::TooMany(n)) => {
+                let line = &self.lines.buf[a..b];
+                let (_, end) = trim(line, 0, line.len());
+                let hint = if n == limit + 1 && end > 0 && line[end - 1] == b',' {
+                    " (a separator at the end of the line?)"
+                } else {
+                    ""
+                };
+                Err(FormatError::line(
+                    &self.path,
+                    self.line,
+                    format!("{}{hint}", self.width_message(n)),
+                ))
+            }
             Err(SplitError::Quote(k, message)) => Err(match self.header.get(k) {
                 Some(name) if !header => FormatError::cell(&self.path, self.line, name, message),
                 _ => {
@@ -350,12 +415,8 @@ impl<R: Read> Table<R> {
         }
     }
 
-    fn width_error(&self, n: usize) -> FormatError {
-        FormatError::line(
-            &self.path,
-            self.line,
-            format!("{n} fields where the header has {}", self.header.len()),
-        )
+    fn width_message(&self, n: usize) -> String {
+        format!("{n} fields where the header has {}", self.header.len())
     }
 
     /// Reads the next sample row of a data or motion file: the numbers of columns `cols` into
@@ -467,10 +528,73 @@ impl<R: Read> Table<R> {
             format!("'{text}' is not a finite number")
         } else if bytes.is_empty() {
             "the cell is empty".to_owned()
+        } else if bytes.contains(&b',') {
+            // Only a quoted cell holds a comma: a decimal comma or a thousands separator.
+            format!(
+                "'{text}' is not a number: gyrofree reads '.' as the decimal point and no \
+                 thousands separator"
+            )
         } else {
             format!("'{text}' is not a number")
         };
         FormatError::cell(&self.path, self.line, &self.header[col], message)
+    }
+}
+
+/// A column of `header` that is not `name` but would be without its letter case or a unit in
+/// brackets after it (`T`, `t (s)`, `a1 [m/s^2]`): what an error about a missing `name` should
+/// point at. gyrofree never takes such a column for `name` (the unit may not be gyrofree's).
+pub fn similar_column<'a>(header: &'a [String], name: &str) -> Option<&'a str> {
+    header
+        .iter()
+        .map(String::as_str)
+        .find(|h| *h != name && strip_unit(h).eq_ignore_ascii_case(name))
+}
+
+/// The separator a line without commas seems to use instead (`"';'"` or `"tabs"`, as the
+/// words of an error message); `None` when it has a comma or neither.
+pub fn foreign_separator(line: &[u8]) -> Option<&'static str> {
+    if line.contains(&b',') {
+        None
+    } else if line.contains(&b';') {
+        Some("';'")
+    } else if line.contains(&b'\t') {
+        Some("tabs")
+    } else {
+        None
+    }
+}
+
+/// `h` without a unit after it (`t (s)`, `a1 [m/s^2]`, `t in s`... only the bracketed forms:
+/// a trailing `(…)` or `[…]` and the white space before it).
+fn strip_unit(h: &str) -> &str {
+    let h = h.trim_end();
+    for (open, close) in [('(', ')'), ('[', ']')] {
+        if h.ends_with(close)
+            && let Some(i) = h.rfind(open)
+        {
+            return h[..i].trim_end();
+        }
+    }
+    h
+}
+
+/// What to do about a column that is `name` but for its case or a unit; `unit` is the unit
+/// gyrofree reads it in, when one applies.
+pub(crate) fn near_name_advice(name: &str, unit: Option<&str>) -> String {
+    let what = if name == "t" { "times" } else { "values" };
+    let unit = unit
+        .map(|u| format!(", with the {what} in {u}"))
+        .unwrap_or_default();
+    format!("looks like it: name the column exactly '{name}'{unit}")
+}
+
+/// The unit gyrofree reads a required column of its own files in, for [`near_name_advice`].
+fn unit_of(name: &str) -> Option<&'static str> {
+    match name {
+        "t" => Some("seconds"),
+        "x" | "y" | "z" => Some("metres"),
+        _ => None,
     }
 }
 
@@ -575,8 +699,16 @@ fn split_quoted(
             if i == n {
                 return Ok(());
             }
-            if line[i] != b',' {
-                return Err(SplitError::Quote(k, "text after the closing quote"));
+            match line[i] {
+                b',' => {}
+                b';' | b'\t' => {
+                    return Err(SplitError::Quote(
+                        k,
+                        "a ';' or tab after the closing quote: gyrofree reads comma-separated \
+                         files (export with ',' as the separator)",
+                    ));
+                }
+                _ => return Err(SplitError::Quote(k, "text after the closing quote")),
             }
             i += 1;
         } else {

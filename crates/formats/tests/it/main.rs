@@ -1,5 +1,6 @@
 //! File formats: round trips, matching by name, and errors that name file, line and column.
 
+mod exporters;
 mod layout;
 mod robust;
 
