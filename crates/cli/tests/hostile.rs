@@ -759,3 +759,285 @@ fn bad_flags_are_one_sentence_with_exit_2() {
         assert_fails(&out, 2, "");
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// A user's own exporter: the files a logger or spreadsheet writes (other separators, a decimal
+// comma, units in the names, blank and comment lines, quotes). Each is either read exactly as
+// the clean file or refused with one sentence naming the file and line; none is misread.
+
+/// The clean set of the exporter tests: `L.csv`, a 1 kHz record `d.csv` (with `m.csv`), and
+/// earlier outputs `r.csv` and `f.csv` of a run on the clean file.
+fn exporter_set(dir: &Path) -> (String, String) {
+    write(dir, "L.csv", LAYOUT);
+    let profile = "samples = 200\ndt = 0.001\ninitial_rate = [0.5, -1.0, 2.0]\n\
+        [accel_x]\nkind = \"sines\"\nterms = [{ amplitude = 20.0, frequency = 15.0 }]\n\
+        [ang_accel_z]\nkind = \"sines\"\nterms = [{ amplitude = 300.0, frequency = 20.0 }]\n";
+    write(dir, "p.toml", profile);
+    let out = run(&SIMULATE_PROFILE, dir);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let rec = run(&reconstruct_args("d.csv", "r.csv"), dir);
+    assert!(rec.status.success(), "{}", stderr(&rec));
+    let fil = run(&filter_args("d.csv", "f.csv"), dir);
+    assert!(fil.status.success(), "{}", stderr(&fil));
+    let read = |n: &str| std::fs::read_to_string(dir.join(n)).unwrap();
+    (read("r.csv"), read("f.csv"))
+}
+
+fn reconstruct_args<'a>(data: &'a str, out: &'a str) -> Vec<&'a str> {
+    vec![
+        "reconstruct",
+        "--layout",
+        "L.csv",
+        "--data",
+        data,
+        "--initial-rate=0.5,-1,2",
+        "-o",
+        out,
+    ]
+}
+
+fn filter_args<'a>(input: &'a str, out: &'a str) -> Vec<&'a str> {
+    vec!["filter", "--cfc", "60", "--in", input, "--out", out]
+}
+
+/// The filtered rows without the comment line that names the input.
+fn filtered_rows(text: &str) -> String {
+    text.lines()
+        .filter(|l| !l.starts_with('#'))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// `text` with every line passed through `f` (the header is line 0).
+fn per_line(text: &str, f: impl Fn(usize, &str) -> String) -> String {
+    text.lines()
+        .enumerate()
+        .map(|(i, l)| f(i, l) + "\n")
+        .collect()
+}
+
+#[test]
+fn exporter_variants_that_cannot_be_read_exactly_are_refused_with_the_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    exporter_set(dir.path());
+    let clean = std::fs::read_to_string(dir.path().join("d.csv")).unwrap();
+    let quoted_comma = per_line(&clean, |i, l| {
+        if i == 0 {
+            l.to_owned()
+        } else {
+            l.split(',')
+                .map(|c| format!("\"{}\"", c.replace('.', ",")))
+                .collect::<Vec<_>>()
+                .join(",")
+        }
+    });
+    let variants: Vec<(&str, String, &str)> = vec![
+        (
+            "semicolon.csv",
+            clean.replace(',', ";"),
+            "line 1: the header 't;o1;o2;o3;x1;x2;y1;y2;z1;z2' is one column whose names are \
+             separated by ';'",
+        ),
+        (
+            "semicolon_comma.csv",
+            clean.replace(',', ";").replace('.', ","),
+            "separated by ';': gyrofree reads comma-separated files with '.' as the decimal point",
+        ),
+        ("tab.csv", clean.replace(',', "\t"), "separated by tabs"),
+        (
+            "quoted_comma.csv",
+            quoted_comma,
+            "line 2, column 'x1': '-0,05' is not a number: gyrofree reads '.' as the decimal \
+             point and no thousands separator",
+        ),
+        (
+            "trailing.csv",
+            per_line(&clean, |_, l| format!("{l},")),
+            "line 1: header column 11 has no name (a separator at the end of the line?)",
+        ),
+        (
+            "trailing_rows.csv",
+            per_line(&clean, |i, l| {
+                if i == 0 {
+                    l.to_owned()
+                } else {
+                    format!("{l},")
+                }
+            }),
+            "line 2: 11 fields where the header has 10 (a separator at the end of the line?)",
+        ),
+        (
+            "units.csv",
+            per_line(&clean, |i, l| {
+                if i == 0 {
+                    l.replacen('t', "t (s)", 1)
+                } else {
+                    l.to_owned()
+                }
+            }),
+            "column 't (s)' looks like it: name the column exactly 't', with the times in seconds",
+        ),
+        (
+            "upper.csv",
+            per_line(&clean, |i, l| {
+                if i == 0 {
+                    l.to_uppercase()
+                } else {
+                    l.to_owned()
+                }
+            }),
+            "column 'T' looks like it",
+        ),
+    ];
+    for (name, text, _) in &variants {
+        write(dir.path(), name, text);
+    }
+    let before = snapshot(dir.path());
+    for (name, _, needle) in &variants {
+        let rec = run(&reconstruct_args(name, "r.csv"), dir.path());
+        assert_fails(&rec, 2, &format!("gyrofree: {name}"));
+        assert_fails(&rec, 2, needle);
+        assert_eq!(snapshot(dir.path()), before, "reconstruct {name}");
+        let fil = run(&filter_args(name, "f.csv"), dir.path());
+        assert_fails(&fil, 2, name);
+        assert_eq!(snapshot(dir.path()), before, "filter {name}");
+    }
+    // The filter's own sentences (it reads with the `csv` crate).
+    let fil = |name: &str| stderr(&run(&filter_args(name, "f.csv"), dir.path()));
+    assert!(
+        fil("semicolon_comma.csv").contains("line 1: the header"),
+        "{}",
+        fil("semicolon_comma.csv")
+    );
+    assert!(fil("tab.csv").contains("separated by tabs"));
+    assert!(fil("quoted_comma.csv").contains("gyrofree reads '.' as the decimal point"));
+    assert!(fil("trailing_rows.csv").contains("(a separator at the end of the line?)"));
+    assert!(fil("units.csv").contains("column 't (s)' looks like it"));
+}
+
+#[test]
+fn exporter_variants_that_are_unambiguous_read_as_the_clean_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let (clean_rec, clean_fil) = exporter_set(dir.path());
+    let clean = std::fs::read_to_string(dir.path().join("d.csv")).unwrap();
+    let lines: Vec<&str> = clean.lines().collect();
+    let mid = lines.len() / 2;
+    let with_lines = |extra: &[&str]| {
+        let mut v: Vec<&str> = lines[..mid].to_vec();
+        v.extend_from_slice(extra);
+        v.extend_from_slice(&lines[mid..]);
+        v.join("\n") + "\n\n\n"
+    };
+    let reversed = per_line(&clean, |_, l| {
+        let cells: Vec<&str> = l.split(',').collect();
+        let mut out = vec![cells[0]];
+        out.extend(cells[1..].iter().rev());
+        out.join(",")
+    });
+    let variants = [
+        ("blank.csv", with_lines(&[""])),
+        ("white.csv", with_lines(&["   ", "\t"])),
+        (
+            "comment.csv",
+            format!("# logger v2\n{}", with_lines(&["# pause"])),
+        ),
+        (
+            "quoted.csv",
+            per_line(&clean, |_, l| {
+                l.split(',')
+                    .map(|c| format!("\"{c}\""))
+                    .collect::<Vec<_>>()
+                    .join(",")
+            }),
+        ),
+        (
+            "spaces.csv",
+            per_line(&clean, |_, l| l.replace(',', " , ") + "  "),
+        ),
+        ("crlf.csv", clean.replace('\n', "\r\n")),
+        ("reversed.csv", reversed),
+    ];
+    for (name, text) in &variants {
+        write(dir.path(), name, text);
+        let rec = run(&reconstruct_args(name, "r2.csv"), dir.path());
+        assert!(rec.status.success(), "reconstruct {name}: {}", stderr(&rec));
+        let got = std::fs::read_to_string(dir.path().join("r2.csv")).unwrap();
+        assert_eq!(got, clean_rec, "reconstruct {name}");
+        let fil = run(&filter_args(name, "f2.csv"), dir.path());
+        assert!(fil.status.success(), "filter {name}: {}", stderr(&fil));
+        if *name != "reversed.csv" {
+            let got = std::fs::read_to_string(dir.path().join("f2.csv")).unwrap();
+            assert_eq!(
+                filtered_rows(&got),
+                filtered_rows(&clean_fil),
+                "filter {name}"
+            );
+        }
+    }
+}
+
+#[test]
+fn times_that_look_like_milliseconds_are_questioned() {
+    let dir = tempfile::tempdir().unwrap();
+    exporter_set(dir.path());
+    let clean = std::fs::read_to_string(dir.path().join("d.csv")).unwrap();
+    // The sample index as the time: what a logger writing milliseconds at 1 kHz gives.
+    let ms = per_line(&clean, |i, l| {
+        if i == 0 {
+            l.to_owned()
+        } else {
+            let (_, rest) = l.split_once(',').unwrap();
+            format!("{},{rest}", i - 1)
+        }
+    });
+    write(dir.path(), "ms.csv", &ms);
+    let out = run(&reconstruct_args("ms.csv", "r2.csv"), dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains(
+            "gyrofree: warning: ms.csv: the first two samples are 1 s apart: t is read in \
+             seconds (if the logger wrote milliseconds, divide t by 1000)"
+        ),
+        "{}",
+        stderr(&out)
+    );
+    // The clean 1 kHz file is not questioned.
+    let out = run(&reconstruct_args("d.csv", "r2.csv"), dir.path());
+    assert!(!stderr(&out).contains("apart"), "{}", stderr(&out));
+    // A motion in milliseconds: `impact` filters it only at a rate its CFC allows, so
+    // unfiltered is where the milliseconds would pass unnoticed.
+    let motion = std::fs::read_to_string(dir.path().join("m.csv")).unwrap();
+    let ms = per_line(&motion, |i, l| {
+        if i == 0 {
+            l.to_owned()
+        } else {
+            let (_, rest) = l.split_once(',').unwrap();
+            format!("{},{rest}", i - 1)
+        }
+    });
+    write(dir.path(), "ms_m.csv", &ms);
+    let args = [
+        "impact",
+        "--motion",
+        "ms_m.csv",
+        "--unfiltered",
+        "--json",
+        "x.json",
+    ];
+    let out = run(&args, dir.path());
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("warning: ms_m.csv: the first two samples are 1 s apart"),
+        "{}",
+        stderr(&out)
+    );
+    let args = [
+        "impact",
+        "--motion",
+        "m.csv",
+        "--unfiltered",
+        "--json",
+        "x.json",
+    ];
+    assert!(!stderr(&run(&args, dir.path())).contains("apart"));
+}

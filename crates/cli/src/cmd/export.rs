@@ -77,6 +77,9 @@ fn iso_mme(args: &IsoMmeArgs) -> CliResult {
     impact::isomme::channel_code(&args.prefix, "AC", 'X', 'A')
         .map_err(|e| bad_input(format!("--prefix: {e}")))?;
     let m = formats::read_motion(&args.motion)?;
+    if let [t0, t1, ..] = m.t[..] {
+        crate::pipeline::warn_slow_times(&args.motion.display().to_string(), t1 - t0);
+    }
     let ch = impact::criteria::channels(&m.t, &m.motion, &opts)
         .map_err(|e| bad_input(format!("{}: {e}", args.motion.display())))?;
     let (ca, cr) = if opts.filter {

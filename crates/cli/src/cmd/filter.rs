@@ -85,18 +85,72 @@ pub fn open_csv(path: &std::path::Path) -> CliResult<CsvInput> {
     let mut reader = csv::ReaderBuilder::new()
         .comment(Some(b'#'))
         .trim(csv::Trim::All)
+        // Rows of another width are refused by `next_record`, which skips blank lines first.
+        .flexible(true)
         .from_reader(std::io::BufReader::new(file));
-    let header = reader
-        .headers()
-        .map_err(csv_error(&shown))?
-        .iter()
-        .map(str::to_owned)
-        .collect();
+    let record = reader.headers().map_err(csv_error(&shown))?;
+    let line = record.position().map_or(1, |p| p.line());
+    let header: Vec<String> = record.iter().map(str::to_owned).collect();
+    if let [only] = header.as_slice()
+        && let Some(sep) = formats::foreign_separator(only.as_bytes())
+    {
+        return Err(bad_input(format!(
+            "{shown}, line {line}: the header '{}' is one column whose names are separated by \
+             {sep}: gyrofree reads comma-separated files with '.' as the decimal point (export \
+             with ',' as the separator)",
+            excerpt(&only.escape_debug().to_string())
+        )));
+    }
     Ok(CsvInput {
         shown,
         reader,
         header,
     })
+}
+
+/// Reads the next row of `input` into `rec`, skipping blank lines (a line of white space reads
+/// as one empty field); `Ok(false)` at the end. A row of another width than the header is bad
+/// input naming the line.
+pub fn next_record(input: &mut CsvInput, rec: &mut csv::StringRecord) -> CliResult<bool> {
+    loop {
+        if !input
+            .reader
+            .read_record(rec)
+            .map_err(csv_error(&input.shown))?
+        {
+            return Ok(false);
+        }
+        if rec.len() == 1 && rec[0].is_empty() && input.header.len() > 1 {
+            continue;
+        }
+        if rec.len() == input.header.len() {
+            return Ok(true);
+        }
+        let line = rec.position().map_or(0, |p| p.line());
+        let hint = if rec.len() == input.header.len() + 1 && rec.iter().next_back() == Some("") {
+            " (a separator at the end of the line?)".to_owned()
+        } else if rec.len() == 1
+            && let Some(sep) = formats::foreign_separator(rec[0].as_bytes())
+        {
+            format!(" (the fields seem separated by {sep}: gyrofree reads comma-separated files)")
+        } else {
+            String::new()
+        };
+        return Err(bad_input(format!(
+            "{}, line {line}: {} fields where the header has {}{hint}",
+            input.shown,
+            rec.len(),
+            input.header.len()
+        )));
+    }
+}
+
+/// `text` cut to 40 characters with an ellipsis, for an error message.
+fn excerpt(text: &str) -> String {
+    match text.char_indices().nth(40) {
+        Some((i, _)) => format!("{}…", &text[..i]),
+        None => text.to_owned(),
+    }
 }
 
 /// A CSV error of the file shown as `shown`, as bad input naming the line.
@@ -113,16 +167,16 @@ pub fn csv_error(shown: &str) -> impl Fn(csv::Error) -> CliError + Copy + '_ {
 /// Reads a numeric CSV (`#` comment lines allowed) whole; the columns named in `keep` are
 /// kept as text.
 pub fn read_table(path: &std::path::Path, keep: &[String]) -> CliResult<Table> {
-    let CsvInput {
-        shown,
-        mut reader,
-        header,
-    } = open_csv(path)?;
-    let r = &mut reader;
-    let csv_err = csv_error(&shown);
-    if header.iter().any(String::is_empty) || header.is_empty() {
+    let mut input = open_csv(path)?;
+    let (shown, header) = (input.shown.clone(), input.header.clone());
+    if let Some(i) = header.iter().position(String::is_empty) {
+        let hint = if i + 1 == header.len() {
+            " (a separator at the end of the line?)"
+        } else {
+            ""
+        };
         return Err(bad_input(format!(
-            "{shown}: the header has an empty column name"
+            "{shown}: the header has an empty column name{hint}"
         )));
     }
     if let Some(k) = keep.iter().find(|k| !header.contains(k)) {
@@ -133,7 +187,7 @@ pub fn read_table(path: &std::path::Path, keep: &[String]) -> CliResult<Table> {
     let mut text = vec![Vec::new(); header.len()];
     let mut rec = csv::StringRecord::new();
     let mut rows = 0;
-    while r.read_record(&mut rec).map_err(csv_err)? {
+    while next_record(&mut input, &mut rec)? {
         let line = rec.position().map_or(0, |p| p.line());
         for (k, cell) in rec.iter().enumerate() {
             if kept[k] {
@@ -145,10 +199,22 @@ pub fn read_table(path: &std::path::Path, keep: &[String]) -> CliResult<Table> {
                 .ok()
                 .filter(|v| v.is_finite())
                 .ok_or_else(|| {
+                    let what = if cell.is_empty() {
+                        "the cell is empty".to_owned()
+                    } else if cell.contains(',') {
+                        format!(
+                            "'{}' is not a number: gyrofree reads '.' as the decimal point and \
+                             no thousands separator",
+                            excerpt(cell)
+                        )
+                    } else {
+                        format!("'{}' is not a finite number", excerpt(cell))
+                    };
                     bad_input(format!(
-                        "{shown}, line {line}, column '{}': '{cell}' is not a finite number \
-                         (copy such a column unfiltered with --keep {})",
-                        header[k], header[k]
+                        "{shown}, line {line}, column '{}': {what} (copy such a column \
+                         unfiltered with --keep {})",
+                        excerpt(&header[k]),
+                        excerpt(&header[k])
                     ))
                 })?;
             columns[k].push(v);
@@ -174,11 +240,18 @@ pub fn run(args: &Args) -> CliResult {
     }
     let table = read_table(&args.input, &args.keep)?;
     let shown = args.input.display();
-    let tcol = table
-        .header
-        .iter()
-        .position(|h| h == "t")
-        .ok_or_else(|| bad_input(format!("{shown} has no column 't'")))?;
+    let tcol = table.header.iter().position(|h| h == "t").ok_or_else(|| {
+        let hint = formats::similar_column(&table.header, "t")
+            .map(|h| {
+                format!(
+                    " (column '{}' looks like it: name the column exactly 't', with the \
+                         times in seconds)",
+                    excerpt(h)
+                )
+            })
+            .unwrap_or_default();
+        bad_input(format!("{shown} has no column 't'{hint}"))
+    })?;
     let t = &table.columns[tcol];
     let dt = impact::sample_interval(t).map_err(|e| bad_input(format!("{shown}: {e}")))?;
     let duration = args.pad_ms * 1e-3;

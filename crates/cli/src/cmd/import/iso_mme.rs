@@ -12,7 +12,7 @@ use std::path::PathBuf;
 
 use impact::isomme::{ChannelIn, accel_unit_factor, read_folder};
 
-use crate::cmd::filter::{CsvInput, csv_error, open_csv};
+use crate::cmd::filter::{next_record, open_csv};
 use crate::error::{CliResult, bad_input};
 use crate::output::{Outputs, write_error};
 
@@ -35,13 +35,8 @@ pub struct Args {
 }
 
 fn read_map(path: &std::path::Path) -> CliResult<Vec<(String, String)>> {
-    let CsvInput {
-        shown,
-        mut reader,
-        header,
-    } = open_csv(path)?;
-    let r = &mut reader;
-    let csv_err = csv_error(&shown);
+    let mut input = open_csv(path)?;
+    let (shown, header) = (input.shown.clone(), input.header.clone());
     let col = |name: &str| {
         header.iter().position(|h| h == name).ok_or_else(|| {
             bad_input(format!(
@@ -52,7 +47,7 @@ fn read_map(path: &std::path::Path) -> CliResult<Vec<(String, String)>> {
     let (cn, cc) = (col("name")?, col("code")?);
     let mut rows: Vec<(String, String)> = Vec::new();
     let mut rec = csv::StringRecord::new();
-    while r.read_record(&mut rec).map_err(csv_err)? {
+    while next_record(&mut input, &mut rec)? {
         let line = rec.position().map_or(0, |p| p.line());
         let name = rec.get(cn).unwrap_or("").to_owned();
         let code = rec.get(cc).unwrap_or("").to_owned();
