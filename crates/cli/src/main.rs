@@ -11,6 +11,7 @@ mod cmd;
 mod error;
 mod output;
 mod pipeline;
+mod plausible;
 mod plot;
 mod progress;
 

@@ -92,27 +92,9 @@ impl Chunk {
         if before < 2
             && let Some(dt) = reader.first_interval()
         {
-            warn_slow_times(reader.path(), dt);
+            crate::plausible::warn_slow_times(reader.path(), dt);
         }
         !(self.t.is_empty() && self.error.is_none())
-    }
-}
-
-/// A sample interval (s) from which a data file's times are questioned: 0.1 s is 10 Hz, far
-/// below any accelerometer array's rate for rates of turn (the paper's examples at 1 s are slow
-/// on purpose and get the warning too), and what times in milliseconds at 10 kHz or slower
-/// read as seconds look like.
-const SLOW_INTERVAL: f64 = 0.1;
-
-/// Warns on stderr when `dt`, the interval between the first two samples of the file shown as
-/// `shown`, is [`SLOW_INTERVAL`] or more: times in milliseconds read as seconds.
-pub fn warn_slow_times(shown: &str, dt: f64) {
-    if dt >= SLOW_INTERVAL {
-        eprintln!(
-            "gyrofree: warning: {shown}: the first two samples are {} s apart: t is read in \
-             seconds (if the logger wrote milliseconds, divide t by 1000)",
-            formats::fmt_f64(dt)
-        );
     }
 }
 

@@ -530,6 +530,38 @@ fn reconstruct_follows_the_clocks_of_a_calibrated_layout() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no column 'imu3'"));
     assert!(!d.join("never.csv").exists());
+
+    // A timing table from a spreadsheet: semicolons, or quotes this small reader does not take.
+    for (text, needle) in [
+        (
+            "t;imu1;imu2;imu3\n0;0;0;0\n",
+            "partial.csv, line 1: the header is one column whose names are separated by ';'",
+        ),
+        (
+            "\"t\",\"imu1\",\"imu2\",\"imu3\"\n0,0,0,0\n",
+            "partial.csv, line 1: this small table is read without quotes",
+        ),
+    ] {
+        std::fs::write(d.join("partial.csv"), text).unwrap();
+        let out = gyrofree(
+            &[
+                "reconstruct",
+                "--layout",
+                "cal.csv",
+                "--data",
+                "imp/data.csv",
+                "--timing",
+                "partial.csv",
+                "-o",
+                "never.csv",
+            ],
+            d,
+        );
+        assert_eq!(out.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{err}");
+        assert!(!d.join("never.csv").exists());
+    }
 }
 
 /// The unit positions of a layout file (first sensor of each unit, in the order of the units).

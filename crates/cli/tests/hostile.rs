@@ -1041,3 +1041,56 @@ fn times_that_look_like_milliseconds_are_questioned() {
     ];
     assert!(!stderr(&run(&args, dir.path())).contains("apart"));
 }
+
+#[test]
+fn positions_that_look_like_millimetres_are_questioned() {
+    let dir = tempfile::tempdir().unwrap();
+    exporter_set(dir.path());
+    // The layout with its positions written in millimetres.
+    let mm = per_line(LAYOUT, |i, l| {
+        if i == 0 {
+            return l.to_owned();
+        }
+        let c: Vec<&str> = l.split(',').collect();
+        let pos = c[1..4]
+            .iter()
+            .map(|x| (x.parse::<f64>().unwrap() * 1000.0).to_string());
+        let mut out = vec![c[0].to_owned()];
+        out.extend(pos);
+        out.extend(c[4..].iter().map(|x| x.to_string()));
+        out.join(",")
+    });
+    write(dir.path(), "mm.csv", &mm);
+    let warning = "gyrofree: warning: mm.csv: sensor 'x1' has a coordinate of 100 m: positions are \
+                   read in metres (if they are millimetres, divide x, y and z by 1000)";
+    for args in [
+        vec!["layout", "info", "mm.csv"],
+        vec![
+            "reconstruct",
+            "--layout",
+            "mm.csv",
+            "--data",
+            "d.csv",
+            "-o",
+            "r2.csv",
+        ],
+    ] {
+        let out = run(&args, dir.path());
+        assert!(stderr(&out).contains(warning), "{args:?}: {}", stderr(&out));
+        let out = run(
+            &args
+                .iter()
+                .map(|a| a.replace("mm.csv", "L.csv"))
+                .collect::<Vec<_>>()
+                .iter()
+                .map(String::as_str)
+                .collect::<Vec<_>>(),
+            dir.path(),
+        );
+        assert!(
+            !stderr(&out).contains("positions are read in metres"),
+            "{}",
+            stderr(&out)
+        );
+    }
+}

@@ -14,6 +14,10 @@
 //! | sensor data | `t` and one column per layout name, any order; `t` strictly increasing |
 //! | motion | `t` and [`MOTION_COLUMNS`]; further (diagnostic) columns are allowed |
 //!
+//! A file from another exporter is never guessed at: a `;` or tab separator, a decimal comma,
+//! a separator at the end of each line or a unit in a column's name (`t (s)`) is refused with
+//! the reason ([`foreign_separator`] and [`similar_column`] find them for the message).
+//!
 //! Readers of data and motion stream one row at a time ([`DataReader`], [`MotionReader`]), so a
 //! file of any length is read in constant memory; [`read_data`] and [`read_motion`] collect.
 //! Numbers are written in the shortest form that reads back to the same `f64` ([`fmt_f64`]),

@@ -104,6 +104,7 @@ pub fn run(args: &Args) -> CliResult {
         &[("-o", &args.output)],
     )?;
     let table = read_layout(&args.layout)?;
+    crate::plausible::warn_far_positions(&args.layout.display().to_string(), &table.layout);
     let layout = table.layout;
     let motion = read_motion(&args.motion)?;
     let data = read_data(&args.data, &layout, DataMatch::default())?;

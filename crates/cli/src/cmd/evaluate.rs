@@ -94,9 +94,24 @@ fn split_small_csv<'a>(
         .lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-    let Some((_, header)) = lines.next() else {
+    let Some((i, header)) = lines.next() else {
         return Err(bad_input(format!("{name}: the file has no header")));
     };
+    if let Some(sep) = formats::foreign_separator(header.as_bytes()) {
+        return Err(bad_input(format!(
+            "{name}, line {}: the header is one column whose names are separated by {sep}: \
+             gyrofree reads comma-separated files with '.' as the decimal point (export with \
+             ',' as the separator)",
+            i + 1
+        )));
+    }
+    if header.contains('"') {
+        return Err(bad_input(format!(
+            "{name}, line {}: this small table is read without quotes: write the names and \
+             numbers without double quotes",
+            i + 1
+        )));
+    }
     Ok((header.split(',').map(str::trim).collect(), lines))
 }
 

@@ -78,7 +78,7 @@ fn iso_mme(args: &IsoMmeArgs) -> CliResult {
         .map_err(|e| bad_input(format!("--prefix: {e}")))?;
     let m = formats::read_motion(&args.motion)?;
     if let [t0, t1, ..] = m.t[..] {
-        crate::pipeline::warn_slow_times(&args.motion.display().to_string(), t1 - t0);
+        crate::plausible::warn_slow_times(&args.motion.display().to_string(), t1 - t0);
     }
     let ch = impact::criteria::channels(&m.t, &m.motion, &opts)
         .map_err(|e| bad_input(format!("{}: {e}", args.motion.display())))?;

@@ -231,6 +231,7 @@ fn timing_route(args: &Args, noise: &Option<Vec<f64>>) -> CliResult<Option<Timin
 /// Runs the command.
 pub fn run(args: &Args) -> CliResult {
     let table = read_layout(&args.layout)?;
+    crate::plausible::warn_far_positions(&args.layout.display().to_string(), &table.layout);
     let layout = table.layout;
     let noise = match args.noise_sigma {
         Some(s) => Some(vec![s; layout.len()]),

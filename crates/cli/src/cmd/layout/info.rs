@@ -44,6 +44,7 @@ fn vec3(v: &Vec3) -> String {
 /// Runs the command.
 pub fn run(args: &Args) -> CliResult {
     let table = formats::read_layout(&args.layout)?;
+    crate::plausible::warn_far_positions(&args.layout.display().to_string(), &table.layout);
     let layout = &table.layout;
     let n = layout.len();
     let (sigma, source) = match (args.noise_sigma, &table.noise) {
