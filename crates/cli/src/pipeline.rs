@@ -75,6 +75,7 @@ impl Chunk {
         self.lines.clear();
         self.error = None;
         self.y.resize(CHUNK_ROWS * width, 0.0);
+        let before = reader.samples();
         for row in self.y.chunks_exact_mut(width) {
             match reader.next_into(row) {
                 Ok(Some(t)) => {
@@ -87,6 +88,11 @@ impl Chunk {
                     break;
                 }
             }
+        }
+        if before < 2
+            && let Some(dt) = reader.first_interval()
+        {
+            crate::plausible::warn_slow_times(reader.path(), dt);
         }
         !(self.t.is_empty() && self.error.is_none())
     }
