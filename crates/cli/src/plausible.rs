@@ -28,7 +28,7 @@ pub fn warn_slow_times(shown: &str, dt: f64) {
 /// millimetres reads as.
 pub const FAR_POSITION: f64 = 10.0;
 
-/// Warns on stderr when a sensor of `layout` (read from the file shown as `shown`) is
+/// Warns on stderr when a sensor of `layout` (read from the file shown as `shown`)
 /// has a coordinate of [`FAR_POSITION`] or more in magnitude (the largest, which cannot
 /// overflow as a length could): positions in millimetres read as metres.
 pub fn warn_far_positions(shown: &str, layout: &Layout) {
