@@ -8,6 +8,13 @@
 //! - N = 9: three quadratics, up to four `±` branch pairs, a cone of singular directions;
 //! - N = 10, 11: `Ω` unique up to sign; N ≥ 12 with rank `[H G]` = 12: the linear solver too.
 //!
+//! N here is the number of *independent* sensors, the rank of `[H G]`: a sensor's noise-free
+//! output is its row of `[H G]` times `(σ_L, Ω̇, Ω Ωᵀ's six entries)`, so a sensor whose row is a
+//! combination of others' rows (the same position and direction as another, under a second
+//! name) repeats what they measure and adds no equation, only averaging of the noise. For a
+//! generic layout the rank is `min(N, 12)` and the class is that of N; a layout of ten sensors
+//! with one repeated is classified as the nine it has.
+//!
 //! # Example
 //! ```
 //! let layout = simgen::random_layout(12, 0.3, 1);
@@ -37,8 +44,9 @@ pub struct LayoutClass {
     pub linear_note: &'static str,
     /// The solution class, one sentence (`"N = 9: three quadratics in Ω, …"`).
     pub sentence: String,
-    /// Whether one sample determines `Ω` (up to sign and branch): N ≥ 9 and `H` of rank 6. The
-    /// Cramér–Rao bound exists only then.
+    /// Whether one sample determines `Ω` (up to sign and branch): 9 or more independent
+    /// sensors (rank of `[H G]`, module doc) and `H` of rank 6. The Cramér–Rao bound exists only
+    /// then.
     pub resolves_rate: bool,
 }
 
@@ -74,43 +82,50 @@ pub fn classify(layout: &Layout) -> Result<LayoutClass, ReconError> {
     } else {
         ""
     };
+    // The independent sensors (module doc): N itself for a generic layout.
+    let independent = g.rank.min(n);
+    let count = if independent < n {
+        format!(
+            "N = {n}, of which {independent} independent (rank of [H G]; the outputs of the \
+             others are combinations of theirs, such as a sensor listed twice)"
+        )
+    } else {
+        format!("N = {n}")
+    };
     let sentence = if h.rank < 6 {
         format!(
             "none: H has rank {} < 6, so σ_L and Ω̇ cannot be separated from the outputs",
             h.rank
         )
     } else {
-        match n {
-            0..=6 => "none: N <= 6 leaves no equation for Ω".to_string(),
+        match independent {
+            0..=6 => format!("none: {count}: no equation is left for Ω"),
             7 | 8 => format!(
-                "N = {n}: fewer equations than the three unknowns of Ω; one sample does not \
+                "{count}: fewer equations than the three unknowns of Ω; one sample does not \
                  determine Ω (integrate Ω̇ instead)"
             ),
-            9 => "N = 9: three quadratics in Ω, up to four ± branch pairs per sample, and a cone \
-                  of singular directions of Ω; the branch must come from history"
-                .to_string(),
+            9 => format!(
+                "{count}: three quadratics in Ω, up to four ± branch pairs per sample, and a cone \
+                 of singular directions of Ω; the branch must come from history"
+            ),
             10 | 11 => format!(
-                "N = {n}: more equations than unknowns; Ω is unique up to sign (the sign comes \
+                "{count}: more equations than unknowns; Ω is unique up to sign (the sign comes \
                  from history){}",
-                if n == 10 {
+                if independent == 10 {
                     "; most 10-sensor layouts still have isolated singular directions of Ω"
                 } else {
                     ""
                 }
             ),
-            _ if g.rank == 12 => format!(
-                "N = {n}: Ω unique up to sign; the linear solver also applies (exact without \
-                 noise, far above the bound with it)"
-            ),
             _ => format!(
-                "N = {n}: Ω unique up to sign; the 12-column system is rank deficient, so the \
-                 linear solver does not apply"
+                "{count}: Ω unique up to sign; the linear solver also applies (exact without \
+                 noise, far above the bound with it)"
             ),
         }
     };
     Ok(LayoutClass {
         sensors: n,
-        resolves_rate: h.rank == 6 && n >= 9,
+        resolves_rate: h.rank == 6 && independent >= 9,
         h,
         system: g,
         linear_note,

@@ -295,3 +295,75 @@ fn classifying_a_layout_at_the_largest_doubles_names_the_position() {
     assert!(e.contains("position coordinate of 1e308 m"), "{e}");
     assert!(e.contains("is not finite"), "{e}");
 }
+
+/// A sensor listed twice (same position and direction, a second name) repeats an equation: the
+/// class is that of the independent sensors, the rank of `[H G]`, not of the rows. Random
+/// layouts of 9 and 12 sensors (generic: rank `min(N, 12)`) with one or three of their sensors
+/// repeated, and a sensor that is a combination of two others (outputs add: the same position,
+/// the direction the sum of theirs).
+#[test]
+fn a_repeated_sensor_adds_no_equation_to_the_class() {
+    let with_copies = |base: &kinematics::Layout, copies: &[usize]| {
+        let mut sensors = base.sensors().to_vec();
+        for (k, &j) in copies.iter().enumerate() {
+            let s = &base.sensors()[j];
+            sensors.push(
+                kinematics::Sensor::new(format!("copy{k}"), s.position(), s.direction()).unwrap(),
+            );
+        }
+        kinematics::Layout::new(sensors).unwrap()
+    };
+    for seed in 1..=6 {
+        let nine = simgen::random_layout(9, 0.3, seed);
+        let c = recon::class::classify(&nine).unwrap();
+        assert_eq!((c.system.rank, c.resolves_rate), (9, true));
+        assert!(
+            c.sentence.starts_with("N = 9: three quadratics"),
+            "{}",
+            c.sentence
+        );
+
+        let c = recon::class::classify(&with_copies(&nine, &[4])).unwrap();
+        assert_eq!((c.sensors, c.system.rank, c.resolves_rate), (10, 9, true));
+        assert!(
+            c.sentence.starts_with("N = 10, of which 9 independent")
+                && c.sentence.contains("three quadratics"),
+            "{}",
+            c.sentence
+        );
+
+        // Eight sensors and a copy: one sample no longer determines Ω.
+        let eight = simgen::random_layout(8, 0.3, seed);
+        let c = recon::class::classify(&with_copies(&eight, &[0])).unwrap();
+        assert_eq!((c.sensors, c.system.rank, c.resolves_rate), (9, 8, false));
+        assert!(c.sentence.contains("fewer equations"), "{}", c.sentence);
+
+        // Twelve with three copies: still the linear solver's full rank, N = 15 of 12.
+        let twelve = simgen::random_layout(12, 0.3, seed);
+        let c = recon::class::classify(&with_copies(&twelve, &[0, 5, 11])).unwrap();
+        assert_eq!((c.system.rank, c.linear_note), (12, ""));
+        assert!(
+            c.sentence.starts_with("N = 15, of which 12 independent"),
+            "{}",
+            c.sentence
+        );
+
+        // Two sensors at sensor 0's position, one along a unit vector e and one along the sum
+        // of e and sensor 0's direction: the latter's output is a combination of the outputs
+        // of sensor 0 and of the one along e.
+        let base = simgen::random_layout(10, 0.3, seed);
+        let s0 = &base.sensors()[0];
+        let e = kinematics::Vec3::new(0.3, -0.5, 0.8).normalize();
+        let mut sensors = base.sensors()[..9].to_vec();
+        sensors.push(kinematics::Sensor::new("along_e", s0.position(), e).unwrap());
+        let sum = s0.direction() + e;
+        sensors.push(kinematics::Sensor::new("sum", s0.position(), sum).unwrap());
+        let c = recon::class::classify(&kinematics::Layout::new(sensors).unwrap()).unwrap();
+        assert_eq!((c.sensors, c.system.rank), (11, 10), "{}", c.sentence);
+        assert!(
+            c.sentence.starts_with("N = 11, of which 10 independent"),
+            "{}",
+            c.sentence
+        );
+    }
+}

@@ -79,7 +79,7 @@ pub fn run(args: &Args) -> CliResult {
     line(format!("solution class: {}", class.sentence));
 
     if !class.resolves_rate {
-        line("Cramér–Rao bound: not available (needs N >= 9 and H of rank 6)".to_string());
+        line("Cramér–Rao bound: not available (needs 9 independent sensors, rank [H G] >= 9, and H of rank 6)".to_string());
         print!("{out}");
         return Ok(());
     }
