@@ -353,7 +353,7 @@ fn a_repeated_sensor_adds_no_equation_to_the_class() {
         // of sensor 0 and of the one along e.
         let base = simgen::random_layout(10, 0.3, seed);
         let s0 = &base.sensors()[0];
-        let e = kinematics::Vec3::new(0.3, -0.5, 0.8).normalize();
+        let e = Vec3::new(0.3, -0.5, 0.8).normalize();
         let mut sensors = base.sensors()[..9].to_vec();
         sensors.push(kinematics::Sensor::new("along_e", s0.position(), e).unwrap());
         let sum = s0.direction() + e;
