@@ -512,27 +512,10 @@ fn reconstruct_follows_the_clocks_of_a_calibrated_layout() {
     let (plain, _) = motion_rows(&d.join("plain.csv"));
     assert!(!plain.contains(&"offset_spread".to_string()));
 
-    std::fs::write(d.join("partial.csv"), "t,imu1,imu2\n0,0,0\n").unwrap();
-    let out = gyrofree(
-        &[
-            "reconstruct",
-            "--layout",
-            "cal.csv",
-            "--data",
-            "imp/data.csv",
-            "--timing",
-            "partial.csv",
-            "-o",
-            "never.csv",
-        ],
-        d,
-    );
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("no column 'imu3'"));
-    assert!(!d.join("never.csv").exists());
-
-    // A timing table from a spreadsheet: semicolons, or quotes this small reader does not take.
+    // A timing table without a unit's column, and from a spreadsheet: semicolons, or quotes
+    // this small reader does not take.
     for (text, needle) in [
+        ("t,imu1,imu2\n0,0,0\n", "no column 'imu3'"),
         (
             "t;imu1;imu2;imu3\n0;0;0;0\n",
             "partial.csv, line 1: the header is one column whose names are separated by ';'",
