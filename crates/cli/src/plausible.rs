@@ -1,9 +1,30 @@
 //! Warnings about files that read without error but look like another unit than gyrofree's:
 //! times in milliseconds, positions in millimetres. Neither can be told for certain from the
 //! file (the paper's examples are sampled 1 s apart; a vehicle-wide array spans metres), so
-//! the run goes on and says what it read.
+//! the run goes on and says what it read. Commands read their layout through [`read_layout`]
+//! and a motion file of their own through [`read_motion`], which warn as they read.
+
+use std::path::Path;
 
 use kinematics::Layout;
+
+use crate::error::CliResult;
+
+/// [`formats::read_layout`], warning about positions that look like millimetres.
+pub fn read_layout(path: &Path) -> CliResult<formats::LayoutTable> {
+    let table = formats::read_layout(path)?;
+    warn_far_positions(&path.display().to_string(), &table.layout);
+    Ok(table)
+}
+
+/// [`formats::read_motion`], warning about times that look like milliseconds.
+pub fn read_motion(path: &Path) -> CliResult<formats::MotionTable> {
+    let m = formats::read_motion(path)?;
+    if let [t0, t1, ..] = m.t[..] {
+        warn_slow_times(&path.display().to_string(), t1 - t0);
+    }
+    Ok(m)
+}
 
 /// A sample interval (s) from which a data file's times are questioned: 0.1 s is 10 Hz, far
 /// below any accelerometer array's rate for rates of turn (the paper's examples at 1 s are slow
@@ -31,15 +52,12 @@ pub const FAR_POSITION: f64 = 10.0;
 /// Warns on stderr when a sensor of `layout` (read from the file shown as `shown`)
 /// has a coordinate of [`FAR_POSITION`] or more in magnitude (the largest, which cannot
 /// overflow as a length could): positions in millimetres read as metres.
-pub fn warn_far_positions(shown: &str, layout: &Layout) {
+fn warn_far_positions(shown: &str, layout: &Layout) {
     let far = layout
         .sensors()
         .iter()
         .map(|s| (s.name(), s.position().amax()))
-        .fold(None, |best: Option<(&str, f64)>, (n, r)| match best {
-            Some((_, b)) if b >= r => best,
-            _ => Some((n, r)),
-        });
+        .reduce(|best, next| if next.1 > best.1 { next } else { best });
     if let Some((name, r)) = far
         && r >= FAR_POSITION
     {

@@ -320,10 +320,7 @@ impl PyLayout {
         match crb {
             None => {
                 d.set_item("crb", py.None())?;
-                d.set_item(
-                    "crb_note",
-                    "not available (needs 9 independent sensors, rank [H G] >= 9, and H of rank 6)",
-                )?;
+                d.set_item("crb_note", recon::class::NO_BOUND)?;
                 d.set_item("worst_direction", py.None())?;
             }
             Some(Err(e)) => {

@@ -50,6 +50,10 @@ pub struct LayoutClass {
     pub resolves_rate: bool,
 }
 
+/// Why the Cramér–Rao bound is not given where [`LayoutClass::resolves_rate`] is false.
+pub const NO_BOUND: &str =
+    "not available (needs 9 independent sensors, rank [H G] >= 9, and H of rank 6)";
+
 /// Classifies `layout`; an error only for a layout whose matrices cannot be factorised (a
 /// non-finite entry).
 pub fn classify(layout: &Layout) -> Result<LayoutClass, ReconError> {
@@ -83,7 +87,7 @@ pub fn classify(layout: &Layout) -> Result<LayoutClass, ReconError> {
         ""
     };
     // The independent sensors (module doc): N itself for a generic layout.
-    let independent = g.rank.min(n);
+    let independent = g.rank;
     let count = if independent < n {
         format!(
             "N = {n}, of which {independent} independent (rank of [H G]; the outputs of the \

@@ -10,7 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use calib::{CalibError, CalibOptions, Calibration, Method};
-use formats::{DataMatch, fmt_f64, read_data, read_layout, read_motion};
+use formats::{DataMatch, fmt_f64, read_data, read_motion};
 use kinematics::{Layout, Vec3};
 
 use crate::error::{CliResult, bad_input, failure};
@@ -103,8 +103,7 @@ pub fn run(args: &Args) -> CliResult {
         ],
         &[("-o", &args.output)],
     )?;
-    let table = read_layout(&args.layout)?;
-    crate::plausible::warn_far_positions(&args.layout.display().to_string(), &table.layout);
+    let table = crate::plausible::read_layout(&args.layout)?;
     let layout = table.layout;
     let motion = read_motion(&args.motion)?;
     let data = read_data(&args.data, &layout, DataMatch::default())?;

@@ -76,10 +76,7 @@ fn iso_mme(args: &IsoMmeArgs) -> CliResult {
         .map_err(|e| bad_input(format!("--test: {e}")))?;
     impact::isomme::channel_code(&args.prefix, "AC", 'X', 'A')
         .map_err(|e| bad_input(format!("--prefix: {e}")))?;
-    let m = formats::read_motion(&args.motion)?;
-    if let [t0, t1, ..] = m.t[..] {
-        crate::plausible::warn_slow_times(&args.motion.display().to_string(), t1 - t0);
-    }
+    let m = crate::plausible::read_motion(&args.motion)?;
     let ch = impact::criteria::channels(&m.t, &m.motion, &opts)
         .map_err(|e| bad_input(format!("{}: {e}", args.motion.display())))?;
     let (ca, cr) = if opts.filter {

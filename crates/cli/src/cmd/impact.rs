@@ -431,10 +431,7 @@ pub fn run(args: &Args) -> CliResult {
         outs.push(("--svg-dir", p));
     }
     let files = Outputs::new(&[("--motion", &args.motion)], &outs)?;
-    let m = formats::read_motion(&args.motion)?;
-    if let [t0, t1, ..] = m.t[..] {
-        crate::plausible::warn_slow_times(&args.motion.display().to_string(), t1 - t0);
-    }
+    let m = crate::plausible::read_motion(&args.motion)?;
     let report = impact::evaluate(&m.t, &m.motion, &opts)
         .map_err(|e| bad_input(format!("{}: {e}", args.motion.display())))?;
     print!(

@@ -29,7 +29,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use formats::{DataMatch, DataReader, MotionWriter, read_layout};
+use formats::{DataMatch, DataReader, MotionWriter};
 use kinematics::{Layout, Vec3};
 use recon::{Driver, Estimator, Options, Output, ReconError, sequence::MAX_DIAG};
 
@@ -230,8 +230,7 @@ fn timing_route(args: &Args, noise: &Option<Vec<f64>>) -> CliResult<Option<Timin
 
 /// Runs the command.
 pub fn run(args: &Args) -> CliResult {
-    let table = read_layout(&args.layout)?;
-    crate::plausible::warn_far_positions(&args.layout.display().to_string(), &table.layout);
+    let table = crate::plausible::read_layout(&args.layout)?;
     let layout = table.layout;
     let noise = match args.noise_sigma {
         Some(s) => Some(vec![s; layout.len()]),

@@ -103,8 +103,7 @@ pub fn run(args: &Args) -> CliResult {
         &inputs,
         &[("--motion", &args.motion), ("--data", &args.data)],
     )?;
-    let table = formats::read_layout(&args.layout)?;
-    crate::plausible::warn_far_positions(&args.layout.display().to_string(), &table.layout);
+    let table = crate::plausible::read_layout(&args.layout)?;
     let (profile, mut opts) = match &args.profile {
         Some(p) => {
             let f = formats::read_profile(p)?;

@@ -43,8 +43,7 @@ fn vec3(v: &Vec3) -> String {
 
 /// Runs the command.
 pub fn run(args: &Args) -> CliResult {
-    let table = formats::read_layout(&args.layout)?;
-    crate::plausible::warn_far_positions(&args.layout.display().to_string(), &table.layout);
+    let table = crate::plausible::read_layout(&args.layout)?;
     let layout = &table.layout;
     let n = layout.len();
     let (sigma, source) = match (args.noise_sigma, &table.noise) {
@@ -79,7 +78,7 @@ pub fn run(args: &Args) -> CliResult {
     line(format!("solution class: {}", class.sentence));
 
     if !class.resolves_rate {
-        line("Cramér–Rao bound: not available (needs 9 independent sensors, rank [H G] >= 9, and H of rank 6)".to_string());
+        line(format!("Cramér–Rao bound: {}", recon::class::NO_BOUND));
         print!("{out}");
         return Ok(());
     }
