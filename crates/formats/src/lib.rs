@@ -82,4 +82,7 @@ pub use motion::{
 };
 pub use number::{fmt_f64, parse_f64, write_f64};
 pub use profile::{MAX_PROFILE, ProfileFile, ProfileGiven, parse_profile, read_profile};
-pub use table::{MAX_FIELDS, MAX_LINE, foreign_separator, similar_column};
+pub use table::{
+    MAX_FIELDS, MAX_LINE, excerpt, foreign_header, foreign_row_hint, foreign_separator,
+    similar_column,
+};

@@ -35,7 +35,7 @@ pub(crate) fn open(path: &Path) -> Result<BufReader<File>, FormatError> {
 }
 
 /// `text`, cut to [`EXCERPT`] characters with an ellipsis, for an error message.
-pub(crate) fn excerpt(text: &str) -> String {
+pub fn excerpt(text: &str) -> String {
     match text.char_indices().nth(EXCERPT) {
         Some((i, _)) => format!("{}…", &text[..i]),
         None => text.to_owned(),
@@ -204,18 +204,9 @@ impl<R: Read> Table<R> {
             header.push(name.to_owned());
         }
         if let [only] = header.as_slice()
-            && let Some(sep) = foreign_separator(only.as_bytes())
+            && let Some(message) = foreign_header(only)
         {
-            return Err(FormatError::line(
-                path,
-                t.line,
-                format!(
-                    "the header '{}' is one column whose names are separated by {sep}: gyrofree \
-                     reads comma-separated files with '.' as the decimal point (export with ',' \
-                     as the separator)",
-                    excerpt(&only.escape_debug().to_string())
-                ),
-            ));
+            return Err(FormatError::line(path, t.line, message));
         }
         let mut seen = HashMap::new();
         for (i, h) in header.iter().enumerate() {
@@ -371,16 +362,10 @@ impl<R: Read> Table<R> {
             Ok(()) if header || self.bounds.len() == limit => Ok(()),
             Ok(()) => {
                 let n = self.bounds.len();
-                let hint = if n == 1
-                    && let Some(sep) = foreign_separator(&self.lines.buf[a..b])
-                {
-                    format!(
-                        " (the fields seem separated by {sep}: gyrofree reads comma-separated \
-                         files)"
-                    )
-                } else {
-                    String::new()
-                };
+                let hint = (n == 1)
+                    .then(|| foreign_row_hint(&self.lines.buf[a..b]))
+                    .flatten()
+                    .unwrap_or_default();
                 Err(FormatError::line(
                     &self.path,
                     self.line,
@@ -563,6 +548,26 @@ pub fn foreign_separator(line: &[u8]) -> Option<&'static str> {
     } else {
         None
     }
+}
+
+/// The error about a header read as the one column `only` whose names another separator
+/// divides (`None` when it has a comma or neither).
+pub fn foreign_header(only: &str) -> Option<String> {
+    foreign_separator(only.as_bytes()).map(|sep| {
+        format!(
+            "the header '{}' is one column whose names are separated by {sep}: gyrofree reads \
+             comma-separated files with '.' as the decimal point (export with ',' as the \
+             separator)",
+            excerpt(&only.escape_debug().to_string())
+        )
+    })
+}
+
+/// The hint after a row read as one field where another separator divides `line`.
+pub fn foreign_row_hint(line: &[u8]) -> Option<String> {
+    foreign_separator(line).map(|sep| {
+        format!(" (the fields seem separated by {sep}: gyrofree reads comma-separated files)")
+    })
 }
 
 /// `h` without a unit after it (`t (s)`, `a1 [m/s^2]`, `t in s`... only the bracketed forms:

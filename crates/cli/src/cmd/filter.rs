@@ -92,14 +92,9 @@ pub fn open_csv(path: &std::path::Path) -> CliResult<CsvInput> {
     let line = record.position().map_or(1, |p| p.line());
     let header: Vec<String> = record.iter().map(str::to_owned).collect();
     if let [only] = header.as_slice()
-        && let Some(sep) = formats::foreign_separator(only.as_bytes())
+        && let Some(message) = formats::foreign_header(only)
     {
-        return Err(bad_input(format!(
-            "{shown}, line {line}: the header '{}' is one column whose names are separated by \
-             {sep}: gyrofree reads comma-separated files with '.' as the decimal point (export \
-             with ',' as the separator)",
-            excerpt(&only.escape_debug().to_string())
-        )));
+        return Err(bad_input(format!("{shown}, line {line}: {message}")));
     }
     Ok(CsvInput {
         shown,
@@ -130,9 +125,9 @@ pub fn next_record(input: &mut CsvInput, rec: &mut csv::StringRecord) -> CliResu
         let hint = if rec.len() == input.header.len() + 1 && rec.iter().next_back() == Some("") {
             " (a separator at the end of the line?)".to_owned()
         } else if rec.len() == 1
-            && let Some(sep) = formats::foreign_separator(rec[0].as_bytes())
+            && let Some(hint) = formats::foreign_row_hint(rec[0].as_bytes())
         {
-            format!(" (the fields seem separated by {sep}: gyrofree reads comma-separated files)")
+            hint
         } else {
             String::new()
         };
@@ -142,14 +137,6 @@ pub fn next_record(input: &mut CsvInput, rec: &mut csv::StringRecord) -> CliResu
             rec.len(),
             input.header.len()
         )));
-    }
-}
-
-/// `text` cut to 40 characters with an ellipsis, for an error message.
-fn excerpt(text: &str) -> String {
-    match text.char_indices().nth(40) {
-        Some((i, _)) => format!("{}…", &text[..i]),
-        None => text.to_owned(),
     }
 }
 
@@ -205,16 +192,16 @@ pub fn read_table(path: &std::path::Path, keep: &[String]) -> CliResult<Table> {
                         format!(
                             "'{}' is not a number: gyrofree reads '.' as the decimal point and \
                              no thousands separator",
-                            excerpt(cell)
+                            formats::excerpt(cell)
                         )
                     } else {
-                        format!("'{}' is not a finite number", excerpt(cell))
+                        format!("'{}' is not a finite number", formats::excerpt(cell))
                     };
                     bad_input(format!(
                         "{shown}, line {line}, column '{}': {what} (copy such a column \
                          unfiltered with --keep {})",
-                        excerpt(&header[k]),
-                        excerpt(&header[k])
+                        formats::excerpt(&header[k]),
+                        formats::excerpt(&header[k])
                     ))
                 })?;
             columns[k].push(v);
@@ -246,7 +233,7 @@ pub fn run(args: &Args) -> CliResult {
                 format!(
                     " (column '{}' looks like it: name the column exactly 't', with the \
                          times in seconds)",
-                    excerpt(h)
+                    formats::excerpt(h)
                 )
             })
             .unwrap_or_default();
