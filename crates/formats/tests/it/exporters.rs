@@ -4,9 +4,8 @@
 //! instead; none is read into other numbers (a decimal comma read as two columns, a unit
 //! dropping a column).
 
-use formats::{
-    DataMatch, DataReader, MotionReader, foreign_separator, parse_layout, similar_column,
-};
+use crate::err_layout as layout_err;
+use formats::{DataMatch, DataReader, MotionReader, foreign_separator, similar_column};
 use kinematics::{Layout, Sensor, Vec3};
 
 fn layout2() -> Layout {
@@ -30,12 +29,6 @@ fn data_err(text: &str) -> String {
             }
         },
     }
-}
-
-fn layout_err(text: &str) -> String {
-    parse_layout(text.as_bytes(), "L.csv")
-        .unwrap_err()
-        .to_string()
 }
 
 #[test]

@@ -1,15 +1,10 @@
 //! The optional layout columns of real arrays (`unit`, `delay`, `clock_period`, `clock_beat`,
 //! `clock_phase`): read, checked and written back bit-exactly.
 
+use crate::err_layout as err;
 use formats::{LayoutTable, parse_layout, write_layout_table};
 use kinematics::{Layout, Sensor, Vec3};
 use proptest::prelude::*;
-
-fn err(text: &str) -> String {
-    parse_layout(text.as_bytes(), "L.csv")
-        .unwrap_err()
-        .to_string()
-}
 
 #[test]
 fn unit_delay_and_clock_columns_are_read_in_any_order() {

@@ -1,6 +1,7 @@
 //! Hostile input to the CSV layer: unbounded lines and headers, names that would not read back,
 //! dialect variants (quotes, `\r\n`, `\r`, byte-order mark, blank lines) and reads in pieces.
 
+use crate::err_layout as layout_err;
 use std::io::{self, Read};
 
 use formats::{
@@ -38,12 +39,6 @@ impl Read for Trickle<'_> {
             _ => Ok(0),
         }
     }
-}
-
-fn layout_err(text: &str) -> String {
-    parse_layout(text.as_bytes(), "L.csv")
-        .unwrap_err()
-        .to_string()
 }
 
 #[test]
