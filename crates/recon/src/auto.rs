@@ -37,6 +37,8 @@ struct Tracked {
     pencil: Pencil,
     tracker: Tracker,
     noise_tol: f64,
+    /// Independent sensors (rank of `[H G]`, [`crate::class`]).
+    independent: usize,
     p: Vec<f64>,
     big_p: Vec<f64>,
     branches: Vec<Branch>,
@@ -53,6 +55,7 @@ impl Tracked {
             });
         }
         opts.check(layout)?;
+        let independent = crate::class::require_rate_resolved(layout, solver)?;
         let sigma = opts.max_noise();
         let elim = Elimination::new(layout)?;
         let pencil = Pencil::new(&elim)?;
@@ -68,6 +71,7 @@ impl Tracked {
             pencil,
             tracker: Tracker::new(opts.initial_rate),
             noise_tol,
+            independent,
             branches: Vec::new(),
             candidates: Vec::new(),
         })
@@ -171,7 +175,9 @@ impl AutoSolver {
     /// Builds the solver for `layout` (N ≥ 9, `H` of full rank).
     pub fn new(layout: &Layout, opts: &Options) -> Result<Self, ReconError> {
         let inner = Tracked::new("auto", layout, opts)?;
-        let ml = if layout.len() >= 10 {
+        // Ten independent sensors, not rows: with fewer the minimum of one sample is not
+        // isolated, and the association below would average along a valley.
+        let ml = if inner.independent >= 10 {
             Some(Projection::new(layout, opts.noise.as_deref())?)
         } else {
             None

@@ -54,6 +54,47 @@ pub struct LayoutClass {
 pub const NO_BOUND: &str =
     "not available (needs 9 independent sensors, rank [H G] >= 9, and H of rank 6)";
 
+/// The number of independent sensors of `layout`: the rank of `[H G]` (module doc); `N` itself
+/// for a generic layout of up to 12 sensors.
+pub fn independent_sensors(layout: &Layout) -> Result<usize, ReconError> {
+    Ok(conditioning(
+        &crate::linear::system_matrix(layout),
+        "the 12-column system [H G]",
+    )?
+    .rank)
+}
+
+/// `"N sensors"`, or `"N sensors, of which k independent"` where some repeat others' equations.
+pub(crate) fn count_sensors(rows: usize, independent: usize) -> String {
+    if independent < rows {
+        format!("{rows} sensors, of which {independent} independent")
+    } else {
+        format!("{rows} sensors")
+    }
+}
+
+/// Refuses `layout` for the per-sample solver `solver` unless it has 9 independent sensors
+/// (rank `[H G]` ≥ 9): with fewer, one sample's equations leave a curve of `Ω` that fit them
+/// exactly, and a per-sample solver started on it would stay somewhere on that curve. Returns
+/// the number of independent sensors.
+pub(crate) fn require_rate_resolved(layout: &Layout, solver: &str) -> Result<usize, ReconError> {
+    let independent = independent_sensors(layout)?;
+    if independent < 9 {
+        return Err(ReconError::RankDeficient {
+            matrix: "12-column system [H G]".into(),
+            rank: independent,
+            need: 9,
+            reason: format!(
+                "{}, and a sensor whose output is a combination of others' (such as one listed \
+                 twice) adds no equation: one sample does not determine Ω, so the {solver} solver \
+                 cannot serve this layout (the smoother and the filter integrate Ω̇ instead)",
+                count_sensors(layout.len(), independent)
+            ),
+        });
+    }
+    Ok(independent)
+}
+
 /// Classifies `layout`; an error only for a layout whose matrices cannot be factorised (a
 /// non-finite entry).
 pub fn classify(layout: &Layout) -> Result<LayoutClass, ReconError> {

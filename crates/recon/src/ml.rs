@@ -422,18 +422,19 @@ impl MlSolver {
             });
         }
         opts.check(layout)?;
+        let independent = crate::class::require_rate_resolved(layout, "ml")?;
         let proj = Projection::new(layout, opts.noise.as_deref())?;
         let first = match opts.initial_rate {
             Some(w) => FirstStart::Rate(w),
-            None if layout.len() < 12 => {
+            None if independent < 12 => {
                 return Err(ReconError::bad_option(
                     "the initial rate",
                     "none",
                     format!(
-                        "the ml solver needs an initial rate for a layout of {} sensors (below \
-                         12 the first branch cannot be chosen locally); give one or use the auto \
-                         solver",
-                        layout.len()
+                        "the ml solver needs an initial rate for a layout of {} (below 12 \
+                         independent sensors the first branch cannot be chosen locally); give one \
+                         or use the auto solver",
+                        crate::class::count_sensors(layout.len(), independent)
                     ),
                 ));
             }

@@ -83,7 +83,7 @@ impl Pencil {
         if sv.len() < 3 || sv[2] <= 1e-10 * sv[0] {
             let rank = sv.iter().filter(|&&s| s > 1e-10 * sv[0]).count();
             return Err(ReconError::RankDeficient {
-                matrix: "the matrices A_ℓ of the projected equations".into(),
+                matrix: "stack of the quadratic forms A_ℓ of the projected equations".into(),
                 rank,
                 need: 3,
                 reason: "the layout's quadratic terms do not determine Ω (Ω is then known \

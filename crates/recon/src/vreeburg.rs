@@ -247,6 +247,7 @@ impl VreeburgSolver {
             });
         }
         opts.check(layout)?;
+        crate::class::require_rate_resolved(layout, "vreeburg")?;
         let elim = Elimination::new(layout)?;
         let pencil = Pencil::new(&elim)?;
         let planes: Vec<Plane> = elim

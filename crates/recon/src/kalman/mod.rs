@@ -207,7 +207,10 @@ struct Setup {
 
 impl Setup {
     fn new(name: &'static str, layout: &Layout, opts: &KalmanOptions) -> Result<Self, ReconError> {
-        let n = layout.len();
+        // The independent sensors (rank of `[H G]`, `crate::class`): a sensor listed twice
+        // averages the noise but adds no equation, so it counts once here.
+        let rows = layout.len();
+        let n = crate::class::independent_sensors(layout)?;
         let can_start = opts.initial_rate.is_some() || opts.prior.is_some();
         if let Some(w) = opts.initial_rate
             && !w.iter().all(|v| v.is_finite())
@@ -225,22 +228,29 @@ impl Setup {
                 "it must be a positive number (rad²/s⁵)",
             ));
         }
-        if n < 6 || (n == 6 && !can_start) {
-            return Err(ReconError::BadOption {
+        // Too few sensors by the rows (before the geometry is looked at, as ever), then too
+        // few independent ones, once the geometry is known not to be degenerate itself (every
+        // sensor at one point is named by the rank of H or G below, not by the count).
+        let too_few = |n: usize| {
+            let reason = format!(
+                "the {name} needs at least 7 independent sensors without an initial rate (6 with \
+                 one): with {n} the outputs leave {} equations after σ_L is removed, so Ω is \
+                 known only by integrating Ω̇ from a known start{}",
+                n.saturating_sub(3),
+                if n == 6 {
+                    "; give --initial-rate"
+                } else {
+                    ", and fewer than 6 do not even determine Ω̇"
+                }
+            );
+            (n < 6 || (n == 6 && !can_start)).then(|| ReconError::BadOption {
                 what: "the layout".into(),
-                value: format!("{n} sensors"),
-                reason: format!(
-                    "the {name} needs at least 7 sensors without an initial rate (6 with one): with \
-                 {n} sensors the outputs leave {} equations after σ_L is removed, so Ω is known \
-                 only by integrating Ω̇ from a known start{}",
-                    n.saturating_sub(3),
-                    if n == 6 {
-                        "; give --initial-rate"
-                    } else {
-                        ", and fewer than 6 do not even determine Ω̇"
-                    }
-                ),
-            });
+                value: crate::class::count_sensors(rows, n),
+                reason,
+            })
+        };
+        if let Some(e) = too_few(rows) {
+            return Err(e);
         }
         let model = Model::new(layout, opts.noise.as_deref())?;
         let gtg = model
@@ -256,6 +266,9 @@ impl Setup {
                 need: 3,
                 reason: "Ω̇ cannot be separated from σ_L with these lever arms".into(),
             });
+        }
+        if let Some(e) = too_few(n) {
+            return Err(e);
         }
         let branches = if n >= 9 {
             Some(Branches::new(layout, opts.noise.as_deref())?)
@@ -1258,7 +1271,7 @@ impl Engine {
         let c = run.counts;
         lines.push(format!(
             "{name}: {} re-acquisitions ({} after time gaps, {} after {REJECT_RUN} rejected \
-             samples in a row, {} after a runaway){}; {} samples rejected by the innovation gate",
+             samples in a row, {} after a runaway){}; {} rejected by the innovation gate",
             c.total(),
             c.gaps,
             c.rejected_runs,
@@ -1266,10 +1279,13 @@ impl Engine {
             if self.setup.branches.is_some() {
                 ", each from the per-sample branch nearest the prediction"
             } else {
-                ", each by widening the covariance to the start's (N < 9 has no per-sample \
-                 branches)"
+                ", each by widening the covariance to the start's (below 9 independent \
+                 sensors there are no per-sample branches)"
             },
-            self.rejected
+            match self.rejected {
+                1 => "1 sample".to_string(),
+                k => format!("{k} samples"),
+            }
         ));
         lines
     }

@@ -62,3 +62,16 @@ pub fn run(
         .map(|(t, m)| solver.step(*t, &layout.outputs(m)))
         .collect()
 }
+
+/// `base` with a copy of each of its sensors `copies` (same position and direction, named
+/// `copy0`, `copy1`, …) appended: outputs that repeat theirs.
+pub fn with_copies(base: &Layout, copies: &[usize]) -> Layout {
+    let mut sensors = base.sensors().to_vec();
+    for (k, &j) in copies.iter().enumerate() {
+        let s = &base.sensors()[j];
+        sensors.push(
+            kinematics::Sensor::new(format!("copy{k}"), s.position(), s.direction()).unwrap(),
+        );
+    }
+    Layout::new(sensors).unwrap()
+}

@@ -257,6 +257,43 @@ fn too_few_sensors_are_refused_with_the_reason() {
     assert!(Filter::new(&small, &opts).is_err());
 }
 
+/// The smoother counts independent sensors (rank `[H G]`), not rows: eight sensors and a copy of
+/// one are served as N = 8 (the batch start, no per-sample branches; before, the nine rows sent
+/// it to the per-sample branches, which refused the layout), within the N = 7, 8 target of
+/// 0.05 rad/s RMS on noisy smooth motion like the eight alone; six sensors and three copies are
+/// refused as six, with the count in the reason.
+#[test]
+fn a_repeated_sensor_counts_once() {
+    use crate::common::with_copies;
+    let rms = |layout: &Layout, rec: &[(f64, Motion)]| {
+        let mut s = Smoother::new(layout, &KalmanOptions::default()).unwrap();
+        let out = run(&mut s, layout, rec, 0.01, 5);
+        let sum: f64 = out
+            .iter()
+            .zip(rec)
+            .map(|(o, (_, m))| (o.motion.ang_rate - m.ang_rate).norm_squared())
+            .sum();
+        (sum / rec.len() as f64).sqrt()
+    };
+    for seed in 0..2u64 {
+        let eight = simgen::random_layout(8, 0.3, 700 + seed);
+        let rec = smooth(60 + seed, 1500);
+        let alone = rms(&eight, &rec);
+        let copied = rms(&with_copies(&eight, &[3]), &rec);
+        assert!(
+            alone < 0.05 && copied < 0.05,
+            "RMS {alone} alone, {copied} with the copy"
+        );
+    }
+    let six = with_copies(&simgen::random_layout(6, 0.3, 3), &[0, 1, 2]);
+    let err = Smoother::new(&six, &KalmanOptions::default()).unwrap_err();
+    let e = err.to_string();
+    assert!(
+        e.contains("9 sensors, of which 6 independent") && e.contains("integrat"),
+        "{e}"
+    );
+}
+
 /// A shock (one sample 100 m/s² off on three sensors), a dropout (a sensor stuck at 0 for 5
 /// samples) and a time gap (60 samples missing): no NaN, no runaway, the estimate back on the
 /// truth after each, and the events counted in the report.

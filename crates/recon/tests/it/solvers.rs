@@ -5,7 +5,7 @@ use kinematics::{Motion, Vec3};
 use proptest::prelude::*;
 use recon::{Options, ReconError, SOLVER_NAMES, Solver, build_solver};
 
-use crate::common::{is_exact, rel_errors, run, smooth_record};
+use crate::common::{is_exact, rel_errors, run, smooth_record, with_copies};
 
 const SIZES: [usize; 6] = [9, 10, 11, 12, 16, 24];
 
@@ -303,16 +303,6 @@ fn classifying_a_layout_at_the_largest_doubles_names_the_position() {
 /// the direction the sum of theirs).
 #[test]
 fn a_repeated_sensor_adds_no_equation_to_the_class() {
-    let with_copies = |base: &kinematics::Layout, copies: &[usize]| {
-        let mut sensors = base.sensors().to_vec();
-        for (k, &j) in copies.iter().enumerate() {
-            let s = &base.sensors()[j];
-            sensors.push(
-                kinematics::Sensor::new(format!("copy{k}"), s.position(), s.direction()).unwrap(),
-            );
-        }
-        kinematics::Layout::new(sensors).unwrap()
-    };
     for seed in 1..=6 {
         let nine = simgen::random_layout(9, 0.3, seed);
         let c = recon::class::classify(&nine).unwrap();
@@ -365,5 +355,51 @@ fn a_repeated_sensor_adds_no_equation_to_the_class() {
             "{}",
             c.sentence
         );
+    }
+}
+
+/// Eight sensors and a copy of one: rank `[H G]` = 8, so one sample's equations leave a curve
+/// of `Ω` that fit them exactly. Every per-sample solver refuses the layout by that rank (before,
+/// `ml` given the initial rate ran on it and drifted along the curve: 6.6 % of `max |Ω|` off on
+/// exact data), whatever the rows count; nine sensors and a copy (rank 9) they serve as they
+/// serve the nine.
+#[test]
+fn per_sample_solvers_refuse_fewer_than_nine_independent_sensors() {
+    for seed in 1..=4 {
+        let eight = simgen::random_layout(8, 0.3, seed);
+        let layout = with_copies(&eight, &[0]);
+        let opts = Options::new().with_initial_rate(Vec3::new(1.0, -2.0, 0.5));
+        for name in ["ml", "auto", "vreeburg"] {
+            let e = build_solver(name, &layout, &opts)
+                .err()
+                .map(|e| e.to_string());
+            let e = e.unwrap_or_else(|| panic!("{name} served 8 independent sensors"));
+            assert!(
+                e.contains("[H G] has rank 8 < 9")
+                    && e.contains("9 sensors, of which 8 independent")
+                    && e.contains(&format!("the {name} solver cannot serve")),
+                "{name}: {e}"
+            );
+        }
+        let nine = simgen::random_layout(9, 0.3, seed);
+        let rec = smooth_record(seed, 200, 0.002, 3.0);
+        let layout = with_copies(&nine, &[2]);
+        for name in ["ml", "auto"] {
+            let alone = run(name, &nine, &rec);
+            for ((r, a), (t, m)) in run(name, &layout, &rec).iter().zip(&alone).zip(&rec) {
+                let e = r.as_ref().unwrap_or_else(|e| panic!("{name} t={t}: {e}"));
+                let (ec, ea) = (
+                    rel_errors(&e.motion, m),
+                    rel_errors(&a.as_ref().unwrap().motion, m),
+                );
+                // Exact but where the nine alone are not either: `ml` at N = 9 stops short of a
+                // few near-singular samples (the cone of singular directions; 3e-4 on seed 1
+                // at t = 0.342 both ways), and the copy changes that by rounding only.
+                assert!(
+                    is_exact(&e.motion, m) || (0..3).all(|k| ec[k] <= 1.01 * ea[k] + 1e-9),
+                    "{name} seed {seed} t={t}: {ec:?} with the copy, {ea:?} without"
+                );
+            }
+        }
     }
 }
