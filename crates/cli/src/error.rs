@@ -33,6 +33,12 @@ pub fn failure(message: impl Display) -> CliError {
 
 impl From<formats::FormatError> for CliError {
     fn from(e: formats::FormatError) -> Self {
-        bad_input(e)
+        match e {
+            // Every command that reads a data file has the flag that allows them.
+            formats::FormatError::ExtraColumn { .. } => bad_input(format!(
+                "{e} (--ignore-extra-columns reads the file without it)"
+            )),
+            e => bad_input(e),
+        }
     }
 }

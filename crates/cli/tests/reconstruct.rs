@@ -231,6 +231,58 @@ fn bad_input_exits_2_with_one_sentence() {
     assert_bad_input(&run(&d, &[]), "rank");
 }
 
+/// Columns that name no layout sensor (a logger's sample index first, a text status last) are
+/// refused with the flag that allows them named; with `--ignore-extra-columns` the file reads as
+/// the clean one: the motion written is the same byte for byte.
+#[test]
+fn extra_columns_are_refused_or_ignored_on_request() {
+    let dir = tempfile::tempdir().unwrap();
+    setup(dir.path());
+    let d = std::fs::read_to_string(dir.path().join("d.csv")).unwrap();
+    let mut extra = String::new();
+    for (k, line) in d.lines().enumerate() {
+        if line.starts_with('#') {
+            extra.push_str(line);
+        } else if k == 0 || line.starts_with('t') {
+            extra.push_str(&format!("index,{line},status"));
+        } else {
+            extra.push_str(&format!("{k},{line},ok"));
+        }
+        extra.push('\n');
+    }
+    assert!(extra.contains("index,t,"), "{}", &extra[..200]);
+    std::fs::write(dir.path().join("x.csv"), &extra).unwrap();
+    let run = |data: &str, out: &str, flag: &[&str]| {
+        let mut args = vec![
+            "reconstruct",
+            "--layout",
+            "l.csv",
+            "--data",
+            data,
+            "--initial-rate",
+            "1,-2,0.5",
+            "-o",
+            out,
+        ];
+        args.extend_from_slice(flag);
+        gyrofree(&args, dir.path())
+    };
+    let refused = run("x.csv", "mx.csv", &[]);
+    assert_bad_input(&refused, "column 'index' names no sensor of the layout");
+    assert_bad_input(&refused, "--ignore-extra-columns");
+    assert!(!dir.path().join("mx.csv").exists());
+    for (data, out, flag) in [
+        ("d.csv", "md.csv", &[][..]),
+        ("x.csv", "mx.csv", &["--ignore-extra-columns"][..]),
+    ] {
+        let o = run(data, out, flag);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let clean = std::fs::read(dir.path().join("md.csv")).unwrap();
+    assert!(clean.len() > 1000);
+    assert_eq!(std::fs::read(dir.path().join("mx.csv")).unwrap(), clean);
+}
+
 /// With a noise level, a `crb_rate` column holds the Cramér–Rao bound on Ω at each estimate:
 /// it must equal the library's bound at the true rate (the record is exact, so the estimate is
 /// the truth to ~1e-9 and the bound is smooth in Ω).

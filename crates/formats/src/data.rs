@@ -93,13 +93,10 @@ impl<R: Read> DataReader<R> {
                 .iter()
                 .find(|h| h.as_str() != "t" && layout.index_of(h).is_none())
         {
-            return Err(FormatError::file(
-                path,
-                format!(
-                    "column '{}' names no sensor of the layout",
-                    crate::table::excerpt(extra)
-                ),
-            ));
+            return Err(FormatError::ExtraColumn {
+                path: path.to_owned(),
+                column: crate::table::excerpt(extra),
+            });
         }
         let cols: Vec<usize> = std::iter::once(t_col).chain(map.iter().copied()).collect();
         Ok(Self {

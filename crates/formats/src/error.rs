@@ -45,6 +45,15 @@ pub enum FormatError {
         /// What is wrong.
         message: String,
     },
+    /// A data file's column names no sensor of the layout (and extra columns were not
+    /// allowed, [`crate::DataMatch::allow_extra`]).
+    #[error("{path}: column '{column}' names no sensor of the layout")]
+    ExtraColumn {
+        /// The file.
+        path: String,
+        /// The column's name (an excerpt of it when long).
+        column: String,
+    },
     /// Writing failed.
     #[error("cannot write {path}: {message}")]
     Write {

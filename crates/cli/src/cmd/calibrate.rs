@@ -37,6 +37,10 @@ pub struct Args {
     /// Sensor-data CSV (`t` and one column per layout sensor).
     #[arg(long)]
     pub data: PathBuf,
+    /// Read a data file with columns that name no layout sensor (a logger's sample index, a
+    /// temperature), ignoring them, instead of refusing it.
+    #[arg(long)]
+    pub ignore_extra_columns: bool,
     /// Motion CSV with the known motion at the same times as the data.
     #[arg(long)]
     pub motion: PathBuf,
@@ -106,7 +110,13 @@ pub fn run(args: &Args) -> CliResult {
     let table = crate::plausible::read_layout(&args.layout)?;
     let layout = table.layout;
     let motion = read_motion(&args.motion)?;
-    let data = read_data(&args.data, &layout, DataMatch::default())?;
+    let data = read_data(
+        &args.data,
+        &layout,
+        DataMatch {
+            allow_extra: args.ignore_extra_columns,
+        },
+    )?;
     check_same_samples(&args.data, &data.t, &args.motion, &motion.t)?;
     let n = data.t.len();
     let (start, end) = match args.rows {

@@ -36,6 +36,10 @@ pub struct Args {
     /// The sensor data.
     #[arg(long)]
     pub data: PathBuf,
+    /// Read a data file with columns that name no layout sensor (a logger's sample index, a
+    /// temperature), ignoring them, instead of refusing it.
+    #[arg(long)]
+    pub ignore_extra_columns: bool,
     /// A reference rate (to find still intervals, for the dynamic fit of positions and for
     /// the held-out check).
     #[arg(long)]
@@ -92,7 +96,13 @@ pub fn run(args: &Args) -> CliResult {
     }
     let out = Outputs::new(&inputs, &outputs)?;
     let layout = read_array_layout(&args.layout)?;
-    let data = read_data(&args.data, &layout.layout, DataMatch::default())?;
+    let data = read_data(
+        &args.data,
+        &layout.layout,
+        DataMatch {
+            allow_extra: args.ignore_extra_columns,
+        },
+    )?;
     let reference = args.reference.as_ref().map(read_reference).transpose()?;
     let opts = CalibrateOptions {
         until: args.until,

@@ -40,6 +40,10 @@ pub struct Args {
     /// The sensor data.
     #[arg(long)]
     pub data: PathBuf,
+    /// Read a data file with columns that name no layout sensor (a logger's sample index, a
+    /// temperature), ignoring them, instead of refusing it.
+    #[arg(long)]
+    pub ignore_extra_columns: bool,
     /// The reference rate (`t,ang_rate_x,ang_rate_y,ang_rate_z[,saturated]`).
     #[arg(long)]
     pub reference: PathBuf,
@@ -243,7 +247,13 @@ pub fn run(args: &Args) -> CliResult {
     }
     let out = Outputs::new(&inputs, &outputs)?;
     let layout = read_array_layout(&args.layout)?;
-    let data = read_data(&args.data, &layout.layout, DataMatch::default())?;
+    let data = read_data(
+        &args.data,
+        &layout.layout,
+        DataMatch {
+            allow_extra: args.ignore_extra_columns,
+        },
+    )?;
     let reference = read_reference(&args.reference)?;
     let reference_map = args
         .reference_map

@@ -54,6 +54,10 @@ pub struct Args {
     /// (their .csv files) make a batch, written to --out-dir.
     #[arg(long, num_args = 1.., required = true)]
     pub data: Vec<PathBuf>,
+    /// Read a data file with columns that name no layout sensor (a logger's sample index, a
+    /// temperature), ignoring them, instead of refusing it.
+    #[arg(long)]
+    pub ignore_extra_columns: bool,
     /// The solver: smoother (default for N ≥ 7), filter, auto (default below 7), pencil,
     /// vreeburg, ml, linear, or a special arrangement's.
     #[arg(long)]
@@ -147,7 +151,13 @@ impl Setup<'_> {
         progress: &Progress,
     ) -> CliResult<u64> {
         let estimator = self.estimator(mode)?;
-        let reader = DataReader::open(data, &self.layout, DataMatch::default())?;
+        let reader = DataReader::open(
+            data,
+            &self.layout,
+            DataMatch {
+                allow_extra: self.args.ignore_extra_columns,
+            },
+        )?;
         // The registry appends the `crb_rate` column itself when a noise level is known.
         let columns: Vec<&str> = estimator.columns().to_vec();
         if columns.len() > MAX_DIAG {
