@@ -381,6 +381,16 @@ fn per_sample_solvers_refuse_fewer_than_nine_independent_sensors() {
                 "{name}: {e}"
             );
         }
+        // Eleven and a copy: twelve rows, but the linear start needs twelve independent.
+        let twelve = with_copies(&simgen::random_layout(11, 0.3, seed), &[4]);
+        let e = build_solver("ml", &twelve, &Options::new())
+            .err()
+            .map(|e| e.to_string());
+        let e = e.expect("ml without an initial rate on 11 independent sensors");
+        assert!(
+            e.contains("needs an initial rate for a layout of 12 sensors, of which 11 independent"),
+            "{e}"
+        );
         let nine = simgen::random_layout(9, 0.3, seed);
         let rec = smooth_record(seed, 200, 0.002, 3.0);
         let layout = with_copies(&nine, &[2]);
