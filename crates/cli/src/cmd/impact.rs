@@ -11,10 +11,10 @@ use std::path::{Path, PathBuf};
 
 use impact::{BricCritical, DesignConstant, FilterOptions, J211Frame, Options, Report};
 use kinematics::Vec3;
-use plotters::prelude::*;
 
-use crate::error::{CliResult, bad_input, failure};
+use crate::error::{CliResult, bad_input};
 use crate::output::{Outputs, write_all};
+use crate::plot::{Frame, Series, Shade, svg_text};
 
 /// Flags of `gyrofree impact`.
 #[derive(clap::Args, Debug)]
@@ -221,7 +221,8 @@ pub fn table(r: &Report) -> String {
     s
 }
 
-/// A line plot as SVG text, with optional shaded x-intervals `(from, to, label)`.
+/// A line plot as SVG text (900×520, the y range from zero), with optional shaded
+/// x-intervals `(from, to, label)`: [`crate::plot::svg_text`] on these owned curves.
 pub fn svg(
     title: &str,
     x_label: &str,
@@ -229,76 +230,27 @@ pub fn svg(
     series: &[(String, Vec<(f64, f64)>)],
     shade: &[(f64, f64, String)],
 ) -> CliResult<String> {
-    const PALETTE: [RGBColor; 6] = [
-        RGBColor(31, 119, 180),
-        RGBColor(214, 39, 40),
-        RGBColor(44, 160, 44),
-        RGBColor(148, 103, 189),
-        RGBColor(255, 127, 14),
-        RGBColor(23, 190, 207),
-    ];
-    let pts = || series.iter().flat_map(|s| s.1.iter());
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64, 0.0f64);
-    for &(x, y) in pts() {
-        x0 = x0.min(x);
-        x1 = x1.max(x);
-        y0 = y0.min(y);
-        y1 = y1.max(y);
-    }
-    if !x0.is_finite() {
-        return Err(failure(format!("nothing to plot in '{title}'")));
-    }
-    if x1 <= x0 {
-        x1 = x0 + 1.0;
-    }
-    let pad = if y1 > y0 { 0.05 * (y1 - y0) } else { 1.0 };
-    let (y0, y1) = (y0 - pad, y1 + pad);
-    let mut text = String::new();
-    let draw = |text: &mut String| -> Result<(), Box<dyn std::error::Error>> {
-        let root = SVGBackend::with_string(text, (900, 520)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 20))
-            .margin(15)
-            .x_label_area_size(40)
-            .y_label_area_size(70)
-            .build_cartesian_2d(x0..x1, y0..y1)?;
-        chart
-            .configure_mesh()
-            .x_desc(x_label)
-            .y_desc(y_label)
-            .draw()?;
-        for (k, (a, b, label)) in shade.iter().enumerate() {
-            let color = [RGBColor(255, 200, 120), RGBColor(170, 200, 255)][k % 2];
-            chart
-                .draw_series(std::iter::once(Rectangle::new(
-                    [(*a, y0), (*b, y1)],
-                    color.mix(0.35).filled(),
-                )))?
-                .label(label.as_str())
-                .legend(move |(x, y)| {
-                    Rectangle::new([(x, y - 5), (x + 20, y + 5)], color.mix(0.35).filled())
-                });
-        }
-        for (k, (label, p)) in series.iter().enumerate() {
-            let color = PALETTE[k % PALETTE.len()];
-            chart
-                .draw_series(LineSeries::new(p.iter().copied(), color.stroke_width(2)))?
-                .label(label.as_str())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
-        }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
-        root.present()?;
-        Ok(())
+    let series: Vec<Series> = series
+        .iter()
+        .map(|(label, points)| Series {
+            label,
+            points: points.clone(),
+        })
+        .collect();
+    let shade: Vec<Shade> = shade
+        .iter()
+        .map(|(from, to, label)| Shade {
+            from: *from,
+            to: *to,
+            label,
+        })
+        .collect();
+    let frame = Frame {
+        size: (900, 520),
+        with_zero: true,
+        shade: &shade,
     };
-    draw(&mut text).map_err(|e| failure(format!("cannot draw '{title}': {e}")))?;
-    Ok(text)
+    svg_text(title, x_label, y_label, &series, &frame)
 }
 
 /// Writes the three plots of a report (and, when given, a second report's curves beside it,
