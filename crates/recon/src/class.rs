@@ -64,6 +64,30 @@ pub fn independent_sensors(layout: &Layout) -> Result<usize, ReconError> {
     .rank)
 }
 
+/// The sensors that repeat an earlier one, `(later, earlier)` in layout order: the same
+/// position (to 1e-9 of the layout's size) and the same or the opposite direction (to 1e-9),
+/// so that its output is the earlier one's or its negative. Each later sensor is listed once.
+pub fn repeats(layout: &Layout) -> Vec<(usize, usize)> {
+    let s = layout.sensors();
+    let size = s
+        .iter()
+        .map(|x| x.position().amax())
+        .fold(0.0f64, f64::max)
+        .max(f64::MIN_POSITIVE);
+    let mut out = Vec::new();
+    for j in 1..s.len() {
+        let (rj, dj) = (s[j].position(), s[j].direction().normalize());
+        if let Some(k) = (0..j).find(|&k| {
+            let dk = s[k].direction().normalize();
+            (s[k].position() - rj).amax() <= 1e-9 * size
+                && ((dk - dj).amax() <= 1e-9 || (dk + dj).amax() <= 1e-9)
+        }) {
+            out.push((j, k));
+        }
+    }
+    out
+}
+
 /// `"N sensors"`, or `"N sensors, of which k independent"` where some repeat others' equations.
 pub(crate) fn count_sensors(rows: usize, independent: usize) -> String {
     if independent < rows {
@@ -130,10 +154,27 @@ pub fn classify(layout: &Layout) -> Result<LayoutClass, ReconError> {
     // The independent sensors (module doc): N itself for a generic layout.
     let independent = g.rank;
     let count = if independent < n {
-        format!(
-            "N = {n}, of which {independent} independent (rank of [H G]; the outputs of the \
-             others are combinations of theirs, such as a sensor listed twice)"
-        )
+        let pairs = repeats(layout);
+        let why = if pairs.is_empty() {
+            "the outputs of the others are combinations of theirs, such as a sensor listed \
+             twice"
+                .to_string()
+        } else {
+            let names = layout.sensors();
+            let mut listed: Vec<String> = pairs
+                .iter()
+                .take(3)
+                .map(|&(j, k)| format!("'{}' repeats '{}'", names[j].name(), names[k].name()))
+                .collect();
+            if pairs.len() > 3 {
+                listed.push(format!("{} more", pairs.len() - 3));
+            }
+            format!(
+                "{}: the same position and the same or the opposite direction",
+                listed.join(", ")
+            )
+        };
+        format!("N = {n}, of which {independent} independent (rank of [H G]; {why})")
     } else {
         format!("N = {n}")
     };

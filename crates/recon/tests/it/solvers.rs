@@ -317,6 +317,7 @@ fn a_repeated_sensor_adds_no_equation_to_the_class() {
         assert_eq!((c.sensors, c.system.rank, c.resolves_rate), (10, 9, true));
         assert!(
             c.sentence.starts_with("N = 10, of which 9 independent")
+                && c.sentence.contains("'copy0' repeats 'a5'")
                 && c.sentence.contains("three quadratics"),
             "{}",
             c.sentence
@@ -333,10 +334,20 @@ fn a_repeated_sensor_adds_no_equation_to_the_class() {
         let c = recon::class::classify(&with_copies(&twelve, &[0, 5, 11])).unwrap();
         assert_eq!((c.system.rank, c.linear_note), (12, ""));
         assert!(
-            c.sentence.starts_with("N = 15, of which 12 independent"),
+            c.sentence.starts_with("N = 15, of which 12 independent")
+                && c.sentence
+                    .contains("'copy0' repeats 'a1', 'copy1' repeats 'a6', 'copy2' repeats 'a12'"),
             "{}",
             c.sentence
         );
+        // A sensor turned round at another's place reads the negative of its output.
+        let mut sensors = nine.sensors().to_vec();
+        let s3 = &nine.sensors()[3];
+        sensors.push(kinematics::Sensor::new("back", s3.position(), -s3.direction()).unwrap());
+        let layout = kinematics::Layout::new(sensors).unwrap();
+        assert_eq!(recon::class::repeats(&layout), vec![(9, 3)]);
+        let c = recon::class::classify(&layout).unwrap();
+        assert!(c.sentence.contains("'back' repeats 'a4'"), "{}", c.sentence);
 
         // Two sensors at sensor 0's position, one along a unit vector e and one along the sum
         // of e and sensor 0's direction: the latter's output is a combination of the outputs
@@ -351,7 +362,8 @@ fn a_repeated_sensor_adds_no_equation_to_the_class() {
         let c = recon::class::classify(&kinematics::Layout::new(sensors).unwrap()).unwrap();
         assert_eq!((c.sensors, c.system.rank), (11, 10), "{}", c.sentence);
         assert!(
-            c.sentence.starts_with("N = 11, of which 10 independent"),
+            c.sentence.starts_with("N = 11, of which 10 independent")
+                && c.sentence.contains("combinations of theirs"),
             "{}",
             c.sentence
         );
