@@ -90,7 +90,7 @@ pub fn repeats(layout: &Layout) -> Vec<(usize, usize)> {
 
 /// `"N sensors"`, or `"N sensors, of which k independent"` where some repeat others' equations.
 pub(crate) fn count_sensors(rows: usize, independent: usize) -> String {
-    if independent < rows {
+    if independent < rows.min(12) {
         format!("{rows} sensors, of which {independent} independent")
     } else {
         format!("{rows} sensors")
@@ -153,28 +153,30 @@ pub fn classify(layout: &Layout) -> Result<LayoutClass, ReconError> {
     };
     // The independent sensors (module doc): N itself for a generic layout.
     let independent = g.rank;
-    let count = if independent < n {
-        let pairs = repeats(layout);
+    // Fewer independent sensors than rows (and than the twelve unknowns, which cap the rank
+    // of any layout of more than twelve sensors), or exact repeats named.
+    let pairs = repeats(layout);
+    let names = layout.sensors();
+    let mut listed: Vec<String> = pairs
+        .iter()
+        .take(3)
+        .map(|&(j, k)| format!("'{}' repeats '{}'", names[j].name(), names[k].name()))
+        .collect();
+    if pairs.len() > 3 {
+        listed.push(format!("{} more", pairs.len() - 3));
+    }
+    let listed = listed.join(", ");
+    let count = if independent < n.min(12) {
         let why = if pairs.is_empty() {
             "the outputs of the others are combinations of theirs, such as a sensor listed \
              twice"
                 .to_string()
         } else {
-            let names = layout.sensors();
-            let mut listed: Vec<String> = pairs
-                .iter()
-                .take(3)
-                .map(|&(j, k)| format!("'{}' repeats '{}'", names[j].name(), names[k].name()))
-                .collect();
-            if pairs.len() > 3 {
-                listed.push(format!("{} more", pairs.len() - 3));
-            }
-            format!(
-                "{}: the same position and the same or the opposite direction",
-                listed.join(", ")
-            )
+            format!("{listed}: the same position and the same or the opposite direction")
         };
         format!("N = {n}, of which {independent} independent (rank of [H G]; {why})")
+    } else if !pairs.is_empty() {
+        format!("N = {n} ({listed}: noise averaged, no equation added)")
     } else {
         format!("N = {n}")
     };

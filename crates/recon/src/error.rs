@@ -14,6 +14,20 @@ pub enum ReconError {
         /// Sensors in the layout.
         have: usize,
     },
+    /// The layout has more sensors than the solvers take ([`crate::linalg::MAX_SENSORS`]).
+    #[error(
+        "the layout has {have} sensors, more than the {max} the solvers take: the projection \
+         onto the null space of the sensitive directions is an N × N matrix ({size} at N = \
+         {have}), and beyond some tens of sensors more of them only average the noise"
+    )]
+    TooManySensors {
+        /// Sensors in the layout.
+        have: usize,
+        /// Most sensors taken.
+        max: usize,
+        /// The memory and work of the projection (`"3.2 GB, 4.0e8 multiplications a sample"`).
+        size: String,
+    },
     /// A matrix built from the layout has too low a rank.
     #[error("the layout's {matrix} has rank {rank} < {need}: {reason}")]
     RankDeficient {

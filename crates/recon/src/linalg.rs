@@ -33,6 +33,37 @@ pub const MAX_CONDITION: f64 = 1e8;
 /// Singular values at most this fraction of the largest count as zero (the one rank rule).
 pub const RANK_RTOL: f64 = 1e-12;
 
+/// Most sensors a solver takes. The projections onto the null space of the directions (every
+/// per-sample solver, the Cramér–Rao bound, the filter and smoother) are `N × N` matrices,
+/// applied to every sample: 8 MB and 10⁶ multiplications a
+/// sample at 1 024 sensors, 3.2 GB at 20 000, where a run would thrash for minutes instead of
+/// refusing (measured: a 20 000-sensor layout held 6 GB and had not finished in 100 s; 2 000
+/// took 23 s to set up). Beyond some tens of sensors more of them only average the noise, so
+/// no array comes near this.
+pub const MAX_SENSORS: usize = 1024;
+
+/// Refuses a layout of more than [`MAX_SENSORS`] sensors, with the reason.
+pub fn check_sensor_count(layout: &Layout) -> Result<(), ReconError> {
+    let n = layout.len();
+    if n > MAX_SENSORS {
+        let bytes = (n as f64).powi(2) * 8.0;
+        return Err(ReconError::TooManySensors {
+            have: n,
+            max: MAX_SENSORS,
+            size: format!(
+                "{}, {:.1e} multiplications a sample",
+                if bytes >= 1e9 {
+                    format!("{:.1} GB", bytes / 1e9)
+                } else {
+                    format!("{:.0} MB", bytes / 1e6)
+                },
+                (n as f64).powi(2)
+            ),
+        });
+    }
+    Ok(())
+}
+
 /// The N×6 matrix `H` with rows `[s_jᵀ, c_jᵀ]`: how `(σ_L, Ω̇)` enter the calibrated outputs.
 pub fn h_matrix(layout: &Layout) -> DMatrix<f64> {
     let mut h = DMatrix::zeros(layout.len(), 6);
@@ -139,13 +170,38 @@ pub struct Conditioning {
 }
 
 /// Rank and condition number of `m` (`what` names it in the error); an error for a
-/// non-finite entry or a failed SVD.
+/// non-finite entry or a failed SVD. From the singular values alone, normalised as in [`svd`]
+/// (no singular vectors: for a layout of `N` sensors this is `O(N)` work and memory, where the
+/// full `U` of [`svd`] is `N × N`).
 pub fn conditioning(m: &DMatrix<f64>, what: &str) -> Result<Conditioning, ReconError> {
-    let f = svd(m, what)?;
+    if !m.iter().all(|v| v.is_finite()) {
+        return Err(ReconError::NonFinite {
+            what: format!("an entry of {what}"),
+        });
+    }
+    let (rows, cols) = m.shape();
+    let k = rows.min(cols);
+    let scale = m.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    let s_normalised: Vec<f64> = if scale == 0.0 || k == 0 {
+        vec![0.0; k]
+    } else {
+        let a = faer::Mat::<f64>::from_fn(rows, cols, |i, j| m[(i, j)] / scale);
+        let s = a.singular_values().map_err(|e| ReconError::Numerical {
+            what: format!("the SVD of {what}"),
+            reason: format!("{e:?}"),
+        })?;
+        if !s.iter().all(|v| v.is_finite()) {
+            return Err(ReconError::Numerical {
+                what: format!("the SVD of {what}"),
+                reason: "a singular value is not finite".into(),
+            });
+        }
+        s
+    };
     Ok(Conditioning {
-        rank: f.rank(),
-        condition: f.condition(),
-        singular_values: f.s,
+        rank: numerical_rank(&s_normalised),
+        condition: condition(&s_normalised),
+        singular_values: s_normalised.iter().map(|v| v * scale).collect(),
     })
 }
 
@@ -153,6 +209,34 @@ pub fn conditioning(m: &DMatrix<f64>, what: &str) -> Result<Conditioning, ReconE
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    /// The values-only route of [`conditioning`] against the full [`svd`]: the same rank and
+    /// singular values to 1e-13 of the largest (two SVD routes of faer, rounding apart), on
+    /// random matrices of full and deficient rank and on a 20 000 × 12 one (whose full `U`
+    /// alone would be 3.2 GB).
+    #[test]
+    fn conditioning_matches_the_full_svd() {
+        let mut seed = 7u64;
+        let mut r = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for (rows, cols, rank) in [(9, 12, 9), (15, 12, 12), (15, 12, 8), (6, 6, 3)] {
+            let a = DMatrix::from_fn(rows, rank, |_, _| r());
+            let b = DMatrix::from_fn(rank, cols, |_, _| r());
+            let m = &a * &b * 1e3;
+            let c = conditioning(&m, "m").unwrap();
+            let f = svd(&m, "m").unwrap();
+            assert_eq!((c.rank, f.rank()), (rank, rank));
+            for (x, y) in c.singular_values.iter().zip(&f.s) {
+                assert!((x - y).abs() <= 1e-13 * f.s[0], "{x} against {y}");
+            }
+        }
+        let tall = DMatrix::from_fn(20_000, 12, |i, j| ((i * 7 + j * 13) % 17) as f64 + r());
+        assert_eq!(conditioning(&tall, "tall").unwrap().rank, 12);
+    }
 
     proptest! {
         /// Scaling a matrix by any power of two scales its singular values and leaves U, V, rank

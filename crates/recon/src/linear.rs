@@ -85,6 +85,8 @@ impl LinearSolver {
             });
         }
         opts.check(layout)?;
+        // Before the SVD below, whose U is N × N.
+        crate::linalg::check_sensor_count(layout)?;
         let sw: Vec<f64> = layout
             .sensors()
             .iter()

@@ -55,6 +55,7 @@ struct Split {
 impl Split {
     fn new(layout: &Layout, w: &[f64], who: &str) -> Result<Self, ReconError> {
         let n = layout.len();
+        crate::linalg::check_sensor_count(layout)?;
         if n <= 6 {
             return Err(ReconError::TooFewSensors {
                 solver: who.into(),

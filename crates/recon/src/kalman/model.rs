@@ -65,6 +65,7 @@ impl Model {
     /// not span space.
     pub fn new(layout: &Layout, noise: Option<&[f64]>) -> Result<Self, ReconError> {
         let n = layout.len();
+        crate::linalg::check_sensor_count(layout)?;
         if n < 4 {
             return Err(ReconError::TooFewSensors {
                 solver: "filter".into(),

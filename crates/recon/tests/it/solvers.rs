@@ -329,12 +329,21 @@ fn a_repeated_sensor_adds_no_equation_to_the_class() {
         assert_eq!((c.sensors, c.system.rank, c.resolves_rate), (9, 8, false));
         assert!(c.sentence.contains("fewer equations"), "{}", c.sentence);
 
-        // Twelve with three copies: still the linear solver's full rank, N = 15 of 12.
+        // Twelve with three copies: still the linear solver's full rank, which no layout
+        // exceeds (twelve unknowns), so the class is that of N = 15, the copies named; a
+        // generic sixteen are N = 16, not "of which 12 independent".
+        let sixteen = recon::class::classify(&simgen::random_layout(16, 0.3, seed)).unwrap();
+        assert!(
+            sixteen.sentence.starts_with("N = 16: Ω unique"),
+            "{}",
+            sixteen.sentence
+        );
         let twelve = simgen::random_layout(12, 0.3, seed);
         let c = recon::class::classify(&with_copies(&twelve, &[0, 5, 11])).unwrap();
         assert_eq!((c.system.rank, c.linear_note), (12, ""));
         assert!(
-            c.sentence.starts_with("N = 15, of which 12 independent")
+            c.sentence.starts_with("N = 15 ('copy0'")
+                && c.sentence.contains("noise averaged, no equation added")
                 && c.sentence
                     .contains("'copy0' repeats 'a1', 'copy1' repeats 'a6', 'copy2' repeats 'a12'"),
             "{}",
@@ -424,4 +433,33 @@ fn per_sample_solvers_refuse_fewer_than_nine_independent_sensors() {
             }
         }
     }
+}
+
+/// A layout of more sensors than the solvers take is refused at once with the reason, by every
+/// one of them and by the Cramér–Rao bound (a 20 000-sensor layout had held 6 GB for minutes);
+/// its class is computed from singular values alone and stays cheap.
+#[test]
+fn too_many_sensors_are_refused_at_once() {
+    let n = recon::linalg::MAX_SENSORS + 1;
+    let layout = simgen::random_layout(n, 0.3, 4);
+    let opts = Options::new().with_initial_rate(Vec3::new(1.0, -2.0, 0.5));
+    for name in ["ml", "auto", "pencil", "vreeburg", "linear"] {
+        let e = build_solver(name, &layout, &opts)
+            .err()
+            .map(|e| e.to_string());
+        let e = e.unwrap_or_else(|| panic!("{name} served {n} sensors"));
+        assert!(
+            e.contains(&format!("the layout has {n} sensors, more than the 1024")),
+            "{name}: {e}"
+        );
+    }
+    let kalman = recon::kalman::Smoother::new(&layout, &recon::kalman::KalmanOptions::default());
+    assert!(matches!(kalman.err(), Some(ReconError::TooManySensors { have, .. }) if have == n));
+    let crb = recon::crb::CrbModel::new(&layout, &vec![0.01; n]);
+    assert!(matches!(crb.err(), Some(ReconError::TooManySensors { .. })));
+    let c = recon::class::classify(&layout).unwrap();
+    assert_eq!(c.system.rank, 12);
+    // One sensor fewer is served.
+    let fewer = simgen::random_layout(n - 1, 0.3, 4);
+    assert!(build_solver("ml", &fewer, &opts).is_ok());
 }
