@@ -19,7 +19,7 @@
 //! With per-sensor noise measured in the stillest window of the record, `recon::crb` at the
 //! reference rate of each fast sample (of the model without timing nuisances: a lower bound).
 
-use std::io::Write;
+use std::io::{Read, Write};
 use std::path::Path;
 
 use formats::{FormatError, fmt_f64};
@@ -56,107 +56,131 @@ pub fn write_reference(out: &mut impl Write, r: &Reference) -> std::io::Result<(
     Ok(())
 }
 
-/// Reads a reference CSV (columns by name; `saturated` optional, 0 or 1).
+/// The columns of a reference CSV that must be there.
+pub const REFERENCE_COLUMNS: [&str; 4] = ["t", "ang_rate_x", "ang_rate_y", "ang_rate_z"];
+
+/// Reads a reference CSV (columns by name; `saturated` optional, 0 or 1; further columns
+/// ignored), with the rules and messages of every gyrofree file (`formats::CsvTable`).
 pub fn read_reference(path: impl AsRef<Path>) -> Result<Reference, FormatError> {
-    let path = path.as_ref();
-    let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| FormatError::Open {
-        path: name.clone(),
-        source,
-    })?;
-    parse_reference(&text, &name)
+    from_table(formats::CsvTable::open(path)?)
 }
 
-/// Parses a reference CSV from its text; `name` names it in errors.
-pub fn parse_reference(text: &str, name: &str) -> Result<Reference, FormatError> {
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-    let Some((_, header)) = lines.next() else {
-        return Err(FormatError::File {
-            path: name.into(),
-            message: "the file has no header line".into(),
-        });
-    };
-    let header: Vec<&str> = header.split(',').map(str::trim).collect();
-    let col = |c: &str| header.iter().position(|h| *h == c);
-    let need = ["t", "ang_rate_x", "ang_rate_y", "ang_rate_z"];
+/// Parses a reference CSV from `source`; `name` names it in errors.
+pub fn parse_reference(source: impl Read, name: &str) -> Result<Reference, FormatError> {
+    from_table(formats::CsvTable::new(source, name)?)
+}
+
+fn from_table<R: Read>(mut table: formats::CsvTable<R>) -> Result<Reference, FormatError> {
     let mut idx = [0; 4];
-    for (k, c) in need.iter().enumerate() {
-        idx[k] = col(c).ok_or_else(|| FormatError::File {
-            path: name.into(),
-            message: format!("no column '{c}' (a reference needs {})", need.join(",")),
-        })?;
+    for (k, c) in REFERENCE_COLUMNS.iter().enumerate() {
+        let unit = if k == 0 { "seconds" } else { "rad/s" };
+        idx[k] = table.require(c, "reference", Some(unit))?;
     }
-    let sat = col("saturated");
+    // A `Saturated` or `saturated (0/1)` column read as no column would put saturated samples
+    // into every statistic.
+    let sat = table.optional("saturated", None)?;
     let mut r = Reference::default();
-    for (i, l) in lines {
-        let line = i as u64 + 1;
-        let cells: Vec<&str> = l.split(',').map(str::trim).collect();
-        if cells.len() != header.len() {
-            return Err(FormatError::Line {
-                path: name.into(),
-                line,
-                message: format!(
-                    "{} fields where the header has {}",
-                    cells.len(),
-                    header.len()
-                ),
-            });
-        }
-        let num = |k: usize, c: &str| -> Result<f64, FormatError> {
-            cells[k]
-                .parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| FormatError::Cell {
-                    path: name.into(),
-                    line,
-                    column: c.into(),
-                    message: format!("'{}' is not a finite number", cells[k]),
-                })
-        };
-        let t = num(idx[0], "t")?;
-        if let Some(&prev) = r.t.last()
-            && t <= prev
-        {
-            return Err(FormatError::Cell {
-                path: name.into(),
-                line,
-                column: "t".into(),
-                message: format!("the time {t} does not increase after {prev}"),
-            });
-        }
-        r.t.push(t);
+    let mut last = None;
+    while table.next_row()? {
+        r.t.push(table.time(idx[0], &mut last)?);
         r.rate.push(Vec3::new(
-            num(idx[1], need[1])?,
-            num(idx[2], need[2])?,
-            num(idx[3], need[3])?,
+            table.number(idx[1])?,
+            table.number(idx[2])?,
+            table.number(idx[3])?,
         ));
         r.saturated.push(match sat {
-            Some(k) => match cells[k] {
+            Some(k) => match table.text(k)? {
                 "0" => false,
                 "1" => true,
                 other => {
-                    return Err(FormatError::Cell {
-                        path: name.into(),
-                        line,
-                        column: "saturated".into(),
-                        message: format!("'{other}' is not 0 or 1"),
-                    });
+                    return Err(
+                        table.cell_error(k, format!("'{}' is not 0 or 1", formats::excerpt(other)))
+                    );
                 }
             },
             None => false,
         });
     }
     if r.t.is_empty() {
-        return Err(FormatError::File {
-            path: name.into(),
-            message: "the reference has no samples".into(),
-        });
+        return Err(table.file_error("the reference has no samples"));
     }
     Ok(r)
+}
+
+/// Two files of one recording whose median time steps differ by this factor or more are
+/// refused as read on different time scales: a gyroscope sampled at another rate than the
+/// accelerometers differs by a factor of about 16 at most in practice (62.5 Hz against 1 kHz),
+/// a time unit slipped by 1000 (milliseconds) or 10⁶ (microseconds); 100 lies between.
+pub const TIME_BASE_RATIO: f64 = 100.0;
+
+/// The median step of increasing times `t` (`None` for fewer than two).
+fn median_step(t: &[f64]) -> Option<f64> {
+    let mut steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    if steps.is_empty() {
+        return None;
+    }
+    steps.sort_by(f64::total_cmp);
+    Some(steps[steps.len() / 2])
+}
+
+/// `x` to four significant digits, for a message.
+fn short(x: f64) -> String {
+    fmt_f64(format!("{x:.3e}").parse().unwrap_or(x))
+}
+
+/// Whether the times `other` of the `what` (`"reference"`) can be read against the data's
+/// `data`: both in seconds on one clock. `Err` with the sentence saying why not when their
+/// ranges do not overlap, or (for a file sampled like the data, `sparse` false) when their
+/// median steps differ by [`TIME_BASE_RATIO`] or more, or (for a table of a few rows, `sparse`)
+/// when its span exceeds the data's by that factor: milliseconds read as seconds.
+pub fn check_time_base(
+    what: &str,
+    other: &[f64],
+    data: &[f64],
+    sparse: bool,
+) -> Result<(), String> {
+    let (Some(&o0), Some(&o1), Some(&d0), Some(&d1)) =
+        (other.first(), other.last(), data.first(), data.last())
+    else {
+        return Ok(());
+    };
+    let ms = "gyrofree reads t in seconds in both files (if one of them holds milliseconds, \
+              divide its t by 1000)";
+    if o1 < d0 || o0 > d1 {
+        return Err(format!(
+            "the {what} covers t = {} … {} s and the data t = {} … {} s: they do not overlap; \
+             {ms}",
+            short(o0),
+            short(o1),
+            short(d0),
+            short(d1)
+        ));
+    }
+    if sparse {
+        let (so, sd) = (o1 - o0, d1 - d0);
+        if sd > 0.0 && so >= TIME_BASE_RATIO * sd {
+            return Err(format!(
+                "the {what} spans {} s and the data {} s ({:.0} times longer); {ms}",
+                short(so),
+                short(sd),
+                so / sd
+            ));
+        }
+        return Ok(());
+    }
+    if let (Some(so), Some(sd)) = (median_step(other), median_step(data)) {
+        let ratio = (so / sd).max(sd / so);
+        if ratio >= TIME_BASE_RATIO {
+            return Err(format!(
+                "the {what}'s median time step is {} s and the data's {} s ({ratio:.0} times {}); \
+                 {ms}",
+                short(so),
+                short(sd),
+                if so > sd { "longer" } else { "shorter" }
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Options of [`evaluate`].
@@ -443,15 +467,44 @@ mod tests {
         };
         let mut out = Vec::new();
         write_reference(&mut out, &r).unwrap();
-        let back = parse_reference(std::str::from_utf8(&out).unwrap(), "r.csv").unwrap();
+        let back = parse_reference(out.as_slice(), "r.csv").unwrap();
         assert_eq!(back, r);
-        let e = parse_reference("t,ang_rate_x,ang_rate_y,ang_rate_z\n0,1,2,x\n", "r.csv")
-            .unwrap_err()
-            .to_string();
+        let e = parse_reference(
+            "t,ang_rate_x,ang_rate_y,ang_rate_z\n0,1,2,x\n".as_bytes(),
+            "r.csv",
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.starts_with("r.csv, line 2, column 'ang_rate_z'"), "{e}");
-        let e = parse_reference("t,ang_rate_x\n", "r.csv")
+        let e = parse_reference("t,ang_rate_x\n".as_bytes(), "r.csv")
             .unwrap_err()
             .to_string();
         assert!(e.contains("no column 'ang_rate_y'"), "{e}");
+        // A separator at the end of each row had been read as an empty column of data, and a
+        // ';' header was worded apart from every other reader.
+        let e = parse_reference(
+            "t,ang_rate_x,ang_rate_y,ang_rate_z\n0,1,2,3,\n".as_bytes(),
+            "r.csv",
+        )
+        .unwrap_err()
+        .to_string();
+        assert_eq!(
+            e,
+            "r.csv, line 2: 5 fields where the header has 4 (a separator at the end of the line?)"
+        );
+        let e = parse_reference("t;ang_rate_x\n0;1\n".as_bytes(), "r.csv")
+            .unwrap_err()
+            .to_string();
+        let want = formats::foreign_header("t;ang_rate_x").unwrap();
+        assert_eq!(e, format!("r.csv, line 1: {want}"));
+        // Milliseconds against seconds, and disjoint ranges.
+        let data: Vec<f64> = (0..100).map(|i| 0.016 * i as f64).collect();
+        let ms: Vec<f64> = data.iter().map(|t| 1000.0 * t).collect();
+        assert!(check_time_base("reference", &data, &data, false).is_ok());
+        let e = check_time_base("reference", &ms, &data, false).unwrap_err();
+        assert!(e.contains("(1000 times longer)"), "{e}");
+        let later: Vec<f64> = data.iter().map(|t| t + 10.0).collect();
+        let e = check_time_base("reference", &later, &data, false).unwrap_err();
+        assert!(e.contains("do not overlap"), "{e}");
     }
 }

@@ -11,6 +11,10 @@
 //!   `target` is `t`, a sensor of the given layout, or `ang_rate_x|y|z` for a reference;
 //!   the value written is `scale·value + offset`, and `t` starts at 0.
 
+use std::io::Read;
+use std::path::Path;
+
+use formats::fmt_f64;
 use kinematics::Vec3;
 
 use crate::ArrayError;
@@ -114,72 +118,94 @@ pub struct ColumnMap {
     pub offset: f64,
 }
 
-/// Parses a column map CSV (`source,target[,scale][,offset]`).
-pub fn parse_column_map(text: &str, name: &str) -> Result<Vec<ColumnMap>, ArrayError> {
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-    let bad = |line: usize, m: String| ArrayError::Input(format!("{name}, line {line}: {m}"));
-    let Some((_, header)) = lines.next() else {
-        return Err(ArrayError::Input(format!("{name}: the map has no header")));
-    };
-    let header: Vec<&str> = header.split(',').map(str::trim).collect();
-    let col = |c: &str| header.iter().position(|h| *h == c);
-    let (Some(src), Some(tgt)) = (col("source"), col("target")) else {
-        return Err(ArrayError::Input(format!(
-            "{name}: the map needs the columns source,target (and optional scale,offset)"
-        )));
-    };
-    let (sc, of) = (col("scale"), col("offset"));
+/// The columns a column map may have.
+pub const MAP_COLUMNS: [&str; 4] = ["source", "target", "scale", "offset"];
+
+/// Reads a column map CSV (`source,target[,scale][,offset]`; see [`parse_column_map`]).
+pub fn read_column_map(path: impl AsRef<Path>) -> Result<Vec<ColumnMap>, ArrayError> {
+    map_from_table(formats::CsvTable::open(path)?)
+}
+
+/// Parses a column map CSV (`source,target[,scale][,offset]`, an empty scale or offset is 1
+/// or 0) from `source`, with the rules and messages of every gyrofree file
+/// (`formats::CsvTable`); `name` names it in errors. Any other column is refused: a misspelt
+/// `scale` would otherwise be dropped without a word.
+pub fn parse_column_map(source: impl Read, name: &str) -> Result<Vec<ColumnMap>, ArrayError> {
+    map_from_table(formats::CsvTable::new(source, name)?)
+}
+
+fn map_from_table<R: Read>(mut table: formats::CsvTable<R>) -> Result<Vec<ColumnMap>, ArrayError> {
+    if let Some(other) = table
+        .header()
+        .iter()
+        .find(|h| !MAP_COLUMNS.contains(&h.as_str()))
+    {
+        return Err(table
+            .file_error(format!(
+                "the map's column '{}' is none of {} (a map is source,target[,scale][,offset])",
+                formats::excerpt(other),
+                MAP_COLUMNS.join(", ")
+            ))
+            .into());
+    }
+    let src = table.require("source", "map", None)?;
+    let tgt = table.require("target", "map", None)?;
+    let (sc, of) = (table.column("scale"), table.column("offset"));
     let mut out = Vec::new();
-    for (i, l) in lines {
-        let cells: Vec<&str> = l.split(',').map(str::trim).collect();
+    while table.next_row()? {
         let get = |k: Option<usize>, default: f64| -> Result<f64, ArrayError> {
-            match k.and_then(|k| cells.get(k)).filter(|c| !c.is_empty()) {
-                None => Ok(default),
-                Some(c) => c
-                    .parse::<f64>()
-                    .ok()
-                    .filter(|v| v.is_finite())
-                    .ok_or_else(|| bad(i + 1, format!("'{c}' is not a finite number"))),
+            match k {
+                Some(k) if !table.text(k)?.is_empty() => Ok(table.number(k)?),
+                _ => Ok(default),
             }
         };
-        let (Some(s), Some(t)) = (cells.get(src), cells.get(tgt)) else {
-            return Err(bad(i + 1, "source and target are required".into()));
+        let text = |k: usize| -> Result<String, ArrayError> {
+            match table.text(k)? {
+                "" => Err(table.cell_error(k, "the cell is empty").into()),
+                c => Ok(c.to_owned()),
+            }
         };
         out.push(ColumnMap {
-            source: (*s).to_owned(),
-            target: (*t).to_owned(),
+            source: text(src)?,
+            target: text(tgt)?,
             scale: get(sc, 1.0)?,
             offset: get(of, 0.0)?,
         });
     }
+    if out.is_empty() {
+        return Err(table.file_error("the map has no rows").into());
+    }
     Ok(out)
 }
 
-/// Imports a logger's CSV text (`name` in errors) for `layout` through `map`.
+/// Reads a logger's CSV file for `layout` through `map` (see [`from_csv`]).
+pub fn read_csv(
+    path: impl AsRef<Path>,
+    layout: ArrayLayout,
+    map: &[ColumnMap],
+) -> Result<Imported, ArrayError> {
+    csv_from_table(formats::CsvTable::open(path)?, layout, map)
+}
+
+/// Imports a logger's CSV from `source` (`name` in errors) for `layout` through `map`, read
+/// with the rules and messages of every gyrofree file (`formats::CsvTable`); columns the map
+/// does not name are skipped.
 pub fn from_csv(
-    text: &str,
+    source: impl Read,
     name: &str,
     layout: ArrayLayout,
     map: &[ColumnMap],
 ) -> Result<Imported, ArrayError> {
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-    let Some((_, header)) = lines.next() else {
-        return Err(ArrayError::Input(format!("{name}: the file has no header")));
-    };
-    let header: Vec<&str> = header.split(',').map(str::trim).collect();
+    csv_from_table(formats::CsvTable::new(source, name)?, layout, map)
+}
+
+fn csv_from_table<R: Read>(
+    mut table: formats::CsvTable<R>,
+    layout: ArrayLayout,
+    map: &[ColumnMap],
+) -> Result<Imported, ArrayError> {
     let source = |m: &ColumnMap| -> Result<usize, ArrayError> {
-        header.iter().position(|h| *h == m.source).ok_or_else(|| {
-            ArrayError::Input(format!(
-                "{name}: no column '{}' (named in the map)",
-                m.source
-            ))
-        })
+        Ok(table.require(&m.source, "logger's file", None)?)
     };
     let mut t_col = None;
     let mut sensor_col = vec![None; layout.layout.len()];
@@ -188,7 +214,7 @@ pub fn from_csv(
         if map[..k].iter().any(|e| e.target == m.target) {
             return Err(ArrayError::Input(format!(
                 "the map names the target '{}' twice",
-                m.target
+                formats::excerpt(&m.target)
             )));
         }
         let c = (source(m)?, m.scale, m.offset);
@@ -201,8 +227,9 @@ pub fn from_csv(
                 Some(j) => sensor_col[j] = Some(c),
                 None => {
                     return Err(ArrayError::Input(format!(
-                        "the map's target '{s}' is neither t, ang_rate_x|y|z nor a sensor of \
-                         the layout"
+                        "the map's target '{}' is neither t, ang_rate_x|y|z nor a sensor of \
+                         the layout",
+                        formats::excerpt(s)
                     )));
                 }
             },
@@ -217,66 +244,66 @@ pub fn from_csv(
             layout.layout.sensors()[j].name()
         )));
     }
+    let sensor_col: Vec<(usize, f64, f64)> = sensor_col.into_iter().flatten().collect();
     let with_rate = rate_col.iter().all(Option::is_some);
     if rate_col.iter().any(Option::is_some) && !with_rate {
         return Err(ArrayError::Input(
             "a reference needs all three of ang_rate_x, ang_rate_y, ang_rate_z".into(),
         ));
     }
+    let rate_col: Vec<(usize, f64, f64)> = rate_col.into_iter().flatten().collect();
     let (mut t, mut rows, mut rate) = (Vec::new(), Vec::new(), Vec::new());
-    for (i, l) in lines {
-        let cells: Vec<&str> = l.split(',').map(str::trim).collect();
+    while table.next_row()? {
         let get = |(k, s, o): (usize, f64, f64)| -> Result<f64, ArrayError> {
-            let value = cells
-                .get(k)
-                .and_then(|c| c.parse::<f64>().ok())
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| {
-                    ArrayError::Input(format!(
-                        "{name}, line {}, column '{}': not a finite number",
-                        i + 1,
-                        header[k]
-                    ))
-                })?;
+            let value = table.number(k)?;
             // The map's scale and offset can take a finite value beyond the doubles.
             let mapped = s * value + o;
             if mapped.is_finite() {
                 Ok(mapped)
             } else {
-                Err(ArrayError::Input(format!(
-                    "{name}, line {}, column '{}': {value:?} × {s:?} + {o:?} (the map's scale \
-                     and offset) overflows",
-                    i + 1,
-                    header[k]
-                )))
+                Err(table
+                    .cell_error(
+                        k,
+                        format!(
+                            "{} × {} + {} (the map's scale and offset) overflows",
+                            fmt_f64(value),
+                            fmt_f64(s),
+                            fmt_f64(o)
+                        ),
+                    )
+                    .into())
             }
         };
         let ti = get(t_col)?;
         if let Some(&prev) = t.last()
             && ti <= prev
         {
-            return Err(ArrayError::Input(format!(
-                "{name}, line {}: the time {ti} does not increase after {prev}",
-                i + 1
-            )));
+            return Err(table
+                .cell_error(
+                    t_col.0,
+                    format!(
+                        "time {} does not increase (previous {}, after the map's scale and \
+                         offset)",
+                        fmt_f64(ti),
+                        fmt_f64(prev)
+                    ),
+                )
+                .into());
         }
         t.push(ti);
         rows.push(
             sensor_col
                 .iter()
-                .map(|c| get(c.expect("checked above")))
+                .map(|&c| get(c))
                 .collect::<Result<Vec<f64>, _>>()?,
         );
         if with_rate {
-            let r: Vec<f64> = rate_col
-                .iter()
-                .map(|c| get(c.expect("checked above")))
-                .collect::<Result<_, _>>()?;
+            let r: Vec<f64> = rate_col.iter().map(|&c| get(c)).collect::<Result<_, _>>()?;
             rate.push(Vec3::new(r[0], r[1], r[2]));
         }
     }
     if t.is_empty() {
-        return Err(ArrayError::Input(format!("{name}: no data rows")));
+        return Err(table.file_error("the file has no samples").into());
     }
     let t0 = t[0];
     t.iter_mut().for_each(|x| *x -= t0);
@@ -315,8 +342,8 @@ mod tests {
             let row: Vec<String> = (0..12).map(|k| (i * 10 + k).to_string()).collect();
             text.push_str(&format!("{},{}\n", 1000 + 16 * i, row.join(",")));
         }
-        let m = parse_column_map(&map, "map.csv").unwrap();
-        let imp = from_csv(&text, "log.csv", layout.clone(), &m).unwrap();
+        let m = parse_column_map(map.as_bytes(), "map.csv").unwrap();
+        let imp = from_csv(text.as_bytes(), "log.csv", layout.clone(), &m).unwrap();
         // 1.016 − 1.000 in f64: rounding of the offset, far below a step.
         for (t, want) in imp.t.iter().zip([0.0, 0.016, 0.032]) {
             assert!((t - want).abs() < 1e-12, "{t}");
@@ -325,26 +352,35 @@ mod tests {
         let r = imp.reference.unwrap();
         assert_eq!(r.rate[2], Vec3::new(29.0, 30.0, 31.0));
         // A map naming a missing column, or missing a sensor.
-        let e = from_csv(&text.replace("ch3", "cx"), "log.csv", layout.clone(), &m)
-            .unwrap_err()
-            .to_string();
+        let e = from_csv(
+            text.replace("ch3", "cx").as_bytes(),
+            "log.csv",
+            layout.clone(),
+            &m,
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("no column 'ch3'"), "{e}");
-        let short = parse_column_map("source,target\ntime_ms,t\n", "m.csv").unwrap();
-        let e = from_csv(&text, "log.csv", layout.clone(), &short)
+        let short = parse_column_map("source,target\ntime_ms,t\n".as_bytes(), "m.csv").unwrap();
+        let e = from_csv(text.as_bytes(), "log.csv", layout.clone(), &short)
             .unwrap_err()
             .to_string();
         assert!(e.contains("no column for sensor"), "{e}");
         // A target mapped twice, and a scale that takes a value beyond the doubles (it had
         // written `inf` into the data).
-        let twice = parse_column_map(&format!("{map}ch0,{}\n", names[0]), "m.csv").unwrap();
-        let e = from_csv(&text, "log.csv", layout.clone(), &twice)
+        let twice =
+            parse_column_map(format!("{map}ch0,{},\n", names[0]).as_bytes(), "m.csv").unwrap();
+        let e = from_csv(text.as_bytes(), "log.csv", layout.clone(), &twice)
             .unwrap_err()
             .to_string();
         assert!(e.contains("twice"), "{e}");
-        let huge = parse_column_map(&map.replace(",2\n", ",1e308\n"), "m.csv").unwrap();
-        let e = from_csv(&text, "log.csv", layout, &huge)
+        let huge = parse_column_map(map.replace(",2\n", ",1e308\n").as_bytes(), "m.csv").unwrap();
+        let e = from_csv(text.as_bytes(), "log.csv", layout, &huge)
             .unwrap_err()
             .to_string();
-        assert!(e.contains("line 2, column 'ch2': 2.0 × 1e308 + 0.0"), "{e}");
+        assert!(
+            e.contains("line 2, column 'ch2': 2 × 1e308 + 0 (the map's scale"),
+            "{e}"
+        );
     }
 }

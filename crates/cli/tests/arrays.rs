@@ -512,17 +512,19 @@ fn reconstruct_follows_the_clocks_of_a_calibrated_layout() {
     let (plain, _) = motion_rows(&d.join("plain.csv"));
     assert!(!plain.contains(&"offset_spread".to_string()));
 
-    // A timing table without a unit's column, and from a spreadsheet: semicolons, or quotes
-    // this small reader does not take.
+    // A timing table without a unit's column, and from a spreadsheet: semicolons, or a
+    // separator at the end of each line (read by formats::CsvTable, in its words).
     for (text, needle) in [
         ("t,imu1,imu2\n0,0,0\n", "no column 'imu3'"),
         (
             "t;imu1;imu2;imu3\n0;0;0;0\n",
-            "partial.csv, line 1: the header is one column whose names are separated by ';'",
+            "partial.csv, line 1: the header 't;imu1;imu2;imu3' is one column whose names are \
+             separated by ';'",
         ),
         (
-            "\"t\",\"imu1\",\"imu2\",\"imu3\"\n0,0,0,0\n",
-            "partial.csv, line 1: this small table is read without quotes",
+            "t,imu1,imu2,imu3,\n0,0,0,0,\n",
+            "partial.csv, line 1: header column 5 has no name (a separator at the end of the \
+             line?)",
         ),
     ] {
         std::fs::write(d.join("partial.csv"), text).unwrap();

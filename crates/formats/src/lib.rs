@@ -18,6 +18,9 @@
 //! a separator at the end of each line or a unit in a column's name (`t (s)`) is refused with
 //! the reason ([`foreign_separator`] and [`similar_column`] find them for the message).
 //!
+//! Other crates read their own small tables (a reference rate, a column map) through
+//! [`CsvTable`], the same reader with the same rules and messages.
+//!
 //! Readers of data and motion stream one row at a time ([`DataReader`], [`MotionReader`]), so a
 //! file of any length is read in constant memory; [`read_data`] and [`read_motion`] collect.
 //! Numbers are written in the shortest form that reads back to the same `f64` ([`fmt_f64`]),
@@ -66,6 +69,7 @@
 //! assert!(e.to_string().starts_with("bad.csv, line 2"));
 //! ```
 
+mod csv;
 mod data;
 mod error;
 mod layout;
@@ -74,6 +78,7 @@ mod number;
 mod profile;
 mod table;
 
+pub use csv::CsvTable;
 pub use data::{Data, DataMatch, DataReader, DataWriter, read_data};
 pub use error::FormatError;
 pub use layout::{LayoutTable, parse_layout, read_layout, write_layout, write_layout_table};

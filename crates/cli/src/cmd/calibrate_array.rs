@@ -104,6 +104,10 @@ pub fn run(args: &Args) -> CliResult {
         },
     )?;
     let reference = args.reference.as_ref().map(read_reference).transpose()?;
+    if let (Some(r), Some(path)) = (&reference, &args.reference) {
+        arrays::evaluate::check_time_base("reference", &r.t, &data.t, false)
+            .map_err(|e| bad_input(format!("{}: {e}", path.display())))?;
+    }
     let opts = CalibrateOptions {
         until: args.until,
         gravity: args.gravity,

@@ -85,84 +85,34 @@ pub struct Args {
     pub svg_dir: Option<PathBuf>,
 }
 
-/// The trimmed header cells and the numbered (0-based) lines after it of a small CSV, blank
-/// lines and `#` comments skipped.
-fn split_small_csv<'a>(
-    text: &'a str,
-    name: &str,
-) -> CliResult<(
-    Vec<&'a str>,
-    impl Iterator<Item = (usize, &'a str)> + use<'a>,
-)> {
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-    let Some((i, header)) = lines.next() else {
-        return Err(bad_input(format!("{name}: the file has no header")));
-    };
-    if let Some(sep) = formats::foreign_separator(header.as_bytes()) {
-        return Err(bad_input(format!(
-            "{name}, line {}: the header is one column whose names are separated by {sep}: \
-             gyrofree reads comma-separated files with '.' as the decimal point (export with \
-             ',' as the separator)",
-            i + 1
-        )));
-    }
-    if header.contains('"') {
-        return Err(bad_input(format!(
-            "{name}, line {}: this small table is read without quotes: write the names and \
-             numbers without double quotes",
-            i + 1
-        )));
-    }
-    Ok((header.split(',').map(str::trim).collect(), lines))
-}
-
-/// The reference's rotation vector (rad) and delay (s) from a `calibrate-array --params` CSV.
+/// The reference's rotation vector (rad) and delay (s) from a `calibrate-array --params` CSV
+/// (read as every gyrofree file, `formats::CsvTable`).
 fn read_reference_map(path: &PathBuf) -> CliResult<(Vec3, f64)> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| bad_input(format!("cannot read {}: {e}", path.display())))?;
-    let name = path.display();
-    let (header, lines) = split_small_csv(&text, &name.to_string())?;
-    let col = |c: &str| {
-        header.iter().position(|h| *h == c).ok_or_else(|| {
-            bad_input(format!(
-                "{name}: no column '{c}' (a calibrate-array --params file has owner,parameter,value)"
-            ))
-        })
-    };
-    let (oc, pc, vc) = (col("owner")?, col("parameter")?, col("value")?);
+    let mut table = formats::CsvTable::open(path)?;
+    let what = "calibrate-array --params file (owner,parameter,value,…)";
+    let oc = table.require("owner", what, None)?;
+    let pc = table.require("parameter", what, None)?;
+    let vc = table.require("value", what, None)?;
     let names = ["rotation_x", "rotation_y", "rotation_z", "delay"];
     let mut found: [Option<f64>; 4] = [None; 4];
-    for (i, l) in lines {
-        let cells: Vec<&str> = l.split(',').map(str::trim).collect();
-        if cells.get(oc) != Some(&"reference") {
+    while table.next_row()? {
+        if table.text(oc)? != "reference" {
             continue;
         }
-        let Some(k) = cells
-            .get(pc)
-            .and_then(|p| names.iter().position(|n| n == p))
-        else {
+        let Some(k) = names.iter().position(|n| table.text(pc).ok() == Some(*n)) else {
             continue;
         };
-        let v = cells
-            .get(vc)
-            .and_then(|c| c.parse::<f64>().ok())
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| {
-                bad_input(format!(
-                    "{name}, line {}: the value of reference {} is not a finite number",
-                    i + 1,
-                    names[k]
-                ))
-            })?;
-        found[k] = Some(v);
+        if found[k].replace(table.number(vc)?).is_some() {
+            return Err(table
+                .line_error(format!("a second row 'reference,{}'", names[k]))
+                .into());
+        }
     }
     let get = |k: usize| {
         found[k].ok_or_else(|| {
             bad_input(format!(
-                "{name}: no row 'reference,{}' (a calibration with a dynamic fit writes it)",
+                "{}: no row 'reference,{}' (a calibration with a dynamic fit writes it)",
+                path.display(),
                 names[k]
             ))
         })
@@ -170,56 +120,68 @@ fn read_reference_map(path: &PathBuf) -> CliResult<(Vec3, f64)> {
     Ok((Vec3::new(get(0)?, get(1)?, get(2)?), get(3)?))
 }
 
+/// A per-sample timing table (`t` and one offset column per unit, s), read as every gyrofree
+/// file (`formats::CsvTable`); further columns are ignored.
 pub(crate) fn read_timing(
     path: &PathBuf,
     units: &[String],
 ) -> CliResult<(Vec<f64>, Vec<Vec<f64>>)> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| bad_input(format!("cannot read {}: {e}", path.display())))?;
-    let name = path.display();
-    let (header, lines) = split_small_csv(&text, &name.to_string())?;
-    let col = |c: &str| {
-        header
-            .iter()
-            .position(|h| *h == c)
-            .ok_or_else(|| bad_input(format!("{name}: no column '{c}' (t and one per unit)")))
-    };
-    let tc = col("t")?;
-    let uc: Vec<usize> = units.iter().map(|u| col(u)).collect::<CliResult<_>>()?;
+    let mut table = formats::CsvTable::open(path)?;
+    let what = "timing table (t and one column per unit)";
+    let tc = table.require("t", what, Some("seconds"))?;
+    let uc: Vec<usize> = units
+        .iter()
+        .map(|u| table.require(u, what, Some("seconds")))
+        .collect::<Result<_, _>>()?;
     let (mut t, mut rows) = (Vec::new(), Vec::new());
-    for (i, l) in lines {
-        let cells: Vec<&str> = l.split(',').map(str::trim).collect();
-        let num = |k: usize| {
-            cells
-                .get(k)
-                .and_then(|c| c.parse::<f64>().ok())
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| {
-                    bad_input(format!(
-                        "{name}, line {}, column '{}': not a finite number",
-                        i + 1,
-                        header[k]
-                    ))
-                })
-        };
-        let ti = num(tc)?;
-        if t.last().is_some_and(|&p| ti <= p) {
-            return Err(bad_input(format!(
-                "{name}, line {}: the time {ti} does not increase",
-                i + 1
-            )));
-        }
-        t.push(ti);
+    let mut last = None;
+    while table.next_row()? {
+        t.push(table.time(tc, &mut last)?);
         rows.push(
             uc.iter()
-                .map(|&k| num(k))
-                .collect::<CliResult<Vec<f64>>>()?,
+                .map(|&k| table.number(k))
+                .collect::<Result<Vec<f64>, _>>()?,
         );
     }
     if t.is_empty() {
-        return Err(bad_input(format!("{name}: no rows")));
+        return Err(bad_input(format!(
+            "{}: the file has no rows",
+            path.display()
+        )));
     }
     Ok((t, rows))
+}
+
+/// Refuses a timing table with an offset beyond the data's median sample step: a unit's
+/// sampling offset is within one period of its own clock, which ticks faster than the host
+/// samples, and the timing model is of first order in it; an offset of a step or more is
+/// milliseconds read as seconds, or a table of another record.
+fn check_offsets(
+    path: &std::path::Path,
+    t: &[f64],
+    rows: &[Vec<f64>],
+    units: &[String],
+    data_t: &[f64],
+) -> CliResult {
+    let mut steps: Vec<f64> = data_t.windows(2).map(|w| w[1] - w[0]).collect();
+    steps.sort_by(f64::total_cmp);
+    let Some(&step) = steps.get(steps.len() / 2) else {
+        return Ok(());
+    };
+    for (ti, row) in t.iter().zip(rows) {
+        if let Some((u, v)) = units.iter().zip(row).find(|(_, v)| v.abs() >= step) {
+            return Err(bad_input(format!(
+                "{}: the offset {} s of unit '{u}' at t = {} s is not within the data's sample \
+                 step ({} s): offsets are in seconds (if they are milliseconds, divide them by \
+                 1000)",
+                path.display(),
+                formats::fmt_f64(*v),
+                formats::fmt_f64(*ti),
+                formats::fmt_f64(step)
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Runs the command.
@@ -260,10 +222,15 @@ pub fn run(args: &Args) -> CliResult {
         .as_ref()
         .map(read_reference_map)
         .transpose()?;
+    arrays::evaluate::check_time_base("reference", &reference.t, &data.t, false)
+        .map_err(|e| bad_input(format!("{}: {e}", args.reference.display())))?;
     let units: Vec<String> = layout.units().into_iter().map(|(u, _)| u).collect();
     let (timing, model) = match (&args.timing, args.no_clocks) {
         (Some(path), _) => {
             let (t, rows) = read_timing(path, &units)?;
+            arrays::evaluate::check_time_base("timing table", &t, &data.t, true)
+                .map_err(|e| bad_input(format!("{}: {e}", path.display())))?;
+            check_offsets(path, &t, &rows, &units, &data.t)?;
             (Timing::Table(t, rows), "timing table".to_string())
         }
         (None, false) if layout.has_clocks() => {

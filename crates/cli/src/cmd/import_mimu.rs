@@ -7,7 +7,7 @@
 
 use std::path::{Path, PathBuf};
 
-use arrays::import::{Imported, from_csv, from_mimu, parse_column_map};
+use arrays::import::{Imported, from_mimu, read_column_map, read_csv};
 use formats::DataWriter;
 
 use crate::error::{CliResult, bad_input, failure};
@@ -98,19 +98,8 @@ pub fn run(args: &Args) -> CliResult {
 /// Runs `import array-csv`.
 pub fn run_csv(args: &CsvArgs) -> CliResult {
     let layout = arrays::layout::read_array_layout(&args.layout)?;
-    let read = |p: &Path| {
-        std::fs::read_to_string(p)
-            .map_err(|e| bad_input(format!("cannot read {}: {e}", p.display())))
-    };
-    let map =
-        parse_column_map(&read(&args.map)?, &args.map.display().to_string()).map_err(bad_input)?;
-    let imp = from_csv(
-        &read(&args.file)?,
-        &args.file.display().to_string(),
-        layout,
-        &map,
-    )
-    .map_err(bad_input)?;
+    let map = read_column_map(&args.map).map_err(bad_input)?;
+    let imp = read_csv(&args.file, layout, &map).map_err(bad_input)?;
     write(
         &imp,
         &args.out,
