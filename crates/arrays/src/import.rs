@@ -9,7 +9,10 @@
 //!   `saturated` = 1 where any gyro axis is within 2 % of full scale.
 //! - [`from_csv`]: any logger's CSV through a column map (`source,target[,scale][,offset]`):
 //!   `target` is `t`, a sensor of the given layout, or `ang_rate_x|y|z` for a reference;
-//!   the value written is `scale·value + offset`, and `t` starts at 0.
+//!   the value written is `scale·value + offset`, and `t` starts at 0. The map and the
+//!   logger's file are read by `formats::CsvTable` (the rules and messages of every gyrofree
+//!   file); columns of the logger's file that the map does not name are skipped, a column of
+//!   the map other than those four is refused.
 
 use std::io::Read;
 use std::path::Path;
