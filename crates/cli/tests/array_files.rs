@@ -685,3 +685,48 @@ fn mimu_recordings_that_are_cut_or_foreign() {
         }
     }
 }
+
+/// A calibrated array layout (`calibrate-array -o`, with its `unit` column) read back by
+/// `evaluate --layout`: the layout reader of crate `formats`, through the arrays layer.
+#[test]
+fn calibrated_layouts_read_back_as_the_clean_one_or_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    imported(d);
+    ok(&gyrofree(
+        &[
+            "calibrate-array",
+            "--layout",
+            "imp/layout.csv",
+            "--data",
+            "imp/data.csv",
+            "--reference",
+            "imp/reference.csv",
+            "--until",
+            "192",
+            "--no-timing",
+            "-o",
+            "cal.csv",
+        ],
+        d,
+    ));
+    let clean = std::fs::read_to_string(d.join("cal.csv")).unwrap();
+    assert!(clean.lines().next().unwrap().contains(",unit"), "{clean}");
+    let mut cases = variants(&clean, None, 1, Expect::Refused("temperature"));
+    for c in &mut cases {
+        // A sensor at x = 1e308 m: the layout cannot serve (its rank collapses), which the
+        // refusal names the layout for (it had named the data file).
+        if c.0 == "a huge value" {
+            c.2 = Expect::Refused("cal.csv: the layout's 12-column system [H G] has rank 1");
+        }
+    }
+    cases.push((
+        "a unit label in quotes with spaces",
+        clean.replace(",imu3,", ", \" imu3 \" ,").into_bytes(),
+        Expect::Same,
+    ));
+    let mut args = EVALUATE.to_vec();
+    args[2] = "cal.csv";
+    args[6] = "imp/reference.csv";
+    assert_none(sweep(d, "cal.csv", cases, &args, &["e.json"]));
+}

@@ -127,7 +127,7 @@ pub fn run(args: &Args) -> CliResult {
         ..CalibrateOptions::default()
     };
     let cal = calibrate_array(&layout, &data.t, &data.rows, reference.as_ref(), &opts)
-        .map_err(|e| bad_input(format!("{}: {e}", args.data.display())))?;
+        .map_err(|e| crate::cmd::evaluate::blame(e, &args.layout, &args.data))?;
     let mut text = Vec::new();
     write_array_layout(&mut text, &cal.layout)
         .map_err(|e| failure(format!("cannot write {}: {e}", args.output.display())))?;

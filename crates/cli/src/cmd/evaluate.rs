@@ -152,6 +152,27 @@ pub(crate) fn read_timing(
     Ok((t, rows))
 }
 
+/// The error of a reconstruction or calibration, naming the file at fault: the layout when
+/// it cannot serve (rank, conditioning, too few sensors: a position of 1e308 m had been
+/// reported against the data file), the data otherwise.
+pub(crate) fn blame(
+    e: arrays::ArrayError,
+    layout: &std::path::Path,
+    data: &std::path::Path,
+) -> crate::error::CliError {
+    use recon::ReconError as R;
+    let file = match &e {
+        arrays::ArrayError::Recon(
+            R::TooFewSensors { .. }
+            | R::RankDeficient { .. }
+            | R::IllConditioned { .. }
+            | R::NotThisArrangement { .. },
+        ) => layout,
+        _ => data,
+    };
+    bad_input(format!("{}: {e}", file.display()))
+}
+
 /// Refuses a timing table with an offset beyond the data's median sample step: a unit's
 /// sampling offset is within one period of its own clock, which ticks faster than the host
 /// samples, and the timing model is of first order in it; an offset of a step or more is
@@ -246,7 +267,7 @@ pub fn run(args: &Args) -> CliResult {
         ..RecordOptions::default()
     };
     let rec = reconstruct_record(&layout, &data.t, &data.rows, &timing, &opts)
-        .map_err(|e| bad_input(format!("{}: {e}", args.data.display())))?;
+        .map_err(|e| blame(e, &args.layout, &args.data))?;
     // Noise of the stillest 2-s window for the Cramér–Rao bound.
     let mut steps: Vec<f64> = data.t.windows(2).map(|w| w[1] - w[0]).collect();
     steps.sort_by(f64::total_cmp);
