@@ -730,3 +730,56 @@ fn calibrated_layouts_read_back_as_the_clean_one_or_are_refused() {
     args[6] = "imp/reference.csv";
     assert_none(sweep(d, "cal.csv", cases, &args, &["e.json"]));
 }
+
+/// Data and reference both in milliseconds pass the check of one against the other: `evaluate`
+/// and `calibrate-array` question the data's times as `reconstruct` does.
+#[test]
+fn data_in_milliseconds_is_questioned() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    imported(d);
+    let ms = |name: &str| {
+        let text = std::fs::read_to_string(d.join("imp").join(name)).unwrap();
+        let out = per_line(&text, |i, l| {
+            if i == 0 {
+                return l.to_owned();
+            }
+            let (t, rest) = l.split_once(',').unwrap();
+            format!("{},{rest}", t.parse::<f64>().unwrap() * 1000.0)
+        });
+        std::fs::write(d.join(name), out).unwrap();
+    };
+    ms("data.csv");
+    ms("reference.csv");
+    // 15.999984375 s, to the rounding of the times multiplied by 1000.
+    let warning = "gyrofree: warning: data.csv: the first two samples are 15.99998";
+    let advice =
+        "s apart: t is read in seconds (if the logger wrote milliseconds, divide t by 1000)";
+    for args in [
+        &[
+            "evaluate",
+            "--layout",
+            "imp/layout.csv",
+            "--data",
+            "data.csv",
+            "--reference",
+            "reference.csv",
+        ][..],
+        &[
+            "calibrate-array",
+            "--layout",
+            "imp/layout.csv",
+            "--data",
+            "data.csv",
+            "--reference",
+            "reference.csv",
+            "--no-timing",
+            "-o",
+            "cal.csv",
+        ][..],
+    ] {
+        let out = gyrofree(args, d);
+        let err = stderr(&out);
+        assert!(err.contains(warning) && err.contains(advice), "{err}");
+    }
+}

@@ -103,6 +103,11 @@ pub fn run(args: &Args) -> CliResult {
             allow_extra: args.ignore_extra_columns,
         },
     )?;
+    // Times in milliseconds, as `reconstruct` questions them (the reference is checked
+    // against these times below, so both in milliseconds would pass that check).
+    if let [t0, t1, ..] = data.t[..] {
+        crate::plausible::warn_slow_times(&args.data.display().to_string(), t1 - t0);
+    }
     let reference = args.reference.as_ref().map(read_reference).transpose()?;
     if let (Some(r), Some(path)) = (&reference, &args.reference) {
         arrays::evaluate::check_time_base("reference", &r.t, &data.t, false)
