@@ -783,3 +783,41 @@ fn data_in_milliseconds_is_questioned() {
         assert!(err.contains(warning) && err.contains(advice), "{err}");
     }
 }
+
+/// A write that fails part way (data.csv leads to `/dev/full`): none of the three files is put
+/// in place, and earlier files in the folder are untouched (the layout had been renamed into
+/// place before the data failed).
+#[cfg(target_os = "linux")]
+#[test]
+fn an_import_that_fails_while_writing_puts_no_file_in_place() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let fx = Path::new(env!("CARGO_MANIFEST_DIR")).join("../arrays/tests/data/exp_1_excerpt.bin");
+    let out_dir = d.join("imp");
+    std::fs::create_dir(&out_dir).unwrap();
+    std::fs::write(out_dir.join("reference.csv"), "an earlier file\n").unwrap();
+    std::os::unix::fs::symlink("/dev/full", out_dir.join("data.csv")).unwrap();
+    let out = gyrofree(
+        &["import", "mimu4444bt", fx.to_str().unwrap(), "--out", "imp"],
+        d,
+    );
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("cannot write imp/data.csv"),
+        "{}",
+        stderr(&out)
+    );
+    assert!(
+        !out_dir.join("layout.csv").exists(),
+        "layout.csv was put in place"
+    );
+    assert_eq!(
+        std::fs::read_to_string(out_dir.join("reference.csv")).unwrap(),
+        "an earlier file\n"
+    );
+    let names: Vec<_> = std::fs::read_dir(&out_dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    assert_eq!(names.len(), 2, "temporary files left: {names:?}");
+}

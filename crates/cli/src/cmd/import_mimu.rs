@@ -2,16 +2,17 @@
 //! --map M --out DIR`: a device recording as an array layout, a sensor-data CSV and a
 //! reference-rate CSV (library: `arrays::import`).
 //!
-//! The three files appear only when the whole import succeeded (each written to a temporary
-//! file and renamed), and none may be an input.
+//! The three files appear only when the whole import succeeded (all three written to
+//! temporary files, then renamed), and none may be an input.
 
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use arrays::import::{Imported, from_mimu, read_column_map, read_csv};
 use formats::DataWriter;
 
 use crate::error::{CliResult, bad_input, failure};
-use crate::output::{Outputs, write_all};
+use crate::output::{Outputs, write_error};
 
 /// Flags of `gyrofree import mimu4444bt`.
 #[derive(clap::Args, Debug)]
@@ -77,10 +78,22 @@ fn write(imp: &Imported, out_dir: &Path, inputs: &[(&str, &Path)]) -> CliResult 
         arrays::evaluate::write_reference(&mut reference, r)
             .map_err(|e| failure(format!("cannot write {}: {e}", ref_path.display())))?;
     }
-    write_all(&out, &layout_path, &layout)?;
-    write_all(&out, &data_path, &data)?;
+    // Every file is written to its temporary first; only when all are complete are they
+    // renamed into place (a failure while writing the data had left a new layout.csv beside
+    // an old or missing data.csv).
+    let mut files = vec![(&layout_path, layout), (&data_path, data)];
     if imp.reference.is_some() {
-        write_all(&out, &ref_path, &reference)?;
+        files.push((&ref_path, reference));
+    }
+    let mut pending = Vec::with_capacity(files.len());
+    for (path, bytes) in &files {
+        let mut w = out.create(path)?;
+        w.write_all(bytes).map_err(write_error(path))?;
+        w.flush().map_err(write_error(path))?;
+        pending.push(w);
+    }
+    for w in pending {
+        w.commit()?;
     }
     for n in &imp.notes {
         eprintln!("gyrofree: {n}");
