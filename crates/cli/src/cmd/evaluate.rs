@@ -198,7 +198,8 @@ fn check_offsets(
                 path.display(),
                 formats::fmt_f64(*v),
                 formats::fmt_f64(*ti),
-                formats::fmt_f64(step)
+                // Four significant digits: the step is a difference of times.
+                formats::fmt_f64(format!("{step:.3e}").parse().unwrap_or(step))
             )));
         }
     }
