@@ -103,7 +103,16 @@ pub fn run(args: &Args) -> CliResult {
             allow_extra: args.ignore_extra_columns,
         },
     )?;
+    // Times in milliseconds, as `reconstruct` questions them (the reference is checked
+    // against these times below, so both in milliseconds would pass that check).
+    if let [t0, t1, ..] = data.t[..] {
+        crate::plausible::warn_slow_times(&args.data.display().to_string(), t1 - t0);
+    }
     let reference = args.reference.as_ref().map(read_reference).transpose()?;
+    if let (Some(r), Some(path)) = (&reference, &args.reference) {
+        arrays::evaluate::check_time_base("reference", &r.t, &data.t, false)
+            .map_err(|e| bad_input(format!("{}: {e}", path.display())))?;
+    }
     let opts = CalibrateOptions {
         until: args.until,
         gravity: args.gravity,
@@ -123,7 +132,7 @@ pub fn run(args: &Args) -> CliResult {
         ..CalibrateOptions::default()
     };
     let cal = calibrate_array(&layout, &data.t, &data.rows, reference.as_ref(), &opts)
-        .map_err(|e| bad_input(format!("{}: {e}", args.data.display())))?;
+        .map_err(|e| crate::cmd::evaluate::blame(e, &args.layout, &args.data))?;
     let mut text = Vec::new();
     write_array_layout(&mut text, &cal.layout)
         .map_err(|e| failure(format!("cannot write {}: {e}", args.output.display())))?;
