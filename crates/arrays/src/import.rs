@@ -50,8 +50,9 @@ pub fn from_mimu(rec: &MimuRecording) -> Result<Imported, ArrayError> {
     let layout = mimu::nominal_layout();
     let rows: Vec<Vec<f64>> = rec.accel.iter().map(|a| a.to_vec()).collect();
     let mut notes = vec![format!(
-        "{} packets, {} bytes skipped, {:.1} s",
+        "{} packet{}, {} bytes skipped, {:.1} s",
         rec.packets,
+        if rec.packets == 1 { "" } else { "s" },
         rec.skipped_bytes,
         rec.t.last().copied().unwrap_or(0.0)
     )];

@@ -36,7 +36,7 @@
 //!    observable to first order: scaling the offsets leaves the span of the timing columns
 //!    unchanged) from the model cost with the second-order term on the most excited
 //!    samples, which is a convex quadratic in `±T` with the beats and phases held
-//!    ([`SecondOrder`]): its minimiser in closed form, clamped to `[0.2, 3]·T₀` per sign.
+//!    (`SecondOrder`): its minimiser in closed form, clamped to `[0.2, 3]·T₀` per sign.
 //! 5. The phases drift: they are tracked per block of [`BLOCK`] samples by the same match
 //!    ([`track_phases_fit`]; grid, then `match_max`).
 //! 6. `Ω` is solved again with the offsets.

@@ -34,7 +34,7 @@ pub(crate) fn open(path: &Path) -> Result<BufReader<File>, FormatError> {
         })
 }
 
-/// `text`, cut to [`EXCERPT`] characters with an ellipsis, for an error message.
+/// `text`, cut to `EXCERPT` (40) characters with an ellipsis, for an error message.
 pub fn excerpt(text: &str) -> String {
     match text.char_indices().nth(EXCERPT) {
         Some((i, _)) => format!("{}…", &text[..i]),
