@@ -1,7 +1,7 @@
 //! `cargo xtask <task>`: project automation.
 //!
-//! - `ci`: the steps of `.ci/run` (fmt check, clippy with `-D warnings`, the README's test
-//!   command), run locally.
+//! - `ci`: the steps of `.ci/run` (fmt check, clippy with `-D warnings`, the crate docs with
+//!   `-D warnings`, the README's test command), run locally.
 //! - `tidy`: repository rules that code review would otherwise police: every Rust file opens with
 //!   a `//!` doc, and crates depend only downward in the layer order of `docs/ARCHITECTURE.md`.
 //!   The same rules run as this crate's test `the_repository_is_tidy`, part of the README's
@@ -56,10 +56,16 @@ fn root() -> PathBuf {
 }
 
 fn cargo(args: &[&str]) -> Result<()> {
+    cargo_with(&[], args)
+}
+
+/// `cargo args` with the environment variables `env` set.
+fn cargo_with(env: &[(&str, &str)], args: &[&str]) -> Result<()> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     eprintln!("$ cargo {}", args.join(" "));
     let status = Command::new(cargo)
         .args(args)
+        .envs(env.iter().copied())
         .current_dir(root())
         .status()
         .context("cannot run cargo")?;
@@ -149,6 +155,10 @@ fn main() -> Result<()> {
                 "-D",
                 "warnings",
             ])?;
+            cargo_with(
+                &[("RUSTDOCFLAGS", "-D warnings")],
+                &["doc", "--workspace", "--no-deps", "-q"],
+            )?;
             tidy()?;
             cargo(&["test", "--workspace"])?;
             cargo(&["test", "--workspace", "--benches", "-q"])

@@ -186,7 +186,7 @@ impl BallistometerGeometry {
     /// Recognises the ballistometer in `layout` (any order and names, each direction up to its
     /// sign), fitting `Rb` and `ab` by least squares to the 27 position coordinates. Refuses with
     /// [`ReconError::NotThisArrangement`] a layout that is off by more than
-    /// [`ARRANGEMENT_TOL`](crate::ARRANGEMENT_TOL) in direction (rad) or in position (relative to
+    /// [`ARRANGEMENT_TOL`] in direction (rad) or in position (relative to
     /// `max(|Rb|, |ab|)`), and one whose `ab` or `Rb − ab` vanishes.
     pub fn identify(layout: &Layout) -> Result<Self, ReconError> {
         if layout.len() != 9 {

@@ -3,7 +3,7 @@
 //!
 //! Every sensor reads `p = s·σ_L + c·Ω̇ + ΩᵀMΩ` (see `kinematics`); body frame, SI units.
 //!
-//! # Ballistometer ([`ballistometer`], solver `ballistometer`)
+//! # Ballistometer ([`ballistometer()`](fn@ballistometer), solver `ballistometer`)
 //!
 //! Nine sensors in the plane `x + y + z = Rb + ab`: the six permutations of `(0, Rb, ab)` and
 //! the three midpoints, every direction pointing inward ([`presets::ballistometer_slots`], the

@@ -66,7 +66,7 @@ impl ThreeTwoGeometry {
     /// its sign): three sensors at the origin along the three axes, and at `L e_m` two sensors
     /// along the other two axes, with one `L` for all arms. Refuses with
     /// [`ReconError::NotThisArrangement`] a layout off by more than
-    /// [`ARRANGEMENT_TOL`](crate::ARRANGEMENT_TOL) in direction (rad) or position (relative to
+    /// [`ARRANGEMENT_TOL`] in direction (rad) or position (relative to
     /// `|L|`).
     pub fn identify(layout: &Layout) -> Result<Self, ReconError> {
         if layout.len() != 9 {

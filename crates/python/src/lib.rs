@@ -6,11 +6,11 @@
 //!
 //! # The model wrapped
 //! Sensor `j` at `R_j` (m) with unit direction `s_j` reads
-//! `y_j = k_j · s_j·[σ_L + (Ω̇× + Ω×Ω×) R_j] + b_j` (m/s²): [`layout`] holds `(R_j, s_j, b_j, k_j)`,
-//! [`reconstruct`] inverts the model sample by sample through the same solver registry and
+//! `y_j = k_j · s_j·[σ_L + (Ω̇× + Ω×Ω×) R_j] + b_j` (m/s²): `layout` holds `(R_j, s_j, b_j, k_j)`,
+//! `reconstruct` inverts the model sample by sample through the same solver registry and
 //! sequence driver as `gyrofree reconstruct` (so the numbers are the CLI's, bit for bit),
-//! [`simulate`] evaluates it on a motion, [`calibrate`] fits `(R_j, s_j[, b_j, k_j])` to outputs
-//! under a known motion, [`criteria`] filters channels (SAE J211 CFC) and computes the head-impact
+//! `simulate` evaluates it on a motion, `calibrate` fits `(R_j, s_j[, b_j, k_j])` to outputs
+//! under a known motion, `criteria` filters channels (SAE J211 CFC) and computes the head-impact
 //! criteria of a motion.
 //!
 //! # Errors

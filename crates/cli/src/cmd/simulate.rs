@@ -45,7 +45,7 @@ pub enum IntegratorArg {
                         --initial-rate=-1,0,2 --noise 0.01 --seed 7 --motion m.csv --data d.csv"
 )]
 pub struct Args {
-    /// Layout CSV (name,x,y,z,dx,dy,dz[,bias,scale]).
+    /// Layout CSV (name,x,y,z,dx,dy,dz, optionally bias,scale).
     #[arg(long, value_name = "L.csv")]
     pub layout: PathBuf,
     /// The paper's 6×8 coefficient array (100 samples, dt = 1 s, Ω₀ = 0 unless flags say).

@@ -11,7 +11,7 @@
 //! - **Process**: integrated white jerk of spectral density `q` (rad²/s⁵):
 //!   `F = [[I, dt I], [0, I]]`, `Q = q [[dt³/3, dt²/2], [dt²/2, dt]] ⊗ I₃`.
 //! - **Update**: Gauss–Newton on the posterior to convergence (at most
-//!   [`MAX_ITERATIONS`](core::MAX_ITERATIONS)), hand-unrolled 6×6 `L D Lᵀ` algebra in a scratch
+//!   `MAX_ITERATIONS`), hand-unrolled 6×6 `L D Lᵀ` algebra in a scratch
 //!   space: no allocation and no large copy per sample.
 //!
 //! # What is chosen from the data, and how
@@ -20,7 +20,7 @@
 //!   from the innovations: scaling `R`, `Q` and `P₀` by `λ` leaves the estimates unchanged, so
 //!   for each jerk-to-noise ratio `q̃ = q/λ` the likelihood is maximal at `λ̂ = Σ c_k / (n m)`
 //!   (`c_k` the normalised innovation squared of the iterated update, `m = N − 3`), but never
-//!   above a bound from the record itself ([`noise_bound`]: four times the median squared fourth
+//!   above a bound from the record itself (`noise_bound`: four times the median squared fourth
 //!   difference of the projected outputs over its white-noise value): a ratio whose filter
 //!   cannot follow the motion inflates `λ̂` (by 200× on an impact pulse at N = 9, where the
 //!   likelihood then preferred such a ratio), and there the likelihood is taken at the bound.
