@@ -62,3 +62,22 @@ mod tests {
         assert!(parse_count("-5").unwrap_err().contains("at least 1"));
     }
 }
+
+/// The data-file flag of every command that reads sensor data (`reconstruct`, `calibrate`,
+/// `calibrate-array`, `evaluate`), flattened into its arguments.
+#[derive(clap::Args, Debug, Clone, Copy)]
+pub struct DataColumns {
+    /// Read a data file with columns that name no layout sensor (a logger's sample index, a
+    /// temperature), ignoring them, instead of refusing it.
+    #[arg(long)]
+    pub ignore_extra_columns: bool,
+}
+
+impl DataColumns {
+    /// How the data file's columns must match the layout.
+    pub fn matching(self) -> formats::DataMatch {
+        formats::DataMatch {
+            allow_extra: self.ignore_extra_columns,
+        }
+    }
+}

@@ -117,17 +117,23 @@ pub fn condition(s: &[f64]) -> f64 {
     }
 }
 
-/// The full SVD of `m`, normalised before factorising (module doc); `what` names the matrix in
-/// the error.
-pub fn svd(m: &DMatrix<f64>, what: &str) -> Result<Svd, ReconError> {
+/// The largest absolute entry of `m`, by which [`svd`] and [`conditioning`] divide it; an error
+/// for a non-finite entry.
+fn finite_scale(m: &DMatrix<f64>, what: &str) -> Result<f64, ReconError> {
     if !m.iter().all(|v| v.is_finite()) {
         return Err(ReconError::NonFinite {
             what: format!("an entry of {what}"),
         });
     }
+    Ok(m.iter().fold(0.0f64, |a, v| a.max(v.abs())))
+}
+
+/// The full SVD of `m`, normalised before factorising (module doc); `what` names the matrix in
+/// the error.
+pub fn svd(m: &DMatrix<f64>, what: &str) -> Result<Svd, ReconError> {
+    let scale = finite_scale(m, what)?;
     let (rows, cols) = m.shape();
     let k = rows.min(cols);
-    let scale = m.iter().fold(0.0f64, |a, v| a.max(v.abs()));
     if scale == 0.0 || rows == 0 || cols == 0 {
         return Ok(Svd {
             u: DMatrix::identity(rows, rows),
@@ -174,14 +180,9 @@ pub struct Conditioning {
 /// (no singular vectors: for a layout of `N` sensors this is `O(N)` work and memory, where the
 /// full `U` of [`svd`] is `N × N`).
 pub fn conditioning(m: &DMatrix<f64>, what: &str) -> Result<Conditioning, ReconError> {
-    if !m.iter().all(|v| v.is_finite()) {
-        return Err(ReconError::NonFinite {
-            what: format!("an entry of {what}"),
-        });
-    }
+    let scale = finite_scale(m, what)?;
     let (rows, cols) = m.shape();
     let k = rows.min(cols);
-    let scale = m.iter().fold(0.0f64, |a, v| a.max(v.abs()));
     let s_normalised: Vec<f64> = if scale == 0.0 || k == 0 {
         vec![0.0; k]
     } else {

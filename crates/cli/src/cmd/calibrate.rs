@@ -10,7 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use calib::{CalibError, CalibOptions, Calibration, Method};
-use formats::{DataMatch, fmt_f64, read_data, read_motion};
+use formats::{fmt_f64, read_data, read_motion};
 use kinematics::{Layout, Vec3};
 
 use crate::error::{CliResult, bad_input, failure};
@@ -37,10 +37,8 @@ pub struct Args {
     /// Sensor-data CSV (`t` and one column per layout sensor).
     #[arg(long)]
     pub data: PathBuf,
-    /// Read a data file with columns that name no layout sensor (a logger's sample index, a
-    /// temperature), ignoring them, instead of refusing it.
-    #[arg(long)]
-    pub ignore_extra_columns: bool,
+    #[command(flatten)]
+    pub columns: crate::args::DataColumns,
     /// Motion CSV with the known motion at the same times as the data.
     #[arg(long)]
     pub motion: PathBuf,
@@ -110,13 +108,7 @@ pub fn run(args: &Args) -> CliResult {
     let table = crate::plausible::read_layout(&args.layout)?;
     let layout = table.layout;
     let motion = read_motion(&args.motion)?;
-    let data = read_data(
-        &args.data,
-        &layout,
-        DataMatch {
-            allow_extra: args.ignore_extra_columns,
-        },
-    )?;
+    let data = read_data(&args.data, &layout, args.columns.matching())?;
     check_same_samples(&args.data, &data.t, &args.motion, &motion.t)?;
     let n = data.t.len();
     let (start, end) = match args.rows {

@@ -18,7 +18,7 @@ use arrays::dynamic::DynamicOptions;
 use arrays::evaluate::read_reference;
 use arrays::layout::{read_array_layout, write_array_layout};
 use arrays::selfcal::SelfCalOptions;
-use formats::{DataMatch, fmt_f64, read_data};
+use formats::{fmt_f64, read_data};
 
 use crate::error::{CliResult, bad_input, failure};
 use crate::output::{Outputs, write_all};
@@ -36,10 +36,8 @@ pub struct Args {
     /// The sensor data.
     #[arg(long)]
     pub data: PathBuf,
-    /// Read a data file with columns that name no layout sensor (a logger's sample index, a
-    /// temperature), ignoring them, instead of refusing it.
-    #[arg(long)]
-    pub ignore_extra_columns: bool,
+    #[command(flatten)]
+    pub columns: crate::args::DataColumns,
     /// A reference rate (to find still intervals, for the dynamic fit of positions and for
     /// the held-out check).
     #[arg(long)]
@@ -96,13 +94,7 @@ pub fn run(args: &Args) -> CliResult {
     }
     let out = Outputs::new(&inputs, &outputs)?;
     let layout = read_array_layout(&args.layout)?;
-    let data = read_data(
-        &args.data,
-        &layout.layout,
-        DataMatch {
-            allow_extra: args.ignore_extra_columns,
-        },
-    )?;
+    let data = read_data(&args.data, &layout.layout, args.columns.matching())?;
     // Times in milliseconds, as `reconstruct` questions them (the reference is checked
     // against these times below, so both in milliseconds would pass that check).
     if let [t0, t1, ..] = data.t[..] {

@@ -20,7 +20,7 @@ use std::path::PathBuf;
 use arrays::estimator::{RecordOptions, Timing, reconstruct_record};
 use arrays::evaluate::{EvalOptions, evaluate, read_reference, stillest_window};
 use arrays::layout::read_array_layout;
-use formats::{DataMatch, read_data};
+use formats::read_data;
 use kinematics::Vec3;
 
 use crate::error::{CliResult, bad_input, failure};
@@ -40,10 +40,8 @@ pub struct Args {
     /// The sensor data.
     #[arg(long)]
     pub data: PathBuf,
-    /// Read a data file with columns that name no layout sensor (a logger's sample index, a
-    /// temperature), ignoring them, instead of refusing it.
-    #[arg(long)]
-    pub ignore_extra_columns: bool,
+    #[command(flatten)]
+    pub columns: crate::args::DataColumns,
     /// The reference rate (`t,ang_rate_x,ang_rate_y,ang_rate_z[,saturated]`).
     #[arg(long)]
     pub reference: PathBuf,
@@ -231,13 +229,7 @@ pub fn run(args: &Args) -> CliResult {
     }
     let out = Outputs::new(&inputs, &outputs)?;
     let layout = read_array_layout(&args.layout)?;
-    let data = read_data(
-        &args.data,
-        &layout.layout,
-        DataMatch {
-            allow_extra: args.ignore_extra_columns,
-        },
-    )?;
+    let data = read_data(&args.data, &layout.layout, args.columns.matching())?;
     // Times in milliseconds, as `reconstruct` questions them (the reference is checked
     // against these times below, so both in milliseconds would pass that check).
     if let [t0, t1, ..] = data.t[..] {

@@ -29,7 +29,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use formats::{DataMatch, DataReader, MotionWriter};
+use formats::{DataReader, MotionWriter};
 use kinematics::{Layout, Vec3};
 use recon::{Driver, Estimator, Options, Output, ReconError, sequence::MAX_DIAG};
 
@@ -54,10 +54,8 @@ pub struct Args {
     /// (their .csv files) make a batch, written to --out-dir.
     #[arg(long, num_args = 1.., required = true)]
     pub data: Vec<PathBuf>,
-    /// Read a data file with columns that name no layout sensor (a logger's sample index, a
-    /// temperature), ignoring them, instead of refusing it.
-    #[arg(long)]
-    pub ignore_extra_columns: bool,
+    #[command(flatten)]
+    pub columns: crate::args::DataColumns,
     /// The solver: smoother (default for N ≥ 7), filter, auto (default below 7), pencil,
     /// vreeburg, ml, linear, or a special arrangement's.
     #[arg(long)]
@@ -151,13 +149,7 @@ impl Setup<'_> {
         progress: &Progress,
     ) -> CliResult<u64> {
         let estimator = self.estimator(mode)?;
-        let reader = DataReader::open(
-            data,
-            &self.layout,
-            DataMatch {
-                allow_extra: self.args.ignore_extra_columns,
-            },
-        )?;
+        let reader = DataReader::open(data, &self.layout, self.args.columns.matching())?;
         // The registry appends the `crb_rate` column itself when a noise level is known.
         let columns: Vec<&str> = estimator.columns().to_vec();
         if columns.len() > MAX_DIAG {
