@@ -1,8 +1,9 @@
 //! Warnings about files that read without error but look like another unit than gyrofree's:
 //! times in milliseconds, positions in millimetres. Neither can be told for certain from the
 //! file (the paper's examples are sampled 1 s apart; a vehicle-wide array spans metres), so
-//! the run goes on and says what it read. Commands read their layout through [`read_layout`]
-//! and a motion file of their own through [`read_motion`], which warn as they read.
+//! the run goes on and says what it read. Commands read their layout through [`read_layout`],
+//! a motion file of their own through [`read_motion`] and a whole data file through
+//! [`read_data`], which warn as they read.
 
 use std::path::Path;
 
@@ -20,10 +21,23 @@ pub fn read_layout(path: &Path) -> CliResult<formats::LayoutTable> {
 /// [`formats::read_motion`], warning about times that look like milliseconds.
 pub fn read_motion(path: &Path) -> CliResult<formats::MotionTable> {
     let m = formats::read_motion(path)?;
-    if let [t0, t1, ..] = m.t[..] {
+    warn_first_interval(path, &m.t);
+    Ok(m)
+}
+
+/// [`formats::read_data`] (a whole sensor-data file), warning about times that look like
+/// milliseconds.
+pub fn read_data(path: &Path, layout: &Layout, m: formats::DataMatch) -> CliResult<formats::Data> {
+    let d = formats::read_data(path, layout, m)?;
+    warn_first_interval(path, &d.t);
+    Ok(d)
+}
+
+/// [`warn_slow_times`] on the interval between the first two of the times `t` of `path`.
+fn warn_first_interval(path: &Path, t: &[f64]) {
+    if let [t0, t1, ..] = t[..] {
         warn_slow_times(&path.display().to_string(), t1 - t0);
     }
-    Ok(m)
 }
 
 /// A sample interval (s) from which a data file's times are questioned: 0.1 s is 10 Hz, far

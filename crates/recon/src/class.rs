@@ -88,9 +88,15 @@ pub fn repeats(layout: &Layout) -> Vec<(usize, usize)> {
     out
 }
 
+/// Whether some of `rows` sensors repeat others' equations: fewer independent ones than rows
+/// and than the twelve unknowns, which cap the rank of any layout of more than twelve.
+fn some_repeat(rows: usize, independent: usize) -> bool {
+    independent < rows.min(12)
+}
+
 /// `"N sensors"`, or `"N sensors, of which k independent"` where some repeat others' equations.
 pub(crate) fn count_sensors(rows: usize, independent: usize) -> String {
-    if independent < rows.min(12) {
+    if some_repeat(rows, independent) {
         format!("{rows} sensors, of which {independent} independent")
     } else {
         format!("{rows} sensors")
@@ -153,8 +159,7 @@ pub fn classify(layout: &Layout) -> Result<LayoutClass, ReconError> {
     };
     // The independent sensors (module doc): N itself for a generic layout.
     let independent = g.rank;
-    // Fewer independent sensors than rows (and than the twelve unknowns, which cap the rank
-    // of any layout of more than twelve sensors), or exact repeats named.
+    // Fewer independent sensors than rows ([`some_repeat`]), or exact repeats named.
     let pairs = repeats(layout);
     let names = layout.sensors();
     let mut listed: Vec<String> = pairs
@@ -166,7 +171,7 @@ pub fn classify(layout: &Layout) -> Result<LayoutClass, ReconError> {
         listed.push(format!("{} more", pairs.len() - 3));
     }
     let listed = listed.join(", ");
-    let count = if independent < n.min(12) {
+    let count = if some_repeat(n, independent) {
         let why = if pairs.is_empty() {
             "the outputs of the others are combinations of theirs, such as a sensor listed \
              twice"

@@ -35,11 +35,10 @@ pub const RANK_RTOL: f64 = 1e-12;
 
 /// Most sensors a solver takes. The projections onto the null space of the directions (every
 /// per-sample solver, the Cramér–Rao bound, the filter and smoother) are `N × N` matrices,
-/// applied to every sample: 8 MB and 10⁶ multiplications a
-/// sample at 1 024 sensors, 3.2 GB at 20 000, where a run would thrash for minutes instead of
-/// refusing (measured: a 20 000-sensor layout held 6 GB and had not finished in 100 s; 2 000
-/// took 23 s to set up). Beyond some tens of sensors more of them only average the noise, so
-/// no array comes near this.
+/// applied to every sample: 8 MB and 10⁶ multiplications a sample at 1 024 sensors, 3.2 GB at
+/// 20 000, where a run would thrash for minutes instead of refusing (measured: a 20 000-sensor
+/// layout held 6 GB and had not finished in 100 s; 2 000 took 23 s to set up). Beyond some tens
+/// of sensors more of them only average the noise, so no array comes near this.
 pub const MAX_SENSORS: usize = 1024;
 
 /// Refuses a layout of more than [`MAX_SENSORS`] sensors, with the reason.
@@ -117,45 +116,60 @@ pub fn condition(s: &[f64]) -> f64 {
     }
 }
 
-/// The largest absolute entry of `m`, by which [`svd`] and [`conditioning`] divide it; an error
-/// for a non-finite entry.
-fn finite_scale(m: &DMatrix<f64>, what: &str) -> Result<f64, ReconError> {
+/// `m` divided by its largest absolute entry, with that entry, as [`svd`] and [`conditioning`]
+/// factorise it (module doc); `None` for a zero or empty matrix; an error for a non-finite
+/// entry.
+fn normalised(m: &DMatrix<f64>, what: &str) -> Result<Option<(f64, faer::Mat<f64>)>, ReconError> {
     if !m.iter().all(|v| v.is_finite()) {
         return Err(ReconError::NonFinite {
             what: format!("an entry of {what}"),
         });
     }
-    Ok(m.iter().fold(0.0f64, |a, v| a.max(v.abs())))
+    let scale = m.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    let (rows, cols) = m.shape();
+    Ok((scale > 0.0 && rows > 0 && cols > 0).then(|| {
+        (
+            scale,
+            faer::Mat::from_fn(rows, cols, |i, j| m[(i, j)] / scale),
+        )
+    }))
+}
+
+/// A failure of the factorisation of `what` (faer's error, or a singular value that is not
+/// finite).
+fn svd_failed(what: &str, reason: String) -> ReconError {
+    ReconError::Numerical {
+        what: format!("the SVD of {what}"),
+        reason,
+    }
+}
+
+/// `s`, the normalised singular values of `what`, unless one is not finite.
+fn finite_values(s: Vec<f64>, what: &str) -> Result<Vec<f64>, ReconError> {
+    if s.iter().all(|v| v.is_finite()) {
+        Ok(s)
+    } else {
+        Err(svd_failed(what, "a singular value is not finite".into()))
+    }
 }
 
 /// The full SVD of `m`, normalised before factorising (module doc); `what` names the matrix in
 /// the error.
 pub fn svd(m: &DMatrix<f64>, what: &str) -> Result<Svd, ReconError> {
-    let scale = finite_scale(m, what)?;
     let (rows, cols) = m.shape();
     let k = rows.min(cols);
-    if scale == 0.0 || rows == 0 || cols == 0 {
+    let Some((scale, a)) = normalised(m, what)? else {
         return Ok(Svd {
             u: DMatrix::identity(rows, rows),
             s: vec![0.0; k],
             v: DMatrix::identity(cols, cols),
             s_normalised: vec![0.0; k],
         });
-    }
-    let a = faer::Mat::<f64>::from_fn(rows, cols, |i, j| m[(i, j)] / scale);
-    let f = a.svd().map_err(|e| ReconError::Numerical {
-        what: format!("the SVD of {what}"),
-        reason: format!("{e:?}"),
-    })?;
+    };
+    let f = a.svd().map_err(|e| svd_failed(what, format!("{e:?}")))?;
     let (u, v) = (f.U(), f.V());
     let sv = f.S().column_vector();
-    let s_normalised: Vec<f64> = (0..k).map(|i| sv[i]).collect();
-    if !s_normalised.iter().all(|v| v.is_finite()) {
-        return Err(ReconError::Numerical {
-            what: format!("the SVD of {what}"),
-            reason: "a singular value is not finite".into(),
-        });
-    }
+    let s_normalised = finite_values((0..k).map(|i| sv[i]).collect(), what)?;
     Ok(Svd {
         u: DMatrix::from_fn(u.nrows(), u.ncols(), |i, j| u[(i, j)]),
         s: s_normalised.iter().map(|v| v * scale).collect(),
@@ -180,24 +194,14 @@ pub struct Conditioning {
 /// (no singular vectors: for a layout of `N` sensors this is `O(N)` work and memory, where the
 /// full `U` of [`svd`] is `N × N`).
 pub fn conditioning(m: &DMatrix<f64>, what: &str) -> Result<Conditioning, ReconError> {
-    let scale = finite_scale(m, what)?;
-    let (rows, cols) = m.shape();
-    let k = rows.min(cols);
-    let s_normalised: Vec<f64> = if scale == 0.0 || k == 0 {
-        vec![0.0; k]
-    } else {
-        let a = faer::Mat::<f64>::from_fn(rows, cols, |i, j| m[(i, j)] / scale);
-        let s = a.singular_values().map_err(|e| ReconError::Numerical {
-            what: format!("the SVD of {what}"),
-            reason: format!("{e:?}"),
-        })?;
-        if !s.iter().all(|v| v.is_finite()) {
-            return Err(ReconError::Numerical {
-                what: format!("the SVD of {what}"),
-                reason: "a singular value is not finite".into(),
-            });
+    let (scale, s_normalised) = match normalised(m, what)? {
+        None => (0.0, vec![0.0; m.nrows().min(m.ncols())]),
+        Some((scale, a)) => {
+            let s = a
+                .singular_values()
+                .map_err(|e| svd_failed(what, format!("{e:?}")))?;
+            (scale, finite_values(s, what)?)
         }
-        s
     };
     Ok(Conditioning {
         rank: numerical_rank(&s_normalised),

@@ -18,7 +18,7 @@ use arrays::dynamic::DynamicOptions;
 use arrays::evaluate::read_reference;
 use arrays::layout::{read_array_layout, write_array_layout};
 use arrays::selfcal::SelfCalOptions;
-use formats::{fmt_f64, read_data};
+use formats::fmt_f64;
 
 use crate::error::{CliResult, bad_input, failure};
 use crate::output::{Outputs, write_all};
@@ -94,12 +94,9 @@ pub fn run(args: &Args) -> CliResult {
     }
     let out = Outputs::new(&inputs, &outputs)?;
     let layout = read_array_layout(&args.layout)?;
-    let data = read_data(&args.data, &layout.layout, args.columns.matching())?;
-    // Times in milliseconds, as `reconstruct` questions them (the reference is checked
+    // Times in milliseconds questioned as `reconstruct` does (the reference is checked
     // against these times below, so both in milliseconds would pass that check).
-    if let [t0, t1, ..] = data.t[..] {
-        crate::plausible::warn_slow_times(&args.data.display().to_string(), t1 - t0);
-    }
+    let data = crate::plausible::read_data(&args.data, &layout.layout, args.columns.matching())?;
     let reference = args.reference.as_ref().map(read_reference).transpose()?;
     if let (Some(r), Some(path)) = (&reference, &args.reference) {
         arrays::evaluate::check_time_base("reference", &r.t, &data.t, false)

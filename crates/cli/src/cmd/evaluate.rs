@@ -20,7 +20,6 @@ use std::path::PathBuf;
 use arrays::estimator::{RecordOptions, Timing, reconstruct_record};
 use arrays::evaluate::{EvalOptions, evaluate, read_reference, stillest_window};
 use arrays::layout::read_array_layout;
-use formats::read_data;
 use kinematics::Vec3;
 
 use crate::error::{CliResult, bad_input, failure};
@@ -162,6 +161,7 @@ pub(crate) fn blame(
     let file = match &e {
         arrays::ArrayError::Recon(
             R::TooFewSensors { .. }
+            | R::TooManySensors { .. }
             | R::RankDeficient { .. }
             | R::IllConditioned { .. }
             | R::NotThisArrangement { .. },
@@ -229,12 +229,9 @@ pub fn run(args: &Args) -> CliResult {
     }
     let out = Outputs::new(&inputs, &outputs)?;
     let layout = read_array_layout(&args.layout)?;
-    let data = read_data(&args.data, &layout.layout, args.columns.matching())?;
-    // Times in milliseconds, as `reconstruct` questions them (the reference is checked
+    // Times in milliseconds questioned as `reconstruct` does (the reference is checked
     // against these times below, so both in milliseconds would pass that check).
-    if let [t0, t1, ..] = data.t[..] {
-        crate::plausible::warn_slow_times(&args.data.display().to_string(), t1 - t0);
-    }
+    let data = crate::plausible::read_data(&args.data, &layout.layout, args.columns.matching())?;
     let reference = read_reference(&args.reference)?;
     let reference_map = args
         .reference_map
