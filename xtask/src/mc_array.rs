@@ -1,5 +1,6 @@
 //! `cargo xtask mc-array [--draws N] [--seed S] [--samples N] [--selfcal N]
-//! [--selfcal-samples N] [--white-jerk Q] [--unit-rotations DEG] [--fit-rotations yes|no]`:
+//! [--selfcal-samples N] [--white-jerk Q] [--rates exact|trapezoid] [--unit-rotations DEG]
+//! [--fit-rotations yes|no]`:
 //! the Monte Carlo of the array's dynamic fit (`arrays::dynamic`) on simulated MIMU4444BT-like arrays (`arrays::sim`), with
 //! and without the units' clocks: per parameter group (positions, reference rotation, delay,
 //! unit rotations) the mean z², the share within 1σ and the pooled χ² per degree of freedom, the χ² of all
@@ -31,8 +32,11 @@
 //! the positions' pooled χ² and share within 1σ with the same bounds, the scale's z (mean z²
 //! bounded as a χ² of `N` degrees of freedom, and its mean within `±3.29/√N`: a bias), on the
 //! smooth tumbling motion (sums of sines) or, with `--white-jerk Q`, on the filter's own
-//! process model (white jerk of density `Q` rad²/s⁵, `sim::white_jerk`). With
-//! `--unit-rotations DEG` the simulated units' axes are rotated by that RMS angle (degrees,
+//! process model (white jerk of density `Q` rad²/s⁵, `sim::white_jerk`); `--rates trapezoid`
+//! gives the sines a rate integrated by the trapezoidal rule on the samples instead of the
+//! exact integral (`SelfCalMotion::TumblingTrapezoid`: the one-step relation of the model's
+//! conditional mean, which isolates the part of the scale's bias that is the model's
+//! discretisation of a smooth motion). With `--unit-rotations DEG` the simulated units' axes are rotated by that RMS angle (degrees,
 //! `sim::with_unit_rotations`; default 0), and `--fit-rotations yes|no` fits the unit
 //! rotations or not (default: `SelfCalOptions::default()`); when fitted, their pooled χ² and
 //! share within 1σ are bounded as the positions'. `--draws 0` skips the dynamic fit.
@@ -63,6 +67,7 @@ fn parse(args: &[String]) -> Result<Args> {
     let (mut draws, mut seed, mut samples, mut selfcal) = (200usize, 1u64, 400usize, 0usize);
     let mut selfcal_samples = 500usize;
     let mut motion = SelfCalMotion::Tumbling;
+    let mut trapezoid = false;
     let mut unit_rotations = 0.0;
     let mut fit_rotations = arrays::selfcal::SelfCalOptions::default().fit_unit_rotations;
     let mut it = args.iter();
@@ -81,6 +86,13 @@ fn parse(args: &[String]) -> Result<Args> {
                 }
                 motion = SelfCalMotion::WhiteJerk(q);
             }
+            "--rates" => {
+                trapezoid = match v.as_str() {
+                    "exact" => false,
+                    "trapezoid" => true,
+                    _ => bail!("--rates needs exact or trapezoid"),
+                }
+            }
             "--unit-rotations" => {
                 let d: f64 = v.parse().context("--unit-rotations")?;
                 if !(d.is_finite() && (0.0..=10.0).contains(&d)) {
@@ -97,7 +109,7 @@ fn parse(args: &[String]) -> Result<Args> {
             }
             other => bail!(
                 "unknown argument {other} (use --draws, --seed, --samples, --selfcal, \
-                 --selfcal-samples, --white-jerk, --unit-rotations, --fit-rotations)"
+                 --selfcal-samples, --white-jerk, --rates, --unit-rotations, --fit-rotations)"
             ),
         }
     }
@@ -110,6 +122,12 @@ fn parse(args: &[String]) -> Result<Args> {
             "need --draws 0 or ≥ 20 (the χ² bounds assume ν ≥ 20), --samples ≥ 100, \
              --selfcal 0 or ≥ 10 and --selfcal-samples in 100 … 4000 (the fit uses at most 4000)"
         );
+    }
+    if trapezoid {
+        if motion != SelfCalMotion::Tumbling {
+            bail!("--rates trapezoid is for the sines, not with --white-jerk");
+        }
+        motion = SelfCalMotion::TumblingTrapezoid;
     }
     Ok(Args {
         draws,
@@ -323,6 +341,7 @@ fn self_calibration(
     let (mut positions, mut rotations) = (Pool::default(), Pool::default());
     let (mut scale1, mut scale2, mut lam, mut counted) = (0.0, 0.0, 0.0, 0usize);
     let (mut pos_sd, mut rot_sd) = (0.0, 0.0);
+    let (mut scale_err, mut scale_sd2) = (0.0, 0.0);
     for d in 0..draws as u64 {
         let s = seed.wrapping_add(d);
         match sim::selfcal_draw(
@@ -339,18 +358,23 @@ fn self_calibration(
                 rotations.add(x.rotation_chi2, &x.rotation_z);
                 scale1 += x.scale_z;
                 scale2 += x.scale_z * x.scale_z;
+                scale_err += x.scale_error.0;
+                scale_sd2 += x.scale_error.1 * x.scale_error.1;
                 lam += x.variance_factor;
                 pos_sd += x.position_sigma * x.position_sigma;
                 rot_sd += x.rotation_sigma * x.rotation_sigma;
                 counted += 1;
                 eprintln!(
                     "self-calibration seed {s}: χ² {:.1} ({}), rotations χ² {:.1} ({}), scale z \
-                     {:+.2}, variance factor {:.3}, 1-σ RMS {:.2} µm, {:.4}°",
+                     {:+.2} (error {:+.2e}, 1-σ {:.2e}), variance factor {:.3}, 1-σ RMS {:.2} µm, \
+                     {:.4}°",
                     x.chi2.0,
                     x.chi2.1,
                     x.rotation_chi2.0,
                     x.rotation_chi2.1,
                     x.scale_z,
+                    x.scale_error.0,
+                    x.scale_error.1,
                     x.variance_factor,
                     1e6 * x.position_sigma,
                     x.rotation_sigma.to_degrees()
@@ -385,10 +409,13 @@ fn self_calibration(
     println!(
         "\nMean z of the scale {s1:+.3} (bound ±{s1_bound:.3}); mean variance factor {:.3} (1 \
          when the weights are the noise and the model fits); reported 1-σ, RMS over the draws \
-         and components: positions {:.2} µm, unit rotations {:.4}°.",
+         and components: positions {:.2} µm, unit rotations {:.4}°; the scale's mean error \
+         {:+.2e}, its reported 1-σ RMS {:.2e}.",
         lam / counted.max(1) as f64,
         1e6 * (pos_sd / counted.max(1) as f64).sqrt(),
-        (rot_sd / counted.max(1) as f64).sqrt().to_degrees()
+        (rot_sd / counted.max(1) as f64).sqrt().to_degrees(),
+        scale_err / counted.max(1) as f64,
+        (scale_sd2 / counted.max(1) as f64).sqrt()
     );
     if s1.abs() > s1_bound {
         bad.push(format!(

@@ -587,6 +587,8 @@ pub struct SelfCalDraw {
     /// The fitted scale's error over its 1-σ (true scale from the true positions; 0 with the
     /// scale held).
     pub scale_z: f64,
+    /// The fitted scale's error and its reported 1-σ (0 and 0 with the scale held).
+    pub scale_error: (f64, f64),
     /// The fitted variance factor.
     pub variance_factor: f64,
     /// RMS of the reported 1-σ of the position changes' components, m.
@@ -600,6 +602,12 @@ pub struct SelfCalDraw {
 pub enum SelfCalMotion {
     /// [`tumbling`]: sums of sines (smooth, not the filter's process model).
     Tumbling,
+    /// The sines of [`tumbling`] with `Ω` the trapezoidal integral of `Ω̇` on the sample grid
+    /// instead of the exact one: the one-step relation `Ω_{n+1} − Ω_n = Δt (Ω̇_n + Ω̇_{n+1})/2`
+    /// that the white-jerk model's conditional mean assumes, without its smooth-motion error
+    /// `−Δt³ Ω⃛/12` (which on a sine is `+ω²Δt²/12` of the step and reads as a scale: module
+    /// doc of `selfcal`).
+    TumblingTrapezoid,
     /// The filter's own process model ([`white_jerk`]): `Ω̇` integrated white jerk of this
     /// density, rad²/s⁵.
     WhiteJerk(f64),
@@ -639,6 +647,44 @@ pub fn white_jerk(
         }
         let m = kinematics::Motion::new(accel, wd, w);
         out.t.push(n as f64 * dt);
+        out.rows.push(
+            (0..gain.len())
+                .map(|j| {
+                    gain[j].dot(&field(&m, &truth.position[j])) + truth.bias[j] + noise.sample(rng)
+                })
+                .collect(),
+        );
+        out.reference.push(w);
+        out.truth.push(w);
+    }
+    out
+}
+
+/// [`SelfCalMotion::TumblingTrapezoid`]: the motion of `profile` sampled every `dt` with the
+/// rate integrated by the trapezoidal rule on the samples, read by `truth` (its clocks are not
+/// simulated: every unit reads at `t_n`), white noise on every axis; the reference is that rate.
+fn tumbling_trapezoid(
+    truth: &SimArray,
+    profile: &MotionProfile,
+    initial_rate: Vec3,
+    samples: usize,
+    dt: f64,
+    rng: &mut impl Rng,
+) -> SimRecord {
+    let noise = Normal::new(0.0, truth.noise).expect("positive noise");
+    let gain = read_gains(truth);
+    let mut out = SimRecord::with_capacity(samples);
+    let mut w = initial_rate;
+    let mut previous: Option<Vec3> = None;
+    for n in 0..samples {
+        let tn = n as f64 * dt;
+        let exact = motion_at(profile, initial_rate, tn);
+        if let Some(wd) = previous {
+            w += (wd + exact.ang_accel) * (0.5 * dt);
+        }
+        previous = Some(exact.ang_accel);
+        let m = kinematics::Motion::new(exact.accel, exact.ang_accel, w);
+        out.t.push(tn);
         out.rows.push(
             (0..gain.len())
                 .map(|j| {
@@ -726,6 +772,11 @@ pub fn selfcal_draw(
         } else {
             (fit.scale.0 - true_scale) / fit.scale.1
         },
+        scale_error: if fix_scale {
+            (0.0, 0.0)
+        } else {
+            (fit.scale.0 - true_scale, fit.scale.1)
+        },
         variance_factor: fit.variance_factor,
         position_sigma: rms(&fit.shift_sigma),
         rotation_sigma: rms(&fit.unit_rotation_sigma),
@@ -790,6 +841,9 @@ pub fn selfcal_problem(
     }
     let (profile, w0) = tumbling(seed);
     let rec = match motion {
+        SelfCalMotion::TumblingTrapezoid => {
+            tumbling_trapezoid(&truth, &profile, w0, samples, dt, &mut rng)
+        }
         SelfCalMotion::Tumbling => simulate(&truth, &profile, w0, samples, dt, &mut rng),
         SelfCalMotion::WhiteJerk(q) => white_jerk(
             &truth,
@@ -805,7 +859,7 @@ pub fn selfcal_problem(
     let model = crate::timing::ArrayModel::new(&a, None)?;
     let p: Vec<Vec<f64>> = rec.rows.iter().map(|y| model.calibrate(y)).collect();
     let start: Vec<Vec3> = match motion {
-        SelfCalMotion::Tumbling => reconstruct_record(
+        SelfCalMotion::Tumbling | SelfCalMotion::TumblingTrapezoid => reconstruct_record(
             &a,
             &rec.t,
             &rec.rows,
