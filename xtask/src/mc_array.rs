@@ -1,6 +1,6 @@
 //! `cargo xtask mc-array [--draws N] [--seed S] [--samples N] [--selfcal N]
-//! [--selfcal-samples N] [--white-jerk Q] [--rates exact|trapezoid] [--unit-rotations DEG]
-//! [--fit-rotations yes|no]`:
+//! [--selfcal-samples N] [--white-jerk Q] [--rates exact|trapezoid] [--process jerk|snap]
+//! [--unit-rotations DEG] [--fit-rotations yes|no]`:
 //! the Monte Carlo of the array's dynamic fit (`arrays::dynamic`) on simulated MIMU4444BT-like arrays (`arrays::sim`), with
 //! and without the units' clocks: per parameter group (positions, reference rotation, delay,
 //! unit rotations) the mean z², the share within 1σ and the pooled χ² per degree of freedom, the χ² of all
@@ -36,12 +36,14 @@
 //! gives the sines a rate integrated by the trapezoidal rule on the samples instead of the
 //! exact integral (`SelfCalMotion::TumblingTrapezoid`: the one-step relation of the model's
 //! conditional mean, which isolates the part of the scale's bias that is the model's
-//! discretisation of a smooth motion). With `--unit-rotations DEG` the simulated units' axes are rotated by that RMS angle (degrees,
+//! discretisation of a smooth motion); `--process jerk|snap` fits with the white-jerk or the
+//! white-snap process model (`selfcal::Process`; default: the library's, white snap). With `--unit-rotations DEG` the simulated units' axes are rotated by that RMS angle (degrees,
 //! `sim::with_unit_rotations`; default 0), and `--fit-rotations yes|no` fits the unit
 //! rotations or not (default: `SelfCalOptions::default()`); when fitted, their pooled χ² and
 //! share within 1σ are bounded as the positions'. `--draws 0` skips the dynamic fit.
 
 use anyhow::{Context, Result, bail};
+use arrays::selfcal::Process;
 use arrays::sim::{self, DYNAMIC_GROUPS, DynamicSummary, SelfCalMotion};
 
 /// The standard normal quantile of a two-sided probability of 10⁻³.
@@ -61,6 +63,7 @@ struct Args {
     /// RMS angle of the simulated unit rotations, rad.
     unit_rotations: f64,
     fit_rotations: bool,
+    process: Process,
 }
 
 fn parse(args: &[String]) -> Result<Args> {
@@ -68,6 +71,7 @@ fn parse(args: &[String]) -> Result<Args> {
     let mut selfcal_samples = 500usize;
     let mut motion = SelfCalMotion::Tumbling;
     let mut trapezoid = false;
+    let mut process = arrays::selfcal::SelfCalOptions::default().process;
     let mut unit_rotations = 0.0;
     let mut fit_rotations = arrays::selfcal::SelfCalOptions::default().fit_unit_rotations;
     let mut it = args.iter();
@@ -85,6 +89,13 @@ fn parse(args: &[String]) -> Result<Args> {
                     bail!("--white-jerk needs a positive jerk density, rad²/s⁵");
                 }
                 motion = SelfCalMotion::WhiteJerk(q);
+            }
+            "--process" => {
+                process = match v.as_str() {
+                    "jerk" => Process::WhiteJerk,
+                    "snap" => Process::WhiteSnap,
+                    _ => bail!("--process needs jerk or snap"),
+                }
             }
             "--rates" => {
                 trapezoid = match v.as_str() {
@@ -109,7 +120,8 @@ fn parse(args: &[String]) -> Result<Args> {
             }
             other => bail!(
                 "unknown argument {other} (use --draws, --seed, --samples, --selfcal, \
-                 --selfcal-samples, --white-jerk, --rates, --unit-rotations, --fit-rotations)"
+                 --selfcal-samples, --white-jerk, --rates, --process, --unit-rotations, \
+                 --fit-rotations)"
             ),
         }
     }
@@ -138,6 +150,7 @@ fn parse(args: &[String]) -> Result<Args> {
         motion,
         unit_rotations,
         fit_rotations,
+        process,
     })
 }
 
@@ -240,6 +253,7 @@ pub fn run(args: &[String]) -> Result<()> {
         motion,
         unit_rotations,
         fit_rotations,
+        process,
     } = parse(args)?;
     println!(
         "# Monte Carlo of the dynamic fit (arrays::dynamic) on simulated MIMU4444BT-like arrays"
@@ -259,6 +273,7 @@ pub fn run(args: &[String]) -> Result<()> {
             motion,
             unit_rotations,
             fit_rotations,
+            process,
         ));
     }
     if bad.is_empty() {
@@ -336,6 +351,7 @@ fn self_calibration(
     motion: SelfCalMotion,
     unit_rotations: f64,
     fit_rotations: bool,
+    process: Process,
 ) -> Vec<String> {
     let mut bad = Vec::new();
     let (mut positions, mut rotations) = (Pool::default(), Pool::default());
@@ -344,15 +360,12 @@ fn self_calibration(
     let (mut scale_err, mut scale_sd2) = (0.0, 0.0);
     for d in 0..draws as u64 {
         let s = seed.wrapping_add(d);
-        match sim::selfcal_draw(
-            s,
-            samples,
-            0.005,
-            false,
-            motion,
-            unit_rotations,
-            fit_rotations,
-        ) {
+        let opts = arrays::selfcal::SelfCalOptions {
+            fit_unit_rotations: fit_rotations,
+            process,
+            ..arrays::selfcal::SelfCalOptions::default()
+        };
+        match sim::selfcal_draw(s, samples, 0.005, motion, unit_rotations, &opts) {
             Ok(x) => {
                 positions.add(x.chi2, &x.z);
                 rotations.add(x.rotation_chi2, &x.rotation_z);
@@ -386,7 +399,7 @@ fn self_calibration(
     println!(
         "\n## Self-calibration without a reference (arrays::selfcal): {counted} of {draws} draws \
          from seed {seed}, {samples} samples at 200 Hz, no clocks, motion {motion:?}, unit rotations \
-         {:.2}° RMS, {}\n",
+         {:.2}° RMS, {}, process {process:?}\n",
         unit_rotations.to_degrees(),
         if fit_rotations {
             "fitted"

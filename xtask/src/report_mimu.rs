@@ -1436,11 +1436,13 @@ fn selfcal_positions(
     }
     println!(
         "- {what}: RMS difference per component {:.3} mm; self-calibrated scale {:.4} ± {:.4}, \
-         jerk density {:.3e} rad²/s⁵, variance factor {:.1}, {} samples, {} iterations",
+         {} density {:.3e} {}, variance factor {:.1}, {} samples, {} iterations",
         (d2 / (3 * fit.shift.len()) as f64).sqrt() * 1e3,
         fit.scale.0,
         fit.scale.1,
-        fit.jerk,
+        fit.process.density_name().0,
+        fit.density,
+        fit.process.density_name().1,
         fit.variance_factor,
         fit.samples,
         fit.iterations

@@ -267,8 +267,8 @@ pub fn calibrate_array(
             };
             notes.push(format!(
                 "self-calibration of the positions{} on {} moving samples (no reference): \
-                 −log L per sample {:.2} → {:.2}, scale {:.4} ± {:.4}, jerk density {:.3e} \
-                 rad²/s⁵, variance factor {:.2}",
+                 −log L per sample {:.2} → {:.2}, scale {:.4} ± {:.4}, {} density {:.3e} \
+                 {}, variance factor {:.2}",
                 if selfcal_options.fit_unit_rotations {
                     format!(
                         " and unit rotations (RMS {:.3}°)",
@@ -282,7 +282,9 @@ pub fn calibrate_array(
                 fit.cost.1,
                 fit.scale.0,
                 fit.scale.1,
-                fit.jerk,
+                fit.process.density_name().0,
+                fit.density,
+                fit.process.density_name().1,
                 fit.variance_factor
             ));
             push_positions(&mut params, &lay, &fit.shift, &fit.shift_sigma);

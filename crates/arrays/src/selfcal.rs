@@ -26,8 +26,36 @@
 //! linearly). A common translation of all units changes neither `G` nor `A` (`Zᵀ diag(w) S =
 //! 0`): **the gauge** is the centroid of the units, held at the nominal one (the fitted
 //! changes `Δr_u` have zero mean, a zero-sum basis of `3(U − 1)` coordinates). The state
-//! `x = (Ω, Ω̇)` follows the white-jerk process of `recon::kalman`:
-//! `x_{n+1} = F x_n + w_n`, `F = [[I, Δt I], [0, I]]`, `Q = q [[Δt³/3, Δt²/2], [Δt²/2, Δt]] ⊗ I₃`.
+//! `x` is `Ω` and its first derivatives, `x_{n+1} = F x_n + w_n` (next section); with white
+//! jerk (the process of `recon::kalman`) `x = (Ω, Ω̇)`, `F = [[I, Δt I], [0, I]]`,
+//! `Q = q [[Δt³/3, Δt²/2], [Δt²/2, Δt]] ⊗ I₃`.
+//!
+//! # The process model
+//! [`Process::WhiteSnap`] (the default) has the state `(Ω, Ω̇, Ω̈)` driven by white `Ω⃛` of
+//! density `q` (rad²/s⁷): `F` and `Q` are the exact discretisation of three integrations
+//! (`transition`: `Q = q [[Δt⁵/20, Δt⁴/8, Δt³/6], [Δt⁴/8, Δt³/3, Δt²/2], [Δt³/6, Δt²/2, Δt]] ⊗ I₃`);
+//! the outputs see `Ω` and `Ω̇` only. [`Process::WhiteJerk`] is the two-integration model above.
+//! Why the order matters here and not in `recon::kalman`: the scale is read off the one-step
+//! relation between `Ω` and `Ω̇` (the per-sample model leaves `r → cr`, `Ω → Ω/√c`,
+//! `Ω̇ → Ω̇/c` free), so that relation's error on the motion at hand is a bias of the scale.
+//! Given `Ω̇` at both ends of a step, white jerk's conditional mean of `Ω_{n+1} − Ω_n` is the
+//! trapezoid `Δt (Ω̇_n + Ω̇_{n+1})/2`. On a smooth motion the exact increment is the trapezoid
+//! minus `Δt³ Ω⃛/12`; on a sine of angular frequency `ω` (`Ω⃛ = −ω²Ω̇`) it is the trapezoid times
+//! `κ = 1 + ω²Δt²/12`, and a geometry of scale `ĉ` (rates `Ω/√ĉ`, `Ω̇/ĉ`) makes the increments
+//! agree with the trapezoid where `κ/√ĉ = 1/ĉ`: `ĉ = κ⁻² ≈ 1 − ω²Δt²/6`, low. On the simulated
+//! tumbling motion (three sines a component, 0.4–2 Hz: mean `ω²` 65 rad²/s²) that predicts
+//! −2.7·10⁻⁴ at 200 Hz; measured, the mean scale error is −4.5·10⁻⁴ on the exact sines and
+//! −2.2·10⁻⁴ on the same sines with the rate integrated by the trapezoidal rule on the samples
+//! (`sim::SelfCalMotion::TumblingTrapezoid`; 20 draws, the difference +2.4·10⁻⁴, the same on
+//! every draw to ±0.7·10⁻⁴ of a 1-σ of 8.4·10⁻⁴). White snap's conditional mean given `Ω̇` and
+//! `Ω̈` at both ends is the integral of the cubic Hermite interpolant,
+//! `Δt (Ω̇_n + Ω̇_{n+1})/2 + Δt² (Ω̈_n − Ω̈_{n+1})/12`, whose error is `Δt⁵ Ω⁽⁵⁾/720`: on the sine
+//! `ω⁴Δt⁴/720` relative (10⁻⁸ here). It also describes a smooth motion better between samples,
+//! so the dynamics carry more of `Ω` from sample to sample: on the same draws the reported
+//! 1-σ are 44 % smaller (positions 3.7 against 6.6 µm RMS, the scale 4.7·10⁻⁴ against
+//! 8.4·10⁻⁴), and they describe the scatter (section "Uncertainties"). The white-jerk
+//! model stays the right one for a motion that is rough at the sampling rate (its own
+//! process, `sim::white_jerk`, or a record with content above the Nyquist frequency).
 //!
 //! # Unit rotations
 //! With [`SelfCalOptions::fit_unit_rotations`] axis `j` of unit `u` reads along
@@ -150,16 +178,18 @@
 //!
 //! # Uncertainties
 //! `Cov(β) = I_c⁻¹` at the optimum, mapped to `Δr` and `θ`. The innovations are white and Gaussian only
-//! when the process model holds; a smooth simulated motion is not a white-jerk process, and a
+//! when the process model holds; a smooth simulated motion is neither process exactly, and a
 //! real array's misfit is correlated from sample to sample, so there the 1-σ are those of the
 //! model, checked against a Monte Carlo on simulated arrays in the tests. On a smooth
-//! motion (sums of sines, 0.03 m/s² noise) the positions' χ² holds but the scale is low by
-//! 0.55 ± 0.08 of its reported 1-σ (60 draws), which is itself about 1.6 times the scatter;
-//! with ten times less noise the mean z falls to −0.10 ± 0.27 of a 1-σ half as large (10
-//! draws), so the bias grows with the noise. On the filter's own process (white jerk,
-//! `sim::white_jerk`, started on the true rates) the scale is not unbiased either (16 draws:
-//! mean z about +1.1, mean z² about 3.3, one draw of 16 lost the track): the bias is not the
-//! misfit of the process model alone. Not resolved.
+//! motion (sums of sines, 0.03 m/s² noise, `cargo xtask mc-array --draws 0 --selfcal 60
+//! --fit-rotations no`) white snap describes the scale: mean z −0.20 and +0.03, mean z²
+//! 1.14 and 0.79 (seeds 101 and 1000, 60 draws each), the positions' χ²/ν 1.04 and 0.96.
+//! With white jerk the scale is low by 0.55 ± 0.08 of its reported 1-σ (seed 101), which is
+//! itself about 1.6 times the scatter (mean z² 0.68): half of it the trapezoid's error above,
+//! the rest not identified. On white jerk's own process (`sim::white_jerk`, started on the
+//! true rates; `--white-jerk 3000 --process jerk`) the white-jerk fit is not unbiased either:
+//! 59 draws of 60 from seed 301 (one lost the track, variance factor 149) have mean z
+//! +0.68 ± 0.18 and mean z² 2.42, with a heavy positive tail (z up to 5.7). Not resolved.
 //! [`SelfCalFit::scale`] summarises the weak direction: the least-squares scale factor of the
 //! fitted geometry about the nominal one.
 //!
@@ -168,11 +198,11 @@
 //! estimates the units' clocks on the self-calibrated layout (as it does on the layout of a
 //! first dynamic fit when there is a reference), so on a real array the timing misfit enters
 //! the positions (and the unit rotations, when fitted). The scale is only as
-//! well determined as the motion obeys the white-jerk model at the sampling rate: at 62.5 Hz
+//! well determined as the motion obeys the process model at the sampling rate: at 62.5 Hz
 //! with hand motion above the Nyquist frequency it may be weak.
 
 use kinematics::{Mat3, Vec3, quadratic_form};
-use nalgebra::{DMatrix, DVector, Matrix6, SymmetricEigen, Vector6};
+use nalgebra::{DMatrix, DVector, SMatrix, SVector, SymmetricEigen};
 
 use crate::ArrayError;
 use crate::layout::ArrayLayout;
@@ -204,6 +234,38 @@ pub struct SelfCalOptions {
     /// 0.1 rad apart (`dynamic::unit_without_rotation`). On by default (module doc: rotations
     /// of 0.5° left out ruin the positions; fitted where there are none they cost little).
     pub fit_unit_rotations: bool,
+    /// The motion's process model (module doc, "The process model").
+    pub process: Process,
+}
+
+/// The process model of the self-calibration's filter: `Ω` and its first derivatives as the
+/// state, driven by white noise in the next derivative.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Process {
+    /// State `(Ω, Ω̇)`, white jerk `Ω̈` (the model of `recon::kalman`): density in rad²/s⁵.
+    WhiteJerk,
+    /// State `(Ω, Ω̇, Ω̈)`, white snap `Ω⃛`: density in rad²/s⁷. Its one-step relation between
+    /// `Ω` and `Ω̇` is exact to a higher order on a smooth motion (module doc, "The process
+    /// model").
+    WhiteSnap,
+}
+
+impl Process {
+    /// The derivatives of `Ω` in the state (2 or 3).
+    fn order(self) -> usize {
+        match self {
+            Process::WhiteJerk => 2,
+            Process::WhiteSnap => 3,
+        }
+    }
+
+    /// The name of the driving noise and the unit of its density.
+    pub fn density_name(self) -> (&'static str, &'static str) {
+        match self {
+            Process::WhiteJerk => ("jerk", "rad²/s⁵"),
+            Process::WhiteSnap => ("snap", "rad²/s⁷"),
+        }
+    }
 }
 
 impl Default for SelfCalOptions {
@@ -216,6 +278,7 @@ impl Default for SelfCalOptions {
             max_samples: 4000,
             fix_scale: false,
             fit_unit_rotations: true,
+            process: Process::WhiteSnap,
         }
     }
 }
@@ -237,8 +300,11 @@ pub struct SelfCalFit {
     /// Covariance of `[Δr_1 … Δr_U, θ_1 … θ_U]` (`6U` square; rank `6U − 6` with the unit
     /// rotations fitted, `3U − 3` without: the gauges, and one fewer with the scale held).
     pub joint_covariance: DMatrix<f64>,
-    /// Fitted jerk density `q`, rad²/s⁵.
-    pub jerk: f64,
+    /// The process model fitted ([`SelfCalOptions::process`]).
+    pub process: Process,
+    /// Fitted density `q` of the process's white noise: jerk (rad²/s⁵) or snap (rad²/s⁷),
+    /// [`Process::density_name`].
+    pub density: f64,
     /// Fitted variance factor `λ` of the projected outputs (1 when the weights are the noise
     /// and the model fits).
     pub variance_factor: f64,
@@ -282,7 +348,7 @@ struct Geometry {
 struct Params {
     g: Vec<Vec3>,
     a: Vec<Mat3>,
-    /// The jerk density relative to the variance factor, `q̃ = q/λ`.
+    /// The process density relative to the variance factor, `q̃ = q/λ`.
     q: f64,
     /// `Z(θ)ᵀ diag(w)` (`m × N`): the projection at the rotated directions.
     zw: DMatrix<f64>,
@@ -483,27 +549,57 @@ impl Geometry {
     }
 }
 
-/// One filter's state.
+/// One filter's state: `D = 3 × order` (`Ω`, `Ω̇` and with white snap `Ω̈`, three each).
 #[derive(Clone)]
-struct Filter {
-    x: Vector6<f64>,
-    p: Matrix6<f64>,
+struct Filter<const D: usize> {
+    x: SVector<f64, D>,
+    p: SMatrix<f64, D, D>,
+}
+
+/// The transition `F` and the process covariance `Q` over `dt` of `o = D/3` integrations of
+/// white noise of density `q` per axis (state order: `Ω`, then each derivative, three
+/// components each): `F_ij = dtʲ⁻ⁱ/(j − i)!` for `j ≥ i`, and
+/// `Q_ij = q dt^(2o−1−i−j) / ((o−1−i)! (o−1−j)! (2o−1−i−j))` (the integral of the product of
+/// the two kernels `s^(o−1−i)/(o−1−i)!` over the step). For `o = 2` this is white jerk,
+/// `Q = q[[dt³/3, dt²/2], [dt²/2, dt]]`; for `o = 3` white snap,
+/// `Q = q[[dt⁵/20, dt⁴/8, dt³/6], [dt⁴/8, dt³/3, dt²/2], [dt³/6, dt²/2, dt]]`.
+fn transition<const D: usize>(dt: f64, q: f64) -> (SMatrix<f64, D, D>, SMatrix<f64, D, D>) {
+    let o = D / 3;
+    let fact = |k: usize| (1..=k).map(|v| v as f64).product::<f64>();
+    let mut f = SMatrix::<f64, D, D>::zeros();
+    let mut qm = SMatrix::<f64, D, D>::zeros();
+    for i in 0..o {
+        for j in 0..o {
+            let fij = if j >= i {
+                dt.powi((j - i) as i32) / fact(j - i)
+            } else {
+                0.0
+            };
+            let e = 2 * o - 1 - i - j;
+            let qij = q * dt.powi(e as i32) / (fact(o - 1 - i) * fact(o - 1 - j) * e as f64);
+            for c in 0..3 {
+                f[(3 * i + c, 3 * j + c)] = fij;
+                qm[(3 * i + c, 3 * j + c)] = qij;
+            }
+        }
+    }
+    (f, qm)
 }
 
 /// The innovation of one update (in units of the variance factor `λ`): `ν`, what `S̃ = H P̃⁻
 /// Hᵀ + I` is made of, `νᵀS̃⁻¹ν` and `log det S̃`.
-struct Innovation {
+struct Innovation<const D: usize> {
     nu: DVector<f64>,
     h: DMatrix<f64>,
-    prior_p: Matrix6<f64>,
+    prior_p: SMatrix<f64, D, D>,
     quad: f64,
     logdet: f64,
 }
 
-impl Innovation {
+impl<const D: usize> Innovation<D> {
     /// `S̃ = H P̃⁻ Hᵀ + I`.
     fn s(&self) -> DMatrix<f64> {
-        let hp = &self.h * DMatrix::from_fn(6, 6, |i, k| self.prior_p[(i, k)]);
+        let hp = &self.h * DMatrix::from_fn(D, D, |i, k| self.prior_p[(i, k)]);
         let mut s = hp * self.h.transpose();
         for l in 0..s.nrows() {
             s[(l, l)] += 1.0;
@@ -512,9 +608,9 @@ impl Innovation {
     }
 }
 
-impl Filter {
+impl<const D: usize> Filter<D> {
     /// Predicts over `dt` (unless `None`: the first sample) and updates with `z` by
-    /// `iterations` Gauss–Newton steps on the posterior, in information form (6 × 6 only;
+    /// `iterations` Gauss–Newton steps on the posterior, in information form (`D × D` only;
     /// covariances in units of `λ`): with `A = P̃⁻¹ + HᵀH`, the step is `A⁻¹Hᵀν`, `P̃⁺ = A⁻¹`,
     /// `νᵀS̃⁻¹ν = νᵀν − νᵀHA⁻¹Hᵀν` (Woodbury) and `log det S̃ = log det P̃⁻ + log det A`.
     fn step(
@@ -523,19 +619,9 @@ impl Filter {
         z: &DVector<f64>,
         dt: Option<f64>,
         iterations: usize,
-    ) -> Option<Innovation> {
+    ) -> Option<Innovation<D>> {
         if let Some(dt) = dt {
-            let mut f = Matrix6::identity();
-            for i in 0..3 {
-                f[(i, 3 + i)] = dt;
-            }
-            let mut q = Matrix6::zeros();
-            for i in 0..3 {
-                q[(i, i)] = par.q * dt.powi(3) / 3.0;
-                q[(i, 3 + i)] = par.q * dt * dt / 2.0;
-                q[(3 + i, i)] = par.q * dt * dt / 2.0;
-                q[(3 + i, 3 + i)] = par.q * dt;
-            }
+            let (f, q) = transition::<D>(dt, par.q);
             self.x = f * self.x;
             self.p = f * self.p * f.transpose() + q;
             self.p = (self.p + self.p.transpose()) * 0.5;
@@ -550,23 +636,21 @@ impl Filter {
         for _ in 0..iterations.max(1) {
             let w = Vec3::new(xi[0], xi[1], xi[2]);
             let wd = Vec3::new(xi[3], xi[4], xi[5]);
-            let mut h = DMatrix::zeros(m, 6);
+            let mut h = DMatrix::zeros(m, D);
             let mut nu = DVector::zeros(m);
             let dx = prior - xi;
-            let mut hth = Matrix6::zeros();
-            let mut htn = Vector6::zeros();
+            let mut hth = SMatrix::<f64, D, D>::zeros();
+            let mut htn = SVector::<f64, D>::zeros();
             for l in 0..m {
                 let aw = par.a[l] * w;
-                let row = Vector6::new(
-                    2.0 * aw.x,
-                    2.0 * aw.y,
-                    2.0 * aw.z,
-                    par.g[l].x,
-                    par.g[l].y,
-                    par.g[l].z,
-                );
+                // The outputs see `Ω` and `Ω̇` only (zero for `Ω̈`).
+                let mut row = SVector::<f64, D>::zeros();
+                for c in 0..3 {
+                    row[c] = 2.0 * aw[c];
+                    row[3 + c] = par.g[l][c];
+                }
                 let v = z[l] - w.dot(&aw) - par.g[l].dot(&wd) - row.dot(&dx);
-                for c in 0..6 {
+                for c in 0..D {
                     h[(l, c)] = row[c];
                 }
                 nu[l] = v;
@@ -602,25 +686,25 @@ impl Filter {
 }
 
 /// The data of the fit.
-struct Problem<'a> {
+struct Problem<'a, const D: usize> {
     geom: Geometry,
     /// The calibrated outputs per sample (projected per `β`: `z_n = Z(θ)ᵀ diag(w) p_n`).
     p: Vec<DVector<f64>>,
     t: &'a [f64],
     /// The first sample of the record used (`settled_start`).
     first: usize,
-    x0: Vector6<f64>,
-    p0: Matrix6<f64>,
+    x0: SVector<f64, D>,
+    p0: SMatrix<f64, D, D>,
     iterations: usize,
     burn_in: usize,
 }
 
-impl Problem<'_> {
+impl<const D: usize> Problem<'_, D> {
     fn dt(&self, n: usize) -> Option<f64> {
         (n > 0).then(|| self.t[n] - self.t[n - 1])
     }
 
-    fn start(&self) -> Filter {
+    fn start(&self) -> Filter<D> {
         Filter {
             x: self.x0,
             p: self.p0,
@@ -701,7 +785,7 @@ impl Problem<'_> {
             let ss: Vec<DMatrix<f64>> = inn.iter().map(Innovation::s).collect();
             // S̃⁻¹ = I − H P̃⁺ Hᵀ (Woodbury, P̃⁺ = A⁻¹ the nominal filter's posterior).
             let m = ss[0].nrows();
-            let post = DMatrix::from_fn(6, 6, |i, j| filters[0].p[(i, j)]);
+            let post = DMatrix::from_fn(D, D, |i, j| filters[0].p[(i, j)]);
             let hpost = &inn[0].h * post;
             let mut sinv = -(hpost * inn[0].h.transpose());
             for l in 0..m {
@@ -807,14 +891,19 @@ fn filter_error() -> ArrayError {
 
 /// The fit's problem on the record and its start `β` (`free`: every position and rotation
 /// coordinate a parameter, the gauge test).
-fn setup<'a>(
+fn setup<'a, const D: usize>(
     a: &ArrayLayout,
     t: &'a [f64],
     p: &[Vec<f64>],
     start: &[Vec3],
     opts: &SelfCalOptions,
     free: bool,
-) -> Result<(Problem<'a>, Vec<f64>), ArrayError> {
+) -> Result<(Problem<'a, D>, Vec<f64>), ArrayError> {
+    debug_assert_eq!(
+        D,
+        3 * opts.process.order(),
+        "the state of the process model"
+    );
     let model = ArrayModel::new(a, None)?;
     let units = model.units;
     if units < 3 {
@@ -914,30 +1003,47 @@ fn setup<'a>(
     }
     let (t, p, accel) = (&t[k0..], p[k0..].to_vec(), &accel[k0..]);
     let dts: f64 = (t[ns_used - 1] - t[0]) / (ns_used - 1) as f64;
-    let q0 = accel
-        .windows(2)
-        .map(|w| (w[1] - w[0]).norm_squared())
-        .sum::<f64>()
-        / ((ns_used - 1) as f64 * 3.0 * dts);
+    // White snap: the second difference of `Ω̇` has variance `(2/3)qΔt³` per axis (the
+    // triangle kernel of width `2Δt` squared and integrated).
+    let q0 = match opts.process {
+        Process::WhiteJerk => {
+            accel
+                .windows(2)
+                .map(|w| (w[1] - w[0]).norm_squared())
+                .sum::<f64>()
+                / ((ns_used - 1) as f64 * 3.0 * dts)
+        }
+        Process::WhiteSnap => {
+            accel
+                .windows(3)
+                .map(|w| (w[2] - 2.0 * w[1] + w[0]).norm_squared())
+                .sum::<f64>()
+                / ((ns_used - 2) as f64 * 2.0 * dts.powi(3))
+        }
+    };
     let lam0 = med / (m - 3) as f64;
     let lam0 = lam0.max(1e-12);
     beta[k - 1] = (q0 / lam0).max(1e-12).ln();
     let (s_w, s_d) = opts.start_sigma;
     let (w0, d0) = (start[k0] * sign, accel[0]);
+    // `Ω̈` (white snap) starts at zero, as diffuse as `Ω̇` over one step.
+    let sigma = [s_w, s_d, s_d / dts];
+    let mut x0 = SVector::<f64, D>::zeros();
+    let mut p0 = SMatrix::<f64, D, D>::zeros();
+    for c in 0..3 {
+        x0[c] = w0[c];
+        x0[3 + c] = d0[c];
+    }
+    for i in 0..D {
+        p0[(i, i)] = sigma[i / 3] * sigma[i / 3];
+    }
     let prob = Problem {
         geom,
         p,
         t,
         first: k0,
-        x0: Vector6::new(w0.x, w0.y, w0.z, d0.x, d0.y, d0.z),
-        p0: Matrix6::from_diagonal(&Vector6::new(
-            s_w * s_w,
-            s_w * s_w,
-            s_w * s_w,
-            s_d * s_d,
-            s_d * s_d,
-            s_d * s_d,
-        )),
+        x0,
+        p0,
         iterations: opts.filter_iterations,
         burn_in: opts.burn_in,
     };
@@ -960,7 +1066,7 @@ fn steps(geom: &Geometry) -> Vec<f64> {
 /// calibrated outputs `p` (module `timing`'s `ArrayModel::calibrate`) of a contiguous moving
 /// record at times `t`, with the start rates `start` (`Ω` per sample, e.g. the default
 /// estimator's on the nominal layout; `Ω̇` follows by least squares): the first sample starts
-/// the filter, all of them the jerk density and the variance factor. The model and the
+/// the filter, all of them the process density and the variance factor. The model and the
 /// estimator are in the module doc.
 pub fn self_calibrate(
     a: &ArrayLayout,
@@ -969,7 +1075,21 @@ pub fn self_calibrate(
     start: &[Vec3],
     opts: &SelfCalOptions,
 ) -> Result<SelfCalFit, ArrayError> {
-    let (prob, mut beta) = setup(a, t, p, start, opts, false)?;
+    match opts.process {
+        Process::WhiteJerk => fit::<6>(a, t, p, start, opts),
+        Process::WhiteSnap => fit::<9>(a, t, p, start, opts),
+    }
+}
+
+/// [`self_calibrate`] with the filter's state of dimension `D` (`3 × order`).
+fn fit<const D: usize>(
+    a: &ArrayLayout,
+    t: &[f64],
+    p: &[Vec<f64>],
+    start: &[Vec3],
+    opts: &SelfCalOptions,
+) -> Result<SelfCalFit, ArrayError> {
+    let (prob, mut beta) = setup::<D>(a, t, p, start, opts, false)?;
     let (ns_used, k0) = (prob.p.len(), prob.first);
     let h = steps(&prob.geom);
     let start_cost = prob.cost(&beta).ok_or_else(filter_error)?;
@@ -1046,7 +1166,8 @@ pub fn self_calibrate(
         unit_rotation: turn,
         unit_rotation_sigma: (0..units).map(|u| sd3(3 * units + 3 * u)).collect(),
         joint_covariance: joint,
-        jerk: beta[np + nr].exp() * lam,
+        process: opts.process,
+        density: beta[np + nr].exp() * lam,
         variance_factor: lam,
         scale: (scale, scale_sd),
         cost: (start_cost / ns_used as f64, cost / ns_used as f64),
@@ -1121,16 +1242,13 @@ mod tests {
             variance_factor: Vec::new(),
         };
         for seed in 1..=DRAWS {
-            let d = sim::selfcal_draw(
-                seed,
-                500,
-                0.005,
+            let opts = super::SelfCalOptions {
                 fix_scale,
-                SelfCalMotion::Tumbling,
-                0.0,
-                false,
-            )
-            .unwrap();
+                fit_unit_rotations: false,
+                ..super::SelfCalOptions::default()
+            };
+            let d =
+                sim::selfcal_draw(seed, 500, 0.005, SelfCalMotion::Tumbling, 0.0, &opts).unwrap();
             eprintln!("seed {seed}: {d:?}");
             assert_eq!(d.chi2.1, if fix_scale { 20 } else { 21 }, "seed {seed}");
             out.chi2 += d.chi2.0;
@@ -1213,6 +1331,17 @@ mod tests {
     /// about the origin, are not.
     #[test]
     fn the_gauges_are_null_directions_of_the_cost_and_the_information() {
+        gauges_are_null_directions::<9>(super::Process::WhiteSnap);
+    }
+
+    /// The same with white jerk.
+    #[test]
+    fn the_gauges_are_null_directions_with_white_jerk() {
+        gauges_are_null_directions::<6>(super::Process::WhiteJerk);
+    }
+
+    /// The gauge test with the filter's state of dimension `D` (`process`).
+    fn gauges_are_null_directions<const D: usize>(process: super::Process) {
         use super::*;
         use crate::dynamic::{exp_so3, left_jacobian};
         let (_, a, t, p, start) = sim::selfcal_problem(
@@ -1226,9 +1355,10 @@ mod tests {
         .unwrap();
         let opts = SelfCalOptions {
             fit_unit_rotations: true,
+            process,
             ..SelfCalOptions::default()
         };
-        let (prob, mut beta) = setup(&a, &t, &p, &start, &opts, true).unwrap();
+        let (prob, mut beta) = setup::<D>(&a, &t, &p, &start, &opts, true).unwrap();
         let units = prob.geom.units;
         let k = 6 * units + 1;
         assert_eq!(beta.len(), k);
@@ -1337,14 +1467,17 @@ mod tests {
     /// at zero at thousands), the variance factor within [0.8, 1.25] ([`check_positions`]).
     #[test]
     fn unit_rotations_are_recovered_without_a_reference() {
+        let opts = super::SelfCalOptions {
+            fit_unit_rotations: true,
+            ..super::SelfCalOptions::default()
+        };
         let d = sim::selfcal_draw(
             1,
             300,
             0.005,
-            false,
             SelfCalMotion::Tumbling,
             sim::UNIT_ROTATION_SD,
-            true,
+            &opts,
         )
         .unwrap();
         eprintln!("{d:?}");

@@ -704,29 +704,26 @@ fn tumbling_trapezoid(
 /// `Ω̇ = (50, −30, 40)` rad/s²), the start rates from the default estimator on the nominal
 /// positions on the tumbling motion, the true rates on white jerk (that case checks the
 /// likelihood on its own model, not the start: the default estimator's rates were on a wrong
-/// branch over most of some white-jerk records). With `fix_scale` the true array has the nominal scale (the scale component of
-/// its random shifts removed) and the fit holds it (`SelfCalOptions::fix_scale`). With
-/// `unit_rotation_sd > 0` the units' axes are rotated on top of the true gains by that RMS
-/// angle ([`with_unit_rotations`], drawn after the truth; the layout given has the gains
-/// without them), and the fit fits the unit rotations when `fit_unit_rotations`; the truth
-/// is compared in the fit's gauges ([`truth_in_gauge`]: centroid, mean rotation zero).
+/// branch over most of some white-jerk records), fitted with `opts`. With
+/// [`SelfCalOptions::fix_scale`](crate::selfcal::SelfCalOptions::fix_scale) the true array has
+/// the nominal scale (the scale component of its random shifts removed) and the fit holds it.
+/// With `unit_rotation_sd > 0` the units' axes are rotated on top of the true gains by that
+/// RMS angle ([`with_unit_rotations`], drawn after the truth; the layout given has the gains
+/// without them), fitted when `opts.fit_unit_rotations`; the truth is compared in the fit's
+/// gauges ([`truth_in_gauge`]: centroid, mean rotation zero).
 pub fn selfcal_draw(
     seed: u64,
     samples: usize,
     dt: f64,
-    fix_scale: bool,
     motion: SelfCalMotion,
     unit_rotation_sd: f64,
-    fit_unit_rotations: bool,
+    opts: &crate::selfcal::SelfCalOptions,
 ) -> Result<SelfCalDraw, crate::ArrayError> {
+    let fix_scale = opts.fix_scale;
+    let fit_unit_rotations = opts.fit_unit_rotations;
     let (truth, a, t, p, start) =
         selfcal_problem(seed, samples, dt, fix_scale, motion, unit_rotation_sd)?;
-    let opts = crate::selfcal::SelfCalOptions {
-        fix_scale,
-        fit_unit_rotations,
-        ..crate::selfcal::SelfCalOptions::default()
-    };
-    let fit = crate::selfcal::self_calibrate(&a, &t, &p, &start, &opts)?;
+    let fit = crate::selfcal::self_calibrate(&a, &t, &p, &start, opts)?;
     let nu = a.units().len();
     let (shift, _, turn) = truth_in_gauge(&truth, &a);
     let nominal: Vec<Vec3> = a

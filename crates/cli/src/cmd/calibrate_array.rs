@@ -68,6 +68,11 @@ pub struct Args {
     /// dynamics, weakly on a real recording).
     #[arg(long, requires = "self_calibrate")]
     pub hold_scale: bool,
+    /// With --self-calibrate: the filter's process model, white `snap` (state Ω, Ω̇, Ω̈) or
+    /// white `jerk` (state Ω, Ω̇). Snap models a smooth motion to a higher order between samples
+    /// (docs/real-data.md, "Positions without a reference").
+    #[arg(long, requires = "self_calibrate", value_enum, default_value_t = SelfCalProcess::Snap)]
+    pub selfcal_process: SelfCalProcess,
     /// Period of the units' own sampling clocks, s (held: the accelerometers determine it poorly).
     #[arg(long, default_value_t = 1e-3, value_parser = crate::args::parse_positive)]
     pub clock_period: f64,
@@ -77,6 +82,15 @@ pub struct Args {
     /// The calibrated layout to write.
     #[arg(short = 'o', long = "output")]
     pub output: PathBuf,
+}
+
+/// The self-calibration's process model (`arrays::selfcal::Process`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SelfCalProcess {
+    /// White snap: state (Ω, Ω̇, Ω̈).
+    Snap,
+    /// White jerk: state (Ω, Ω̇).
+    Jerk,
 }
 
 /// Runs the command.
@@ -116,6 +130,10 @@ pub fn run(args: &Args) -> CliResult {
         selfcal_options: SelfCalOptions {
             fix_scale: args.hold_scale,
             fit_unit_rotations: !args.no_unit_rotations,
+            process: match args.selfcal_process {
+                SelfCalProcess::Snap => arrays::selfcal::Process::WhiteSnap,
+                SelfCalProcess::Jerk => arrays::selfcal::Process::WhiteJerk,
+            },
             ..SelfCalOptions::default()
         },
         ..CalibrateOptions::default()
