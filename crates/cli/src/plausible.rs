@@ -1,9 +1,9 @@
 //! Warnings about files that read without error but look like another unit than gyrofree's:
 //! times in milliseconds, positions in millimetres. Neither can be told for certain from the
 //! file (the paper's examples are sampled 1 s apart; a vehicle-wide array spans metres), so
-//! the run goes on and says what it read. Commands read their layout through [`read_layout`],
-//! a motion file of their own through [`read_motion`] and a whole data file through
-//! [`read_data`], which warn as they read.
+//! the run goes on and says what it read. Commands read their layout through [`read_layout`]
+//! (or, with its units and clocks, [`read_array_layout`]), a motion file of their own through
+//! [`read_motion`] and a whole data file through [`read_data`], which warn as they read.
 
 use std::path::Path;
 
@@ -16,6 +16,14 @@ pub fn read_layout(path: &Path) -> CliResult<formats::LayoutTable> {
     let table = formats::read_layout(path)?;
     warn_far_positions(&path.display().to_string(), &table.layout);
     Ok(table)
+}
+
+/// [`arrays::layout::read_array_layout`] (a layout with units and clocks), warning about
+/// positions that look like millimetres as [`read_layout`] does.
+pub fn read_array_layout(path: &Path) -> CliResult<arrays::layout::ArrayLayout> {
+    let layout = arrays::layout::read_array_layout(path)?;
+    warn_far_positions(&path.display().to_string(), &layout.layout);
+    Ok(layout)
 }
 
 /// [`formats::read_motion`], warning about times that look like milliseconds.

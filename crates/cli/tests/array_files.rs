@@ -535,12 +535,9 @@ fn reference_maps_read_as_the_clean_one_or_are_refused() {
     assert_none(sweep(d, "P.csv", cases, &args, &["e.json"]));
 }
 
-/// The logger CSV and the column map of `import array-csv`.
-#[test]
-fn logger_files_and_column_maps_read_as_the_clean_ones_or_are_refused() {
-    let dir = tempfile::tempdir().unwrap();
-    let d = dir.path();
-    imported(d);
+/// The imported excerpt (in `imp/`) as a logger's CSV `log.csv` with the column map
+/// `map.csv` of `import array-csv`, written into `d`; their texts.
+fn logger_files(d: &Path) -> (String, String) {
     // The logger's file: its own names, the gyroscope's columns after the accelerometers'.
     let data = std::fs::read_to_string(d.join("imp/data.csv")).unwrap();
     let reference = std::fs::read_to_string(d.join("imp/reference.csv")).unwrap();
@@ -566,6 +563,16 @@ fn logger_files_and_column_maps_read_as_the_clean_ones_or_are_refused() {
     }
     std::fs::write(d.join("log.csv"), &log).unwrap();
     std::fs::write(d.join("map.csv"), &map).unwrap();
+    (log, map)
+}
+
+/// The logger CSV and the column map of `import array-csv`.
+#[test]
+fn logger_files_and_column_maps_read_as_the_clean_ones_or_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    imported(d);
+    let (log, map) = logger_files(d);
     let args = [
         "import",
         "array-csv",
@@ -781,6 +788,83 @@ fn data_in_milliseconds_is_questioned() {
         let out = gyrofree(args, d);
         let err = stderr(&out);
         assert!(err.contains(warning) && err.contains(advice), "{err}");
+    }
+}
+
+/// A layout with its positions in millimetres: every command that reads a layout warns, in
+/// the same words, and goes on. The board's own ±9.45 mm would read as 9.45 m, below the
+/// 10 m the warning starts at; the layout is that of a board three times as wide (28.35 mm).
+#[test]
+fn layouts_in_millimetres_are_questioned() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    imported(d);
+    logger_files(d);
+    let text = std::fs::read_to_string(d.join("imp/layout.csv")).unwrap();
+    let mm = per_line(&text, |i, l| {
+        if i == 0 {
+            return l.to_owned();
+        }
+        let mut cells: Vec<String> = l.split(',').map(str::to_owned).collect();
+        for c in &mut cells[1..4] {
+            *c = format!("{}", c.parse::<f64>().unwrap() * 3000.0);
+        }
+        cells.join(",")
+    });
+    std::fs::write(d.join("mm.csv"), mm).unwrap();
+    let warning = "gyrofree: warning: mm.csv: sensor 'imu1_x' has a coordinate of 28.35 m: \
+                   positions are read in metres (if they are millimetres, divide x, y and z by \
+                   1000)";
+    let commands: [&[&str]; 4] = [
+        &[
+            "reconstruct",
+            "--layout",
+            "mm.csv",
+            "--data",
+            "imp/data.csv",
+            "--no-clocks",
+            "-o",
+            "m.csv",
+        ],
+        &[
+            "evaluate",
+            "--layout",
+            "mm.csv",
+            "--data",
+            "imp/data.csv",
+            "--reference",
+            "imp/reference.csv",
+        ],
+        &[
+            "calibrate-array",
+            "--layout",
+            "mm.csv",
+            "--data",
+            "imp/data.csv",
+            "--reference",
+            "imp/reference.csv",
+            "--until",
+            "192",
+            "--no-timing",
+            "-o",
+            "cal.csv",
+        ],
+        &[
+            "import",
+            "array-csv",
+            "log.csv",
+            "--layout",
+            "mm.csv",
+            "--map",
+            "map.csv",
+            "--out",
+            "out",
+        ],
+    ];
+    for args in commands {
+        let out = gyrofree(args, d);
+        let err = stderr(&out);
+        assert_eq!(err.matches(warning).count(), 1, "{}: {err}", args[0]);
     }
 }
 

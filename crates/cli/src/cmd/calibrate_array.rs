@@ -16,7 +16,7 @@ use std::path::PathBuf;
 use arrays::calibrate::{CalibrateOptions, calibrate_array};
 use arrays::dynamic::DynamicOptions;
 use arrays::evaluate::read_reference;
-use arrays::layout::{read_array_layout, write_array_layout};
+use arrays::layout::write_array_layout;
 use arrays::selfcal::SelfCalOptions;
 use formats::fmt_f64;
 
@@ -93,7 +93,8 @@ pub fn run(args: &Args) -> CliResult {
         outputs.push(("--params", p.as_path()));
     }
     let out = Outputs::new(&inputs, &outputs)?;
-    let layout = read_array_layout(&args.layout)?;
+    // Positions in millimetres questioned as `reconstruct` does.
+    let layout = crate::plausible::read_array_layout(&args.layout)?;
     // Times in milliseconds questioned as `reconstruct` does (the reference is checked
     // against these times below, so both in milliseconds would pass that check).
     let data = crate::plausible::read_data(&args.data, &layout.layout, args.columns.matching())?;

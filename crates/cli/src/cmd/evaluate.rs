@@ -19,7 +19,6 @@ use std::path::PathBuf;
 
 use arrays::estimator::{RecordOptions, Timing, reconstruct_record};
 use arrays::evaluate::{EvalOptions, evaluate, read_reference, stillest_window};
-use arrays::layout::read_array_layout;
 use kinematics::Vec3;
 
 use crate::error::{CliResult, bad_input, failure};
@@ -228,7 +227,8 @@ pub fn run(args: &Args) -> CliResult {
         outputs.push(("--svg-dir", b.as_path()));
     }
     let out = Outputs::new(&inputs, &outputs)?;
-    let layout = read_array_layout(&args.layout)?;
+    // Positions in millimetres questioned as `reconstruct` does.
+    let layout = crate::plausible::read_array_layout(&args.layout)?;
     // Times in milliseconds questioned as `reconstruct` does (the reference is checked
     // against these times below, so both in milliseconds would pass that check).
     let data = crate::plausible::read_data(&args.data, &layout.layout, args.columns.matching())?;

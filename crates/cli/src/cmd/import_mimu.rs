@@ -110,7 +110,7 @@ pub fn run(args: &Args) -> CliResult {
 
 /// Runs `import array-csv`.
 pub fn run_csv(args: &CsvArgs) -> CliResult {
-    let layout = arrays::layout::read_array_layout(&args.layout)?;
+    let layout = crate::plausible::read_array_layout(&args.layout)?;
     let map = read_column_map(&args.map).map_err(bad_input)?;
     let imp = read_csv(&args.file, layout, &map).map_err(bad_input)?;
     write(
