@@ -310,7 +310,12 @@ fn sweep(
         let lines: Vec<&str> = err
             .trim_end()
             .lines()
-            .filter(|l| !l.starts_with("gyrofree: warning:") && !out.status.success())
+            // Warnings, and `reconstruct`'s note of the route it takes, come before a refusal.
+            .filter(|l| {
+                !l.starts_with("gyrofree: warning:")
+                    && !l.contains(": timing-aware reconstruction with ")
+                    && !out.status.success()
+            })
             .collect();
         let refused_in = |file: &str, needle: &str| {
             out.status.code() == Some(2)
@@ -445,7 +450,8 @@ fn reference_files_read_as_the_clean_one_or_are_refused() {
     assert_none(failures);
 }
 
-/// The timing table of `evaluate --timing` (`reconstruct --timing` reads it the same way).
+/// The timing table of `evaluate --timing` and of `reconstruct --timing`: read and checked
+/// against the data in the same words.
 #[test]
 fn timing_tables_read_as_the_clean_one_or_are_refused() {
     let dir = tempfile::tempdir().unwrap();
@@ -494,10 +500,38 @@ fn timing_tables_read_as_the_clean_one_or_are_refused() {
         .into_bytes(),
         Expect::Refused("divide its t by 1000"),
     ));
+    cases.push((
+        "the times of another record",
+        per_line(&clean, |i, l| {
+            if i == 0 {
+                return l.to_owned();
+            }
+            let (t, rest) = l.split_once(',').unwrap();
+            format!("{},{rest}", t.parse::<f64>().unwrap() + 1000.0)
+        })
+        .into_bytes(),
+        Expect::Refused(
+            "T.csv does not fit the data imp/data.csv: the timing table covers t = 1000 … 1175 \
+             s and the data t = 0 … 201.9 s: they do not overlap",
+        ),
+    ));
     let mut args = EVALUATE.to_vec();
     args[6] = "imp/reference.csv";
     args.extend(["--timing", "T.csv"]);
-    assert_none(sweep(d, "T.csv", cases, &args, &["e.json"]));
+    let mut failures = sweep(d, "T.csv", cases.clone(), &args, &["e.json"]);
+    let reconstruct = [
+        "reconstruct",
+        "--layout",
+        "imp/layout.csv",
+        "--data",
+        "imp/data.csv",
+        "--timing",
+        "T.csv",
+        "-o",
+        "m.csv",
+    ];
+    failures.extend(sweep(d, "T.csv", cases, &reconstruct, &["m.csv"]));
+    assert_none(failures);
 }
 
 /// The reference map of `evaluate --reference-map` (a `calibrate-array --params` CSV).

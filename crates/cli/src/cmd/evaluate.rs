@@ -15,7 +15,7 @@
 //! samples at or after `--from` are scored.
 
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use arrays::estimator::{RecordOptions, Timing, reconstruct_record};
 use arrays::evaluate::{EvalOptions, evaluate, read_reference, stillest_window};
@@ -151,11 +151,7 @@ pub(crate) fn read_timing(
 /// The error of a reconstruction or calibration, naming the file at fault: the layout when
 /// it cannot serve (rank, conditioning, too few sensors: a position of 1e308 m had been
 /// reported against the data file), the data otherwise.
-pub(crate) fn blame(
-    e: arrays::ArrayError,
-    layout: &std::path::Path,
-    data: &std::path::Path,
-) -> crate::error::CliError {
+pub(crate) fn blame(e: arrays::ArrayError, layout: &Path, data: &Path) -> crate::error::CliError {
     use recon::ReconError as R;
     let file = match &e {
         arrays::ArrayError::Recon(
@@ -170,17 +166,35 @@ pub(crate) fn blame(
     bad_input(format!("{}: {e}", file.display()))
 }
 
-/// Refuses a timing table with an offset beyond the data's median sample step: a unit's
-/// sampling offset is within one period of its own clock, which ticks faster than the host
-/// samples, and the timing model is of first order in it; an offset of a step or more is
-/// milliseconds read as seconds, or a table of another record.
-fn check_offsets(
-    path: &std::path::Path,
+/// Refuses the timing table `path` (times `t`, and in each of `rows` the offsets of `units`, s)
+/// for the data file `data` whose times are `data_t`, with one sentence naming both files
+/// (`evaluate --timing` and `reconstruct --timing` call it):
+///
+/// - when its times are not those of the data (`arrays::evaluate::check_time_base`, a sparse
+///   table: the ranges do not overlap, or the table spans [`TIME_BASE_RATIO`] times the data's
+///   span or more): a table of another record, or times in milliseconds;
+/// - when an offset is the data's median sample step or more: a unit's sampling offset is
+///   within one period of its own clock, which ticks faster than the host samples, and the
+///   timing model is of first order in it; an offset of a step or more is milliseconds read as
+///   seconds, or a table of another record.
+///
+/// [`TIME_BASE_RATIO`]: arrays::evaluate::TIME_BASE_RATIO
+pub(crate) fn check_timing(
+    path: &Path,
     t: &[f64],
     rows: &[Vec<f64>],
     units: &[String],
+    data: &Path,
     data_t: &[f64],
 ) -> CliResult {
+    let refuse = |reason: String| {
+        bad_input(format!(
+            "{} does not fit the data {}: {reason}",
+            path.display(),
+            data.display()
+        ))
+    };
+    arrays::evaluate::check_time_base("timing table", t, data_t, true).map_err(refuse)?;
     let mut steps: Vec<f64> = data_t.windows(2).map(|w| w[1] - w[0]).collect();
     steps.sort_by(f64::total_cmp);
     let Some(&step) = steps.get(steps.len() / 2) else {
@@ -188,11 +202,10 @@ fn check_offsets(
     };
     for (ti, row) in t.iter().zip(rows) {
         if let Some((u, v)) = units.iter().zip(row).find(|(_, v)| v.abs() >= step) {
-            return Err(bad_input(format!(
-                "{}: the offset {} s of unit '{u}' at t = {} s is not within the data's sample \
+            return Err(refuse(format!(
+                "the offset {} s of unit '{u}' at t = {} s is not within the data's sample \
                  step ({} s): offsets are in seconds (if they are milliseconds, divide them by \
                  1000)",
-                path.display(),
                 formats::fmt_f64(*v),
                 formats::fmt_f64(*ti),
                 // Four significant digits: the step is a difference of times.
@@ -244,9 +257,7 @@ pub fn run(args: &Args) -> CliResult {
     let (timing, model) = match (&args.timing, args.no_clocks) {
         (Some(path), _) => {
             let (t, rows) = read_timing(path, &units)?;
-            arrays::evaluate::check_time_base("timing table", &t, &data.t, true)
-                .map_err(|e| bad_input(format!("{}: {e}", path.display())))?;
-            check_offsets(path, &t, &rows, &units, &data.t)?;
+            check_timing(path, &t, &rows, &units, &args.data, &data.t)?;
             (Timing::Table(t, rows), "timing table".to_string())
         }
         (None, false) if layout.has_clocks() => {
@@ -495,7 +506,7 @@ pub fn run(args: &Args) -> CliResult {
     Ok(())
 }
 
-fn tempdir_in(dir: &std::path::Path) -> CliResult<PathBuf> {
+fn tempdir_in(dir: &Path) -> CliResult<PathBuf> {
     let p = dir.join(format!(".gyrofree-evaluate-{}", std::process::id()));
     std::fs::create_dir_all(&p)
         .map_err(|e| failure(format!("cannot create {}: {e}", p.display())))?;

@@ -16,7 +16,8 @@
 //! `evaluate` does (`arrays::estimator::TimingEstimator`): the units' per-sample offsets are
 //! tracked on the record itself from the accelerometers, and enter the per-sample model to first
 //! order; `--timing T` gives a per-sample table of offsets instead (`t` and one column per unit,
-//! s), `--no-clocks` ignores the clocks. The estimator holds the whole record; its diagnostic
+//! s; checked against each data file as `evaluate --timing` checks it), `--no-clocks` ignores
+//! the clocks. The estimator holds the whole record; its diagnostic
 //! columns are `cost` (the projected cost of the sample) and `offset_spread` (the largest minus
 //! the smallest offset of the units at that sample, s).
 //!
@@ -29,7 +30,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use formats::{DataReader, MotionWriter};
+use formats::{DataMatch, DataReader, MotionWriter};
 use kinematics::{Layout, Vec3};
 use recon::{Driver, Estimator, Options, Output, ReconError, sequence::MAX_DIAG};
 
@@ -98,6 +99,29 @@ struct TimingRoute {
     timing: arrays::estimator::Timing,
     opts: arrays::estimator::RecordOptions,
     what: String,
+    /// The `--timing` table's file and the units of its columns, when the offsets come from
+    /// one: each data file is checked against it.
+    table: Option<(PathBuf, Vec<String>)>,
+}
+
+impl TimingRoute {
+    /// Refuses a `--timing` table that does not fit the data file `data` (its times are read
+    /// first, as the pipeline reads them; the timing estimator holds the whole record anyway):
+    /// [`crate::cmd::evaluate::check_timing`], the check of `evaluate --timing`.
+    fn check(&self, data: &Path, layout: &Layout, m: DataMatch) -> CliResult {
+        let (Some((path, units)), arrays::estimator::Timing::Table(t, rows)) =
+            (&self.table, &self.timing)
+        else {
+            return Ok(());
+        };
+        let mut reader = DataReader::open(data, layout, m)?;
+        let mut row = vec![0.0; reader.width()];
+        let mut data_t = Vec::new();
+        while let Some(ti) = reader.next_into(&mut row)? {
+            data_t.push(ti);
+        }
+        crate::cmd::evaluate::check_timing(path, t, rows, units, data, &data_t)
+    }
 }
 
 /// What every file of a run shares: the layout, the options, the solver's name.
@@ -149,6 +173,9 @@ impl Setup<'_> {
         progress: &Progress,
     ) -> CliResult<u64> {
         let estimator = self.estimator(mode)?;
+        if let Some(route) = &self.timing {
+            route.check(data, &self.layout, self.args.columns.matching())?;
+        }
         let reader = DataReader::open(data, &self.layout, self.args.columns.matching())?;
         // The registry appends the `crb_rate` column itself when a noise level is known.
         let columns: Vec<&str> = estimator.columns().to_vec();
@@ -199,19 +226,20 @@ fn timing_route(args: &Args, noise: &Option<Vec<f64>>) -> CliResult<Option<Timin
         return Ok(None);
     }
     let layout = arrays::layout::read_array_layout(&args.layout)?;
-    let (timing, what) = match &args.timing {
+    let (timing, what, table) = match &args.timing {
         Some(path) => {
             let units: Vec<String> = layout.units().into_iter().map(|(u, _)| u).collect();
             let (t, rows) = crate::cmd::evaluate::read_timing(path, &units)?;
             (
                 Timing::Table(t, rows),
                 format!("the offsets of {}", path.display()),
+                Some((path.clone(), units)),
             )
         }
         None if layout.has_clocks() => {
             let clocks: Vec<_> = layout.unit_clocks().into_iter().flatten().collect();
             let what = format!("the clocks of its {} units", clocks.len());
-            (Timing::Clocks(clocks), what)
+            (Timing::Clocks(clocks), what, None)
         }
         None => return Ok(None),
     };
@@ -227,6 +255,7 @@ fn timing_route(args: &Args, noise: &Option<Vec<f64>>) -> CliResult<Option<Timin
         timing,
         opts,
         what,
+        table,
     }))
 }
 
