@@ -48,11 +48,12 @@
 //! assert!((rec.accel[0][5] + 9.80665).abs() < 1e-12); // IMU 2 z, board frame
 //! ```
 
+use std::io::Read;
 use std::path::Path;
 
 use kinematics::{Layout, Mat3, Sensor, Vec3};
 
-use formats::FormatError;
+use formats::{CsvTable, FormatError};
 
 /// Bytes of the acknowledgement that opens a recording.
 pub const ACK_BYTES: usize = 4;
@@ -118,30 +119,6 @@ pub fn read_mimu4444bt(path: impl AsRef<Path>) -> Result<MimuRecording, FormatEr
         source,
     })?;
     parse_mimu4444bt(&bytes, &path.display().to_string())
-}
-
-fn fe_file(path: &str, message: impl Into<String>) -> FormatError {
-    FormatError::File {
-        path: path.to_owned(),
-        message: message.into(),
-    }
-}
-
-fn fe_line(path: &str, line: u64, message: impl Into<String>) -> FormatError {
-    FormatError::Line {
-        path: path.to_owned(),
-        line,
-        message: message.into(),
-    }
-}
-
-fn fe_cell(path: &str, line: u64, column: &str, message: impl Into<String>) -> FormatError {
-    FormatError::Cell {
-        path: path.to_owned(),
-        line,
-        column: column.to_owned(),
-        message: message.into(),
-    }
 }
 
 fn even_rotation() -> Mat3 {
@@ -279,78 +256,51 @@ pub fn nominal_layout() -> Layout {
 /// board-frame columns of [`MimuRecording::accel`].
 ///
 /// The file has a header `axes, IMU 1, …, IMU 8` and the rows `x`, `y`, `z` (m), in any order.
+/// It is read as every gyrofree table ([`formats::CsvTable`]: quoted cells, a byte-order mark,
+/// `#` comments and blank lines; a duplicate column, a separator at the end of the lines or a
+/// row of another width refused, in the words of the other readers, naming the line and
+/// column). The first column holds each row's axis, whatever its name; the columns `IMU 1` …
+/// `IMU 8` are found by name, in any order, and further columns are ignored.
 pub fn mimu_layout(positions_csv: &Path) -> Result<Layout, FormatError> {
-    let text = std::fs::read_to_string(positions_csv).map_err(|source| FormatError::Open {
-        path: positions_csv.display().to_string(),
-        source,
-    })?;
-    parse_mimu_positions(&text, &positions_csv.display().to_string())
+    read_positions(CsvTable::open(positions_csv)?)
 }
 
 /// [`mimu_layout`] from the text of the positions file; `name` is used in errors.
 pub fn parse_mimu_positions(text: &str, name: &str) -> Result<Layout, FormatError> {
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .map(|(i, l)| (i as u64 + 1, l.trim()))
-        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
-    let Some((hline, header)) = lines.next() else {
-        return Err(fe_file(name, "the file has no header line"));
-    };
-    let header: Vec<&str> = header.split(',').map(str::trim).collect();
-    let expected: Vec<String> = (1..=IMUS).map(|k| format!("IMU {k}")).collect();
-    if header.len() != IMUS + 1 || header[1..] != expected[..] {
-        return Err(fe_line(
-            name,
-            hline,
-            format!(
-                "the header must be 'axes, IMU 1, …, IMU 8', found '{}'",
-                header.join(",")
-            ),
-        ));
+    read_positions(CsvTable::new(text.as_bytes(), name)?)
+}
+
+/// The layout of [`mimu_layout`] from the positions table, its header read.
+fn read_positions<R: Read>(mut table: CsvTable<R>) -> Result<Layout, FormatError> {
+    let what = "positions file (axes, IMU 1, …, IMU 8)";
+    let cols: Vec<usize> = (1..=IMUS)
+        .map(|k| table.require(&format!("IMU {k}"), what, Some("metres")))
+        .collect::<Result<_, _>>()?;
+    if let Some(k) = cols.iter().position(|&c| c == 0) {
+        return Err(table.file_error(format!(
+            "the first column holds the axes (x, y, z), found 'IMU {}'",
+            k + 1
+        )));
     }
     let mut pos: [[Option<f64>; 3]; IMUS] = [[None; 3]; IMUS];
-    for (line, l) in lines {
-        let cells: Vec<&str> = l.split(',').map(str::trim).collect();
-        if cells.len() != IMUS + 1 {
-            return Err(fe_line(
-                name,
-                line,
-                format!("{} fields, the header has {}", cells.len(), IMUS + 1),
-            ));
-        }
-        let axis = match cells[0] {
+    while table.next_row()? {
+        let axis = match table.text(0)? {
             "x" => 0,
             "y" => 1,
             "z" => 2,
             other => {
-                return Err(fe_cell(
-                    name,
-                    line,
-                    header[0],
-                    format!("'{other}' is not an axis (x, y or z)"),
+                return Err(table.cell_error(
+                    0,
+                    format!("'{}' is not an axis (x, y or z)", formats::excerpt(other)),
                 ));
             }
         };
-        for (imu, cell) in cells[1..].iter().enumerate() {
-            let v: f64 = cell
-                .parse()
-                .ok()
-                .filter(|v: &f64| v.is_finite())
-                .ok_or_else(|| {
-                    fe_cell(
-                        name,
-                        line,
-                        header[imu + 1],
-                        format!("'{cell}' is not a finite number"),
-                    )
-                })?;
+        for (imu, &c) in cols.iter().enumerate() {
+            let v = table.number(c)?;
             if pos[imu][axis].replace(v).is_some() {
-                return Err(fe_cell(
-                    name,
-                    line,
-                    header[0],
-                    format!("the axis '{}' is given twice", cells[0]),
+                return Err(table.cell_error(
+                    0,
+                    format!("the axis '{}' is given twice", ["x", "y", "z"][axis]),
                 ));
             }
         }
@@ -361,21 +311,16 @@ pub fn parse_mimu_positions(text: &str, name: &str) -> Result<Layout, FormatErro
         let mut r = Vec3::zeros();
         for (axis, v) in p.iter().enumerate() {
             r[axis] = v.ok_or_else(|| {
-                fe_file(
-                    name,
-                    format!("the row '{}' is missing", ["x", "y", "z"][axis]),
-                )
+                table.file_error(format!("the row '{}' is missing", ["x", "y", "z"][axis]))
             })?;
         }
         for axis in 0..3 {
-            let mut d = Vec3::zeros();
-            d[axis] = 1.0;
-            let s = Sensor::new(names[3 * imu + axis].clone(), r, d)
-                .map_err(|e| fe_file(name, e.to_string()))?;
+            let s = Sensor::new(names[3 * imu + axis].clone(), r, Vec3::ith(axis, 1.0))
+                .map_err(|e| table.file_error(e.to_string()))?;
             sensors.push(s);
         }
     }
-    Layout::new(sensors).map_err(|e| fe_file(name, e.to_string()))
+    Layout::new(sensors).map_err(|e| table.file_error(e.to_string()))
 }
 
 #[cfg(test)]
@@ -542,5 +487,154 @@ mod tests {
         assert!(e.contains("'z' is missing"), "{e}");
         assert!(parse_mimu_positions("", "p.csv").is_err());
         assert!(parse_mimu_positions("axes, IMU 1\n", "p.csv").is_err());
+    }
+
+    /// The positions file of an exporter of its own: read as the clean file, or refused in the
+    /// words of the other gyrofree tables, naming the file (and the line and column).
+    #[test]
+    fn positions_files_read_as_the_clean_one_or_are_refused() {
+        let clean = "axes,IMU 1,IMU 2,IMU 3,IMU 4,IMU 5,IMU 6,IMU 7,IMU 8\n\
+                     x,-0.00945,-0.00945,-0.00945,-0.00945,0.00945,0.00945,0.00945,0.00945\n\
+                     y,0.00945,0.00945,-0.00945,-0.00945,0.00945,0.00945,-0.00945,-0.00945\n\
+                     z,0.001,-0.001,0.001,-0.001,0.001,-0.001,0.001,-0.001\n";
+        assert_eq!(
+            parse_mimu_positions(clean, "p.csv").unwrap(),
+            nominal_layout()
+        );
+        let per_line = |f: &dyn Fn(usize, &str) -> String| -> String {
+            clean
+                .lines()
+                .enumerate()
+                .map(|(i, l)| f(i, l) + "\n")
+                .collect()
+        };
+        let quoted = per_line(&|_, l| {
+            l.split(',')
+                .map(|c| format!("\"{c}\""))
+                .collect::<Vec<_>>()
+                .join(",")
+        });
+        // IMU 8's column first, IMU 1's last: found by name.
+        let reordered = per_line(&|_, l| {
+            let mut c: Vec<&str> = l.split(',').collect();
+            c[1..].reverse();
+            c.join(",")
+        });
+        let read_as_clean = [
+            ("a byte-order mark", format!("\u{feff}{clean}")),
+            ("quoted cells", quoted),
+            ("CRLF, comments, blank lines", {
+                let crlf = clean.replace('\n', "\r\n");
+                format!("# IMU_positions.csv\r\n\r\n{crlf}\r\n")
+            }),
+            ("spaces around cells", clean.replace(',', " , ")),
+            ("rows in another order", {
+                let l: Vec<&str> = clean.lines().collect();
+                format!("{}\n{}\n{}\n{}\n", l[0], l[3], l[1], l[2])
+            }),
+            ("columns in another order", reordered),
+            (
+                "an extra column",
+                per_line(&|i, l| format!("{l},{}", if i == 0 { "note" } else { "0" })),
+            ),
+        ];
+        for (what, text) in read_as_clean {
+            assert_eq!(
+                parse_mimu_positions(&text, "p.csv").map_err(|e| e.to_string()),
+                Ok(nominal_layout()),
+                "{what}"
+            );
+        }
+        let refused = [
+            (
+                "a separator at the end of every line",
+                per_line(&|_, l| format!("{l},")),
+                "p.csv, line 1: header column 10 has no name (a separator at the end of the line?)",
+            ),
+            (
+                "a separator at the end of a row",
+                clean.replacen("-0.001\n", "-0.001,\n", 1),
+                "p.csv, line 4: ",
+            ),
+            (
+                "a missing column",
+                per_line(&|_, l| {
+                    let c: Vec<&str> = l.split(',').collect();
+                    c[..8].join(",")
+                }),
+                "p.csv: the positions file (axes, IMU 1, …, IMU 8) has no column 'IMU 8'",
+            ),
+            (
+                "a column with its unit",
+                clean.replacen("IMU 3", "IMU 3 (mm)", 1),
+                "column 'IMU 3 (mm)' looks like it: name the column exactly 'IMU 3', with the \
+                 values in metres",
+            ),
+            (
+                "a duplicate column",
+                clean.replacen("IMU 5", "IMU 4", 1),
+                "p.csv, line 1: the header names column 'IMU 4' twice (columns 5 and 6)",
+            ),
+            (
+                "NaN",
+                clean.replacen("0.001,", "NaN,", 1),
+                "p.csv, line 4, column 'IMU 1': 'NaN' is not a finite number",
+            ),
+            (
+                "inf",
+                clean.replacen("-0.001\n", "inf\n", 1),
+                "p.csv, line 4, column 'IMU 8': 'inf' is not a finite number",
+            ),
+            (
+                "an empty cell",
+                clean.replacen("0.001,", ",", 1),
+                "p.csv, line 4, column 'IMU 1': ",
+            ),
+            (
+                "a decimal comma in quotes",
+                clean.replacen("0.001,", "\"0,001\",", 1),
+                "p.csv, line 4, column 'IMU 1': '0,001' is not a number",
+            ),
+            (
+                "an axis twice",
+                clean.replacen("y,", "x,", 1),
+                "p.csv, line 3, column 'axes': the axis 'x' is given twice",
+            ),
+            (
+                "an axis in capitals",
+                clean.replacen("z,", "Z,", 1),
+                "p.csv, line 4, column 'axes': 'Z' is not an axis (x, y or z)",
+            ),
+            (
+                "no axis column",
+                per_line(&|_, l| l.split_once(',').unwrap().1.to_owned()),
+                "p.csv: the first column holds the axes (x, y, z), found 'IMU 1'",
+            ),
+            (
+                "';' separators",
+                clean.replace(',', ";"),
+                "p.csv, line 1: the header 'axes;IMU 1;",
+            ),
+            (
+                "a header only",
+                clean.lines().next().unwrap().to_owned() + "\n",
+                "p.csv: the row 'x' is missing",
+            ),
+            ("an empty file", String::new(), "p.csv"),
+        ];
+        for (what, text, needle) in refused {
+            let e = parse_mimu_positions(&text, "p.csv")
+                .map(|_| ())
+                .unwrap_err();
+            let e = e.to_string();
+            assert!(
+                e.starts_with("p.csv") && e.contains(needle) && !e.contains('\n'),
+                "{what}: {e}"
+            );
+        }
+        // Extreme but finite positions are read as given.
+        let far = clean.replacen("0.001,", "1e308,", 1);
+        let layout = parse_mimu_positions(&far, "p.csv").unwrap();
+        assert_eq!(layout.sensors()[0].position().z, 1e308);
     }
 }
