@@ -17,9 +17,9 @@
 //! tracked on the record itself from the accelerometers, and enter the per-sample model to first
 //! order; `--timing T` gives a per-sample table of offsets instead (`t` and one column per unit,
 //! s; checked against each data file as `evaluate --timing` checks it), `--no-clocks` ignores
-//! the clocks. The estimator holds the whole record; its diagnostic
-//! columns are `cost` (the projected cost of the sample) and `offset_spread` (the largest minus
-//! the smallest offset of the units at that sample, s).
+//! the clocks. The estimator holds the whole record; its diagnostic columns are `cost` (the
+//! projected cost of the sample) and `offset_spread` (the largest minus the smallest offset of
+//! the units at that sample, s).
 //!
 //! One file (`--data d.csv -o m.csv`) runs the threaded pipeline (`crate::pipeline`): reading,
 //! solving and writing overlap. Several files or folders (`--data a.csv b.csv dir/ --out-dir
@@ -105,9 +105,12 @@ struct TimingRoute {
 }
 
 impl TimingRoute {
-    /// Refuses a `--timing` table that does not fit the data file `data` (its times are read
-    /// first, as the pipeline reads them; the timing estimator holds the whole record anyway):
-    /// [`crate::cmd::evaluate::check_timing`], the check of `evaluate --timing`.
+    /// Refuses a `--timing` table that does not fit the data file `data`:
+    /// [`crate::cmd::evaluate::check_timing`], the check of `evaluate --timing`. It needs the
+    /// data's median step and time range, so the data's times are read first, as the pipeline
+    /// reads them (its errors are the pipeline's); the timing estimator holds the whole record
+    /// and solves only at its end anyway. Measured on a 49.6 MB file of 108 750 rows × 24
+    /// sensors (release build): this read takes 0.05–0.1 s, the reconstruction 17 s.
     fn check(&self, data: &Path, layout: &Layout, m: DataMatch) -> CliResult {
         let (Some((path, units)), arrays::estimator::Timing::Table(t, rows)) =
             (&self.table, &self.timing)
