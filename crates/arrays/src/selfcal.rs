@@ -52,7 +52,7 @@
 //! `Δt (Ω̇_n + Ω̇_{n+1})/2 + Δt² (Ω̈_n − Ω̈_{n+1})/12`, whose error is `Δt⁵ Ω⁽⁵⁾/720`: on the sine
 //! `ω⁴Δt⁴/720` relative (10⁻⁸ here). It also describes a smooth motion better between samples,
 //! so the dynamics carry more of `Ω` from sample to sample: on the same draws the reported
-//! 1-σ are 44 % smaller (positions 3.7 against 6.6 µm RMS, the scale 4.7·10⁻⁴ against
+//! 1-σ are about 40 % smaller (positions 3.9 against 6.6 µm RMS, the scale 4.9·10⁻⁴ against
 //! 8.4·10⁻⁴), and they describe the scatter (section "Uncertainties"). The white-jerk
 //! model stays the right one for a motion that is rough at the sampling rate (its own
 //! process, `sim::white_jerk`, or a record with content above the Nyquist frequency).
@@ -182,8 +182,8 @@
 //! real array's misfit is correlated from sample to sample, so there the 1-σ are those of the
 //! model, checked against a Monte Carlo on simulated arrays in the tests. On a smooth
 //! motion (sums of sines, 0.03 m/s² noise, `cargo xtask mc-array --draws 0 --selfcal 60
-//! --fit-rotations no`) white snap describes the scale: mean z −0.20 and +0.03, mean z²
-//! 1.14 and 0.79 (seeds 101 and 1000, 60 draws each), the positions' χ²/ν 1.04 and 0.96.
+//! --fit-rotations no`) white snap describes the scale: mean z −0.12 and +0.06, mean z²
+//! 0.87 and 0.76 (seeds 101 and 1000, 60 draws each), the positions' χ²/ν 1.02 and 0.97.
 //! With white jerk the scale is low by 0.55 ± 0.08 of its reported 1-σ (seed 101), which is
 //! itself about 1.6 times the scatter (mean z² 0.68): half of it the trapezoid's error above,
 //! the rest not identified. On white jerk's own process (`sim::white_jerk`, started on the
@@ -221,7 +221,11 @@ pub struct SelfCalOptions {
     /// default: the first update is the per-sample solution nearest the start.
     pub start_sigma: (f64, f64),
     /// Samples at the start whose innovations do not enter the likelihood (it is
-    /// conditioned on them: the diffuse start's transient).
+    /// conditioned on them: the diffuse start's transient). 60 by default: a filter started
+    /// on a wrong trajectory of the start rates follows it for a while, and white snap, the
+    /// smoother model, remembers longer (on tumbling draw 114, whose start rates are 7–11 rad/s
+    /// off over the first 13 samples, the variance factor is 2.66 with 20, 1.31 with 30, 1.03
+    /// with 40 and 1.00 with 60; white jerk had recovered within 20).
     pub burn_in: usize,
     /// Most samples used (the first ones of the record given).
     pub max_samples: usize,
@@ -274,7 +278,7 @@ impl Default for SelfCalOptions {
             iterations: 50,
             filter_iterations: 3,
             start_sigma: (1e3, 1e5),
-            burn_in: 20,
+            burn_in: 60,
             max_samples: 4000,
             fix_scale: false,
             fit_unit_rotations: true,
@@ -1232,6 +1236,8 @@ mod tests {
         /// Largest χ² of one draw, and its seed.
         worst: (f64, u64),
         variance_factor: Vec<f64>,
+        /// Each draw's scale error over its 1-σ (0 with the scale held).
+        scale_z: Vec<f64>,
     }
 
     fn pooled(fix_scale: bool) -> Pooled {
@@ -1240,6 +1246,7 @@ mod tests {
             dof: 0,
             worst: (0.0, 0),
             variance_factor: Vec::new(),
+            scale_z: Vec::new(),
         };
         for seed in 1..=DRAWS {
             let opts = super::SelfCalOptions {
@@ -1257,6 +1264,7 @@ mod tests {
                 out.worst = (d.chi2.0, seed);
             }
             out.variance_factor.push(d.variance_factor);
+            out.scale_z.push(d.scale_z);
         }
         out
     }
@@ -1279,7 +1287,7 @@ mod tests {
     /// thousands: every draw's χ² must be below the one-sided 10⁻⁴ point of `χ²_k` (54.2 for
     /// 21, 52.7 for 20; over 16 draws a false alarm has probability 1.6·10⁻³). The variance
     /// factor of each draw within [0.8, 1.25] (the weights are the noise: its sampling 1-σ
-    /// is `√(2/(480·21))` = 0.014, the process model's misfit adds to it; a lost track gave
+    /// is `√(2/(440·21))` = 0.015, the process model's misfit adds to it; a lost track gave
     /// 15–120).
     fn check_positions(p: &Pooled, k: usize) {
         let r = p.chi2 / p.dof as f64;
@@ -1305,14 +1313,94 @@ mod tests {
     }
 
     /// The free fit on the smooth tumbling motion: positions (with the scale) within the
-    /// reported covariance ([`check_positions`]). The scale alone is not bounded here: on
-    /// sums of sines it is low by 0.55 ± 0.08 of its reported 1-σ and scatters by about 0.6
-    /// of it (`cargo xtask mc-array --draws 0 --selfcal 60 --seed 101`; a known, unresolved
-    /// bias, module doc), which a bound on its mean over 16 draws (±0.82) would not see
-    /// reliably either way.
+    /// reported covariance ([`check_positions`]), and the scale alone: its mean z² (a χ² of
+    /// 16 degrees of freedom over 16) within [`bounds`], [0.193, 2.852], and its mean z within
+    /// `±3.29/√16` = ±0.82 (a two-sided 10⁻³ of a standard normal mean). With white snap, the
+    /// default, these draws give −0.11 and 1.19 (the 60 draws of `cargo xtask mc-array --draws
+    /// 0 --selfcal 60 --fit-rotations no`, seeds 101 and 1000, module doc); white jerk's bias
+    /// on sines, −0.55 of a 1-σ, is below what 16 draws resolve.
     #[test]
     fn positions_are_recovered_without_a_reference() {
-        check_positions(&pooled(false), 21);
+        let p = pooled(false);
+        check_positions(&p, 21);
+        let n = p.scale_z.len() as f64;
+        let mean = p.scale_z.iter().sum::<f64>() / n;
+        let mean2 = p.scale_z.iter().map(|z| z * z).sum::<f64>() / n;
+        let bound = 3.29 / n.sqrt();
+        assert!(
+            mean.abs() < bound,
+            "the scale's mean z {mean} beyond ±{bound}"
+        );
+        let (lo, hi) = bounds(p.scale_z.len());
+        assert!(
+            (lo..=hi).contains(&mean2),
+            "the scale's mean z² {mean2} outside [{lo}, {hi}]"
+        );
+    }
+
+    /// `transition` against two independent routes: for white jerk the matrices of
+    /// `recon::kalman`'s model written out, and for both orders the semigroup of the exact
+    /// discretisation, `F(a + b) = F(b) F(a)` and `Q(a + b) = F(b) Q(a) F(b)ᵀ + Q(b)` (the
+    /// noise of two steps is the first step's carried through the second plus the second's),
+    /// and `Q` against a quadrature of `∫₀^Δt Φ(s) e eᵀ Φ(s)ᵀ ds` (`Φ(s)` the transition over
+    /// `s`, `e` the last derivative; composite Simpson on 2000 pieces, exact to about 10⁻¹⁴
+    /// relative for these polynomials of degree ≤ 4).
+    #[test]
+    fn the_transition_is_the_exact_discretisation() {
+        use super::transition;
+        let (q, dt) = (3.7, 0.013);
+        let (f, qm) = transition::<6>(dt, q);
+        for c in 0..3 {
+            assert_eq!(f[(c, 3 + c)], dt);
+            let close = |a: f64, b: f64| (a - b).abs() <= 1e-15 * b.abs();
+            assert!(close(qm[(c, c)], q * dt.powi(3) / 3.0));
+            assert!(close(qm[(c, 3 + c)], q * dt * dt / 2.0));
+            assert!(close(qm[(3 + c, 3 + c)], q * dt));
+        }
+        fn check<const D: usize>(q: f64) {
+            let (a, b) = (0.007, 0.011);
+            let (fa, qa) = transition::<D>(a, q);
+            let (fb, qb) = transition::<D>(b, q);
+            let (fab, qab) = transition::<D>(a + b, q);
+            assert!((fb * fa - fab).amax() <= 1e-15 * fab.amax());
+            let two = fb * qa * fb.transpose() + qb;
+            assert!(
+                (two - qab).amax() <= 1e-13 * qab.amax(),
+                "D = {D}: {}",
+                (two - qab).amax() / qab.amax()
+            );
+            // Quadrature of the continuous-time covariance.
+            let pieces = 2000;
+            let h = (a + b) / pieces as f64;
+            let mut sum = nalgebra::SMatrix::<f64, D, D>::zeros();
+            for i in 0..=pieces {
+                let w = if i == 0 || i == pieces {
+                    1.0
+                } else if i % 2 == 1 {
+                    4.0
+                } else {
+                    2.0
+                };
+                let (phi, _) = transition::<D>(i as f64 * h, q);
+                let mut e = nalgebra::SVector::<f64, D>::zeros();
+                // One axis: the noise enters the last derivative of component 0.
+                e[D - 3] = 1.0;
+                let col = phi * e;
+                sum += col * col.transpose() * (w * h / 3.0 * q);
+            }
+            // `sum` holds component 0's block only; compare it there.
+            for i in (0..D).step_by(3) {
+                for j in (0..D).step_by(3) {
+                    let (x, y) = (sum[(i, j)], qab[(i, j)]);
+                    assert!(
+                        (x - y).abs() <= 1e-12 * y.abs(),
+                        "D = {D}: Q[{i}, {j}] {y} against the quadrature {x}"
+                    );
+                }
+            }
+        }
+        check::<6>(q);
+        check::<9>(q);
     }
 
     /// With the scale held (and the true array of the nominal scale) the shape is fitted: the
