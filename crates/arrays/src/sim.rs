@@ -646,18 +646,30 @@ pub fn white_jerk(
             }
         }
         let m = kinematics::Motion::new(accel, wd, w);
-        out.t.push(n as f64 * dt);
-        out.rows.push(
-            (0..gain.len())
-                .map(|j| {
-                    gain[j].dot(&field(&m, &truth.position[j])) + truth.bias[j] + noise.sample(rng)
-                })
-                .collect(),
-        );
-        out.reference.push(w);
-        out.truth.push(w);
+        push_exact_rate(&mut out, truth, &gain, &m, n as f64 * dt, &noise, rng);
     }
     out
+}
+
+/// Appends the sample at `t` of the motion `m` read by `truth` (every unit at `t`, with the
+/// gain rows `gain`), with white noise; the reference and the truth are `m`'s rate.
+fn push_exact_rate(
+    out: &mut SimRecord,
+    truth: &SimArray,
+    gain: &[Vec3],
+    m: &kinematics::Motion,
+    t: f64,
+    noise: &Normal<f64>,
+    rng: &mut impl Rng,
+) {
+    out.t.push(t);
+    out.rows.push(
+        (0..gain.len())
+            .map(|j| gain[j].dot(&field(m, &truth.position[j])) + truth.bias[j] + noise.sample(rng))
+            .collect(),
+    );
+    out.reference.push(m.ang_rate);
+    out.truth.push(m.ang_rate);
 }
 
 /// [`SelfCalMotion::TumblingTrapezoid`]: the motion of `profile` sampled every `dt` with the
@@ -684,16 +696,7 @@ fn tumbling_trapezoid(
         }
         previous = Some(exact.ang_accel);
         let m = kinematics::Motion::new(exact.accel, exact.ang_accel, w);
-        out.t.push(tn);
-        out.rows.push(
-            (0..gain.len())
-                .map(|j| {
-                    gain[j].dot(&field(&m, &truth.position[j])) + truth.bias[j] + noise.sample(rng)
-                })
-                .collect(),
-        );
-        out.reference.push(w);
-        out.truth.push(w);
+        push_exact_rate(&mut out, truth, &gain, &m, tn, &noise, rng);
     }
     out
 }

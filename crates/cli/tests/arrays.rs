@@ -649,3 +649,82 @@ fn self_calibration_with_the_scale_held() {
     assert_eq!(out.status.code(), Some(2));
     assert!(!d.join("x.csv").exists());
 }
+
+/// The least-squares scale of the layout `path` about the nominal `nominal`
+/// (`1 + Σ ρ_u·Δr_u / Σ |ρ_u|²`, `ρ_u` the nominal unit positions about their centroid, the
+/// shifts about their mean): what `calibrate-array` prints as the self-calibration's scale.
+fn scale_about(nominal: &[kinematics::Vec3], path: &Path) -> f64 {
+    let fitted = unit_positions(path);
+    let nu = nominal.len() as f64;
+    let c = nominal.iter().sum::<kinematics::Vec3>() / nu;
+    let mean = nominal
+        .iter()
+        .zip(&fitted)
+        .map(|(r0, r)| r - r0)
+        .sum::<kinematics::Vec3>()
+        / nu;
+    let (mut num, mut den) = (0.0, 0.0);
+    for (r0, r) in nominal.iter().zip(&fitted) {
+        num += (r0 - c).dot(&(r - r0 - mean));
+        den += (r0 - c).norm_squared();
+    }
+    1.0 + num / den
+}
+
+/// The self-calibration's process model on the excerpt (no timing, no unit rotations): the
+/// default, white snap, puts the free scale within 0.015 of the gyro-referenced dynamic fit's
+/// (measured 1.0110 against 1.0043; white jerk gives 1.198, docs/real-data.md), and says so
+/// ("snap density"); `--selfcal-process jerk` runs the white-jerk model ("jerk density"); an
+/// unknown model is refused with exit code 2.
+#[test]
+fn the_self_calibration_runs_the_process_model_asked_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let fx = fixture();
+    ok(&gyrofree(
+        &["import", "mimu4444bt", fx.to_str().unwrap(), "--out", "imp"],
+        d,
+    ));
+    let base = [
+        "calibrate-array",
+        "--layout",
+        "imp/layout.csv",
+        "--data",
+        "imp/data.csv",
+        "--no-timing",
+        "--no-unit-rotations",
+    ];
+    let run = |extra: &[&str], out: &str| {
+        let mut args = base.to_vec();
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["-o", out]);
+        gyrofree(&args, d)
+    };
+    let snap = run(&["--self-calibrate"], "snap.csv");
+    ok(&snap);
+    let stdout = String::from_utf8_lossy(&snap.stdout);
+    assert!(stdout.contains("snap density"), "{stdout}");
+    ok(&run(&["--reference", "imp/reference.csv"], "dyn.csv"));
+    let nominal = unit_positions(&d.join("imp/layout.csv"));
+    let (s_snap, s_dyn) = (
+        scale_about(&nominal, &d.join("snap.csv")),
+        scale_about(&nominal, &d.join("dyn.csv")),
+    );
+    assert!(
+        (s_snap - s_dyn).abs() < 0.015,
+        "white snap's scale {s_snap} against the gyro-referenced {s_dyn}"
+    );
+    let jerk = run(
+        &["--self-calibrate", "--selfcal-process", "jerk"],
+        "jerk.csv",
+    );
+    ok(&jerk);
+    let stdout = String::from_utf8_lossy(&jerk.stdout);
+    assert!(stdout.contains("jerk density"), "{stdout}");
+    let bad = run(
+        &["--self-calibrate", "--selfcal-process", "walk"],
+        "bad.csv",
+    );
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(!d.join("bad.csv").exists());
+}
