@@ -43,6 +43,11 @@ pub struct CalibrateOptions {
     /// central differences) instead of the window patterns of module `timing`.
     pub clocks_from_differences: bool,
     /// Fit the clocks' period (window-pattern route) instead of keeping `nominal_period`.
+    /// Off by default, and biased: on the simulated clocked records of the tests the fitted
+    /// period is 0.83–0.89 of the true one even with the true clocks, because the route holds
+    /// `Ω` and `Ω̇` at the no-timing solution, which has absorbed part of the offsets' effect
+    /// (module `timing`, test `the_period_is_the_minimum_of_the_direct_cost`); its 1-σ does not
+    /// include that.
     pub fit_period: bool,
     /// Without a reference, fit the units' positions from the accelerometers alone (module
     /// `selfcal`, on the moving part after the last still pose) before the clocks.

@@ -187,9 +187,10 @@
 //! With white jerk the scale is low by 0.55 ± 0.08 of its reported 1-σ (seed 101), which is
 //! itself about 1.6 times the scatter (mean z² 0.68): half of it the trapezoid's error above,
 //! the rest not identified. On white jerk's own process (`sim::white_jerk`, started on the
-//! true rates; `--white-jerk 3000 --process jerk`) the white-jerk fit is not unbiased either:
-//! 59 draws of 60 from seed 301 (one lost the track, variance factor 149) have mean z
-//! +0.68 ± 0.18 and mean z² 2.42, with a heavy positive tail (z up to 5.7). Not resolved.
+//! true rates; `--white-jerk 3000 --process jerk`) draws 301–330 are within every bound, but
+//! a few of 331–360 are not (z of +3 to +6 with a variance factor near 1, one track lost),
+//! with either model: records whose `|Ω|` reaches hundreds of rad/s while a component passes
+//! through zero (docs/real-data.md). Not resolved.
 //! [`SelfCalFit::scale`] summarises the weak direction: the least-squares scale factor of the
 //! fitted geometry about the nominal one.
 //!
