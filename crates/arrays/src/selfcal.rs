@@ -53,9 +53,10 @@
 //! `ω⁴Δt⁴/720` relative (10⁻⁸ here). It also describes a smooth motion better between samples,
 //! so the dynamics carry more of `Ω` from sample to sample: on the same draws the reported
 //! 1-σ are about 40 % smaller (positions 3.9 against 6.6 µm RMS, the scale 4.9·10⁻⁴ against
-//! 8.4·10⁻⁴), and they describe the scatter (section "Uncertainties"). The white-jerk
-//! model stays the right one for a motion that is rough at the sampling rate (its own
-//! process, `sim::white_jerk`, or a record with content above the Nyquist frequency).
+//! 8.4·10⁻⁴), and they describe the scatter (section "Uncertainties"). White jerk stays
+//! available: on the MIMU4444BT recording (62.5 Hz, hand motion above the Nyquist frequency)
+//! its likelihood is the higher of the two, but its free scale is 24 % off where white
+//! snap's is 1.1 % from the gyro-referenced fit's (0.7 % on the excerpt; docs/real-data.md).
 //!
 //! # Unit rotations
 //! With [`SelfCalOptions::fit_unit_rotations`] axis `j` of unit `u` reads along
