@@ -1359,7 +1359,11 @@ fn golden_max(f: &dyn Fn(f64) -> f64, mut a: f64, mut b: f64, tol: f64) -> (f64,
     let mut x2 = a + g * (b - a);
     let mut f1 = f(x1);
     let mut f2 = f(x2);
-    while (b - a).abs() > tol {
+    // Stop at `tol`, or where the bracket is a few doubles wide and cannot shrink any more: a
+    // `tol` below the spacing of the doubles at `a` (a beat of 0.074 cycle/sample with a
+    // tolerance of 10⁻¹³ of a step of 8·10⁻⁵ is 8·10⁻¹⁸ against a spacing of 1.4·10⁻¹⁷) had
+    // made this loop endless (a `calibrate-array` run on a real recording hung in it).
+    while (b - a).abs() > tol.max(4.0 * f64::EPSILON * a.abs().max(b.abs())) {
         if f1 > f2 {
             b = x2;
             x2 = x1;
@@ -1751,6 +1755,31 @@ pub fn track_phases_fit_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The golden section ends where its bracket can shrink no more: a tolerance below the
+    /// spacing of the doubles at the bracket (here 10⁻²⁰ at 0.074 and at −0.074, where the
+    /// spacing is 1.4·10⁻¹⁷; and 0) had made the loop endless. It must stop within the
+    /// ~80 evaluations that take a bracket of 0.01 down to a few doubles, at the maximum.
+    #[test]
+    fn the_golden_section_stops_below_the_spacing_of_the_doubles() {
+        for (x0, tol) in [
+            (0.0738, 1e-20),
+            (-0.0738, 1e-20),
+            (0.0738, 0.0),
+            (1e-3, 1e-20),
+        ] {
+            let calls = std::cell::Cell::new(0usize);
+            let f = |x: f64| {
+                calls.set(calls.get() + 1);
+                -(x - x0) * (x - x0)
+            };
+            let (x, _) = golden_max(&f, x0 - 0.004, x0 + 0.006, tol);
+            assert!(calls.get() < 120, "{} evaluations", calls.get());
+            // A quadratic's maximum by comparisons: to the square root of the rounding of
+            // its values relative to the bracket, about 1e-8 · 0.01.
+            assert!((x - x0).abs() < 1e-9, "x {x} against {x0}");
+        }
+    }
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
