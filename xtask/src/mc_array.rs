@@ -66,6 +66,13 @@ struct Args {
     process: Process,
 }
 
+/// The arguments, for `--help` (the module doc has what each one does).
+const USAGE: &str = "cargo xtask mc-array [--draws N] [--seed S] [--samples N] [--selfcal N] \
+[--selfcal-samples N] [--white-jerk Q] [--rates exact|trapezoid] [--process jerk|snap] \
+[--unit-rotations DEG] [--fit-rotations yes|no]\n\nMonte Carlo of the array's dynamic fit \
+(--draws, default 200; 0 skips it) and of the self-calibration (--selfcal draws) on simulated \
+MIMU4444BT-like arrays; exits non-zero when a statistic leaves its bound (xtask/src/mc_array.rs).";
+
 fn parse(args: &[String]) -> Result<Args> {
     let (mut draws, mut seed, mut samples, mut selfcal) = (200usize, 1u64, 400usize, 0usize);
     let mut selfcal_samples = 500usize;
@@ -244,6 +251,10 @@ fn report(mc: &DynamicSummary, samples: usize) -> Vec<String> {
 
 /// Runs the Monte Carlo with its command-line arguments.
 pub fn run(args: &[String]) -> Result<()> {
+    if args.iter().any(|a| a == "--help" || a == "-h") {
+        println!("{USAGE}");
+        return Ok(());
+    }
     let Args {
         draws,
         seed,
