@@ -369,19 +369,19 @@ fn self_calibration(
     let (mut scale1, mut scale2, mut lam, mut counted) = (0.0, 0.0, 0.0, 0usize);
     let (mut pos_sd, mut rot_sd) = (0.0, 0.0);
     let (mut scale_err, mut scale_sd2) = (0.0, 0.0);
+    let opts = arrays::selfcal::SelfCalOptions {
+        fit_unit_rotations: fit_rotations,
+        process,
+        ..arrays::selfcal::SelfCalOptions::default()
+    };
     for d in 0..draws as u64 {
         let s = seed.wrapping_add(d);
-        let opts = arrays::selfcal::SelfCalOptions {
-            fit_unit_rotations: fit_rotations,
-            process,
-            ..arrays::selfcal::SelfCalOptions::default()
-        };
         match sim::selfcal_draw(s, samples, 0.005, motion, unit_rotations, &opts) {
             Ok(x) => {
                 positions.add(x.chi2, &x.z);
                 rotations.add(x.rotation_chi2, &x.rotation_z);
-                scale1 += x.scale_z;
-                scale2 += x.scale_z * x.scale_z;
+                scale1 += x.scale_z();
+                scale2 += x.scale_z() * x.scale_z();
                 scale_err += x.scale_error.0;
                 scale_sd2 += x.scale_error.1 * x.scale_error.1;
                 lam += x.variance_factor;
@@ -396,7 +396,7 @@ fn self_calibration(
                     x.chi2.1,
                     x.rotation_chi2.0,
                     x.rotation_chi2.1,
-                    x.scale_z,
+                    x.scale_z(),
                     x.scale_error.0,
                     x.scale_error.1,
                     x.variance_factor,

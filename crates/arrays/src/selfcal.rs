@@ -1266,7 +1266,7 @@ mod tests {
                 out.worst = (d.chi2.0, seed);
             }
             out.variance_factor.push(d.variance_factor);
-            out.scale_z.push(d.scale_z);
+            out.scale_z.push(d.scale_z());
         }
         out
     }

@@ -584,10 +584,8 @@ pub struct SelfCalDraw {
     /// χ² of the rotation errors with their block of the reported covariance and its rank
     /// (`3U − 3`; zero when not fitted).
     pub rotation_chi2: (f64, usize),
-    /// The fitted scale's error over its 1-σ (true scale from the true positions; 0 with the
-    /// scale held).
-    pub scale_z: f64,
-    /// The fitted scale's error and its reported 1-σ (0 and 0 with the scale held).
+    /// The fitted scale's error (true scale from the true positions) and its reported 1-σ
+    /// (0 and 0 with the scale held).
     pub scale_error: (f64, f64),
     /// The fitted variance factor.
     pub variance_factor: f64,
@@ -595,6 +593,17 @@ pub struct SelfCalDraw {
     pub position_sigma: f64,
     /// RMS of the reported 1-σ of the unit rotations' components, rad (0 when not fitted).
     pub rotation_sigma: f64,
+}
+
+impl SelfCalDraw {
+    /// The fitted scale's error over its 1-σ (0 with the scale held, whose error and 1-σ are
+    /// both 0).
+    pub fn scale_z(&self) -> f64 {
+        match self.scale_error {
+            (0.0, 0.0) => 0.0,
+            (e, sd) => e / sd,
+        }
+    }
 }
 
 /// The motion of a self-calibration draw.
@@ -767,11 +776,6 @@ pub fn selfcal_draw(
         chi2: chi2_of(&err, &fit.covariance),
         rotation_z,
         rotation_chi2,
-        scale_z: if fix_scale {
-            0.0
-        } else {
-            (fit.scale.0 - true_scale) / fit.scale.1
-        },
         scale_error: if fix_scale {
             (0.0, 0.0)
         } else {

@@ -1755,6 +1755,8 @@ pub fn track_phases_fit_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
 
     /// The golden section ends where its bracket can shrink no more: a tolerance below the
     /// spacing of the doubles at the bracket (here 10⁻²⁰ at 0.074 and at −0.074, where the
@@ -1780,8 +1782,6 @@ mod tests {
             assert!((x - x0).abs() < 1e-9, "x {x} against {x0}");
         }
     }
-    use rand::{RngExt, SeedableRng};
-    use rand_chacha::ChaCha8Rng;
 
     /// Five clocks `(beat, phase)` like the MIMU4444BT's (beats 0.0006–0.04 cycles a sample,
     /// two of them fast, two negative).

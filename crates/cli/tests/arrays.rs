@@ -560,9 +560,9 @@ fn unit_positions(path: &Path) -> Vec<kinematics::Vec3> {
 
 /// `calibrate-array --self-calibrate --hold-scale` on the excerpt (no reference): the
 /// positions' shape moves and their scale about the nominal one stays exactly 1 (the
-/// least-squares scale of the written shifts, `Σ ρ_u·Δr_u / Σ |ρ_u|²`, at rounding level: the
-/// shifts are written to 17 digits, the array spans 0.04 m, so 10⁻⁹ is far above the rounding
-/// and far below the free fit's 18 % on this excerpt); the centroid stays (the gauge). The
+/// least-squares scale of the written shifts, [`scale_about`], at rounding level: the shifts
+/// are written to 17 digits, the array spans 0.04 m, so 10⁻⁹ is far above the rounding and far
+/// below the free fit's 1.1 % on this excerpt); the centroid stays (the gauge). The
 /// unit rotations are fitted (the default) and written to --params, three per unit with a
 /// positive 1-σ, their mean zero (the gauge: to 10⁻¹², the rows written to 17 digits and the
 /// rotations about 10⁻² rad).
@@ -620,17 +620,13 @@ fn self_calibration_with_the_scale_held() {
     let nominal = unit_positions(&d.join("imp/layout.csv"));
     let held = unit_positions(&d.join("held.csv"));
     let nu = nominal.len() as f64;
-    let c = nominal.iter().sum::<kinematics::Vec3>() / nu;
-    let (mut num, mut den, mut moved) = (0.0, 0.0, 0.0f64);
-    let mut mean = kinematics::Vec3::zeros();
+    let (mut moved, mut mean) = (0.0f64, kinematics::Vec3::zeros());
     for (r0, r) in nominal.iter().zip(&held) {
-        let rho = r0 - c;
-        num += rho.dot(&(r - r0));
-        den += rho.norm_squared();
         moved = moved.max((r - r0).norm());
         mean += (r - r0) / nu;
     }
-    assert!((num / den).abs() < 1e-9, "scale moved by {}", num / den);
+    let scale = scale_about(&nominal, &d.join("held.csv")) - 1.0;
+    assert!(scale.abs() < 1e-9, "scale moved by {scale}");
     assert!(mean.norm() < 1e-12, "centroid moved by {mean:?}");
     assert!(moved > 1e-5, "the shape did not move ({moved} m)");
     let out = gyrofree(
