@@ -64,6 +64,8 @@ struct Args {
     unit_rotations: f64,
     fit_rotations: bool,
     process: Process,
+    clocks: usize,
+    clock_samples: usize,
 }
 
 /// The arguments, for `--help` (the module doc has what each one does).
@@ -76,6 +78,7 @@ MIMU4444BT-like arrays; exits non-zero when a statistic leaves its bound (xtask/
 fn parse(args: &[String]) -> Result<Args> {
     let (mut draws, mut seed, mut samples, mut selfcal) = (200usize, 1u64, 400usize, 0usize);
     let mut selfcal_samples = 500usize;
+    let (mut clocks, mut clock_samples) = (0usize, 3000usize);
     let mut motion = SelfCalMotion::Tumbling;
     let mut trapezoid = false;
     let mut process = arrays::selfcal::SelfCalOptions::default().process;
@@ -90,6 +93,8 @@ fn parse(args: &[String]) -> Result<Args> {
             "--samples" => samples = v.parse().context("--samples")?,
             "--selfcal" => selfcal = v.parse().context("--selfcal")?,
             "--selfcal-samples" => selfcal_samples = v.parse().context("--selfcal-samples")?,
+            "--clocks" => clocks = v.parse().context("--clocks")?,
+            "--clock-samples" => clock_samples = v.parse().context("--clock-samples")?,
             "--white-jerk" => {
                 let q: f64 = v.parse().context("--white-jerk")?;
                 if !(q.is_finite() && q > 0.0) {
@@ -158,6 +163,8 @@ fn parse(args: &[String]) -> Result<Args> {
         unit_rotations,
         fit_rotations,
         process,
+        clocks,
+        clock_samples,
     })
 }
 
@@ -265,6 +272,8 @@ pub fn run(args: &[String]) -> Result<()> {
         unit_rotations,
         fit_rotations,
         process,
+        clocks,
+        clock_samples,
     } = parse(args)?;
     println!(
         "# Monte Carlo of the dynamic fit (arrays::dynamic) on simulated MIMU4444BT-like arrays"
@@ -286,6 +295,9 @@ pub fn run(args: &[String]) -> Result<()> {
             fit_rotations,
             process,
         ));
+    }
+    if clocks > 0 {
+        bad.extend(clock_fit(seed, clocks, clock_samples));
     }
     if bad.is_empty() {
         println!("\nAll statistics within their bounds.");
@@ -450,6 +462,128 @@ fn self_calibration(
         bad.push(format!(
             "self-calibration: scale mean z² {s2:.3} outside [{slo:.3}, {shi:.3}]"
         ));
+    }
+    bad
+}
+
+/// The clocks' Monte Carlo (`sim::clock_draw`, module doc): per draw the beats' z, the
+/// block phases' z, the offsets' error; pooled, the bounds.
+fn clock_fit(seed: u64, draws: usize, samples: usize) -> Vec<String> {
+    println!(
+        "\n## the clocks from the accelerometers alone: {draws} draws from seed {seed}, {samples} \
+         samples at 62.5 Hz (the calibrate-array route, default options)"
+    );
+    let (mut beat_z, mut phase_z) = (Vec::new(), Vec::new());
+    let (mut core, mut far, mut total) = (Vec::new(), 0usize, 0usize);
+    let mut routes = std::collections::BTreeMap::<String, usize>::new();
+    let mut failed = Vec::new();
+    // Σ over draws and units of the offset variance the phases' 1-σ imply, and the count.
+    let mut predicted = (0.0, 0usize);
+    for d in 0..draws as u64 {
+        let s = seed + d;
+        let draw = match sim::clock_draw(s, samples) {
+            Ok(x) => x,
+            Err(e) => {
+                println!("seed {s}: refused: {e}");
+                failed.push(s);
+                continue;
+            }
+        };
+        *routes.entry(draw.route.clone()).or_default() += 1;
+        let fit = &draw.fit;
+        let bz: Vec<f64> = (0..draw.truth.len())
+            .map(|u| (fit.clocks[u].beat - draw.truth[u].beat) / fit.beat_sigma[u])
+            .collect();
+        let mut pz2 = 0.0;
+        let mut pn = 0usize;
+        for (u, e) in draw.phase_error.iter().enumerate() {
+            for x in e {
+                let z = x / draw.phase_sigma[u];
+                phase_z.push(z);
+                pz2 += z * z;
+                pn += 1;
+            }
+        }
+        let period = fit.clocks[0].period;
+        // δ_u = T(f̄ − f_u): its error from phase errors e_v of 1-σ σ_v, independent, is
+        // T(ē − e_u), of variance T²(σ_u²(1 − 2/U) + Σσ_v²/U²).
+        let nu = draw.phase_sigma.len() as f64;
+        let sum2: f64 = draw.phase_sigma.iter().map(|x| x * x).sum();
+        for sg in &draw.phase_sigma {
+            predicted.0 += period * period * (sg * sg * (1.0 - 2.0 / nu) + sum2 / (nu * nu));
+            predicted.1 += 1;
+        }
+        let mut draw_far = 0;
+        // A wrap on the wrong side of a sample moves the unit's offset by `T(1 − 1/U)` and
+        // every other unit's by `T/U` (through the mean): beyond `T/(2U)` is such a sample.
+        for e in draw.offset_error.iter().flatten() {
+            total += 1;
+            if e.abs() > period / (2.0 * nu) {
+                far += 1;
+                draw_far += 1;
+            } else {
+                core.push(*e);
+            }
+        }
+        println!(
+            "seed {s}: {}; beat z {:.2?}; block phases mean z² {:.2}; offsets beyond T/2U {draw_far}",
+            draw.route,
+            bz,
+            pz2 / pn.max(1) as f64
+        );
+        beat_z.extend(bz);
+    }
+    let mean_z2 = |v: &[f64]| v.iter().map(|z| z * z).sum::<f64>() / v.len().max(1) as f64;
+    let within =
+        |v: &[f64]| v.iter().filter(|z| z.abs() <= 1.0).count() as f64 / v.len().max(1) as f64;
+    core.sort_by(|a, b| a.abs().total_cmp(&b.abs()));
+    let predicted = if predicted.1 > 0 {
+        (predicted.0 / predicted.1 as f64).sqrt()
+    } else {
+        f64::NAN
+    };
+    let rms = (core.iter().map(|e| e * e).sum::<f64>() / core.len().max(1) as f64).sqrt();
+    println!(
+        "routes: {routes:?}\nbeats: {} z, mean z² {:.3}, within 1σ {:.3}\nblock phases: {} z, mean z² {:.3}, within 1σ {:.3}\n\
+         offsets: {far} of {total} unit-samples ({:.4} %) beyond T/(2U) (a wrap on the wrong side of \
+         a sample); the rest RMS {:.2} µs (the phases' 1-σ imply {:.2} µs), median |error| {:.2} µs",
+        beat_z.len(),
+        mean_z2(&beat_z),
+        within(&beat_z),
+        phase_z.len(),
+        mean_z2(&phase_z),
+        within(&phase_z),
+        100.0 * far as f64 / total.max(1) as f64,
+        rms * 1e6,
+        predicted * 1e6,
+        core.get(core.len() / 2).map_or(f64::NAN, |e| e.abs() * 1e6),
+    );
+    let mut bad = Vec::new();
+    if !failed.is_empty() {
+        bad.push(format!("clocks: draws {failed:?} refused"));
+    }
+    let counted = draws - failed.len();
+    // The beats: a pooled χ² of one per unit and draw. The block phases: neighbouring blocks
+    // share half their samples, blocks two apart none, so half the z's are independent.
+    for (name, z, nu) in [
+        ("beats", &beat_z, beat_z.len()),
+        ("block phases", &phase_z, phase_z.len() / 2),
+    ] {
+        let (lo, hi) = chi2_bounds(nu);
+        let m = mean_z2(z);
+        println!("  {name}: χ²/ν {m:.3} in [{lo:.3}, {hi:.3}]");
+        if !(lo..=hi).contains(&m) {
+            bad.push(format!(
+                "clocks: {name} χ²/ν {m:.3} outside [{lo:.3}, {hi:.3}]"
+            ));
+        }
+        let w = within(z);
+        let spread = 0.024 + Z * (WITHIN * (1.0 - WITHIN) / counted.max(1) as f64).sqrt();
+        if (w - WITHIN).abs() > spread {
+            bad.push(format!(
+                "clocks: {name} share within 1σ {w:.3} outside {WITHIN:.3} ± {spread:.3}"
+            ));
+        }
     }
     bad
 }

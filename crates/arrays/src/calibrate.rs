@@ -8,7 +8,7 @@ use kinematics::{Layout, Sensor, Vec3};
 
 use crate::ArrayError;
 use crate::dynamic::{DynamicFit, DynamicOptions, apply_dynamic, fit_dynamic};
-use crate::estimator::{RecordOptions, Timing, reconstruct_record};
+use crate::estimator::{RecordOptions, Timing, Tracker, reconstruct_record};
 use crate::evaluate::{EvalOptions, Evaluation, Reference, evaluate};
 use crate::layout::ArrayLayout;
 use crate::selfcal::{SelfCalFit, SelfCalOptions, self_calibration};
@@ -39,9 +39,10 @@ pub struct CalibrateOptions {
     /// Fit the unit rotations (when [`DynamicOptions::fit_unit_rotations`]) also in the first
     /// dynamic fit, whose layout the clocks are estimated on; otherwise only in the last one.
     pub rotations_before_clocks: bool,
-    /// Estimate the clocks by the least-squares route of module `clocks` (timing rates by
-    /// central differences) instead of the window patterns of module `timing`.
-    pub clocks_from_differences: bool,
+    /// The route that estimates the clocks ([`clocks_of_record`]): the window patterns of
+    /// module `timing`, the least squares with differenced rates of module `clocks`, or both
+    /// with the better fit kept (the default, [`Tracker::Auto`]).
+    pub clock_route: Tracker,
     /// Fit the clocks' period (window-pattern route) instead of keeping `nominal_period`.
     /// Off by default, and biased: on the simulated clocked records of the tests the fitted
     /// period is 0.83–0.89 of the true one even with the true clocks, because the route holds
@@ -68,7 +69,7 @@ impl Default for CalibrateOptions {
             dynamic: true,
             dynamic_options: DynamicOptions::default(),
             rotations_before_clocks: false,
-            clocks_from_differences: false,
+            clock_route: Tracker::Auto,
             fit_period: false,
             self_calibrate: false,
             selfcal_options: SelfCalOptions::default(),
@@ -310,50 +311,13 @@ pub fn calibrate_array(
     let mut clocks = None;
     if opts.timing {
         let dyn_from = iv.last().map_or(0, |&(_, b)| b).min(end);
-        let seg_t = &t[..end];
-        let seg = &rows[..end];
-        let base = reconstruct_record(
-            &clock_layout,
-            seg_t,
-            seg,
-            &Timing::None,
-            &RecordOptions::default(),
-        )?;
-        let model = crate::timing::ArrayModel::new(&clock_layout, None)?;
-        let p: Vec<Vec<f64>> = seg.iter().map(|y| model.calibrate(y)).collect();
-        let omega: Vec<Vec3> = base.motion.iter().map(|m| m.ang_rate).collect();
-        let accel: Vec<Vec3> = base.motion.iter().map(|m| m.ang_accel).collect();
-        let index = crate::estimator::host_index(seg_t);
         // The moving part only: the beat grid's step is a quarter cycle over the span, and
         // the still poses carry no timing signal.
         let from = if end - dyn_from >= 500 { dyn_from } else { 0 };
-        let fit = if opts.clocks_from_differences {
-            crate::clocks::estimate_clocks_ls(
-                &model,
-                &p[from..],
-                &omega[from..],
-                &index[from..],
-                crate::estimator::host_step(seg_t),
-            )?
-        } else {
-            crate::timing::estimate_clocks(
-                &model,
-                &p[from..],
-                &omega[from..],
-                &accel[from..],
-                &index[from..],
-                opts.nominal_period,
-                opts.fit_period,
-            )?
-        };
+        let (fit, choice) = clocks_of_record(&clock_layout, &t[..end], &rows[..end], from, opts)?;
         notes.push(format!(
-            "clocks from the accelerometers ({}, on t = {:.1}–{:.1} s): period {:.4} ms ± {:.4}, \
-             model cost per sample {:.2} → {:.2}",
-            if opts.clocks_from_differences {
-                "least squares with differenced rates"
-            } else {
-                "window patterns"
-            },
+            "clocks from the accelerometers (on t = {:.1}–{:.1} s): period {:.4} ms ± {:.4}, \
+             the route's own cost per sample {:.2} → {:.2}",
             t[from],
             t[end - 1],
             fit.clocks[0].period * 1e3,
@@ -361,26 +325,9 @@ pub fn calibrate_array(
             fit.cost.0,
             fit.cost.1
         ));
+        notes.extend(choice);
         if let Some(m) = &fit.margin {
             notes.push(clock_margins_note(m, &clock_layout.units()));
-        }
-        // The phases on the calibration record tracked as on any record (twice, the second
-        // time on the timing-aware Ω): the offsets the dynamic fit then uses.
-        let mut fit = fit;
-        if !opts.clocks_from_differences {
-            let rec = reconstruct_record(
-                &clock_layout,
-                seg_t,
-                seg,
-                &Timing::Clocks(fit.clocks.clone()),
-                &RecordOptions::default(),
-            )?;
-            if let Some(track) = rec.track {
-                for (k, c) in fit.clocks.iter_mut().enumerate() {
-                    c.phase = track.phase(k, 0.0);
-                }
-                fit.track = track;
-            }
         }
         let units = layout.units();
         for (k, (name, members)) in units.iter().enumerate() {
@@ -718,15 +665,184 @@ pub fn dynamic_calibration(
     Ok((apply_dynamic(a, &fit)?, fit))
 }
 
-/// 1-σ of a tracked phase: the scatter of its block values about the straight line through
-/// their neighbours, `√(Σ(φ_k − (φ_{k−1} + φ_{k+1})/2)²/(m·3/2))`.
-fn phase_sigma(ph: &[f64]) -> f64 {
-    if ph.len() < 3 {
+/// The units' clocks of a record from the accelerometers alone, the clock stage of
+/// [`calibrate_array`]: the no-timing reconstruction of `t`, `rows` on `layout`, the clocks
+/// estimated on the rows from `from` on by the route of [`CalibrateOptions::clock_route`]
+/// (module `timing`'s window patterns, module `clocks`'s least squares with differenced
+/// rates, or, by default, both), then the phases tracked again on the whole record as any
+/// record's are ([`reconstruct_record`] with its default [`Tracker`]): the offsets the dynamic
+/// fit and the calibrated layout use. With both routes the one whose reconstruction has the
+/// lower total projected cost on the rows from `from` is kept (they fit the same model; each
+/// fails where the other works, [`Tracker`]). Returns the fit and one note a line on the
+/// choice.
+pub fn clocks_of_record(
+    layout: &ArrayLayout,
+    t: &[f64],
+    rows: &[Vec<f64>],
+    from: usize,
+    opts: &CalibrateOptions,
+) -> Result<(ClockFit, Vec<String>), ArrayError> {
+    if from >= t.len() {
+        return Err(ArrayError::Input(format!(
+            "the clocks are to be fitted from row {from} of a record of {} rows",
+            t.len()
+        )));
+    }
+    let base = reconstruct_record(layout, t, rows, &Timing::None, &RecordOptions::default())?;
+    let model = crate::timing::ArrayModel::new(layout, None)?;
+    let p: Vec<Vec<f64>> = rows.iter().map(|y| model.calibrate(y)).collect();
+    let omega: Vec<Vec3> = base.motion.iter().map(|m| m.ang_rate).collect();
+    let accel: Vec<Vec3> = base.motion.iter().map(|m| m.ang_accel).collect();
+    let index = crate::estimator::host_index(t);
+    let estimate = |route: Tracker| -> Result<(ClockFit, f64, Tracker), ArrayError> {
+        let mut fit = match route {
+            Tracker::Differences => crate::clocks::estimate_clocks_ls(
+                &model,
+                &p[from..],
+                &omega[from..],
+                &index[from..],
+                crate::estimator::host_step(t),
+            )?,
+            _ => crate::timing::estimate_clocks(
+                &model,
+                &p[from..],
+                &omega[from..],
+                &accel[from..],
+                &index[from..],
+                opts.nominal_period,
+                opts.fit_period,
+            )?,
+        };
+        let rec = reconstruct_record(
+            layout,
+            t,
+            rows,
+            &Timing::Clocks(fit.clocks.clone()),
+            &RecordOptions::default(),
+        )?;
+        if let Some(track) = rec.track {
+            for (k, c) in fit.clocks.iter_mut().enumerate() {
+                c.phase = track.phase(k, 0.0);
+            }
+            fit.track = track;
+        }
+        let tracker = rec.tracked.map_or(Tracker::Windows, |r| r.0);
+        let cost = rec.cost[from..].iter().sum::<f64>() / (t.len() - from) as f64;
+        Ok((fit, cost, tracker))
+    };
+    let routes: &[Tracker] = match opts.clock_route {
+        Tracker::Auto => &[Tracker::Windows, Tracker::Differences],
+        Tracker::Windows => &[Tracker::Windows],
+        Tracker::Differences => &[Tracker::Differences],
+    };
+    let none = base.cost[from..].iter().sum::<f64>() / (t.len() - from) as f64;
+    let mut notes = Vec::new();
+    let mut best: Option<(ClockFit, f64, Tracker, Tracker)> = None;
+    let mut first_error = None;
+    let mut tried = Vec::new();
+    for &route in routes {
+        match estimate(route) {
+            Ok((fit, cost, tracker)) => {
+                tried.push(format!("{} {cost:.2}", route.name()));
+                if best.as_ref().is_none_or(|b| cost < b.1) {
+                    best = Some((fit, cost, route, tracker));
+                }
+            }
+            Err(e) => {
+                tried.push(format!("{} refused ({e})", route.name()));
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    let Some((mut fit, cost, route, tracker)) = best else {
+        return Err(first_error.expect("a route was tried"));
+    };
+    refine_beats(&mut fit);
+    notes.push(format!(
+        "clock route: {} (phases tracked by {}); mean projected cost per sample of the \
+         reconstruction from t = {:.1} s: none {none:.2}, {}",
+        route.name(),
+        tracker.name(),
+        t[from],
+        tried.join(", ")
+    ));
+    if cost >= none {
+        notes.push(format!(
+            "the clocks do not explain the data: the cost with them ({cost:.2}) is not below \
+             the cost without ({none:.2})"
+        ));
+    }
+    Ok((fit, notes))
+}
+
+/// Blocks of a phase track that a block's phase estimate shares samples with, on each side:
+/// the trackers' blocks are centred every half block (`timing::track_phases_fit_with`,
+/// `clocks::track_phases`), so a block overlaps its neighbours by half and is disjoint from
+/// the blocks two away.
+const OVERLAP: usize = 1;
+
+/// The beats refined by the drift of their tracked phases, with 1-σ from the scatter of the
+/// track (the last step of [`clocks_of_record`]). A beat off by `ε` leaves the tracked phases
+/// drifting at `−ε` per sample (the tracker keeps the sawtooth phase `φ_u(n) + s_u n` right),
+/// so the least-squares slope `b` of each unit's block phases against the block centres is
+/// added to its beat and taken out of its track (`φ_k − b n_k`): the offsets on the record are
+/// unchanged, the beat a new record starts from is the record's mean. Its 1-σ is the slope's,
+/// `√(2 s²/Σ(n_k − n̄)²)` with `s²` the residual variance about the line: neighbouring blocks
+/// share half their samples, so their errors correlate by about ½ and the slope's variance is
+/// `(1 + 2·½)` times the independent one. Units with fewer than 5 blocks keep the route's beat
+/// and 1-σ. (The routes' own beat 1-σ were resolution scales — a quarter cycle over the span,
+/// or the periodogram peak's width — 5 to 10 times the scatter of the beats on the simulated
+/// arrays: `cargo xtask mc-array --clocks N`.)
+fn refine_beats(fit: &mut ClockFit) {
+    let at = fit.track.at.clone();
+    let m = at.len();
+    if m < 5 {
+        return;
+    }
+    let mean = at.iter().sum::<f64>() / m as f64;
+    let sxx: f64 = at.iter().map(|x| (x - mean).powi(2)).sum();
+    if sxx <= 0.0 {
+        return;
+    }
+    for (u, ph) in fit.track.phase.iter_mut().enumerate() {
+        let pm = ph.iter().sum::<f64>() / m as f64;
+        let b = at
+            .iter()
+            .zip(ph.iter())
+            .map(|(x, p)| (x - mean) * (p - pm))
+            .sum::<f64>()
+            / sxx;
+        let s2 = at
+            .iter()
+            .zip(ph.iter())
+            .map(|(x, p)| (p - pm - b * (x - mean)).powi(2))
+            .sum::<f64>()
+            / (m - 2) as f64;
+        for (p, x) in ph.iter_mut().zip(&at) {
+            *p -= b * x;
+        }
+        fit.clocks[u].beat += b;
+        fit.beat_sigma[u] = (2.0 * s2 / sxx).sqrt();
+    }
+    for (u, c) in fit.clocks.iter_mut().enumerate() {
+        c.phase = fit.track.phase(u, 0.0);
+    }
+}
+
+/// 1-σ of a tracked phase per block: the scatter of its block values about the straight line
+/// through the nearest blocks it shares no samples with ([`OVERLAP`]),
+/// `√(Σ(φ_k − (φ_{k−L} + φ_{k+L})/2)²/(m·3/2))`, `L = OVERLAP + 1` (the three values
+/// independent, the second difference has variance `(1 + ¼ + ¼)σ²`; a linear drift cancels).
+/// Through the immediate neighbours, which share half their samples, the sum would be
+/// `(1 + ½ − 1)σ² = σ²/2` a term and the 1-σ `√3` times too small.
+pub fn phase_sigma(ph: &[f64]) -> f64 {
+    let l = OVERLAP + 1;
+    if ph.len() < 2 * l + 1 {
         return f64::NAN;
     }
-    let m = ph.len() - 2;
-    let s: f64 = (1..ph.len() - 1)
-        .map(|k| (ph[k] - 0.5 * (ph[k - 1] + ph[k + 1])).powi(2))
+    let m = ph.len() - 2 * l;
+    let s: f64 = (l..ph.len() - l)
+        .map(|k| (ph[k] - 0.5 * (ph[k - l] + ph[k + l])).powi(2))
         .sum();
     (s / (1.5 * m as f64)).sqrt()
 }

@@ -308,7 +308,8 @@ pub fn fit_clocks(stats: &[SampleStats], start: &[f64]) -> (Vec<f64>, Vec<f64>, 
 }
 
 /// Tracks the phases per block of [`BLOCK`] samples (centres every `BLOCK/2`) by the same
-/// cost, each unit on a local grid of ±1/8 cycle around the previous block's; blocks with
+/// cost, each unit on a local grid of ±1/8 cycle around the previous block's (step 1/128,
+/// then ±1/128 in steps of 1/2048 and ±1/2048 in steps of 1/32768 about the winner); blocks with
 /// fewer than `BLOCK/10` informative samples are bridged.
 pub fn track_phases(stats: &[SampleStats], beats: &[f64], start: &[f64]) -> PhaseTrack {
     let u = beats.len();
@@ -321,7 +322,6 @@ pub fn track_phases(stats: &[SampleStats], beats: &[f64], start: &[f64]) -> Phas
     let first = stats[0].n;
     let last = stats[stats.len() - 1].n;
     let half = BLOCK as f64 / 2.0;
-    let local: Vec<f64> = (-16..=16).map(|i| i as f64 / 128.0).collect();
     let mut at = Vec::new();
     let mut phase = vec![Vec::new(); u];
     let mut cur = start.to_vec();
@@ -330,12 +330,19 @@ pub fn track_phases(stats: &[SampleStats], beats: &[f64], start: &[f64]) -> Phas
         let lo = stats.partition_point(|s| s.n < c - half);
         let hi = stats.partition_point(|s| s.n < c + half);
         if hi - lo >= BLOCK / 10 {
-            for _ in 0..2 {
-                for k in 0..u {
-                    let grid: Vec<f64> = local.iter().map(|d| cur[k] + d).collect();
-                    let (_, _, ph) =
-                        best_for_unit(&stats[lo..hi], beats, &cur, k, &[beats[k]], &grid);
-                    cur[k] = ph;
+            // The local grid of 1/128 cycle, then two finer grids about each winner (1/2048,
+            // 1/32768 cycle): the grid step alone, whose rounding error is 1/(128·√12) =
+            // 2.3·10⁻³ cycle RMS, was as large as the statistical error of a block's phase on
+            // the simulated arrays (2–4·10⁻³ cycle).
+            for (grid_step, sweeps) in [(1.0 / 128.0, 2), (1.0 / 2048.0, 2), (1.0 / 32768.0, 1)] {
+                for _ in 0..sweeps {
+                    for k in 0..u {
+                        let grid: Vec<f64> =
+                            (-16..=16).map(|i| cur[k] + i as f64 * grid_step).collect();
+                        let (_, _, ph) =
+                            best_for_unit(&stats[lo..hi], beats, &cur, k, &[beats[k]], &grid);
+                        cur[k] = ph;
+                    }
                 }
             }
             at.push(c);

@@ -64,6 +64,37 @@ pub enum Timing {
     Table(Vec<f64>, Vec<Vec<f64>>),
 }
 
+/// The route that tracks the clocks' phases on a record.
+///
+/// The two routes fail in opposite places. The window patterns of module `timing` work on the
+/// MIMU4444BT recording, where the differenced rates are useless (its hand motion has content
+/// above the 31-Hz Nyquist frequency), and fail on smooth simulated motion: from the true
+/// clocks they leave 0.3 ms RMS offset errors there and a mean projected cost of 347 against
+/// 9.0 with the differences (noise level 9; seed 1 of `sim::clock_draw`, docs/real-data.md).
+/// Both track the same model, so the data decide: [`Tracker::Auto`] runs both and keeps the
+/// reconstruction with the lower total projected cost.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Tracker {
+    /// Both routes; the lower total projected cost of the reconstruction wins.
+    #[default]
+    Auto,
+    /// The window patterns of module `timing` (twice, module doc).
+    Windows,
+    /// The least-squares route of module `clocks` (rates by central differences).
+    Differences,
+}
+
+impl Tracker {
+    /// The route's name in notes and tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Tracker::Auto => "auto",
+            Tracker::Windows => "window patterns",
+            Tracker::Differences => "differenced rates",
+        }
+    }
+}
+
 /// Options of [`reconstruct_record`].
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct RecordOptions {
@@ -79,9 +110,9 @@ pub struct RecordOptions {
     /// The result is the step-1 estimator's own output (on the timing-corrected data, step 4,
     /// when there are offsets) instead of the per-sample solve with the step-1 sign (step 3).
     pub smoothed: bool,
-    /// Track the clocks' phases by the least-squares route of module `clocks` (rates by
-    /// central differences) instead of the window patterns of module `timing`.
-    pub track_by_differences: bool,
+    /// How the clocks' phases are tracked ([`Tracker`]; default: both routes, the better
+    /// kept).
+    pub tracker: Tracker,
     /// Track the phases once (on the no-timing `Ω`) instead of twice (the second time on the
     /// timing-aware `Ω` of the first track).
     pub single_track: bool,
@@ -122,6 +153,9 @@ pub struct Record {
     /// Samples whose per-sample refinement (step 3) jumped to another branch, where the
     /// step-1 estimate was kept.
     pub jumps: usize,
+    /// With clocks: the tracking route used and, under [`Tracker::Auto`], the total
+    /// projected cost of each route (window patterns, differenced rates).
+    pub tracked: Option<(Tracker, Option<(f64, f64)>)>,
 }
 
 /// `|Ω|` (rad/s) above which a sample is fast for [`tune_recursive`].
@@ -496,7 +530,6 @@ pub fn reconstruct_record(
     let name = opts.estimator.as_deref();
     let recursive =
         engine::RECURSIVE.contains(&name.unwrap_or_else(|| engine::default_name(&a.layout)));
-    let n = t.len();
     let p: Vec<Vec<f64>> = rows.iter().map(|y| model.calibrate(y)).collect();
     let base_noise = noise.clone().unwrap_or_else(|| vec![1.0; a.layout.len()]);
     let mut tuning = None;
@@ -536,20 +569,22 @@ pub fn reconstruct_record(
     };
     let index = host_index(t);
     let units = model.units;
-    let (offsets, track): (Vec<Vec<f64>>, Option<PhaseTrack>) = match timing {
-        Timing::None => (Vec::new(), None),
+    // Candidate offsets: one per tracking route (two under `Tracker::Auto` with clocks).
+    let candidates: Vec<Candidate> = match timing {
+        Timing::None => vec![(Vec::new(), None, None)],
         Timing::Table(times, table) => {
             if table.iter().any(|r| r.len() != units) {
                 return Err(ArrayError::Input(format!(
                     "the timing table needs one offset per unit ({units})"
                 )));
             }
-            (
+            vec![(
                 t.iter()
                     .map(|&x| interpolate_table(times, table, x))
                     .collect(),
                 None,
-            )
+                None,
+            )]
         }
         Timing::Clocks(clocks) => {
             if clocks.len() != units {
@@ -558,55 +593,27 @@ pub fn reconstruct_record(
                     clocks.len()
                 )));
             }
-            let beats: Vec<f64> = clocks.iter().map(|c| c.beat).collect();
-            let fallback: Vec<f64> = clocks.iter().map(|c| c.phase).collect();
-            let track = if opts.track_by_differences {
-                let stats =
-                    crate::clocks::sample_statistics(&model, &p, &omega, &index, host_step(t));
-                crate::clocks::track_phases(&stats, &beats, &fallback)
-            } else {
-                let block = opts.block.unwrap_or(TRACK_BLOCK);
-                let patterns = crate::timing::window_patterns(&model, &p, &omega, &index);
-                let mut track =
-                    crate::timing::track_phases_fit_with(&patterns, &beats, &fallback, block);
-                let tracks = if opts.single_track {
-                    1
-                } else {
-                    opts.tracks.unwrap_or(TRACKS).max(1)
-                };
-                for _ in 1..tracks {
-                    // Once more with the timing-aware Ω (the no-timing Ω absorbed part of the
-                    // timing signal into its own error), from the previous track's phases.
-                    let limit = |w: &Vec3| BRANCH_JUMP * w.norm().max(SIGN_FLOOR);
-                    let w2: Vec<Vec3> = (0..n)
-                        .map(|i| {
-                            let d = offsets_at(clocks, |u, x| track.phase(u, x), index[i]);
-                            solve_sample(&model, &p[i], Some(&d), Some(ang_accel[i]), omega[i])
-                                .map(|f| {
-                                    if f.motion.ang_rate.dot(&omega[i]) < 0.0 {
-                                        -f.motion.ang_rate
-                                    } else {
-                                        f.motion.ang_rate
-                                    }
-                                })
-                                .filter(|w| (w - omega[i]).norm() <= limit(&omega[i]))
-                                .unwrap_or(omega[i])
-                        })
-                        .collect();
-                    let start: Vec<f64> = (0..beats.len()).map(|u| track.phase(u, 0.0)).collect();
-                    let patterns = crate::timing::window_patterns(&model, &p, &w2, &index);
-                    track = crate::timing::track_phases_fit_with(&patterns, &beats, &start, block);
-                }
-                track
+            let routes: &[Tracker] = match opts.tracker {
+                Tracker::Auto => &[Tracker::Windows, Tracker::Differences],
+                Tracker::Windows => &[Tracker::Windows],
+                Tracker::Differences => &[Tracker::Differences],
             };
-            let off = index
+            routes
                 .iter()
-                .map(|&k| offsets_at(clocks, |u, x| track.phase(u, x), k))
-                .collect();
-            (off, Some(track))
+                .map(|&route| {
+                    let track = track_clocks(
+                        &model, &p, &omega, &ang_accel, &index, t, clocks, route, opts,
+                    );
+                    let off = index
+                        .iter()
+                        .map(|&k| offsets_at(clocks, |u, x| track.phase(u, x), k))
+                        .collect();
+                    (off, Some(track), Some(route))
+                })
+                .collect()
         }
     };
-    if offsets.is_empty() && opts.smoothed {
+    if candidates[0].0.is_empty() && opts.smoothed {
         // No timing: the step-1 estimate is the result (its projected cost per sample).
         let motion: Vec<Motion> = first
             .iter()
@@ -621,60 +628,38 @@ pub fn reconstruct_record(
         return Ok(Record {
             motion,
             cost,
-            offsets,
-            track,
+            offsets: Vec::new(),
+            track: None,
             segments,
             tuning,
             jumps: 0,
+            tracked: None,
         });
     }
-    let mut motion = Vec::with_capacity(n);
-    let mut cost = Vec::with_capacity(n);
-    let mut corrected = Vec::with_capacity(if opts.smoothed { n } else { 0 });
-    let mut jumps = 0;
-    for i in 0..n {
-        let delta = offsets.get(i).map(Vec::as_slice);
-        let mut start = omega[i];
-        let mut accel = ang_accel[i];
-        let mut fit = None;
-        for _ in 0..if delta.is_some() { 2 } else { 1 } {
-            match solve_sample(&model, &p[i], delta, Some(accel), start) {
-                Some(f) => {
-                    start = f.motion.ang_rate;
-                    accel = f.motion.ang_accel;
-                    fit = Some(f);
-                }
-                None => break,
-            }
+    // Each candidate solved; the lowest total projected cost kept.
+    let mut best: Option<(Solved, Candidate)> = None;
+    let mut totals = Vec::new();
+    for (offsets, track, route) in candidates {
+        let solved = solve_samples(
+            &model, &p, rows, t, &offsets, &omega, &ang_accel, &first, opts,
+        )?;
+        let total: f64 = solved.cost.iter().sum();
+        totals.push(total);
+        let better = best
+            .as_ref()
+            .is_none_or(|b| total < b.0.cost.iter().sum::<f64>());
+        if better {
+            best = Some((solved, (offsets, track, route)));
         }
-        let f = fit.ok_or_else(|| {
-            ArrayError::Degenerate(format!(
-                "the sample at t = {} cannot be solved: its offsets make H rank-deficient",
-                t[i]
-            ))
-        })?;
-        let mut f = f;
-        // The sign is the step-1 estimator's (the projected cost is even in Ω).
-        if f.motion.ang_rate.dot(&omega[i]) < 0.0 {
-            f.motion.ang_rate = -f.motion.ang_rate;
-        }
-        // A refinement far from the step-1 estimate: counted; with the older rule the step-1
-        // estimate is kept.
-        if (f.motion.ang_rate - omega[i]).norm() > BRANCH_JUMP * omega[i].norm().max(SIGN_FLOOR) {
-            jumps += 1;
-            if opts.branch_fallback || delta.is_none() {
-                f.motion = Motion::new(first[i].motion.accel, ang_accel[i], omega[i]);
-                f.cost = model.projected_cost(&p[i], &omega[i]);
-            }
-        }
-        if opts.smoothed
-            && let Some(d) = delta
-        {
-            corrected.push(model.remove_timing(&rows[i], d, &f));
-        }
-        motion.push(f.motion);
-        cost.push(f.cost);
     }
+    let (solved, (offsets, track, route)) = best.expect("at least one candidate");
+    let tracked = route.map(|r| (r, (totals.len() == 2).then(|| (totals[0], totals[1]))));
+    let Solved {
+        mut motion,
+        mut cost,
+        corrected,
+        jumps,
+    } = solved;
     if !opts.smoothed && !opts.step1_sign && !offsets.is_empty() {
         let mut w: Vec<Vec3> = motion.iter().map(|m| m.ang_rate).collect();
         let a: Vec<Vec3> = motion.iter().map(|m| m.ang_accel).collect();
@@ -741,6 +726,144 @@ pub fn reconstruct_record(
         track,
         segments,
         tuning,
+        jumps,
+        tracked,
+    })
+}
+
+/// The phase track of `clocks` on a record by one route (module doc, step 2; the window
+/// patterns twice unless `opts` says otherwise).
+#[allow(clippy::too_many_arguments)]
+fn track_clocks(
+    model: &ArrayModel,
+    p: &[Vec<f64>],
+    omega: &[Vec3],
+    ang_accel: &[Vec3],
+    index: &[f64],
+    t: &[f64],
+    clocks: &[ClockModel],
+    route: Tracker,
+    opts: &RecordOptions,
+) -> PhaseTrack {
+    let beats: Vec<f64> = clocks.iter().map(|c| c.beat).collect();
+    let fallback: Vec<f64> = clocks.iter().map(|c| c.phase).collect();
+    if route == Tracker::Differences {
+        let stats = crate::clocks::sample_statistics(model, p, omega, index, host_step(t));
+        return crate::clocks::track_phases(&stats, &beats, &fallback);
+    }
+    let n = p.len();
+    let block = opts.block.unwrap_or(TRACK_BLOCK);
+    let patterns = crate::timing::window_patterns(model, p, omega, index);
+    let mut track = crate::timing::track_phases_fit_with(&patterns, &beats, &fallback, block);
+    let tracks = if opts.single_track {
+        1
+    } else {
+        opts.tracks.unwrap_or(TRACKS).max(1)
+    };
+    for _ in 1..tracks {
+        // Once more with the timing-aware Ω (the no-timing Ω absorbed part of the timing
+        // signal into its own error), from the previous track's phases.
+        let limit = |w: &Vec3| BRANCH_JUMP * w.norm().max(SIGN_FLOOR);
+        let w2: Vec<Vec3> = (0..n)
+            .map(|i| {
+                let d = offsets_at(clocks, |u, x| track.phase(u, x), index[i]);
+                solve_sample(model, &p[i], Some(&d), Some(ang_accel[i]), omega[i])
+                    .map(|f| {
+                        if f.motion.ang_rate.dot(&omega[i]) < 0.0 {
+                            -f.motion.ang_rate
+                        } else {
+                            f.motion.ang_rate
+                        }
+                    })
+                    .filter(|w| (w - omega[i]).norm() <= limit(&omega[i]))
+                    .unwrap_or(omega[i])
+            })
+            .collect();
+        let start: Vec<f64> = (0..beats.len()).map(|u| track.phase(u, 0.0)).collect();
+        let patterns = crate::timing::window_patterns(model, p, &w2, index);
+        track = crate::timing::track_phases_fit_with(&patterns, &beats, &start, block);
+    }
+    track
+}
+
+/// One candidate of the timing: the offsets per sample (empty: none), the phase track and
+/// the route that tracked it (with clocks).
+type Candidate = (Vec<Vec<f64>>, Option<PhaseTrack>, Option<Tracker>);
+
+/// The per-sample solves of one candidate's offsets (module doc, step 3).
+struct Solved {
+    motion: Vec<Motion>,
+    cost: Vec<f64>,
+    /// The timing-corrected rows (with `RecordOptions::smoothed`).
+    corrected: Vec<Vec<f64>>,
+    jumps: usize,
+}
+
+/// Solves every sample with `offsets` (empty: no timing) from the step-1 estimate.
+#[allow(clippy::too_many_arguments)]
+fn solve_samples(
+    model: &ArrayModel,
+    p: &[Vec<f64>],
+    rows: &[Vec<f64>],
+    t: &[f64],
+    offsets: &[Vec<f64>],
+    omega: &[Vec3],
+    ang_accel: &[Vec3],
+    first: &[Output],
+    opts: &RecordOptions,
+) -> Result<Solved, ArrayError> {
+    let n = p.len();
+    let mut motion = Vec::with_capacity(n);
+    let mut cost = Vec::with_capacity(n);
+    let mut corrected = Vec::with_capacity(if opts.smoothed { n } else { 0 });
+    let mut jumps = 0;
+    for i in 0..n {
+        let delta = offsets.get(i).map(Vec::as_slice);
+        let mut start = omega[i];
+        let mut accel = ang_accel[i];
+        let mut fit = None;
+        for _ in 0..if delta.is_some() { 2 } else { 1 } {
+            match solve_sample(model, &p[i], delta, Some(accel), start) {
+                Some(f) => {
+                    start = f.motion.ang_rate;
+                    accel = f.motion.ang_accel;
+                    fit = Some(f);
+                }
+                None => break,
+            }
+        }
+        let f = fit.ok_or_else(|| {
+            ArrayError::Degenerate(format!(
+                "the sample at t = {} cannot be solved: its offsets make H rank-deficient",
+                t[i]
+            ))
+        })?;
+        let mut f = f;
+        // The sign is the step-1 estimator's (the projected cost is even in Ω).
+        if f.motion.ang_rate.dot(&omega[i]) < 0.0 {
+            f.motion.ang_rate = -f.motion.ang_rate;
+        }
+        // A refinement far from the step-1 estimate: counted; with the older rule the step-1
+        // estimate is kept.
+        if (f.motion.ang_rate - omega[i]).norm() > BRANCH_JUMP * omega[i].norm().max(SIGN_FLOOR) {
+            jumps += 1;
+            if opts.branch_fallback || delta.is_none() {
+                f.motion = Motion::new(first[i].motion.accel, ang_accel[i], omega[i]);
+                f.cost = model.projected_cost(&p[i], &omega[i]);
+            }
+        }
+        if opts.smoothed
+            && let Some(d) = delta
+        {
+            corrected.push(model.remove_timing(&rows[i], d, &f));
+        }
+        motion.push(f.motion);
+        cost.push(f.cost);
+    }
+    Ok(Solved {
+        motion,
+        cost,
+        corrected,
         jumps,
     })
 }

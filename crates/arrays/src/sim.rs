@@ -879,6 +879,98 @@ pub fn selfcal_problem(
     Ok((truth, a, rec.t, p, start))
 }
 
+/// One draw of the clocks' Monte Carlo ([`clock_draw`]).
+#[derive(Clone, Debug)]
+pub struct ClockDraw {
+    /// The seed.
+    pub seed: u64,
+    /// The true clocks.
+    pub truth: Vec<ClockModel>,
+    /// The fit.
+    pub fit: crate::timing::ClockFit,
+    /// Per unit, per block centre of the fit's phase track: the error of the unit's sawtooth
+    /// phase `φ_u(n) + s_u n` against the truth's, cycles, wrapped into `[−½, ½)`.
+    pub phase_error: Vec<Vec<f64>>,
+    /// Per unit: the error of its offset `δ_u(n)` against the truth's, s, at every sample.
+    pub offset_error: Vec<Vec<f64>>,
+    /// Per unit: the reported 1-σ of a block's phase (`calibrate::phase_sigma`), cycles.
+    pub phase_sigma: Vec<f64>,
+    /// The route chosen and its tracker (the first note of `calibrate::clocks_of_record`).
+    pub route: String,
+}
+
+/// One draw of the clocks' Monte Carlo: the MIMU4444BT-like array of [`random_truth`] with
+/// clocks (period 1 ms, beats in ±0.045 cycles per sample, phases uniform), its true gains,
+/// biases and positions given, `samples` host samples every 16 ms of the [`violent`] motion
+/// (the recording's), noise 0.03 m/s²; the clocks estimated from the accelerometers alone as
+/// `calibrate-array` does ([`crate::calibrate::clocks_of_record`], default options, the whole
+/// record moving).
+pub fn clock_draw(seed: u64, samples: usize) -> Result<ClockDraw, crate::ArrayError> {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut truth = random_truth(&mimu_array(0.03), 0.0, true, &mut rng);
+    truth.position = truth
+        .nominal
+        .layout
+        .sensors()
+        .iter()
+        .map(|s| s.position())
+        .collect();
+    let (profile, w0) = violent(seed);
+    let rec = simulate(&truth, &profile, w0, samples, 0.016, &mut rng);
+    let a = with_true_instrument(&truth);
+    let (fit, notes) = crate::calibrate::clocks_of_record(
+        &a,
+        &rec.t,
+        &rec.rows,
+        0,
+        &crate::calibrate::CalibrateOptions::default(),
+    )?;
+    let clocks = truth.clocks.clone().expect("clocks simulated");
+    let wrap = |x: f64| x - (x + 0.5).floor();
+    let phase_error = (0..clocks.len())
+        .map(|u| {
+            fit.track
+                .at
+                .iter()
+                .map(|&n| {
+                    let fitted = fit.track.phase(u, n) + fit.clocks[u].beat * n;
+                    wrap(fitted - (clocks[u].phase + clocks[u].beat * n))
+                })
+                .collect()
+        })
+        .collect();
+    let mut offset_error = vec![Vec::with_capacity(samples); clocks.len()];
+    for n in 0..samples {
+        let x = n as f64;
+        let fitted = crate::timing::offsets_at(&fit.clocks, |u, m| fit.track.phase(u, m), x);
+        let true_offsets = crate::timing::offsets_at(&clocks, |u, _| clocks[u].phase, x);
+        for (u, e) in offset_error.iter_mut().enumerate() {
+            e.push(fitted[u] - true_offsets[u]);
+        }
+    }
+    let phase_sigma = fit
+        .track
+        .phase
+        .iter()
+        .map(|p| crate::calibrate::phase_sigma(p))
+        .collect();
+    let route = notes
+        .first()
+        .and_then(|n| n.split(';').next())
+        .unwrap_or("")
+        .to_string();
+    Ok(ClockDraw {
+        seed,
+        truth: clocks,
+        fit,
+        phase_error,
+        offset_error,
+        phase_sigma,
+        route,
+    })
+}
+
 #[cfg(test)]
 mod chi2_tests {
     use super::chi2_of;
