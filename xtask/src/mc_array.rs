@@ -1,6 +1,6 @@
 //! `cargo xtask mc-array [--draws N] [--seed S] [--samples N] [--selfcal N]
 //! [--selfcal-samples N] [--white-jerk Q] [--rates exact|trapezoid] [--process jerk|snap]
-//! [--unit-rotations DEG] [--fit-rotations yes|no]`:
+//! [--unit-rotations DEG] [--fit-rotations yes|no] [--clocks N] [--clock-samples N]`:
 //! the Monte Carlo of the array's dynamic fit (`arrays::dynamic`) on simulated MIMU4444BT-like arrays (`arrays::sim`), with
 //! and without the units' clocks: per parameter group (positions, reference rotation, delay,
 //! unit rotations) the mean z², the share within 1σ and the pooled χ² per degree of freedom, the χ² of all
@@ -41,6 +41,20 @@
 //! `sim::with_unit_rotations`; default 0), and `--fit-rotations yes|no` fits the unit
 //! rotations or not (default: `SelfCalOptions::default()`); when fitted, their pooled χ² and
 //! share within 1σ are bounded as the positions'. `--draws 0` skips the dynamic fit.
+//!
+//! `--clocks N` adds `N` draws of the clocks from the accelerometers alone (`sim::clock_draw`:
+//! the MIMU4444BT-like array with its true gains and positions given, units on their own
+//! 1-kHz clocks read every 16 ms, `--clock-samples` host samples of the violent tumbling
+//! motion, default 3000 = 48 s, at least 1000; the clock stage of `calibrate-array` with
+//! default options, `calibrate::clocks_of_record`), run in parallel: the beats' errors with
+//! their reported 1-σ (one z per unit and draw: the pooled χ²/ν bounded as above with
+//! `ν = 8N`), each block phase's error (the sawtooth phase `φ_u(n) + s_u n` at the block
+//! centres, against the truth) with the unit's reported block 1-σ (bounded with `ν` half the
+//! count: neighbouring blocks share half their samples, blocks two apart none), the shares
+//! within 1σ as above; the offsets' errors are printed (the share of unit-samples with a
+//! sawtooth wrap on the wrong side of them, beyond `T/(2U)`, and the RMS of the rest against
+//! what the phases' 1-σ imply), the route the data chose per draw counted, and a draw
+//! refused fails the check.
 
 use anyhow::{Context, Result, bail};
 use arrays::selfcal::Process;
@@ -71,8 +85,9 @@ struct Args {
 /// The arguments, for `--help` (the module doc has what each one does).
 const USAGE: &str = "cargo xtask mc-array [--draws N] [--seed S] [--samples N] [--selfcal N] \
 [--selfcal-samples N] [--white-jerk Q] [--rates exact|trapezoid] [--process jerk|snap] \
-[--unit-rotations DEG] [--fit-rotations yes|no]\n\nMonte Carlo of the array's dynamic fit \
-(--draws, default 200; 0 skips it) and of the self-calibration (--selfcal draws) on simulated \
+[--unit-rotations DEG] [--fit-rotations yes|no] [--clocks N] [--clock-samples N]\n\nMonte Carlo \
+of the array's dynamic fit (--draws, default 200; 0 skips it), of the self-calibration \
+(--selfcal draws) and of the clocks from the accelerometers alone (--clocks draws) on simulated \
 MIMU4444BT-like arrays; exits non-zero when a statistic leaves its bound (xtask/src/mc_array.rs).";
 
 fn parse(args: &[String]) -> Result<Args> {
@@ -133,7 +148,7 @@ fn parse(args: &[String]) -> Result<Args> {
             other => bail!(
                 "unknown argument {other} (use --draws, --seed, --samples, --selfcal, \
                  --selfcal-samples, --white-jerk, --rates, --process, --unit-rotations, \
-                 --fit-rotations)"
+                 --fit-rotations, --clocks, --clock-samples)"
             ),
         }
     }
@@ -141,10 +156,12 @@ fn parse(args: &[String]) -> Result<Args> {
         || samples < 100
         || (selfcal > 0 && selfcal < 10)
         || !(100..=4000).contains(&selfcal_samples)
+        || clock_samples < 1000
     {
         bail!(
             "need --draws 0 or ≥ 20 (the χ² bounds assume ν ≥ 20), --samples ≥ 100, \
-             --selfcal 0 or ≥ 10 and --selfcal-samples in 100 … 4000 (the fit uses at most 4000)"
+             --selfcal 0 or ≥ 10, --selfcal-samples in 100 … 4000 (the fit uses at most 4000) \
+             and --clock-samples ≥ 1000"
         );
     }
     if trapezoid {
@@ -479,9 +496,16 @@ fn clock_fit(seed: u64, draws: usize, samples: usize) -> Vec<String> {
     let mut failed = Vec::new();
     // Σ over draws and units of the offset variance the phases' 1-σ imply, and the count.
     let mut predicted = (0.0, 0usize);
-    for d in 0..draws as u64 {
-        let s = seed + d;
-        let draw = match sim::clock_draw(s, samples) {
+    // The draws in parallel (each is deterministic in its seed), reported in seed order.
+    let results: Vec<(u64, Result<sim::ClockDraw, arrays::ArrayError>)> = {
+        use rayon::prelude::*;
+        (0..draws as u64)
+            .into_par_iter()
+            .map(|d| (seed + d, sim::clock_draw(seed + d, samples)))
+            .collect()
+    };
+    for (s, result) in results {
+        let draw = match result {
             Ok(x) => x,
             Err(e) => {
                 println!("seed {s}: refused: {e}");

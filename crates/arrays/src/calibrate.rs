@@ -846,3 +846,235 @@ pub fn phase_sigma(ph: &[f64]) -> f64 {
         .sum();
     (s / (1.5 * m as f64)).sqrt()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::layout::ClockModel;
+    use crate::timing::PhaseTrack;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::{Distribution, StandardNormal};
+
+    /// A clock fit of `units` units whose tracks are `phase(u, k)` at block centres every
+    /// 125 samples.
+    fn fit_with_track(
+        units: usize,
+        blocks: usize,
+        phase: impl Fn(usize, usize) -> f64,
+    ) -> ClockFit {
+        let at: Vec<f64> = (0..blocks).map(|k| 125.0 * (k + 1) as f64).collect();
+        let track = PhaseTrack {
+            at: at.clone(),
+            phase: (0..units)
+                .map(|u| (0..blocks).map(|k| phase(u, k)).collect())
+                .collect(),
+        };
+        ClockFit {
+            clocks: (0..units)
+                .map(|u| ClockModel {
+                    period: 1e-3,
+                    beat: 0.01 * (u as f64 + 1.0) - 0.025,
+                    phase: track.phase(u, 0.0),
+                })
+                .collect(),
+            track,
+            beat_sigma: vec![1.0; units],
+            period_sigma: 0.0,
+            cost: (0.0, 0.0),
+            margin: None,
+        }
+    }
+
+    /// Independent route: the offsets at every host sample between the first and the last
+    /// block centre, before and after, by `timing::offsets_at`. A linear drift of the track is
+    /// moved into the beat exactly (the offsets the same to rounding, the track flat), and the
+    /// slope's 1-σ follows the regression formula with the residuals' variance. (Outside the
+    /// centres a track is held, so there the refined beat extrapolates where the old one did
+    /// not.)
+    #[test]
+    fn a_drifting_track_moves_into_the_beat_and_leaves_the_offsets() {
+        let drift = [3e-5, -2e-5, 0.0];
+        let wiggle = |u: usize, k: usize| 1e-3 * ((k * (u + 3)) as f64).sin();
+        let mut fit = fit_with_track(3, 24, |u, k| {
+            0.2 * u as f64 + drift[u] * 125.0 * (k + 1) as f64 + wiggle(u, k)
+        });
+        let before = fit.clone();
+        refine_beats(&mut fit);
+        for n in 125..=3000 {
+            let x = n as f64;
+            let a = crate::timing::offsets_at(&before.clocks, |u, m| before.track.phase(u, m), x);
+            let b = crate::timing::offsets_at(&fit.clocks, |u, m| fit.track.phase(u, m), x);
+            for (p, q) in a.iter().zip(&b) {
+                // Two sawtooth phases of size ≤ 1 agree to rounding; a wrap moved by rounding
+                // would show as a full period.
+                assert!((p - q).abs() < 1e-15, "sample {n}: {p} against {q}");
+            }
+        }
+        let at = &fit.track.at;
+        let mean = at.iter().sum::<f64>() / at.len() as f64;
+        let sxx: f64 = at.iter().map(|x| (x - mean).powi(2)).sum();
+        for u in 0..3 {
+            let slope = fit.clocks[u].beat - before.clocks[u].beat;
+            // The wiggle is nearly orthogonal to the line: the slope is the drift to 1e-7.
+            assert!((slope - drift[u]).abs() < 1e-7, "unit {u}: slope {slope}");
+            let ph = &fit.track.phase[u];
+            let pm = ph.iter().sum::<f64>() / ph.len() as f64;
+            let b = at
+                .iter()
+                .zip(ph)
+                .map(|(x, p)| (x - mean) * (p - pm))
+                .sum::<f64>()
+                / sxx;
+            assert!(b.abs() < 1e-15, "unit {u}: the track still drifts by {b}");
+            let s2 = ph.iter().map(|p| (p - pm).powi(2)).sum::<f64>() / (ph.len() - 2) as f64;
+            let want = (2.0 * s2 / sxx).sqrt();
+            assert!((fit.beat_sigma[u] / want - 1.0).abs() < 1e-9);
+        }
+    }
+
+    /// Independent route: block estimates built like the trackers' (each the mean of the two
+    /// half blocks it covers, so neighbours share one half), with known 1-σ `σ`: over 20 000
+    /// blocks the reported 1-σ is `σ` to 2 % (the estimate's own sampling error is about
+    /// `√(1/m)` ≈ 0.7 %, times a small factor for the correlated terms). The previous formula,
+    /// through the immediate neighbours, gives `σ/√3` and fails.
+    #[test]
+    fn the_phase_sigma_of_half_overlapping_blocks_is_their_scatter() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let sigma = 2e-3;
+        let halves: Vec<f64> = (0..20_001)
+            .map(|_| {
+                let g: f64 = StandardNormal.sample(&mut rng);
+                g * sigma * 2f64.sqrt()
+            })
+            .collect();
+        let blocks: Vec<f64> = halves.windows(2).map(|w| 0.5 * (w[0] + w[1])).collect();
+        let got = phase_sigma(&blocks);
+        assert!((got / sigma - 1.0).abs() < 0.02, "{got} against {sigma}");
+    }
+
+    /// `Tracker::Auto` is the better of the two routes, bit for bit, and on a simulated array
+    /// with its true clocks (the model's own data) the better is the differenced rates, at the
+    /// cost of the true offsets (independent route: a `Timing::Table` of the offsets the
+    /// simulation used) to 25 %; the window patterns, from the same true clocks, stand far
+    /// above it (measured: 347 against 9.0 on seed 1 of `sim::clock_draw`, whose record this is
+    /// not).
+    #[test]
+    fn the_tracker_is_chosen_by_the_cost_of_the_reconstruction() {
+        let c = crate::clocks::tests::clocked_record(3, 1500);
+        let a = crate::sim::with_true_instrument(&c.truth);
+        let clocks = c.truth.clocks.clone().unwrap();
+        let t: Vec<f64> = c.index.iter().map(|n| n * 0.016).collect();
+        let rows: Vec<Vec<f64>> =
+            c.p.iter()
+                .map(|p| {
+                    p.iter()
+                        .enumerate()
+                        .map(|(j, v)| v * c.model.scale[j] + c.model.bias[j])
+                        .collect()
+                })
+                .collect();
+        let run = |tracker: Tracker| {
+            reconstruct_record(
+                &a,
+                &t,
+                &rows,
+                &Timing::Clocks(clocks.clone()),
+                &RecordOptions {
+                    tracker,
+                    ..RecordOptions::default()
+                },
+            )
+            .unwrap()
+        };
+        let mean = |r: &crate::estimator::Record| r.cost.iter().sum::<f64>() / r.cost.len() as f64;
+        let (auto, windows, differences) = (
+            run(Tracker::Auto),
+            run(Tracker::Windows),
+            run(Tracker::Differences),
+        );
+        let (chosen, totals) = auto.tracked.unwrap();
+        let totals = totals.unwrap();
+        // The totals are of the per-sample solves before the restarts, which then lower the
+        // chosen route's cost a little more.
+        assert!(totals.1 < totals.0, "{totals:?}");
+        assert_eq!(chosen, Tracker::Differences, "{totals:?}");
+        assert_eq!(auto.motion, differences.motion);
+        assert_eq!(auto.offsets, differences.offsets);
+        let table: Vec<Vec<f64>> = c
+            .index
+            .iter()
+            .map(|&n| crate::timing::offsets_at(&clocks, |u, _| clocks[u].phase, n))
+            .collect();
+        let truth = reconstruct_record(
+            &a,
+            &t,
+            &rows,
+            &Timing::Table(t.clone(), table),
+            &RecordOptions::default(),
+        )
+        .unwrap();
+        let (d, w, tr) = (mean(&differences), mean(&windows), mean(&truth));
+        eprintln!("mean cost: differences {d}, windows {w}, true offsets {tr}");
+        assert!(
+            d < 1.25 * tr,
+            "differences {d} against the true offsets' {tr}"
+        );
+        assert!(w > 5.0 * tr, "windows {w} against the true offsets' {tr}");
+    }
+
+    /// The clocks' Monte Carlo in CI (`cargo xtask mc-array --clocks 200` is the full one,
+    /// docs/real-data.md): the fixed draws 1–4 of `sim::clock_draw` (3000 samples, the
+    /// calibrate-array route with default options), every one of them. The data must choose
+    /// the differenced rates (the window patterns fail on these smooth motions); the pooled
+    /// χ²/ν of the beats' errors with their reported 1-σ (32 z's) and of the block phases'
+    /// (half of them independent: neighbouring blocks share half their samples) must lie in
+    /// `mc-array`'s bounds, `[0.9 q_ν(−3.29), 1.1 q_ν(+3.29)]`; and at most 0.5 % of the
+    /// unit-samples may have a sawtooth wrap on the wrong side of them (an offset error beyond
+    /// `T/(2U)`; 200 draws measured the rate in docs/real-data.md).
+    #[test]
+    fn the_clocks_of_simulated_arrays_are_within_their_reported_sigma() {
+        let bounds = |nu: usize| {
+            (
+                0.9 * crate::sim::chi2_ratio_quantile(nu, -3.29),
+                1.1 * crate::sim::chi2_ratio_quantile(nu, 3.29),
+            )
+        };
+        let (mut beat, mut phase) = (Vec::new(), Vec::new());
+        let (mut far, mut total) = (0usize, 0usize);
+        for seed in 1..=4 {
+            let d = crate::sim::clock_draw(seed, 3000).unwrap();
+            assert!(
+                d.route.contains("differenced rates"),
+                "seed {seed}: {}",
+                d.route
+            );
+            let units = d.truth.len();
+            for u in 0..units {
+                beat.push((d.fit.clocks[u].beat - d.truth[u].beat) / d.fit.beat_sigma[u]);
+                phase.extend(d.phase_error[u].iter().map(|e| e / d.phase_sigma[u]));
+            }
+            let limit = d.fit.clocks[0].period / (2.0 * units as f64);
+            for e in d.offset_error.iter().flatten() {
+                total += 1;
+                far += usize::from(e.abs() > limit);
+            }
+        }
+        let mean_z2 = |v: &[f64]| v.iter().map(|z| z * z).sum::<f64>() / v.len() as f64;
+        for (name, z, nu) in [
+            ("beats", &beat, beat.len()),
+            ("block phases", &phase, phase.len() / 2),
+        ] {
+            let (lo, hi) = bounds(nu);
+            let m = mean_z2(z);
+            eprintln!("{name}: χ²/ν {m:.3} in [{lo:.3}, {hi:.3}]");
+            assert!(
+                (lo..=hi).contains(&m),
+                "{name}: χ²/ν {m} outside [{lo}, {hi}]"
+            );
+        }
+        let share = far as f64 / total as f64;
+        eprintln!("wraps on the wrong side: {far} of {total}");
+        assert!(share < 5e-3, "{far} of {total} offsets beyond T/(2U)");
+    }
+}
