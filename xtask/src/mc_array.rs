@@ -496,6 +496,8 @@ fn clock_fit(seed: u64, draws: usize, samples: usize) -> Vec<String> {
     let mut failed = Vec::new();
     // Σ over draws and units of the offset variance the phases' 1-σ imply, and the count.
     let mut predicted = (0.0, 0usize);
+    // Σ of the block phases' squared errors and of their reported variances.
+    let mut variance = (0.0, 0.0);
     // The draws in parallel (each is deterministic in its seed), reported in seed order.
     let results: Vec<(u64, Result<sim::ClockDraw, arrays::ArrayError>)> = {
         use rayon::prelude::*;
@@ -526,6 +528,8 @@ fn clock_fit(seed: u64, draws: usize, samples: usize) -> Vec<String> {
                 phase_z.push(z);
                 pz2 += z * z;
                 pn += 1;
+                variance.0 += x * x;
+                variance.1 += draw.phase_sigma[u].powi(2);
             }
         }
         let period = fit.clocks[0].period;
@@ -587,19 +591,28 @@ fn clock_fit(seed: u64, draws: usize, samples: usize) -> Vec<String> {
         bad.push(format!("clocks: draws {failed:?} refused"));
     }
     let counted = draws - failed.len();
-    // The beats: a pooled χ² of one per unit and draw. The block phases: neighbouring blocks
-    // share half their samples, blocks two apart none, so half the z's are independent.
-    for (name, z, nu) in [
-        ("beats", &beat_z, beat_z.len()),
-        ("block phases", &phase_z, phase_z.len() / 2),
+    // The beats: a pooled χ² of one per unit and draw. The block phases: their 1-σ is each
+    // unit's scatter over its own ~24 blocks, an estimate with few degrees of freedom that
+    // shares its data with the errors, so `z²` is inflated even where the variance is right
+    // (1.12 for 24 blocks under the trackers' own model: `calibrate::tests::
+    // the_block_phase_variance_is_unbiased_and_its_z_inflated`); what is bounded is the
+    // ratio of the mean squared error to the mean reported variance (1 when the reported
+    // variance is unbiased), with half the z's counted as independent (neighbouring blocks
+    // share half their samples, blocks two apart none).
+    let ratio = variance.0 / variance.1;
+    println!(
+        "  block phases: mean squared error / mean reported variance {ratio:.3} (mean z² {:.3}, \
+         not bounded)",
+        mean_z2(&phase_z)
+    );
+    for (name, m, z, nu) in [
+        ("beats χ²/ν", mean_z2(&beat_z), &beat_z, beat_z.len()),
+        ("block phases' variance ratio", ratio, &phase_z, phase_z.len() / 2),
     ] {
         let (lo, hi) = chi2_bounds(nu);
-        let m = mean_z2(z);
-        println!("  {name}: χ²/ν {m:.3} in [{lo:.3}, {hi:.3}]");
+        println!("  {name} {m:.3} in [{lo:.3}, {hi:.3}]");
         if !(lo..=hi).contains(&m) {
-            bad.push(format!(
-                "clocks: {name} χ²/ν {m:.3} outside [{lo:.3}, {hi:.3}]"
-            ));
+            bad.push(format!("clocks: {name} {m:.3} outside [{lo:.3}, {hi:.3}]"));
         }
         let w = within(z);
         let spread = 0.024 + Z * (WITHIN * (1.0 - WITHIN) / counted.max(1) as f64).sqrt();

@@ -7,8 +7,11 @@
 //!    Another estimator may be named ([`RecordOptions::estimator`]); a per-sample one gets the
 //!    older sign rule ([`signs_from_dynamics`]).
 //! 2. The offsets: from the units' clocks (beat and period of the layout, phases tracked on
-//!    this record from the accelerometers, module `timing`, in blocks of [`TRACK_BLOCK`]
-//!    samples, [`TRACKS`] times) or from a given table.
+//!    this record from the accelerometers) or from a given table. Two trackers: the window
+//!    patterns of module `timing` (blocks of [`TRACK_BLOCK`] samples, [`TRACKS`] times) and
+//!    the least squares with differenced rates of module `clocks`; by default
+//!    ([`Tracker::Auto`]) both run, step 3 runs on each one's offsets, and the lower total
+//!    projected cost is kept ([`Record::tracked`] says which).
 //! 3. Every sample solved again per sample with its offsets (module `timing`; without offsets
 //!    `recon::ml`'s model) from the step-1 `Ω`, twice with offsets (the second pass with the
 //!    first pass's `Ω̇` in the second-order term), and given the step-1 sign (the projected
