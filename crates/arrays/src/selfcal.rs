@@ -592,6 +592,48 @@ fn transition<const D: usize>(dt: f64, q: f64) -> (SMatrix<f64, D, D>, SMatrix<f
     (f, qm)
 }
 
+/// `F` and `Q` of one step ([`transition`]).
+type Transition<const D: usize> = (SMatrix<f64, D, D>, SMatrix<f64, D, D>);
+
+/// The distinct host steps of a record, for the transitions of a filter run: [`transition`]
+/// depends on the step and the density only, and a regular record has few distinct steps
+/// (times `n·Δt` as doubles differ by a few distinct values), so each run computes `F` and `Q`
+/// once per distinct step instead of once per sample. The steps are told apart by their bits,
+/// so every sample gets the numbers it had computed for itself.
+struct StepTable {
+    /// The distinct steps, in increasing order.
+    steps: Vec<f64>,
+    /// Per sample, the index in `steps` of the step before it (`None` for the first sample).
+    slot: Vec<Option<usize>>,
+}
+
+impl StepTable {
+    fn new(t: &[f64]) -> Self {
+        let dt: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+        let mut steps = dt.clone();
+        steps.sort_by(f64::total_cmp);
+        steps.dedup_by(|a, b| a.to_bits() == b.to_bits());
+        let slot = std::iter::once(None)
+            .chain(dt.iter().map(|d| {
+                Some(
+                    steps
+                        .binary_search_by(|x| x.total_cmp(d))
+                        .expect("each step is in the table"),
+                )
+            }))
+            .collect();
+        Self { steps, slot }
+    }
+
+    /// `F` and `Q` of every distinct step for the density `q`.
+    fn transitions<const D: usize>(&self, q: f64) -> Vec<Transition<D>> {
+        self.steps
+            .iter()
+            .map(|&dt| transition::<D>(dt, q))
+            .collect()
+    }
+}
+
 /// The innovation of one update (in units of the variance factor `λ`): `ν`, what `S̃ = H P̃⁻
 /// Hᵀ + I` is made of, `νᵀS̃⁻¹ν` and `log det S̃`.
 struct Innovation<const D: usize> {
@@ -615,7 +657,8 @@ impl<const D: usize> Innovation<D> {
 }
 
 impl<const D: usize> Filter<D> {
-    /// Predicts over `dt` (unless `None`: the first sample) and updates with `z` by
+    /// Predicts with the transition `step` (`F`, `Q` over the step before the sample, unless
+    /// `None`: the first sample) and updates with `z` by
     /// `iterations` Gauss–Newton steps on the posterior, in information form (`D × D` only;
     /// covariances in units of `λ`): with `A = P̃⁻¹ + HᵀH`, the step is `A⁻¹Hᵀν`, `P̃⁺ = A⁻¹`,
     /// `νᵀS̃⁻¹ν = νᵀν − νᵀHA⁻¹Hᵀν` (Woodbury) and `log det S̃ = log det P̃⁻ + log det A`.
@@ -623,11 +666,10 @@ impl<const D: usize> Filter<D> {
         &mut self,
         par: &Params,
         z: &DVector<f64>,
-        dt: Option<f64>,
+        step: Option<&Transition<D>>,
         iterations: usize,
     ) -> Option<Innovation<D>> {
-        if let Some(dt) = dt {
-            let (f, q) = transition::<D>(dt, par.q);
+        if let Some((f, q)) = step {
             self.x = f * self.x;
             self.p = f * self.p * f.transpose() + q;
             self.p = (self.p + self.p.transpose()) * 0.5;
@@ -692,11 +734,12 @@ impl<const D: usize> Filter<D> {
 }
 
 /// The data of the fit.
-struct Problem<'a, const D: usize> {
+struct Problem<const D: usize> {
     geom: Geometry,
     /// The calibrated outputs per sample (projected per `β`: `z_n = Z(θ)ᵀ diag(w) p_n`).
     p: Vec<DVector<f64>>,
-    t: &'a [f64],
+    /// The distinct steps of the record's times.
+    steps: StepTable,
     /// The first sample of the record used (`settled_start`).
     first: usize,
     x0: SVector<f64, D>,
@@ -705,9 +748,11 @@ struct Problem<'a, const D: usize> {
     burn_in: usize,
 }
 
-impl<const D: usize> Problem<'_, D> {
-    fn dt(&self, n: usize) -> Option<f64> {
-        (n > 0).then(|| self.t[n] - self.t[n - 1])
+impl<const D: usize> Problem<D> {
+    /// The transition before sample `n` out of `table` (`self.steps.transitions` of one
+    /// density), `None` for the first sample.
+    fn step<'t>(&self, table: &'t [Transition<D>], n: usize) -> Option<&'t Transition<D>> {
+        self.steps.slot[n].map(|k| &table[k])
     }
 
     fn start(&self) -> Filter<D> {
@@ -721,9 +766,10 @@ impl<const D: usize> Problem<'_, D> {
     fn sums(&self, par: &Params) -> Option<(f64, f64)> {
         let mut f = self.start();
         let (mut quad, mut logdet) = (0.0, 0.0);
+        let table = self.steps.transitions::<D>(par.q);
         for (n, p) in self.p.iter().enumerate() {
             let z = &par.zw * p;
-            let e = f.step(par, &z, self.dt(n), self.iterations)?;
+            let e = f.step(par, &z, self.step(&table, n), self.iterations)?;
             if n >= self.burn_in {
                 quad += e.quad;
                 logdet += e.logdet;
@@ -769,6 +815,22 @@ impl<const D: usize> Problem<'_, D> {
                 pars.push(self.geom.params(&b)?);
             }
         }
+        // One table of transitions per distinct density (the perturbations of the other
+        // parameters share the nominal one's).
+        let mut tables: Vec<(u64, Vec<Transition<D>>)> = Vec::new();
+        let which: Vec<usize> = pars
+            .iter()
+            .map(|par| {
+                let bits = par.q.to_bits();
+                tables
+                    .iter()
+                    .position(|(b, _)| *b == bits)
+                    .unwrap_or_else(|| {
+                        tables.push((bits, self.steps.transitions::<D>(par.q)));
+                        tables.len() - 1
+                    })
+            })
+            .collect();
         let mut filters = vec![self.start(); pars.len()];
         let mut sums = vec![(0.0, 0.0); pars.len()];
         let mut info_nu: DMatrix<f64> = DMatrix::zeros(k, k);
@@ -778,7 +840,7 @@ impl<const D: usize> Problem<'_, D> {
             let mut inn = Vec::with_capacity(pars.len());
             for (i, (f, par)) in filters.iter_mut().zip(&pars).enumerate() {
                 let z = &par.zw * p;
-                let e = f.step(par, &z, self.dt(n), self.iterations)?;
+                let e = f.step(par, &z, self.step(&tables[which[i]].1, n), self.iterations)?;
                 if n >= self.burn_in {
                     sums[i].0 += e.quad;
                     sums[i].1 += e.logdet;
@@ -897,14 +959,14 @@ fn filter_error() -> ArrayError {
 
 /// The fit's problem on the record and its start `β` (`free`: every position and rotation
 /// coordinate a parameter, the gauge test).
-fn setup<'a, const D: usize>(
+fn setup<const D: usize>(
     a: &ArrayLayout,
-    t: &'a [f64],
+    t: &[f64],
     p: &[Vec<f64>],
     start: &[Vec3],
     opts: &SelfCalOptions,
     free: bool,
-) -> Result<(Problem<'a, D>, Vec<f64>), ArrayError> {
+) -> Result<(Problem<D>, Vec<f64>), ArrayError> {
     debug_assert_eq!(
         D,
         3 * opts.process.order(),
@@ -1046,7 +1108,7 @@ fn setup<'a, const D: usize>(
     let prob = Problem {
         geom,
         p,
-        t,
+        steps: StepTable::new(t),
         first: k0,
         x0,
         p0,
@@ -1428,6 +1490,64 @@ mod tests {
     #[test]
     fn the_gauges_are_null_directions_with_white_jerk() {
         gauges_are_null_directions::<6>(super::Process::WhiteJerk);
+    }
+
+    /// The transitions of a filter run come from the table of the record's distinct steps
+    /// (`StepTable`): a regular record at 200 Hz has a few distinct steps as doubles, and the
+    /// filter reads bit for bit what it read with `F` and `Q` computed per sample.
+    #[test]
+    fn the_step_table_gives_the_per_sample_transitions_bit_for_bit() {
+        step_table_is_exact::<6>(super::Process::WhiteJerk);
+        step_table_is_exact::<9>(super::Process::WhiteSnap);
+    }
+
+    fn step_table_is_exact<const D: usize>(process: super::Process) {
+        use super::*;
+        let (_, a, t, p, start) =
+            sim::selfcal_problem(3, 400, 0.005, false, SelfCalMotion::Tumbling, 0.0).unwrap();
+        let opts = SelfCalOptions {
+            process,
+            ..SelfCalOptions::default()
+        };
+        let (prob, mut beta) = setup::<D>(&a, &t, &p, &start, &opts, false).unwrap();
+        let n = prob.p.len();
+        let t = &t[prob.first..prob.first + n];
+        // Few distinct steps (times n·0.005 as doubles), every one of them used.
+        let distinct = prob.steps.steps.len();
+        assert!(
+            (1..=n / 10).contains(&distinct),
+            "{distinct} distinct steps of {n}"
+        );
+        beta[0] = 3e-4;
+        let par = prob.geom.params(&beta).unwrap();
+        let table = prob.steps.transitions::<D>(par.q);
+        let (mut cached, mut direct) = (prob.start(), prob.start());
+        for (k, pk) in prob.p.iter().enumerate() {
+            let z = &par.zw * pk;
+            let own = (k > 0).then(|| transition::<D>(t[k] - t[k - 1], par.q));
+            let e1 = cached
+                .step(&par, &z, prob.step(&table, k), prob.iterations)
+                .unwrap();
+            let e2 = direct
+                .step(&par, &z, own.as_ref(), prob.iterations)
+                .unwrap();
+            assert_eq!(e1.quad.to_bits(), e2.quad.to_bits(), "sample {k}");
+            assert_eq!(e1.logdet.to_bits(), e2.logdet.to_bits(), "sample {k}");
+            assert!(
+                cached
+                    .x
+                    .iter()
+                    .zip(direct.x.iter())
+                    .all(|(x, y)| x.to_bits() == y.to_bits())
+            );
+            assert!(
+                cached
+                    .p
+                    .iter()
+                    .zip(direct.p.iter())
+                    .all(|(x, y)| x.to_bits() == y.to_bits())
+            );
+        }
     }
 
     /// The gauge test with the filter's state of dimension `D` (`process`).
