@@ -292,3 +292,69 @@ fn a_noise_column_is_used_as_the_known_noise_level() {
     assert!(text.contains("noise σ   2.000e-2"), "{text}");
     assert_eq!(text.matches("noise σ").count(), 2, "{text}");
 }
+
+/// `calibrate` questions times in milliseconds as `reconstruct` does (`crate::plausible`), in
+/// the motion file and in the data file, each named; the run goes on and gives the same
+/// calibration (it uses the samples, not their times).
+#[test]
+fn times_in_milliseconds_are_questioned_in_both_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let (l, m, d) = files(dir.path(), 0.0);
+    let calibrate = |motion: &Path, data: &Path, out: &Path| {
+        run(&[
+            "calibrate",
+            "--layout",
+            s(&l),
+            "--data",
+            s(data),
+            "--motion",
+            s(motion),
+            "-o",
+            s(out),
+        ])
+    };
+    let (seconds, ms) = (dir.path().join("s.csv"), dir.path().join("ms.csv"));
+    let o = calibrate(&m, &d, &seconds);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        !String::from_utf8_lossy(&o.stderr).contains("warning"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // Both files with t × 1000 (0.05 s apart: 50 "s").
+    let scaled = |src: &Path, name: &str| {
+        let text = std::fs::read_to_string(src).unwrap();
+        let mut out = String::new();
+        for (i, line) in text.lines().enumerate() {
+            if i == 0 {
+                out.push_str(line);
+            } else {
+                let (t, rest) = line.split_once(',').unwrap();
+                let t: f64 = t.parse().unwrap();
+                out.push_str(&format!("{},{rest}", t * 1000.0));
+            }
+            out.push('\n');
+        }
+        let p = dir.path().join(name);
+        std::fs::write(&p, out).unwrap();
+        p
+    };
+    let (m_ms, d_ms) = (scaled(&m, "motion_ms.csv"), scaled(&d, "data_ms.csv"));
+    let o = calibrate(&m_ms, &d_ms, &ms);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let advice =
+        "s apart: t is read in seconds (if the logger wrote milliseconds, divide t by 1000)";
+    for f in [&m_ms, &d_ms] {
+        let warning = format!(
+            "gyrofree: warning: {}: the first two samples are 50 {advice}",
+            f.display()
+        );
+        assert!(err.contains(&warning), "no '{warning}' in {err}");
+    }
+    assert_eq!(err.lines().count(), 2, "{err}");
+    assert_eq!(
+        std::fs::read(&seconds).unwrap(),
+        std::fs::read(&ms).unwrap()
+    );
+}

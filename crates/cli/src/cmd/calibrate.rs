@@ -10,7 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use calib::{CalibError, CalibOptions, Calibration, Method};
-use formats::{fmt_f64, read_data, read_motion};
+use formats::fmt_f64;
 use kinematics::{Layout, Vec3};
 
 use crate::error::{CliResult, bad_input, failure};
@@ -107,8 +107,10 @@ pub fn run(args: &Args) -> CliResult {
     )?;
     let table = crate::plausible::read_layout(&args.layout)?;
     let layout = table.layout;
-    let motion = read_motion(&args.motion)?;
-    let data = read_data(&args.data, &layout, args.columns.matching())?;
+    // Times in milliseconds questioned as `reconstruct` does, in both files (they are checked
+    // against each other below, so both in milliseconds would pass that check).
+    let motion = crate::plausible::read_motion(&args.motion)?;
+    let data = crate::plausible::read_data(&args.data, &layout, args.columns.matching())?;
     check_same_samples(&args.data, &data.t, &args.motion, &motion.t)?;
     let n = data.t.len();
     let (start, end) = match args.rows {
