@@ -778,14 +778,10 @@ fn run_engine(
     if name == Some("ml") {
         return per_sample_ml(layout, t, rows, opts);
     }
-    engine::reconstruct(layout, t, rows, name, opts).map_err(|e| {
-        ArrayError::Degenerate(format!(
-            "the reconstruction failed at sample {} (t = {}): {}",
-            e.sample,
-            t.get(e.sample).copied().unwrap_or(f64::NAN),
-            e.source
-        ))
-    })
+    // The estimator's own error, so that its kind survives (an option or the data at fault,
+    // or a numerical failure; it had become `Degenerate` text, which `TimingEstimator::finish`
+    // reported as a numerical failure). The errors that concern a sample say its time.
+    engine::reconstruct(layout, t, rows, name, opts).map_err(|e| ArrayError::Recon(e.source))
 }
 
 /// The timing-aware estimator: buffers the record, reconstructs it at `finish`.
@@ -844,6 +840,26 @@ impl TimingEstimator {
     }
 }
 
+/// The error of [`TimingEstimator::finish`] as a [`ReconError`] of the same kind: the
+/// reconstruction's own errors as they are; the others are the input's (a timing that does
+/// not fit the layout's units, offsets that leave a sample without a solution, a file), so
+/// an input error (`ReconError::is_input_fault`: exit 2 in the CLI), the timing named as
+/// the option at fault. They had all become `ReconError::Numerical`, a failure of the library
+/// (exit 1).
+fn finish_error(e: ArrayError, timing: &Timing) -> ReconError {
+    let reason = match e {
+        ArrayError::Recon(r) => return r,
+        ArrayError::Input(m) | ArrayError::Degenerate(m) => m,
+        ArrayError::Format(f) => f.to_string(),
+    };
+    let value = match timing {
+        Timing::None => "none".to_string(),
+        Timing::Table(t, _) => format!("a table of offsets at {} times", t.len()),
+        Timing::Clocks(c) => format!("{} clocks", c.len()),
+    };
+    ReconError::bad_option("the timing", value, reason)
+}
+
 const COLUMNS: [&str; 2] = ["cost", "offset_spread"];
 
 impl Estimator for TimingEstimator {
@@ -866,13 +882,7 @@ impl Estimator for TimingEstimator {
             return Ok(());
         }
         let rec = reconstruct_record(&self.layout, &self.t, &self.rows, &self.timing, &self.opts)
-            .map_err(|e| match e {
-            ArrayError::Recon(r) => r,
-            other => ReconError::Numerical {
-                what: "the timing-aware reconstruction".into(),
-                reason: other.to_string(),
-            },
-        })?;
+            .map_err(|e| finish_error(e, &self.timing))?;
         if rec.segments.0 > 0 {
             self.notes.push(format!(
                 "timing: sign decided on {} segments from the dynamics ({} flipped)",
@@ -1048,5 +1058,62 @@ mod tests {
         // Noise-free data: the per-sample model is exact (rounding of |Ω| ~ 10 rad/s).
         assert!(worst < 1e-6, "{worst}");
         assert!(out.tuning.is_some());
+    }
+
+    /// The errors met at the end of the timing-aware reconstruction keep their kind: a timing
+    /// that does not fit the layout's units (an `ArrayError::Input` of `reconstruct_record`)
+    /// and an option the estimator refuses (a jerk density of 0) are input errors, as the CLI
+    /// reports them (exit 2); they had all become `ReconError::Numerical`.
+    #[test]
+    fn input_problems_at_finish_stay_input_errors() {
+        let layout = crate::mimu::nominal_layout();
+        let a = ArrayLayout::plain(layout.clone(), Some(vec![0.03; 24]));
+        let profile = simgen::MotionProfile::random_sines(3, 3, 2.0, 40.0, 3.0);
+        let opts = simgen::MotionOptions {
+            samples: 120,
+            dt: 0.016,
+            initial_rate: Vec3::new(12.0, -8.0, 5.0),
+            ..simgen::MotionOptions::paper()
+        };
+        let rec = simgen::generate_motion(&profile, &opts).unwrap();
+        let rows: Vec<Vec<f64>> = rec.motion.iter().map(|m| layout.outputs(m)).collect();
+        let clock = ClockModel {
+            period: 1e-3,
+            beat: 0.01,
+            phase: 0.0,
+        };
+        let jerk = RecordOptions {
+            jerk: Some(0.0),
+            ..RecordOptions::default()
+        };
+        let cases = [
+            (
+                Timing::Clocks(vec![clock]),
+                RecordOptions::default(),
+                "1 clocks for 24 units",
+            ),
+            (
+                Timing::Table(vec![0.0, 10.0], vec![vec![0.0]; 2]),
+                RecordOptions::default(),
+                "one offset per unit (24)",
+            ),
+            (
+                Timing::Clocks(vec![clock; 24]),
+                jerk,
+                "the jerk spectral density",
+            ),
+        ];
+        for (timing, opts, text) in cases {
+            let mut e = TimingEstimator::new(a.clone(), timing, opts).unwrap();
+            let mut out = Vec::new();
+            for (t, y) in rec.t.iter().zip(&rows) {
+                e.push(*t, y, &mut out).unwrap();
+            }
+            let err = e.finish(&mut out).unwrap_err();
+            assert!(err.is_input_fault(), "{err:?}");
+            assert!(matches!(err, ReconError::BadOption { .. }), "{err:?}");
+            assert!(err.to_string().contains(text), "{err}");
+            assert!(out.is_empty());
+        }
     }
 }
