@@ -826,9 +826,11 @@ impl TimingEstimator {
         timing: Timing,
         opts: RecordOptions,
     ) -> Result<Self, ArrayError> {
-        // Refuse a layout that cannot be solved now rather than at the end.
+        // Refuse a layout that cannot be solved now rather than at the end (with the noise
+        // levels the record is solved with: a tiny one makes the weighted `H` rank-deficient).
         ArrayModel::new(&layout, opts.noise.as_deref())?;
-        recon::ml::Projection::new(&layout.layout, None)?;
+        let noise = opts.noise.as_ref().or(layout.noise.as_ref());
+        recon::ml::Projection::new(&layout.layout, noise.map(Vec::as_slice))?;
         Ok(Self {
             layout,
             timing,

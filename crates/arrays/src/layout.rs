@@ -161,6 +161,7 @@ pub fn from_table(table: LayoutTable, name: &str) -> Result<ArrayLayout, FormatE
             ));
         }
     }
+    check_geometry(&a.layout, name)?;
     for (u, members) in a.units() {
         let first = a.clock[members[0]];
         if members.iter().any(|&j| a.clock[j] != first) {
@@ -170,6 +171,37 @@ pub fn from_table(table: LayoutTable, name: &str) -> Result<ArrayLayout, FormatE
         }
     }
     Ok(a)
+}
+
+/// Refuses a layout whose geometry is not finite, naming the first sensor at fault: every
+/// solver's equations take each sensor's row `[s, r × s, M]` of the per-sample system `[H G]`
+/// (`M = ½(s rᵀ + r sᵀ) − (s·r) I` with its off-diagonal entries doubled, as
+/// `recon::linear::system_matrix` has them). A layout's numbers are finite when read, but a
+/// coordinate near the largest double (1e308 m) makes `r × s` or `M` overflow; refused here
+/// it is a layout error whatever command reads the layout (`evaluate` had named the data
+/// file for it, and the dynamic fit of `calibrate-array` had not stopped in ten minutes). Smaller
+/// extreme positions (1e154 m, denormals) give finite rows and are judged by the solvers
+/// (rank and conditioning).
+pub fn check_geometry(layout: &Layout, name: &str) -> Result<(), FormatError> {
+    for s in layout.sensors() {
+        let m = s.quadratic_form() * 2.0;
+        if s.lever().iter().chain(m.iter()).all(|v| v.is_finite()) {
+            continue;
+        }
+        let r = s.position();
+        return Err(FormatError::File {
+            path: name.into(),
+            message: format!(
+                "sensor '{}' at ({}, {}, {}) m: its lever arm r × s or its quadratic form \
+                 overflows (not finite), so no solver can use it (positions are in metres)",
+                s.name(),
+                formats::fmt_f64(r.x),
+                formats::fmt_f64(r.y),
+                formats::fmt_f64(r.z)
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// The layout table of an array layout (the `unit` column always; `delay` and the clock
@@ -239,5 +271,32 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.starts_with("l.csv, line 2"), "{e}");
+    }
+
+    #[test]
+    fn a_geometry_that_overflows_is_refused_when_read() {
+        let head = "name,x,y,z,dx,dy,dz\n";
+        let rest = "b,0,0.1,0,0,1,0\nc,0,0,0.1,0,0,1\n";
+        // `M` overflows: (s rᵀ + rᵀ s) has 2e308 on the diagonal.
+        for a in [
+            "a,1e308,0,0,1,0,0\n",
+            "a,1e308,-1e308,0,1,0,0\n",
+            "a,0,1e308,0,0,1,0\n",
+        ] {
+            let e = parse_array_layout(&format!("{head}{a}{rest}"), "l.csv")
+                .unwrap_err()
+                .to_string();
+            assert!(e.starts_with("l.csv: sensor 'a' at ("), "{e}");
+            assert!(e.contains("1e308") && e.contains("overflows"), "{e}");
+        }
+        // Finite rows: read (the solvers judge their rank and conditioning).
+        for a in [
+            "a,1e154,-1e154,1e154,1,0,0\n",
+            "a,5e-324,5e-324,0,1,0,0\n",
+            "a,0.1,0,0,1e-300,0,0\n",
+            "a,1e307,0,0,0,1,0\n",
+        ] {
+            parse_array_layout(&format!("{head}{a}{rest}"), "l.csv").unwrap();
+        }
     }
 }

@@ -112,6 +112,15 @@ pub fn run(args: &Args) -> CliResult {
     // Times in milliseconds questioned as `reconstruct` does (the reference is checked
     // against these times below, so both in milliseconds would pass that check).
     let data = crate::plausible::read_data(&args.data, &layout.layout, args.columns.matching())?;
+    // The stages that solve the samples (the clocks, the self-calibration, and with a
+    // reference the dynamic fit and the held-out check) need a layout that resolves them; the
+    // static fit alone needs only the directions.
+    let solves_samples = !args.no_timing
+        || args.self_calibrate
+        || (args.reference.is_some() && (!args.no_dynamic || args.until.is_some()));
+    if solves_samples {
+        crate::cmd::evaluate::check_per_sample(&layout, &args.layout)?;
+    }
     let reference = args.reference.as_ref().map(read_reference).transpose()?;
     if let (Some(r), Some(path)) = (&reference, &args.reference) {
         arrays::evaluate::check_time_base("reference", &r.t, &data.t, false)

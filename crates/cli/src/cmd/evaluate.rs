@@ -166,6 +166,23 @@ pub(crate) fn blame(e: arrays::ArrayError, layout: &Path, data: &Path) -> crate:
     bad_input(format!("{}: {e}", file.display()))
 }
 
+/// Refuses, naming the layout file `path`, a layout on which one sample does not determine
+/// `Ω` with its noise levels (fewer than 9 independent sensors; an `H` of too low a rank or
+/// too ill-conditioned, weighted by the noise: a position of 1e20 m among millimetres, every
+/// unit at one point, a noise level of 1e-300 or a scale of 1e308; a noise level that is not
+/// positive): the set-up of the per-sample solver (`recon::ml`, given a start rate so that
+/// only the layout is judged). `evaluate` and `calibrate-array` call it before the record is
+/// solved; their errors from the solving had named the data file for these (calibrate-array's
+/// dynamic fit: "a sample's H is rank-deficient").
+pub(crate) fn check_per_sample(layout: &arrays::layout::ArrayLayout, path: &Path) -> CliResult {
+    let opts = recon::Options::new()
+        .with_initial_rate(Some(Vec3::zeros()))
+        .with_noise(layout.noise.clone());
+    recon::ml::MlSolver::new(&layout.layout, &opts)
+        .map(|_| ())
+        .map_err(|e| bad_input(format!("{}: {e}", path.display())))
+}
+
 /// Refuses the timing table `path` (times `t`, and in each of `rows` the offsets of `units`, s)
 /// for the data file `data` whose times are `data_t`, with one sentence naming both files
 /// (`evaluate --timing` and `reconstruct --timing` call it):
@@ -242,6 +259,7 @@ pub fn run(args: &Args) -> CliResult {
     let out = Outputs::new(&inputs, &outputs)?;
     // Positions in millimetres questioned as `reconstruct` does.
     let layout = crate::plausible::read_array_layout(&args.layout)?;
+    check_per_sample(&layout, &args.layout)?;
     // Times in milliseconds questioned as `reconstruct` does (the reference is checked
     // against these times below, so both in milliseconds would pass that check).
     let data = crate::plausible::read_data(&args.data, &layout.layout, args.columns.matching())?;

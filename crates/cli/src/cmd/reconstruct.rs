@@ -222,13 +222,19 @@ impl Setup<'_> {
 }
 
 /// The timing-aware route when the layout carries a clock for every unit (and `--no-clocks`
-/// is not given) or `--timing` gives a table; `None` otherwise.
-fn timing_route(args: &Args, noise: &Option<Vec<f64>>) -> CliResult<Option<TimingRoute>> {
+/// is not given) or `--timing` gives a table; `None` otherwise. `table` is the layout file as
+/// `run` read it: its array view (units and clocks, `arrays::layout::from_table`) is taken
+/// from it, not from a second read of the file.
+fn timing_route(
+    args: &Args,
+    table: &formats::LayoutTable,
+    noise: &Option<Vec<f64>>,
+) -> CliResult<Option<TimingRoute>> {
     use arrays::estimator::{RecordOptions, Timing};
     if args.no_clocks && args.timing.is_none() {
         return Ok(None);
     }
-    let layout = arrays::layout::read_array_layout(&args.layout)?;
+    let layout = arrays::layout::from_table(table.clone(), &args.layout.display().to_string())?;
     let (timing, what, table) = match &args.timing {
         Some(path) => {
             let units: Vec<String> = layout.units().into_iter().map(|(u, _)| u).collect();
@@ -265,10 +271,12 @@ fn timing_route(args: &Args, noise: &Option<Vec<f64>>) -> CliResult<Option<Timin
 /// Runs the command.
 pub fn run(args: &Args) -> CliResult {
     let table = crate::plausible::read_layout(&args.layout)?;
-    let layout = table.layout;
+    // A geometry that overflows is refused as every array layout is when read.
+    arrays::layout::check_geometry(&table.layout, &args.layout.display().to_string())?;
+    let layout = table.layout.clone();
     let noise = match args.noise_sigma {
         Some(s) => Some(vec![s; layout.len()]),
-        None => table.noise,
+        None => table.noise.clone(),
     };
     let opts = Options::new()
         .with_initial_rate(args.initial_rate)
@@ -285,14 +293,7 @@ pub fn run(args: &Args) -> CliResult {
         );
     }
     let recursive = engine::RECURSIVE.contains(&name.as_str());
-    let timing = timing_route(args, &opts.noise)?;
-    if let Some(route) = &timing {
-        eprintln!(
-            "gyrofree: {}: timing-aware reconstruction with {} (--no-clocks to ignore them)",
-            args.layout.display(),
-            route.what
-        );
-    }
+    let timing = timing_route(args, &table, &opts.noise)?;
     let setup = Setup {
         args,
         layout,
@@ -300,8 +301,16 @@ pub fn run(args: &Args) -> CliResult {
         name,
         timing,
     };
-    // A solver that cannot serve the layout is refused before any file is touched.
+    // A solver that cannot serve the layout is refused before any file is touched (the
+    // refusal alone on stderr: the route is announced once it can serve).
     setup.estimator(Mode::Threads)?;
+    if let Some(route) = &setup.timing {
+        eprintln!(
+            "gyrofree: {}: timing-aware reconstruction with {} (--no-clocks to ignore them)",
+            args.layout.display(),
+            route.what
+        );
+    }
     let single = args.data.len() == 1 && !args.data[0].is_dir();
     let warn = || {
         // The recursive estimators decide the sign by likelihood and report it themselves.

@@ -1,0 +1,317 @@
+//! Faults of the array commands put on the right file and the right exit code: hostile layouts
+//! refused as the layout's fault by `evaluate`, `calibrate-array` and `reconstruct`; an input
+//! problem met at the end of the timing-aware reconstruction is an input error (exit 2), not a
+//! numerical failure; `reconstruct` reads a clock layout once (it can come from a pipe).
+
+use std::io::Write as _;
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+
+fn gyrofree(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gyrofree"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("gyrofree runs")
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[track_caller]
+fn ok(out: &Output) {
+    assert!(out.status.success(), "{}", stderr(out));
+}
+
+/// The MIMU4444BT excerpt imported into `imp/` (layout, data, reference).
+fn imported(dir: &Path) {
+    let fx = Path::new(env!("CARGO_MANIFEST_DIR")).join("../arrays/tests/data/exp_1_excerpt.bin");
+    ok(&gyrofree(
+        &["import", "mimu4444bt", fx.to_str().unwrap(), "--out", "imp"],
+        dir,
+    ));
+}
+
+/// `text` (a layout CSV) with cell `col` (0-based) of every data line in `rows` (1-based)
+/// replaced by `value`.
+fn with_cells(text: &str, rows: &[usize], col: usize, value: &str) -> String {
+    text.lines()
+        .enumerate()
+        .map(|(i, l)| {
+            if !rows.contains(&i) {
+                return format!("{l}\n");
+            }
+            let mut cells: Vec<&str> = l.split(',').collect();
+            cells[col] = value;
+            cells.join(",") + "\n"
+        })
+        .collect()
+}
+
+/// The error line of a failed run (the last line of stderr; warnings about the layout's
+/// positions in millimetres may come before it), after checking exit code 2 and that no
+/// output was written.
+#[track_caller]
+fn refused(out: &Output, dir: &Path, outputs: &[&str]) -> String {
+    let err = stderr(out);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    for o in outputs {
+        assert!(!dir.join(o).exists(), "{o} written: {err}");
+    }
+    let lines: Vec<&str> = err.lines().collect();
+    let last = lines.last().copied().unwrap_or_default().to_owned();
+    for l in &lines[..lines.len().saturating_sub(1)] {
+        assert!(
+            l.starts_with("gyrofree: warning: "),
+            "not one sentence: {err}"
+        );
+    }
+    last
+}
+
+/// A layout whose geometry overflows (a coordinate of 1e308 m: the quadratic form of the
+/// sensor is infinite) is refused when read, naming the layout, by the three commands (it had
+/// been "data.csv: an entry of the 12-column system [H G] is not finite" in `evaluate`, and
+/// `calibrate-array`'s dynamic fit had not stopped); the layouts whose rows are finite but
+/// which cannot serve (1e154 m and 1e20 m among millimetres, denormal positions, a noise level
+/// of 1e-300 or a scale of 1e308) are refused naming the layout too (`calibrate-array` had named
+/// the data file: "a sample's H is rank-deficient in the dynamic fit"). A direction of norm
+/// 1e-300 is a direction: the commands run.
+#[test]
+fn hostile_layouts_are_refused_naming_the_layout() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    imported(d);
+    let clean = std::fs::read_to_string(d.join("imp/layout.csv")).unwrap();
+    let header: Vec<&str> = clean.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let all: Vec<usize> = (1..clean.lines().count()).collect();
+    let cases = [
+        (
+            "x 1e308",
+            with_cells(&clean, &[1], col("x"), "1e308"),
+            "sensor 'imu1_x' at (1e308",
+        ),
+        (
+            "x and y 1e308",
+            with_cells(
+                &with_cells(&clean, &[1], col("x"), "1e308"),
+                &[1],
+                col("y"),
+                "-1e308",
+            ),
+            "overflows (not finite)",
+        ),
+        (
+            "x 1e154",
+            with_cells(&clean, &[1], col("x"), "1e154"),
+            "has rank 1 < 9",
+        ),
+        (
+            "x 1e20",
+            with_cells(&clean, &[1], col("x"), "1e20"),
+            "has rank 1 < 9",
+        ),
+        (
+            "all at 1e154",
+            with_cells(&clean, &all, col("y"), "1e154"),
+            "has rank",
+        ),
+        (
+            "denormal positions",
+            with_cells(
+                &with_cells(
+                    &with_cells(&clean, &all, col("x"), "5e-324"),
+                    &all,
+                    col("y"),
+                    "4e-323",
+                ),
+                &all,
+                col("z"),
+                "1e-320",
+            ),
+            "has rank 3 < 9",
+        ),
+        (
+            "a noise level of 1e-300",
+            with_cells(&clean, &[1], col("noise"), "1e-300"),
+            "the layout's H = [s c] has rank 1 < 6",
+        ),
+    ];
+    let commands: [&[&str]; 3] = [
+        &[
+            "evaluate",
+            "--data",
+            "imp/data.csv",
+            "--reference",
+            "imp/reference.csv",
+            "--json",
+            "e.json",
+        ],
+        &[
+            "calibrate-array",
+            "--data",
+            "imp/data.csv",
+            "--reference",
+            "imp/reference.csv",
+            "-o",
+            "cal.csv",
+        ],
+        &["reconstruct", "--data", "imp/data.csv", "-o", "m.csv"],
+    ];
+    for (what, text, expect) in &cases {
+        std::fs::write(d.join("h.csv"), text).unwrap();
+        for cmd in commands {
+            // `reconstruct` is refused by its own estimator, the smoother (which serves fewer
+            // independent sensors than the per-sample solver), in its words.
+            let overflow = expect.contains("1e308") || expect.contains("overflows");
+            let expect = if cmd[0] == "reconstruct" && !overflow {
+                "cannot be served by solver 'smoother'"
+            } else {
+                expect
+            };
+            let mut args = cmd.to_vec();
+            args.extend(["--layout", "h.csv"]);
+            let out = gyrofree(&args, d);
+            let line = refused(&out, d, &["e.json", "cal.csv", "m.csv"]);
+            assert!(
+                line.starts_with("gyrofree: h.csv"),
+                "{what}, {}: {line}",
+                cmd[0]
+            );
+            assert!(line.contains(expect), "{what}, {}: {line}", cmd[0]);
+            assert!(!line.contains("imp/data.csv"), "{what}, {}: {line}", cmd[0]);
+        }
+    }
+    // A direction of norm 1e-300 is normalised: read and served.
+    let tiny = with_cells(
+        &with_cells(&clean, &[1], col("dx"), "1e-300"),
+        &[1],
+        col("dy"),
+        "1e-300",
+    );
+    std::fs::write(d.join("h.csv"), tiny).unwrap();
+    let mut args = commands[0].to_vec();
+    args.extend(["--layout", "h.csv"]);
+    ok(&gyrofree(&args, d));
+}
+
+/// A calibrated layout with a clock per unit (`calibrate-array` on the excerpt) in `cal.csv`.
+fn calibrated(d: &Path) {
+    ok(&gyrofree(
+        &[
+            "calibrate-array",
+            "--layout",
+            "imp/layout.csv",
+            "--data",
+            "imp/data.csv",
+            "--reference",
+            "imp/reference.csv",
+            "-o",
+            "cal.csv",
+        ],
+        d,
+    ));
+    let text = std::fs::read_to_string(d.join("cal.csv")).unwrap();
+    assert!(
+        text.lines().next().unwrap().contains("clock_beat"),
+        "{text}"
+    );
+}
+
+/// `reconstruct` with the clocks of a calibrated layout and a jerk density of 0: the
+/// estimator refuses the option when the record is solved, at the end of the timing-aware
+/// reconstruction (`TimingEstimator::finish`). That is the input's fault, exit 2, as without
+/// the clocks; it had been turned into a numerical failure (exit 1).
+#[test]
+fn an_input_problem_at_the_end_of_the_timing_route_is_an_input_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    imported(d);
+    calibrated(d);
+    for clocks in [true, false] {
+        let mut args = vec![
+            "reconstruct",
+            "--layout",
+            "cal.csv",
+            "--data",
+            "imp/data.csv",
+            "--jerk",
+            "0",
+            "-o",
+            "m.csv",
+        ];
+        if !clocks {
+            args.push("--no-clocks");
+        }
+        let out = gyrofree(&args, d);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "clocks {clocks}: {err}");
+        assert!(!d.join("m.csv").exists(), "{err}");
+        let last = err.lines().last().unwrap_or_default();
+        assert!(
+            last.contains("the jerk spectral density = 0 is not accepted"),
+            "clocks {clocks}: {err}"
+        );
+    }
+}
+
+/// The timing route of `reconstruct` takes the layout's units and clocks from the one read of
+/// the file: a layout given on a pipe (read once) is reconstructed timing-aware, with the same
+/// output as from the file. It had read the file a second time, and found the pipe empty.
+#[cfg(unix)]
+#[test]
+fn reconstruct_reads_a_clock_layout_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    imported(d);
+    calibrated(d);
+    let from_file = gyrofree(
+        &[
+            "reconstruct",
+            "--layout",
+            "cal.csv",
+            "--data",
+            "imp/data.csv",
+            "-o",
+            "file.csv",
+        ],
+        d,
+    );
+    ok(&from_file);
+    assert!(
+        stderr(&from_file).contains("timing-aware"),
+        "{}",
+        stderr(&from_file)
+    );
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gyrofree"))
+        .args([
+            "reconstruct",
+            "--layout",
+            "/dev/stdin",
+            "--data",
+            "imp/data.csv",
+            "-o",
+            "pipe.csv",
+        ])
+        .current_dir(d)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let layout = std::fs::read(d.join("cal.csv")).unwrap();
+    child.stdin.take().unwrap().write_all(&layout).unwrap();
+    let out = child.wait_with_output().unwrap();
+    ok(&out);
+    assert!(
+        stderr(&out).contains("timing-aware reconstruction with the clocks"),
+        "{}",
+        stderr(&out)
+    );
+    assert_eq!(
+        std::fs::read(d.join("file.csv")).unwrap(),
+        std::fs::read(d.join("pipe.csv")).unwrap()
+    );
+}
