@@ -169,6 +169,18 @@ pub fn from_table(table: LayoutTable, name: &str) -> Result<ArrayLayout, FormatE
                 "the sensors of unit '{u}' have different clock columns"
             )));
         }
+        // A beat counts modulo 1: beyond ±1 it is a whole number of cycles plus its fractional
+        // part, and the phase tracking walks every wrap of the sawtooth (a beat of 1e15 had not
+        // finished in a minute).
+        if let Some(c) = first
+            && c.beat.abs() > 1.0
+        {
+            return Err(file(format!(
+                "the clock_beat {} of unit '{u}' is not within [-1, 1]: a beat is cycles of the \
+                 unit's clock per host sample, modulo 1 (give its fractional part)",
+                formats::fmt_f64(c.beat)
+            )));
+        }
     }
     Ok(a)
 }
@@ -267,6 +279,20 @@ mod tests {
                     b,0.1,0,0,1,0,0,u1,0.001,0.2,0.25\n";
         let e = parse_array_layout(text, "l.csv").unwrap_err().to_string();
         assert!(e.contains("different clock"), "{e}");
+        let text = "name,x,y,z,dx,dy,dz,unit,clock_period,clock_beat,clock_phase\n\
+                    a,0.1,0,0,1,0,0,u1,0.001,-1e15,0.25\n";
+        let e = parse_array_layout(text, "l.csv").unwrap_err().to_string();
+        assert!(
+            e.contains("the clock_beat -1e15 of unit 'u1' is not within"),
+            "{e}"
+        );
+        let text = text.replace("-1e15", "-1");
+        assert_eq!(
+            parse_array_layout(&text, "l.csv").unwrap().clock[0]
+                .unwrap()
+                .beat,
+            -1.0
+        );
         let e = parse_array_layout("name,x,y,z,dx,dy,dz\na,0,0,0,0,0,0\n", "l.csv")
             .unwrap_err()
             .to_string();

@@ -63,7 +63,8 @@ fn refused(out: &Output, dir: &Path, outputs: &[&str]) -> String {
     let last = lines.last().copied().unwrap_or_default().to_owned();
     for l in &lines[..lines.len().saturating_sub(1)] {
         assert!(
-            l.starts_with("gyrofree: warning: "),
+            l.starts_with("gyrofree: warning: ")
+                || l.contains(": timing-aware reconstruction with"),
             "not one sentence: {err}"
         );
     }
@@ -314,4 +315,65 @@ fn reconstruct_reads_a_clock_layout_once() {
         std::fs::read(d.join("file.csv")).unwrap(),
         std::fs::read(d.join("pipe.csv")).unwrap()
     );
+}
+
+/// A clock period of the data's sample step or more (0.1 s at 62.5 Hz: milliseconds written
+/// where seconds belong, or 1e308 s) is refused by `evaluate` and `reconstruct`, naming the
+/// layout and the data (it had been read: a median error of 17.5 rad/s at 0.1 s, a fitted
+/// reference delay of 4e63 ms at 1e100 s, no end at 1e308 s); a beat beyond ±1 (1e15: the
+/// phase tracking had not finished) is refused when the layout is read.
+#[test]
+fn clocks_that_cannot_be_a_units_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    imported(d);
+    calibrated(d);
+    let clean = std::fs::read_to_string(d.join("cal.csv")).unwrap();
+    let header: Vec<&str> = clean.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let all: Vec<usize> = (1..clean.lines().count()).collect();
+    let commands: [&[&str]; 2] = [
+        &[
+            "evaluate",
+            "--data",
+            "imp/data.csv",
+            "--reference",
+            "imp/reference.csv",
+            "--json",
+            "e.json",
+        ],
+        &["reconstruct", "--data", "imp/data.csv", "-o", "m.csv"],
+    ];
+    for period in ["0.1", "1e308"] {
+        std::fs::write(
+            d.join("h.csv"),
+            with_cells(&clean, &all, col("clock_period"), period),
+        )
+        .unwrap();
+        for cmd in commands {
+            let mut args = cmd.to_vec();
+            args.extend(["--layout", "h.csv"]);
+            let line = refused(&gyrofree(&args, d), d, &["e.json", "m.csv"]);
+            let expect = format!(
+                "gyrofree: h.csv does not fit the data imp/data.csv: the clock period {period} s \
+                 of unit 'imu1' is not below the data's sample step (0.016 s)"
+            );
+            assert!(line.starts_with(&expect), "{}: {line}", cmd[0]);
+        }
+    }
+    std::fs::write(
+        d.join("h.csv"),
+        with_cells(&clean, &all, col("clock_beat"), "1e15"),
+    )
+    .unwrap();
+    for cmd in commands {
+        let mut args = cmd.to_vec();
+        args.extend(["--layout", "h.csv"]);
+        let line = refused(&gyrofree(&args, d), d, &["e.json", "m.csv"]);
+        assert!(
+            line.starts_with("gyrofree: h.csv: the clock_beat 1e15 of unit 'imu1' is not within"),
+            "{}: {line}",
+            cmd[0]
+        );
+    }
 }

@@ -212,9 +212,7 @@ pub(crate) fn check_timing(
         ))
     };
     arrays::evaluate::check_time_base("timing table", t, data_t, true).map_err(refuse)?;
-    let mut steps: Vec<f64> = data_t.windows(2).map(|w| w[1] - w[0]).collect();
-    steps.sort_by(f64::total_cmp);
-    let Some(&step) = steps.get(steps.len() / 2) else {
+    let Some(step) = median_step(data_t) else {
         return Ok(());
     };
     for (ti, row) in t.iter().zip(rows) {
@@ -225,8 +223,55 @@ pub(crate) fn check_timing(
                  1000)",
                 formats::fmt_f64(*v),
                 formats::fmt_f64(*ti),
-                // Four significant digits: the step is a difference of times.
-                formats::fmt_f64(format!("{step:.3e}").parse().unwrap_or(step))
+                shown_step(step)
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The median sample step of the times `t` (`None` for fewer than two).
+fn median_step(t: &[f64]) -> Option<f64> {
+    let mut steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    steps.sort_by(f64::total_cmp);
+    steps.get(steps.len() / 2).copied()
+}
+
+/// A sample step as shown in a refusal: four significant digits (it is a difference of times).
+fn shown_step(step: f64) -> String {
+    formats::fmt_f64(format!("{step:.3e}").parse().unwrap_or(step))
+}
+
+/// Refuses the clocks of the layout `path` (`layout`'s units) for the data file `data` whose
+/// times are `data_t` when a unit's clock period is the data's median sample step or more,
+/// with one sentence naming both files (`evaluate` and `reconstruct` call it for a layout with
+/// clocks): the sawtooth model has each unit's clock tick faster than the host samples, as
+/// [`check_timing`] has the offsets within a step. On the 62.5-Hz excerpt every unit's period
+/// set to 0.1 s had been read and scored a median error of 17.5 rad/s (1.94 with the calibrated
+/// 1 ms), 1e100 s had given a fitted reference delay of 4e63 ms, and 1e308 s had not finished.
+pub(crate) fn check_clocks(
+    path: &Path,
+    layout: &arrays::layout::ArrayLayout,
+    data: &Path,
+    data_t: &[f64],
+) -> CliResult {
+    let Some(step) = median_step(data_t) else {
+        return Ok(());
+    };
+    let units = layout.units();
+    let clocks = layout.unit_clocks();
+    for ((u, _), c) in units.iter().zip(&clocks) {
+        if let Some(c) = c
+            && c.period >= step
+        {
+            return Err(bad_input(format!(
+                "{} does not fit the data {}: the clock period {} s of unit '{u}' is not below \
+                 the data's sample step ({} s): a unit's own clock ticks faster than the host \
+                 samples (clock_period is in seconds: 0.001 for a 1-kHz clock)",
+                path.display(),
+                data.display(),
+                formats::fmt_f64(c.period),
+                shown_step(step)
             )));
         }
     }
@@ -279,6 +324,7 @@ pub fn run(args: &Args) -> CliResult {
             (Timing::Table(t, rows), "timing table".to_string())
         }
         (None, false) if layout.has_clocks() => {
+            check_clocks(&args.layout, &layout, &args.data, &data.t)?;
             let clocks = layout.unit_clocks().into_iter().flatten().collect();
             (Timing::Clocks(clocks), "clocks of the layout".to_string())
         }

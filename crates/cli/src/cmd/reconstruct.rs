@@ -111,11 +111,15 @@ impl TimingRoute {
     /// reads them (its errors are the pipeline's); the timing estimator holds the whole record
     /// and solves only at its end anyway. Measured on a 49.6 MB file of 108 750 rows × 24
     /// sensors (release build): this read takes 0.05–0.1 s, the reconstruction 17 s.
-    fn check(&self, data: &Path, layout: &Layout, m: DataMatch) -> CliResult {
-        let (Some((path, units)), arrays::estimator::Timing::Table(t, rows)) =
-            (&self.table, &self.timing)
-        else {
-            return Ok(());
+    /// The clocks of the layout (`layout_path`) are checked against each data file so too
+    /// ([`crate::cmd::evaluate::check_clocks`]: a clock period below the data's step).
+    fn check(&self, data: &Path, layout: &Layout, layout_path: &Path, m: DataMatch) -> CliResult {
+        let table = match (&self.table, &self.timing) {
+            (Some((path, units)), arrays::estimator::Timing::Table(t, rows)) => {
+                Some((path, units, t, rows))
+            }
+            (None, arrays::estimator::Timing::Clocks(_)) => None,
+            _ => return Ok(()),
         };
         let mut reader = DataReader::open(data, layout, m)?;
         let mut row = vec![0.0; reader.width()];
@@ -123,7 +127,12 @@ impl TimingRoute {
         while let Some(ti) = reader.next_into(&mut row)? {
             data_t.push(ti);
         }
-        crate::cmd::evaluate::check_timing(path, t, rows, units, data, &data_t)
+        match table {
+            Some((path, units, t, rows)) => {
+                crate::cmd::evaluate::check_timing(path, t, rows, units, data, &data_t)
+            }
+            None => crate::cmd::evaluate::check_clocks(layout_path, &self.layout, data, &data_t),
+        }
     }
 }
 
@@ -177,7 +186,12 @@ impl Setup<'_> {
     ) -> CliResult<u64> {
         let estimator = self.estimator(mode)?;
         if let Some(route) = &self.timing {
-            route.check(data, &self.layout, self.args.columns.matching())?;
+            route.check(
+                data,
+                &self.layout,
+                &self.args.layout,
+                self.args.columns.matching(),
+            )?;
         }
         let reader = DataReader::open(data, &self.layout, self.args.columns.matching())?;
         // The registry appends the `crb_rate` column itself when a noise level is known.
