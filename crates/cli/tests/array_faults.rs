@@ -321,7 +321,8 @@ fn reconstruct_reads_a_clock_layout_once() {
 /// where seconds belong, or 1e308 s) is refused by `evaluate` and `reconstruct`, naming the
 /// layout and the data (it had been read: a median error of 17.5 rad/s at 0.1 s, a fitted
 /// reference delay of 4e63 ms at 1e100 s, no end at 1e308 s); a beat beyond ±1 (1e15: the
-/// phase tracking had not finished) is refused when the layout is read.
+/// phase tracking had not finished) is refused when the layout is read; `calibrate-array`
+/// refuses a `--clock-period` of the step or more (1e308 s had kept its clock search running).
 #[test]
 fn clocks_that_cannot_be_a_units_are_refused() {
     let dir = tempfile::tempdir().unwrap();
@@ -360,6 +361,29 @@ fn clocks_that_cannot_be_a_units_are_refused() {
             );
             assert!(line.starts_with(&expect), "{}: {line}", cmd[0]);
         }
+    }
+    // The period `calibrate-array` holds for the clocks it fits: the same rule.
+    for period in ["0.1", "1e308"] {
+        let out = gyrofree(
+            &[
+                "calibrate-array",
+                "--layout",
+                "imp/layout.csv",
+                "--data",
+                "imp/data.csv",
+                "--clock-period",
+                period,
+                "-o",
+                "c.csv",
+            ],
+            d,
+        );
+        let line = refused(&out, d, &["c.csv"]);
+        let expect = format!(
+            "gyrofree: --clock-period {period} s is not below the sample step of imp/data.csv \
+             (0.016 s)"
+        );
+        assert!(line.starts_with(&expect), "{line}");
     }
     std::fs::write(
         d.join("h.csv"),

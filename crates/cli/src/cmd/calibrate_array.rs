@@ -121,6 +121,20 @@ pub fn run(args: &Args) -> CliResult {
     if solves_samples {
         crate::cmd::evaluate::check_per_sample(&layout, &args.layout)?;
     }
+    // The clocks' period below the host's step, as `evaluate` requires of a layout's clocks
+    // (`evaluate::check_clocks`): 1e308 s had kept the clock search running for minutes.
+    if let Some(step) = crate::cmd::evaluate::median_step(&data.t)
+        && !args.no_timing
+        && args.clock_period >= step
+    {
+        return Err(bad_input(format!(
+            "--clock-period {} s is not below the sample step of {} ({} s): a unit's own clock \
+             ticks faster than the host samples (0.001 for a 1-kHz clock)",
+            fmt_f64(args.clock_period),
+            args.data.display(),
+            crate::cmd::evaluate::shown_step(step)
+        )));
+    }
     let reference = args.reference.as_ref().map(read_reference).transpose()?;
     if let (Some(r), Some(path)) = (&reference, &args.reference) {
         arrays::evaluate::check_time_base("reference", &r.t, &data.t, false)

@@ -231,14 +231,14 @@ pub(crate) fn check_timing(
 }
 
 /// The median sample step of the times `t` (`None` for fewer than two).
-fn median_step(t: &[f64]) -> Option<f64> {
+pub(crate) fn median_step(t: &[f64]) -> Option<f64> {
     let mut steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
     steps.sort_by(f64::total_cmp);
     steps.get(steps.len() / 2).copied()
 }
 
 /// A sample step as shown in a refusal: four significant digits (it is a difference of times).
-fn shown_step(step: f64) -> String {
+pub(crate) fn shown_step(step: f64) -> String {
     formats::fmt_f64(format!("{step:.3e}").parse().unwrap_or(step))
 }
 
