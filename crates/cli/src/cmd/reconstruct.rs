@@ -111,11 +111,15 @@ impl TimingRoute {
     /// reads them (its errors are the pipeline's); the timing estimator holds the whole record
     /// and solves only at its end anyway. Measured on a 49.6 MB file of 108 750 rows × 24
     /// sensors (release build): this read takes 0.05–0.1 s, the reconstruction 17 s.
-    fn check(&self, data: &Path, layout: &Layout, m: DataMatch) -> CliResult {
-        let (Some((path, units)), arrays::estimator::Timing::Table(t, rows)) =
-            (&self.table, &self.timing)
-        else {
-            return Ok(());
+    /// The clocks of the layout (`layout_path`) are checked against each data file so too
+    /// ([`crate::cmd::evaluate::check_clocks`]: a clock period below the data's step).
+    fn check(&self, data: &Path, layout: &Layout, layout_path: &Path, m: DataMatch) -> CliResult {
+        let table = match (&self.table, &self.timing) {
+            (Some((path, units)), arrays::estimator::Timing::Table(t, rows)) => {
+                Some((path, units, t, rows))
+            }
+            (None, arrays::estimator::Timing::Clocks(_)) => None,
+            _ => return Ok(()),
         };
         let mut reader = DataReader::open(data, layout, m)?;
         let mut row = vec![0.0; reader.width()];
@@ -123,7 +127,12 @@ impl TimingRoute {
         while let Some(ti) = reader.next_into(&mut row)? {
             data_t.push(ti);
         }
-        crate::cmd::evaluate::check_timing(path, t, rows, units, data, &data_t)
+        match table {
+            Some((path, units, t, rows)) => {
+                crate::cmd::evaluate::check_timing(path, t, rows, units, data, &data_t)
+            }
+            None => crate::cmd::evaluate::check_clocks(layout_path, &self.layout, data, &data_t),
+        }
     }
 }
 
@@ -177,7 +186,12 @@ impl Setup<'_> {
     ) -> CliResult<u64> {
         let estimator = self.estimator(mode)?;
         if let Some(route) = &self.timing {
-            route.check(data, &self.layout, self.args.columns.matching())?;
+            route.check(
+                data,
+                &self.layout,
+                &self.args.layout,
+                self.args.columns.matching(),
+            )?;
         }
         let reader = DataReader::open(data, &self.layout, self.args.columns.matching())?;
         // The registry appends the `crb_rate` column itself when a noise level is known.
@@ -222,13 +236,19 @@ impl Setup<'_> {
 }
 
 /// The timing-aware route when the layout carries a clock for every unit (and `--no-clocks`
-/// is not given) or `--timing` gives a table; `None` otherwise.
-fn timing_route(args: &Args, noise: &Option<Vec<f64>>) -> CliResult<Option<TimingRoute>> {
+/// is not given) or `--timing` gives a table; `None` otherwise. `table` is the layout file as
+/// `run` read it: its array view (units and clocks, `arrays::layout::from_table`) is taken
+/// from it, not from a second read of the file.
+fn timing_route(
+    args: &Args,
+    table: &formats::LayoutTable,
+    noise: &Option<Vec<f64>>,
+) -> CliResult<Option<TimingRoute>> {
     use arrays::estimator::{RecordOptions, Timing};
     if args.no_clocks && args.timing.is_none() {
         return Ok(None);
     }
-    let layout = arrays::layout::read_array_layout(&args.layout)?;
+    let layout = arrays::layout::from_table(table.clone(), &args.layout.display().to_string())?;
     let (timing, what, table) = match &args.timing {
         Some(path) => {
             let units: Vec<String> = layout.units().into_iter().map(|(u, _)| u).collect();
@@ -265,10 +285,12 @@ fn timing_route(args: &Args, noise: &Option<Vec<f64>>) -> CliResult<Option<Timin
 /// Runs the command.
 pub fn run(args: &Args) -> CliResult {
     let table = crate::plausible::read_layout(&args.layout)?;
-    let layout = table.layout;
+    // A geometry that overflows is refused as every array layout is when read.
+    arrays::layout::check_geometry(&table.layout, &args.layout.display().to_string())?;
+    let layout = table.layout.clone();
     let noise = match args.noise_sigma {
         Some(s) => Some(vec![s; layout.len()]),
-        None => table.noise,
+        None => table.noise.clone(),
     };
     let opts = Options::new()
         .with_initial_rate(args.initial_rate)
@@ -285,14 +307,7 @@ pub fn run(args: &Args) -> CliResult {
         );
     }
     let recursive = engine::RECURSIVE.contains(&name.as_str());
-    let timing = timing_route(args, &opts.noise)?;
-    if let Some(route) = &timing {
-        eprintln!(
-            "gyrofree: {}: timing-aware reconstruction with {} (--no-clocks to ignore them)",
-            args.layout.display(),
-            route.what
-        );
-    }
+    let timing = timing_route(args, &table, &opts.noise)?;
     let setup = Setup {
         args,
         layout,
@@ -300,8 +315,16 @@ pub fn run(args: &Args) -> CliResult {
         name,
         timing,
     };
-    // A solver that cannot serve the layout is refused before any file is touched.
+    // A solver that cannot serve the layout is refused before any file is touched (the
+    // refusal alone on stderr: the route is announced once it can serve).
     setup.estimator(Mode::Threads)?;
+    if let Some(route) = &setup.timing {
+        eprintln!(
+            "gyrofree: {}: timing-aware reconstruction with {} (--no-clocks to ignore them)",
+            args.layout.display(),
+            route.what
+        );
+    }
     let single = args.data.len() == 1 && !args.data[0].is_dir();
     let warn = || {
         // The recursive estimators decide the sign by likelihood and report it themselves.
