@@ -607,7 +607,12 @@ fn clock_fit(seed: u64, draws: usize, samples: usize) -> Vec<String> {
     );
     for (name, m, z, nu) in [
         ("beats χ²/ν", mean_z2(&beat_z), &beat_z, beat_z.len()),
-        ("block phases' variance ratio", ratio, &phase_z, phase_z.len() / 2),
+        (
+            "block phases' variance ratio",
+            ratio,
+            &phase_z,
+            phase_z.len() / 2,
+        ),
     ] {
         let (lo, hi) = chi2_bounds(nu);
         println!("  {name} {m:.3} in [{lo:.3}, {hi:.3}]");

@@ -779,7 +779,7 @@ pub fn clocks_of_record(
 /// the trackers' blocks are centred every half block (`timing::track_phases_fit_with`,
 /// `clocks::track_phases`), so a block overlaps its neighbours by half and is disjoint from
 /// the blocks two away.
-const OVERLAP: usize = 1;
+pub const OVERLAP: usize = 1;
 
 /// The beats refined by the drift of their tracked phases, with 1-σ from the scatter of the
 /// track (the last step of [`clocks_of_record`]). A beat off by `ε` leaves the tracked phases
@@ -953,6 +953,39 @@ mod tests {
         assert!((got / sigma - 1.0).abs() < 0.02, "{got} against {sigma}");
     }
 
+    /// The 1-σ of a unit's block phases is estimated from that unit's own blocks (24 on a
+    /// 3000-sample record), so a block's `z = e/σ̂` is not normal even where the variance is
+    /// right. Under the trackers' own model (each block the mean of the two half blocks it
+    /// covers), 20 000 tracks of 24 blocks: the mean squared error over the mean reported
+    /// variance is 1 (to 1.5 %: the variance estimate is unbiased), while the mean `z²` is
+    /// 1.12 (a Python simulation of the same model gave 1.124; bounds ±0.03) — what
+    /// `mc-array --clocks` therefore bounds is the ratio, not `z²`.
+    #[test]
+    fn the_block_phase_variance_is_unbiased_and_its_z_inflated() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let (mut e2, mut s2, mut z2, mut n) = (0.0, 0.0, 0.0, 0usize);
+        for _ in 0..20_000 {
+            let halves: Vec<f64> = (0..25)
+                .map(|_| {
+                    let g: f64 = StandardNormal.sample(&mut rng);
+                    g * 2f64.sqrt()
+                })
+                .collect();
+            let blocks: Vec<f64> = halves.windows(2).map(|w| 0.5 * (w[0] + w[1])).collect();
+            let sigma = phase_sigma(&blocks);
+            for e in &blocks {
+                e2 += e * e;
+                s2 += sigma * sigma;
+                z2 += (e / sigma).powi(2);
+                n += 1;
+            }
+        }
+        let (ratio, mean_z2) = (e2 / s2, z2 / n as f64);
+        eprintln!("variance ratio {ratio:.4}, mean z² {mean_z2:.4}");
+        assert!((ratio - 1.0).abs() < 0.015, "{ratio}");
+        assert!((mean_z2 - 1.12).abs() < 0.03, "{mean_z2}");
+    }
+
     /// `Tracker::Auto` is the better of the two routes, bit for bit, and on a simulated array
     /// with its true clocks (the model's own data) the better is the differenced rates, at the
     /// cost of the true offsets (independent route: a `Timing::Table` of the offsets the
@@ -1027,11 +1060,13 @@ mod tests {
     /// docs/real-data.md): the fixed draws 1–4 of `sim::clock_draw` (3000 samples, the
     /// calibrate-array route with default options), every one of them. The data must choose
     /// the differenced rates (the window patterns fail on these smooth motions); the pooled
-    /// χ²/ν of the beats' errors with their reported 1-σ (32 z's) and of the block phases'
-    /// (half of them independent: neighbouring blocks share half their samples) must lie in
-    /// `mc-array`'s bounds, `[0.9 q_ν(−3.29), 1.1 q_ν(+3.29)]`; and at most 0.5 % of the
+    /// χ²/ν of the beats' errors with their reported 1-σ (32 z's) and the block phases' mean
+    /// squared error over their mean reported variance (half of them independent:
+    /// neighbouring blocks share half their samples; their `z²` is inflated by the estimated
+    /// 1-σ, `the_block_phase_variance_is_unbiased_and_its_z_inflated`) must lie in
+    /// `mc-array`'s bounds, `[0.9 q_ν(−3.29), 1.1 q_ν(+3.29)]`; and at most 0.3 % of the
     /// unit-samples may have a sawtooth wrap on the wrong side of them (an offset error beyond
-    /// `T/(2U)`; 200 draws measured the rate in docs/real-data.md).
+    /// `T/(2U)`: 0.089 % over the 200 draws of docs/real-data.md, 0.067 % on these four).
     #[test]
     fn the_clocks_of_simulated_arrays_are_within_their_reported_sigma() {
         let bounds = |nu: usize| {
@@ -1041,6 +1076,7 @@ mod tests {
             )
         };
         let (mut beat, mut phase) = (Vec::new(), Vec::new());
+        let mut variance = (0.0, 0.0);
         let (mut far, mut total) = (0usize, 0usize);
         for seed in 1..=4 {
             let d = crate::sim::clock_draw(seed, 3000).unwrap();
@@ -1053,6 +1089,10 @@ mod tests {
             for u in 0..units {
                 beat.push((d.fit.clocks[u].beat - d.truth[u].beat) / d.fit.beat_sigma[u]);
                 phase.extend(d.phase_error[u].iter().map(|e| e / d.phase_sigma[u]));
+                for e in &d.phase_error[u] {
+                    variance.0 += e * e;
+                    variance.1 += d.phase_sigma[u].powi(2);
+                }
             }
             let limit = d.fit.clocks[0].period / (2.0 * units as f64);
             for e in d.offset_error.iter().flatten() {
@@ -1061,20 +1101,21 @@ mod tests {
             }
         }
         let mean_z2 = |v: &[f64]| v.iter().map(|z| z * z).sum::<f64>() / v.len() as f64;
-        for (name, z, nu) in [
-            ("beats", &beat, beat.len()),
-            ("block phases", &phase, phase.len() / 2),
+        eprintln!("block phases: mean z² {:.3} (not bounded)", mean_z2(&phase));
+        for (name, m, nu) in [
+            ("beats' χ²/ν", mean_z2(&beat), beat.len()),
+            (
+                "block phases' variance ratio",
+                variance.0 / variance.1,
+                phase.len() / 2,
+            ),
         ] {
             let (lo, hi) = bounds(nu);
-            let m = mean_z2(z);
-            eprintln!("{name}: χ²/ν {m:.3} in [{lo:.3}, {hi:.3}]");
-            assert!(
-                (lo..=hi).contains(&m),
-                "{name}: χ²/ν {m} outside [{lo}, {hi}]"
-            );
+            eprintln!("{name} {m:.3} in [{lo:.3}, {hi:.3}]");
+            assert!((lo..=hi).contains(&m), "{name} {m} outside [{lo}, {hi}]");
         }
         let share = far as f64 / total as f64;
         eprintln!("wraps on the wrong side: {far} of {total}");
-        assert!(share < 5e-3, "{far} of {total} offsets beyond T/(2U)");
+        assert!(share < 3e-3, "{far} of {total} offsets beyond T/(2U)");
     }
 }

@@ -1017,6 +1017,19 @@ impl Estimator for TimingEstimator {
                 rec.segments.0, rec.segments.1
             ));
         }
+        if let Some((route, totals)) = rec.tracked {
+            let n = self.t.len() as f64;
+            self.notes.push(match totals {
+                Some((w, d)) => format!(
+                    "timing: phases tracked by {} (mean projected cost per sample: window \
+                     patterns {:.2}, differenced rates {:.2})",
+                    route.name(),
+                    w / n,
+                    d / n
+                ),
+                None => format!("timing: phases tracked by {}", route.name()),
+            });
+        }
         for (i, m) in rec.motion.iter().enumerate() {
             let mut diag = [0.0; MAX_DIAG];
             diag[0] = rec.cost[i];
