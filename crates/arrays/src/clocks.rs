@@ -511,13 +511,7 @@ pub(crate) mod tests {
     pub(crate) fn clocked_record_with(seed: u64, samples: usize, noise: f64) -> Clocked {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut truth = sim::random_truth(&sim::mimu_array(noise), 0.0, true, &mut rng);
-        truth.position = truth
-            .nominal
-            .layout
-            .sensors()
-            .iter()
-            .map(|s| s.position())
-            .collect();
+        truth.position = sim::positions(&truth.nominal);
         let (profile, w0) = sim::violent(seed);
         let rec = sim::simulate(&truth, &profile, w0, samples, 0.016, &mut rng);
         let a = sim::with_true_instrument(&truth);

@@ -61,6 +61,11 @@ impl SimRecord {
     }
 }
 
+/// The position of each sensor of `a`, m.
+pub fn positions(a: &ArrayLayout) -> Vec<Vec3> {
+    a.layout.sensors().iter().map(|s| s.position()).collect()
+}
+
 /// The MIMU4444BT geometry (8 triads) as units `imu1` … `imu8` with noise `noise`.
 pub fn mimu_array(noise: f64) -> ArrayLayout {
     let mut a = ArrayLayout::plain(crate::mimu::nominal_layout(), Some(vec![noise; 24]));
@@ -815,13 +820,7 @@ pub fn selfcal_problem(
     }
     let nominal_units = truth.nominal.units();
     let unit_of = truth.nominal.unit_index();
-    let nominal_pos: Vec<Vec3> = truth
-        .nominal
-        .layout
-        .sensors()
-        .iter()
-        .map(|s| s.position())
-        .collect();
+    let nominal_pos = positions(&truth.nominal);
     if fix_scale {
         // A true array of the nominal scale (what holding it assumes): the true shifts'
         // scale component removed, `Δr_u − (c − 1) ρ_u`.
@@ -909,13 +908,7 @@ pub fn clock_draw(seed: u64, samples: usize) -> Result<ClockDraw, crate::ArrayEr
     use rand::SeedableRng;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut truth = random_truth(&mimu_array(0.03), 0.0, true, &mut rng);
-    truth.position = truth
-        .nominal
-        .layout
-        .sensors()
-        .iter()
-        .map(|s| s.position())
-        .collect();
+    truth.position = positions(&truth.nominal);
     let (profile, w0) = violent(seed);
     let rec = simulate(&truth, &profile, w0, samples, 0.016, &mut rng);
     let a = with_true_instrument(&truth);
