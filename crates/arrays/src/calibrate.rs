@@ -730,17 +730,12 @@ pub fn clocks_of_record(
         let cost = rec.cost[from..].iter().sum::<f64>() / (t.len() - from) as f64;
         Ok((fit, cost, tracker))
     };
-    let routes: &[Tracker] = match opts.clock_route {
-        Tracker::Auto => &[Tracker::Windows, Tracker::Differences],
-        Tracker::Windows => &[Tracker::Windows],
-        Tracker::Differences => &[Tracker::Differences],
-    };
     let none = base.cost[from..].iter().sum::<f64>() / (t.len() - from) as f64;
     let mut notes = Vec::new();
     let mut best: Option<(ClockFit, f64, Tracker, Tracker)> = None;
     let mut first_error = None;
     let mut tried = Vec::new();
-    for &route in routes {
+    for &route in opts.clock_route.routes() {
         match estimate(route) {
             Ok((fit, cost, tracker)) => {
                 tried.push(format!("{} {cost:.2}", route.name()));

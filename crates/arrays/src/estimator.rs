@@ -88,6 +88,15 @@ pub enum Tracker {
 }
 
 impl Tracker {
+    /// The routes this choice runs, in the order their costs are reported.
+    pub fn routes(self) -> &'static [Tracker] {
+        match self {
+            Tracker::Auto => &[Tracker::Windows, Tracker::Differences],
+            Tracker::Windows => &[Tracker::Windows],
+            Tracker::Differences => &[Tracker::Differences],
+        }
+    }
+
     /// The route's name in notes and tables.
     pub fn name(self) -> &'static str {
         match self {
@@ -596,12 +605,8 @@ pub fn reconstruct_record(
                     clocks.len()
                 )));
             }
-            let routes: &[Tracker] = match opts.tracker {
-                Tracker::Auto => &[Tracker::Windows, Tracker::Differences],
-                Tracker::Windows => &[Tracker::Windows],
-                Tracker::Differences => &[Tracker::Differences],
-            };
-            routes
+            opts.tracker
+                .routes()
                 .iter()
                 .map(|&route| {
                     let track = track_clocks(
@@ -640,7 +645,7 @@ pub fn reconstruct_record(
         });
     }
     // Each candidate solved; the lowest total projected cost kept.
-    let mut best: Option<(Solved, Candidate)> = None;
+    let mut best: Option<(f64, Solved, Candidate)> = None;
     let mut totals = Vec::new();
     for (offsets, track, route) in candidates {
         let solved = solve_samples(
@@ -648,14 +653,11 @@ pub fn reconstruct_record(
         )?;
         let total: f64 = solved.cost.iter().sum();
         totals.push(total);
-        let better = best
-            .as_ref()
-            .is_none_or(|b| total < b.0.cost.iter().sum::<f64>());
-        if better {
-            best = Some((solved, (offsets, track, route)));
+        if best.as_ref().is_none_or(|b| total < b.0) {
+            best = Some((total, solved, (offsets, track, route)));
         }
     }
-    let (solved, (offsets, track, route)) = best.expect("at least one candidate");
+    let (_, solved, (offsets, track, route)) = best.expect("at least one candidate");
     let tracked = route.map(|r| (r, (totals.len() == 2).then(|| (totals[0], totals[1]))));
     let Solved {
         mut motion,
