@@ -46,12 +46,15 @@
 //! the MIMU4444BT-like array with its true gains and positions given, units on their own
 //! 1-kHz clocks read every 16 ms, `--clock-samples` host samples of the violent tumbling
 //! motion, default 3000 = 48 s, at least 1000; the clock stage of `calibrate-array` with
-//! default options, `calibrate::clocks_of_record`), run in parallel: the beats' errors with
-//! their reported 1-σ (one z per unit and draw: the pooled χ²/ν bounded as above with
-//! `ν = 8N`), each block phase's error (the sawtooth phase `φ_u(n) + s_u n` at the block
-//! centres, against the truth) with the unit's reported block 1-σ (bounded with `ν` half the
-//! count: neighbouring blocks share half their samples, blocks two apart none), the shares
-//! within 1σ as above; the offsets' errors are printed (the share of unit-samples with a
+//! default options, `calibrate::clocks_of_record`), run in parallel: the beats' errors
+//! against their reported 1-σ (one per unit and draw: the mean squared error over the mean
+//! reported variance bounded as a χ²/ν above with Satterthwaite's `ν = (Σσ²)²/Σσ⁴`, at most
+//! `8N`), each block phase's error (the
+//! sawtooth phase `φ_u(n) + s_u n` at the block centres, against the truth) against the
+//! unit's reported block 1-σ (the same ratio, bounded with `ν` half the count: neighbouring
+//! blocks share half their samples, blocks two apart none), the shares within 1σ as above
+//! (their mean `z²` is printed, not bounded: each 1-σ is estimated from the few blocks it
+//! describes, which inflates `z²` where the variance is right; see `clock_fit`); the offsets' errors are printed (the share of unit-samples with a
 //! sawtooth wrap on the wrong side of them, beyond `T/(2U)`, and the RMS of the rest against
 //! what the phases' 1-σ imply), the route the data chose per draw counted, and a draw
 //! refused fails the check.
@@ -483,6 +486,12 @@ fn self_calibration(
     bad
 }
 
+/// Satterthwaite's degrees of freedom of a sum of squared normal errors of variances `σ_i²`,
+/// `(Σσ²)²/Σσ⁴`, from `(_, Σσ², Σσ⁴)`: the `ν` of the χ² whose first two moments the sum has.
+fn satterthwaite(v: (f64, f64, f64)) -> usize {
+    (v.1 * v.1 / v.2).floor() as usize
+}
+
 /// The clocks' Monte Carlo (`sim::clock_draw`, module doc): per draw the beats' z, the
 /// block phases' z, the offsets' error; pooled, the bounds.
 fn clock_fit(seed: u64, draws: usize, samples: usize) -> Vec<String> {
@@ -496,8 +505,10 @@ fn clock_fit(seed: u64, draws: usize, samples: usize) -> Vec<String> {
     let mut failed = Vec::new();
     // Σ over draws and units of the offset variance the phases' 1-σ imply, and the count.
     let mut predicted = (0.0, 0usize);
-    // Σ of the block phases' squared errors and of their reported variances.
-    let mut variance = (0.0, 0.0);
+    // Σ of the block phases' squared errors and of their reported variances; the same of
+    // the beats.
+    let mut variance = (0.0, 0.0, 0.0);
+    let mut beat_variance = (0.0, 0.0, 0.0);
     // The draws in parallel (each is deterministic in its seed), reported in seed order.
     let results: Vec<(u64, Result<sim::ClockDraw, arrays::ArrayError>)> = {
         use rayon::prelude::*;
@@ -518,7 +529,13 @@ fn clock_fit(seed: u64, draws: usize, samples: usize) -> Vec<String> {
         *routes.entry(draw.route.clone()).or_default() += 1;
         let fit = &draw.fit;
         let bz: Vec<f64> = (0..draw.truth.len())
-            .map(|u| (fit.clocks[u].beat - draw.truth[u].beat) / fit.beat_sigma[u])
+            .map(|u| {
+                let e = fit.clocks[u].beat - draw.truth[u].beat;
+                beat_variance.0 += e * e;
+                beat_variance.1 += fit.beat_sigma[u].powi(2);
+                beat_variance.2 += fit.beat_sigma[u].powi(4);
+                e / fit.beat_sigma[u]
+            })
             .collect();
         let mut pz2 = 0.0;
         let mut pn = 0usize;
@@ -530,6 +547,7 @@ fn clock_fit(seed: u64, draws: usize, samples: usize) -> Vec<String> {
                 pn += 1;
                 variance.0 += x * x;
                 variance.1 += draw.phase_sigma[u].powi(2);
+                variance.2 += draw.phase_sigma[u].powi(4);
             }
         }
         let period = fit.clocks[0].period;
@@ -591,31 +609,43 @@ fn clock_fit(seed: u64, draws: usize, samples: usize) -> Vec<String> {
         bad.push(format!("clocks: draws {failed:?} refused"));
     }
     let counted = draws - failed.len();
-    // The beats: a pooled χ² of one per unit and draw. The block phases: their 1-σ is each
-    // unit's scatter over its own ~24 blocks, an estimate with few degrees of freedom that
-    // shares its data with the errors, so `z²` is inflated even where the variance is right
-    // (1.12 for 24 blocks under the trackers' own model: `calibrate::tests::
-    // the_block_phase_variance_is_unbiased_and_its_z_inflated`); what is bounded is the
-    // ratio of the mean squared error to the mean reported variance (1 when the reported
-    // variance is unbiased), with half the z's counted as independent (neighbouring blocks
-    // share half their samples, blocks two apart none).
+    // Both 1-σ are estimated from the track they describe, each unit's from its own blocks
+    // (about 24 on 3000 samples, 11 on 1500): estimates with few degrees of freedom that
+    // share their data with the errors, so `z²` is inflated even where the variance is right
+    // (under the trackers' own model 1.12 for the block phases of 24 blocks, 1.16 and 1.42
+    // for the beats of 23 and 11: `calibrate::tests::
+    // the_block_phase_variance_is_unbiased_and_its_z_inflated`,
+    // `the_beat_variance_is_unbiased_for_few_blocks`). What is bounded is the ratio of the
+    // mean squared error to the mean reported variance (1 when the reported variance is
+    // unbiased). Its sum of squared errors of unequal variances is bounded as a χ² with
+    // Satterthwaite's degrees of freedom `(Σσ²)²/Σσ⁴` (a unit with a large 1-σ weighs more;
+    // at equal 1-σ it is one per error): for the beats one error per unit and draw, for the
+    // block phases half of that (neighbouring blocks share half their samples, blocks two
+    // apart none).
     let ratio = variance.0 / variance.1;
+    let beat_ratio = beat_variance.0 / beat_variance.1;
     println!(
-        "  block phases: mean squared error / mean reported variance {ratio:.3} (mean z² {:.3}, \
-         not bounded)",
+        "  mean squared error / mean reported variance: beats {beat_ratio:.3} (mean z² {:.3}, \
+         not bounded), block phases {ratio:.3} (mean z² {:.3}, not bounded)",
+        mean_z2(&beat_z),
         mean_z2(&phase_z)
     );
     for (name, m, z, nu) in [
-        ("beats χ²/ν", mean_z2(&beat_z), &beat_z, beat_z.len()),
+        (
+            "beats' variance ratio",
+            beat_ratio,
+            &beat_z,
+            satterthwaite(beat_variance),
+        ),
         (
             "block phases' variance ratio",
             ratio,
             &phase_z,
-            phase_z.len() / 2,
+            satterthwaite(variance) / 2,
         ),
     ] {
         let (lo, hi) = chi2_bounds(nu);
-        println!("  {name} {m:.3} in [{lo:.3}, {hi:.3}]");
+        println!("  {name} {m:.3} in [{lo:.3}, {hi:.3}] (ν = {nu})");
         if !(lo..=hi).contains(&m) {
             bad.push(format!("clocks: {name} {m:.3} outside [{lo:.3}, {hi:.3}]"));
         }

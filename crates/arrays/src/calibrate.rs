@@ -779,15 +779,24 @@ pub const OVERLAP: usize = 1;
 /// The beats refined by the drift of their tracked phases, with 1-σ from the scatter of the
 /// track (the last step of [`clocks_of_record`]). A beat off by `ε` leaves the tracked phases
 /// drifting at `−ε` per sample (the tracker keeps the sawtooth phase `φ_u(n) + s_u n` right),
-/// so the least-squares slope `b` of each unit's block phases against the block centres is
-/// added to its beat and taken out of its track (`φ_k − b n_k`): the offsets on the record are
-/// unchanged, the beat a new record starts from is the record's mean. Its 1-σ is the slope's,
-/// `√(2 s²/Σ(n_k − n̄)²)` with `s²` the residual variance about the line: neighbouring blocks
-/// share half their samples, so their errors correlate by about ½ and the slope's variance is
-/// `(1 + 2·½)` times the independent one. Units with fewer than 5 blocks keep the route's beat
-/// and 1-σ. (The routes' own beat 1-σ were resolution scales — a quarter cycle over the span,
-/// or the periodogram peak's width — 5 to 10 times the scatter of the beats on the simulated
-/// arrays: `cargo xtask mc-array --clocks N`.)
+/// so the least-squares slope `b = cᵀφ`, `c_k = (n_k − n̄)/Σ(n_k − n̄)²`, of each unit's block
+/// phases against the block centres is added to its beat and taken out of its track
+/// (`φ_k − b n_k`): the offsets on the record are unchanged, the beat a new record starts from
+/// is the record's mean. Units with fewer than 5 blocks keep the route's beat and 1-σ. (The
+/// routes' own beat 1-σ were resolution scales — a quarter cycle over the span, or the
+/// periodogram peak's width — 5 to 10 times the scatter of the beats on the simulated arrays:
+/// `cargo xtask mc-array --clocks N`.)
+///
+/// The 1-σ, derived for block errors of variance `σ²` correlated as the blocks overlap
+/// ([`block_correlation`], `σ²Σ`): the slope's variance is `σ² cᵀΣc`, and the residuals
+/// `r = Mφ` about the line (`M = I − H`, `H` the hat matrix of the line, which removes the
+/// drift and the phase exactly) have `E[rᵀr] = σ² tr(MΣ)`, so `rᵀr/tr(MΣ)` estimates `σ²`
+/// without bias and the beat's variance is reported as `cᵀΣc · rᵀr/tr(MΣ)`. For independent
+/// blocks that is the textbook `s²/Σ(n_k − n̄)²`; the large-record limit with half-overlapping
+/// blocks is twice that. At a record's few blocks that limit is off: for 11 blocks
+/// (1500 samples) `cᵀΣc` is 1.73 (not 2) over `Σ(n_k − n̄)²` and `tr(MΣ)` 7.36 (not the 9 of
+/// `m − 2`), and the limit's variance 5.5 % too small (test
+/// `the_beat_variance_is_unbiased_for_few_blocks`).
 fn refine_beats(fit: &mut ClockFit) {
     let at = fit.track.at.clone();
     let m = at.len();
@@ -795,33 +804,59 @@ fn refine_beats(fit: &mut ClockFit) {
         return;
     }
     let mean = at.iter().sum::<f64>() / m as f64;
-    let sxx: f64 = at.iter().map(|x| (x - mean).powi(2)).sum();
+    let d: Vec<f64> = at.iter().map(|x| x - mean).collect();
+    let sxx: f64 = d.iter().map(|x| x * x).sum();
     if sxx <= 0.0 {
         return;
     }
+    let (slope_var, residual_dof) = slope_moments(&d, sxx);
     for (u, ph) in fit.track.phase.iter_mut().enumerate() {
         let pm = ph.iter().sum::<f64>() / m as f64;
-        let b = at
+        let b = d
             .iter()
             .zip(ph.iter())
-            .map(|(x, p)| (x - mean) * (p - pm))
+            .map(|(x, p)| x * (p - pm))
             .sum::<f64>()
             / sxx;
-        let s2 = at
+        let rr = d
             .iter()
             .zip(ph.iter())
-            .map(|(x, p)| (p - pm - b * (x - mean)).powi(2))
-            .sum::<f64>()
-            / (m - 2) as f64;
+            .map(|(x, p)| (p - pm - b * x).powi(2))
+            .sum::<f64>();
         for (p, x) in ph.iter_mut().zip(&at) {
             *p -= b * x;
         }
         fit.clocks[u].beat += b;
-        fit.beat_sigma[u] = (2.0 * s2 / sxx).sqrt();
+        fit.beat_sigma[u] = (slope_var * rr / residual_dof).sqrt();
     }
     for (u, c) in fit.clocks.iter_mut().enumerate() {
         c.phase = fit.track.phase(u, 0.0);
     }
+}
+
+/// The correlation of two block phase estimates `lag` blocks apart: blocks of equal length
+/// centred every `1/(OVERLAP + 1)` of it share `1 − lag/(OVERLAP + 1)` of their samples (a
+/// half for neighbours, [`OVERLAP`]), and none beyond.
+fn block_correlation(lag: usize) -> f64 {
+    let l = (OVERLAP + 1) as f64;
+    (1.0 - lag as f64 / l).max(0.0)
+}
+
+/// For centred block positions `d` (`sxx = Σd²`): the slope's `cᵀΣc` and the residuals'
+/// `tr(MΣ)` of [`refine_beats`], with `Σ` of [`block_correlation`]. With `H_kl = 1/m +
+/// d_k d_l/sxx` and `Σ` banded: `cᵀΣc = Σ_kl d_k d_l Σ_kl / sxx²` and `tr(MΣ) = m −
+/// Σ_kl H_kl Σ_kl`.
+fn slope_moments(d: &[f64], sxx: f64) -> (f64, f64) {
+    let m = d.len();
+    let (mut cc, mut hs) = (0.0, 0.0);
+    for k in 0..m {
+        for l in k.saturating_sub(OVERLAP)..(k + OVERLAP + 1).min(m) {
+            let r = block_correlation(k.abs_diff(l));
+            cc += d[k] * d[l] * r;
+            hs += (1.0 / m as f64 + d[k] * d[l] / sxx) * r;
+        }
+    }
+    (cc / (sxx * sxx), m as f64 - hs)
 }
 
 /// 1-σ of a tracked phase per block: the scatter of its block values about the straight line
@@ -922,9 +957,85 @@ mod tests {
                 .sum::<f64>()
                 / sxx;
             assert!(b.abs() < 1e-15, "unit {u}: the track still drifts by {b}");
-            let s2 = ph.iter().map(|p| (p - pm).powi(2)).sum::<f64>() / (ph.len() - 2) as f64;
-            let want = (2.0 * s2 / sxx).sqrt();
-            assert!((fit.beat_sigma[u] / want - 1.0).abs() < 1e-9);
+            // The 1-σ by dense matrices: `Σ` tridiagonal with ½ beside the diagonal, the
+            // hat matrix `H = X(XᵀX)⁻¹Xᵀ` of the line, `c` the slope's row of `(XᵀX)⁻¹Xᵀ`.
+            let m = ph.len();
+            let sigma = nalgebra::DMatrix::from_fn(m, m, |i, j| match i.abs_diff(j) {
+                0 => 1.0,
+                1 => 0.5,
+                _ => 0.0,
+            });
+            let x = nalgebra::DMatrix::from_fn(m, 2, |i, j| if j == 0 { 1.0 } else { at[i] });
+            let pinv = (x.transpose() * &x).try_inverse().unwrap() * x.transpose();
+            let hat = &x * &pinv;
+            let c = pinv.row(1).transpose();
+            let resid = (nalgebra::DMatrix::identity(m, m) - &hat)
+                * nalgebra::DVector::from_column_slice(ph);
+            let trace = ((nalgebra::DMatrix::identity(m, m) - &hat) * &sigma).trace();
+            let want =
+                ((c.transpose() * &sigma * &c)[(0, 0)] * resid.norm_squared() / trace).sqrt();
+            assert!(
+                (fit.beat_sigma[u] / want - 1.0).abs() < 1e-9,
+                "unit {u}: {} against {want}",
+                fit.beat_sigma[u]
+            );
+        }
+    }
+
+    /// The beat's reported variance against the scatter of its slope under the trackers' own
+    /// model (each block the mean of the two half blocks it covers, so neighbours share one
+    /// half; a random drift per track that the slope must absorb), 40 000 tracks: the mean
+    /// squared slope error over the mean reported variance is 1 to 2.5 % (its sampling error
+    /// is about 0.7 %) for 11 blocks (a 1500-sample record) and 23 (3000). The large-record
+    /// limit `2 s²/Σ(n_k − n̄)²`, `s²` over `m − 2`, is 5.5 % too small at 11 blocks and must
+    /// fail there. The mean `z²` is not 1 (the 1-σ is estimated from the track it describes:
+    /// 1.42 and 1.157 in a Python simulation of the same model, 100 000 tracks, whose variance
+    /// ratios were 1.0002 and 0.9994), which is why `mc-array` bounds the variance ratio.
+    #[test]
+    fn the_beat_variance_is_unbiased_for_few_blocks() {
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        for (blocks, want_z2) in [(11, 1.42), (23, 1.157)] {
+            let (mut e2, mut v, mut v_limit, mut z2) = (0.0, 0.0, 0.0, 0.0);
+            let tracks = 40_000;
+            for _ in 0..tracks {
+                let halves: Vec<f64> = (0..=blocks)
+                    .map(|_| {
+                        let g: f64 = StandardNormal.sample(&mut rng);
+                        g * 1e-3 * 2f64.sqrt()
+                    })
+                    .collect();
+                let drift: f64 = StandardNormal.sample(&mut rng);
+                let mut fit = fit_with_track(1, blocks, |_, k| {
+                    0.5 * (halves[k] + halves[k + 1]) + 1e-6 * drift * 125.0 * (k + 1) as f64
+                });
+                let before = fit.clocks[0].beat;
+                refine_beats(&mut fit);
+                let err = fit.clocks[0].beat - before - 1e-6 * drift;
+                let var = fit.beat_sigma[0].powi(2);
+                e2 += err * err;
+                v += var;
+                z2 += err * err / var;
+                // The limit's variance from the same residuals.
+                let at = &fit.track.at;
+                let mean = at.iter().sum::<f64>() / blocks as f64;
+                let sxx: f64 = at.iter().map(|x| (x - mean).powi(2)).sum();
+                let ph = &fit.track.phase[0];
+                let pm = ph.iter().sum::<f64>() / blocks as f64;
+                let s2 = ph.iter().map(|p| (p - pm).powi(2)).sum::<f64>() / (blocks - 2) as f64;
+                v_limit += 2.0 * s2 / sxx;
+            }
+            let (ratio, limit, mean_z2) = (e2 / v, e2 / v_limit, z2 / tracks as f64);
+            eprintln!(
+                "{blocks} blocks: ratio {ratio:.4}, limit's {limit:.4}, mean z² {mean_z2:.3}"
+            );
+            assert!((ratio - 1.0).abs() < 0.025, "{blocks} blocks: {ratio}");
+            assert!(
+                (mean_z2 - want_z2).abs() < 0.06,
+                "{blocks} blocks: z² {mean_z2}"
+            );
+            if blocks == 11 {
+                assert!(limit > 1.03, "the limit's ratio {limit} at {blocks} blocks");
+            }
         }
     }
 
@@ -1054,11 +1165,13 @@ mod tests {
     /// The clocks' Monte Carlo in CI (`cargo xtask mc-array --clocks 200` is the full one,
     /// docs/real-data.md): the fixed draws 1–4 of `sim::clock_draw` (3000 samples, the
     /// calibrate-array route with default options), every one of them. The data must choose
-    /// the differenced rates (the window patterns fail on these smooth motions); the pooled
-    /// χ²/ν of the beats' errors with their reported 1-σ (32 z's) and the block phases' mean
-    /// squared error over their mean reported variance (half of them independent:
-    /// neighbouring blocks share half their samples; their `z²` is inflated by the estimated
-    /// 1-σ, `the_block_phase_variance_is_unbiased_and_its_z_inflated`) must lie in
+    /// the differenced rates (the window patterns fail on these smooth motions); the mean
+    /// squared error over the mean reported variance of the beats (32 of them, with the
+    /// degrees of freedom of a sum of unequal variances, `(Σσ²)²/Σσ⁴`) and of the
+    /// block phases (half of that independent: neighbouring blocks share half their samples;
+    /// the `z²` of both are inflated by the estimated 1-σ,
+    /// `the_block_phase_variance_is_unbiased_and_its_z_inflated`,
+    /// `the_beat_variance_is_unbiased_for_few_blocks`) must lie in
     /// `mc-array`'s bounds, `[0.9 q_ν(−3.29), 1.1 q_ν(+3.29)]`; and at most 0.3 % of the
     /// unit-samples may have a sawtooth wrap on the wrong side of them (an offset error beyond
     /// `T/(2U)`: 0.089 % over the 200 draws of docs/real-data.md, 0.067 % on these four).
@@ -1071,7 +1184,8 @@ mod tests {
             )
         };
         let (mut beat, mut phase) = (Vec::new(), Vec::new());
-        let mut variance = (0.0, 0.0);
+        // Σe², Σσ² and Σσ⁴ of the phases and of the beats.
+        let (mut variance, mut beat_variance) = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0));
         let (mut far, mut total) = (0usize, 0usize);
         for seed in 1..=4 {
             let d = crate::sim::clock_draw(seed, 3000).unwrap();
@@ -1082,11 +1196,16 @@ mod tests {
             );
             let units = d.truth.len();
             for u in 0..units {
-                beat.push((d.fit.clocks[u].beat - d.truth[u].beat) / d.fit.beat_sigma[u]);
+                let e = d.fit.clocks[u].beat - d.truth[u].beat;
+                beat.push(e / d.fit.beat_sigma[u]);
+                beat_variance.0 += e * e;
+                beat_variance.1 += d.fit.beat_sigma[u].powi(2);
+                beat_variance.2 += d.fit.beat_sigma[u].powi(4);
                 phase.extend(d.phase_error[u].iter().map(|e| e / d.phase_sigma[u]));
                 for e in &d.phase_error[u] {
                     variance.0 += e * e;
                     variance.1 += d.phase_sigma[u].powi(2);
+                    variance.2 += d.phase_sigma[u].powi(4);
                 }
             }
             let limit = d.fit.clocks[0].period / (2.0 * units as f64);
@@ -1096,17 +1215,29 @@ mod tests {
             }
         }
         let mean_z2 = |v: &[f64]| v.iter().map(|z| z * z).sum::<f64>() / v.len() as f64;
-        eprintln!("block phases: mean z² {:.3} (not bounded)", mean_z2(&phase));
+        eprintln!(
+            "mean z² (not bounded): beats {:.3}, block phases {:.3}",
+            mean_z2(&beat),
+            mean_z2(&phase)
+        );
+        // A sum of squared errors of unequal variances is a χ² with Satterthwaite's
+        // `(Σσ²)²/Σσ⁴` degrees of freedom (`mc-array`'s `satterthwaite`); half of that for the
+        // block phases.
+        let dof = |v: (f64, f64, f64)| (v.1 * v.1 / v.2).floor() as usize;
         for (name, m, nu) in [
-            ("beats' χ²/ν", mean_z2(&beat), beat.len()),
+            (
+                "beats' variance ratio",
+                beat_variance.0 / beat_variance.1,
+                dof(beat_variance),
+            ),
             (
                 "block phases' variance ratio",
                 variance.0 / variance.1,
-                phase.len() / 2,
+                dof(variance) / 2,
             ),
         ] {
             let (lo, hi) = bounds(nu);
-            eprintln!("{name} {m:.3} in [{lo:.3}, {hi:.3}]");
+            eprintln!("{name} {m:.3} in [{lo:.3}, {hi:.3}] (ν = {nu})");
             assert!((lo..=hi).contains(&m), "{name} {m} outside [{lo}, {hi}]");
         }
         let share = far as f64 / total as f64;
