@@ -510,6 +510,7 @@ fn clock_study(
             &omega[from..],
             &index[from..],
             dt,
+            None,
         )?;
         println!(
             "LS clocks: explained per sample {:.1}, period {:.4} ms; beats {:?}",

@@ -43,12 +43,14 @@ pub struct CalibrateOptions {
     /// module `timing`, the least squares with differenced rates of module `clocks`, or both
     /// with the better fit kept (the default, [`Tracker::Auto`]).
     pub clock_route: Tracker,
-    /// Fit the clocks' period (window-pattern route) instead of keeping `nominal_period`.
-    /// Off by default, and biased: on the simulated clocked records of the tests the fitted
+    /// Fit the clocks' period instead of keeping `nominal_period` (both routes: until
+    /// 2026-12-24 the differenced rates always fitted it, whatever this said). Off by default,
+    /// and biased: on the simulated clocked records of the tests the window patterns' fitted
     /// period is 0.83–0.89 of the true one even with the true clocks, because the route holds
     /// `Ω` and `Ω̇` at the no-timing solution, which has absorbed part of the offsets' effect
     /// (module `timing`, test `the_period_is_the_minimum_of_the_direct_cost`); its 1-σ does not
-    /// include that.
+    /// include that. The differenced rates' closed form is within 3 % there
+    /// (`clocks::estimate_clocks_ls`).
     pub fit_period: bool,
     /// Without a reference, fit the units' positions from the accelerometers alone (module
     /// `selfcal`, on the moving part after the last still pose) before the clocks.
@@ -702,6 +704,7 @@ pub fn clocks_of_record(
                 &omega[from..],
                 &index[from..],
                 crate::estimator::host_step(t),
+                (!opts.fit_period).then_some(opts.nominal_period),
             )?,
             _ => crate::timing::estimate_clocks(
                 &model,

@@ -363,13 +363,17 @@ pub fn track_phases(stats: &[SampleStats], beats: &[f64], start: &[f64]) -> Phas
 
 /// The clocks from the accelerometers alone (module doc) on calibrated outputs `p` with the
 /// no-timing `Ω` per sample; `index` is the host sample number of each row and `dt` the host
-/// period (s).
+/// period (s). `held`: the units' clock period, held (with no 1-σ of its own, as the window
+/// patterns' route holds it unless asked to fit it); `None` fits it by the closed form on the
+/// tracked phases, whose rates from central differences of the host-rate record bias it by
+/// about `(ωΔt)²/6` (1 % at 2.5 Hz and 62.5 Hz).
 pub fn estimate_clocks_ls(
     model: &ArrayModel,
     p: &[Vec<f64>],
     omega: &[Vec3],
     index: &[f64],
     dt: f64,
+    held: Option<f64>,
 ) -> Result<ClockFit, ArrayError> {
     let u = model.units;
     if u < 2 {
@@ -436,9 +440,11 @@ pub fn estimate_clocks_ls(
         }
     }
     let (t_samples, _) = reduction(fb, ff);
-    let period = t_samples * dt;
     // 1-σ of T from the curvature of the cost in T (a χ² when weighted): 1/√ΣfᵀFf.
-    let period_sigma = dt / ff.max(1e-300).sqrt();
+    let (period, period_sigma) = match held {
+        Some(t) => (t, 0.0),
+        None => (t_samples * dt, dt / ff.max(1e-300).sqrt()),
+    };
     let clocks: Vec<ClockModel> = (0..u)
         .map(|k| ClockModel {
             period,
@@ -550,7 +556,7 @@ pub(crate) mod tests {
 
     fn beats_of_one_draw(seed: u64) {
         let c = clocked_record(seed, 1500);
-        let fit = estimate_clocks_ls(&c.model, &c.p, &c.omega, &c.index, 0.016).unwrap();
+        let fit = estimate_clocks_ls(&c.model, &c.p, &c.omega, &c.index, 0.016, None).unwrap();
         let truth = c.truth.clocks.as_ref().unwrap();
         let resolution = 0.25 / c.index[c.index.len() - 1];
         if std::env::var("CLKDEBUG").is_ok() {
@@ -584,7 +590,7 @@ pub(crate) mod tests {
         // at the rounding level (1e-12 relative, like a change of an upstream solver's
         // rounding) must leave them where they were, to far below the resolution.
         let (p2, omega2, _) = c.perturbed(seed);
-        let fit2 = estimate_clocks_ls(&c.model, &p2, &omega2, &c.index, 0.016).unwrap();
+        let fit2 = estimate_clocks_ls(&c.model, &p2, &omega2, &c.index, 0.016, None).unwrap();
         for (k, (a, b)) in fit.clocks.iter().zip(&fit2.clocks).enumerate() {
             assert!(
                 (a.beat - b.beat).abs() < 1e-3 * resolution,
@@ -592,6 +598,15 @@ pub(crate) mod tests {
                 a.beat,
                 b.beat
             );
+        }
+        // A held period is the one given, with no 1-σ; beats and phases do not depend on it
+        // (the closed form's scale is profiled out of their search).
+        let held =
+            estimate_clocks_ls(&c.model, &c.p, &c.omega, &c.index, 0.016, Some(1.1e-3)).unwrap();
+        assert_eq!(held.period_sigma, 0.0);
+        for (a, b) in fit.clocks.iter().zip(&held.clocks) {
+            assert_eq!(b.period, 1.1e-3);
+            assert_eq!((a.beat, a.phase), (b.beat, b.phase));
         }
     }
 }
