@@ -317,13 +317,20 @@ pub fn calibrate_array(
         // the still poses carry no timing signal.
         let from = if end - dyn_from >= 500 { dyn_from } else { 0 };
         let (fit, choice) = clocks_of_record(&clock_layout, &t[..end], &rows[..end], from, opts)?;
+        let period = if opts.fit_period {
+            format!(
+                "{:.4} ms ± {:.4}",
+                fit.clocks[0].period * 1e3,
+                fit.period_sigma * 1e3
+            )
+        } else {
+            format!("{:.4} ms (held)", fit.clocks[0].period * 1e3)
+        };
         notes.push(format!(
-            "clocks from the accelerometers (on t = {:.1}–{:.1} s): period {:.4} ms ± {:.4}, \
-             the route's own cost per sample {:.2} → {:.2}",
+            "clocks from the accelerometers (on t = {:.1}–{:.1} s): period {period}, the route's \
+             own cost per sample {:.2} → {:.2}",
             t[from],
             t[end - 1],
-            fit.clocks[0].period * 1e3,
-            fit.period_sigma * 1e3,
             fit.cost.0,
             fit.cost.1
         ));
