@@ -162,6 +162,7 @@ pub fn from_table(table: LayoutTable, name: &str) -> Result<ArrayLayout, FormatE
         }
     }
     check_geometry(&a.layout, name)?;
+    check_instrument(&a.layout, name)?;
     for (u, members) in a.units() {
         let first = a.clock[members[0]];
         if members.iter().any(|&j| a.clock[j] != first) {
@@ -212,6 +213,66 @@ pub fn check_geometry(layout: &Layout, name: &str) -> Result<(), FormatError> {
                 formats::fmt_f64(r.z)
             ),
         });
+    }
+    Ok(())
+}
+
+/// The range of a sensor's scale factor `k` that [`check_instrument`] accepts, in magnitude
+/// (its sign may be either). `k` converts m/s² into the data's unit: 1 for m/s², 0.102 for g,
+/// about 4e5 for the counts of a 24-bit converter over ±2 g (2²³ counts per 19.6 m/s²), 1e8
+/// for a 32-bit one; 1e-9 would be data in units of 1e9 m/s². Beyond either end the cell is
+/// not a unit conversion but a typo or a corrupt value, and the solvers would divide the
+/// readings by it or weigh the sensor by it by as many orders of magnitude.
+pub const SCALE_RANGE: (f64, f64) = (1e-9, 1e9);
+
+/// The largest bias referred to the input, `|b/k|` in m/s², that [`check_instrument`]
+/// accepts: 1e8 g, a thousand times the full scale of the largest shock accelerometers
+/// (1e5 g). A bias is an offset within the sensor's measuring range; beyond that bound it is
+/// a typo or a corrupt cell. The per-sample solvers fail from about 1e18 m/s² on one sensor
+/// of the MIMU excerpt ("the start of the refinement is not finite", which `evaluate` had
+/// reported against the data file) and had read 1e9 to 1e16 (scoring garbage, as any wrong
+/// bias does).
+pub const MAX_BIAS: f64 = 1e9;
+
+/// Refuses a layout whose instrument errors are out of range, naming the file, the first
+/// sensor at fault and its column: a scale factor whose magnitude is outside [`SCALE_RANGE`],
+/// or a bias whose value referred to the input (`b/k`, m/s²) exceeds [`MAX_BIAS`]. The
+/// calibrated reading is `(y − b)/k`: with a bias of 1e308 (or 1e18) every reading of the
+/// sensor becomes that large, and the solvers' arithmetic on it failed later in words that
+/// named the data file; with a scale of 5e-324 the calibrated readings overflow.
+pub fn check_instrument(layout: &Layout, name: &str) -> Result<(), FormatError> {
+    let (low, high) = SCALE_RANGE;
+    for s in layout.sensors() {
+        let (b, k) = (s.bias(), s.scale());
+        let fault = if !(low..=high).contains(&k.abs()) {
+            Some((
+                "scale",
+                format!(
+                    "the scale factor {} is not within {low:e} to {high:e} in magnitude: it \
+                     converts m/s² into the data's unit (the calibrated reading is (y − b)/k)",
+                    formats::fmt_f64(k)
+                ),
+            ))
+        } else if (b / k).abs() > MAX_BIAS {
+            Some((
+                "bias",
+                format!(
+                    "the bias {} (b/k = {} m/s² referred to the input) is beyond \
+                     ±{MAX_BIAS:e} m/s²: no accelerometer reads that far, and its calibrated \
+                     readings (y − b)/k would be that large",
+                    formats::fmt_f64(b),
+                    formats::fmt_f64(b / k)
+                ),
+            ))
+        } else {
+            None
+        };
+        if let Some((column, message)) = fault {
+            return Err(FormatError::File {
+                path: name.into(),
+                message: format!("sensor '{}', column '{column}': {message}", s.name()),
+            });
+        }
     }
     Ok(())
 }
@@ -321,6 +382,57 @@ mod tests {
             "a,5e-324,5e-324,0,1,0,0\n",
             "a,0.1,0,0,1e-300,0,0\n",
             "a,1e307,0,0,0,1,0\n",
+        ] {
+            parse_array_layout(&format!("{head}{a}{rest}"), "l.csv").unwrap();
+        }
+    }
+
+    #[test]
+    fn instrument_errors_out_of_range_are_refused_naming_sensor_and_column() {
+        let head = "name,x,y,z,dx,dy,dz,bias,scale\n";
+        let rest = "b,0,0.1,0,0,1,0,0,1\nc,0,0,0.1,0,0,1,0,1\n";
+        for (a, column, shown) in [
+            (
+                "a,0.1,0,0,1,0,0,1e308,1\n",
+                "bias",
+                "the bias 1e308 (b/k = 1e308",
+            ),
+            ("a,0.1,0,0,1,0,0,-1e18,1\n", "bias", "the bias -1e18"),
+            // Within the bound as a raw value, beyond it referred to the input.
+            (
+                "a,0.1,0,0,1,0,0,1e5,1e-5\n",
+                "bias",
+                "b/k = 10000000000 m/s²",
+            ),
+            (
+                "a,0.1,0,0,1,0,0,0,5e-324\n",
+                "scale",
+                "the scale factor 5e-324",
+            ),
+            (
+                "a,0.1,0,0,1,0,0,0,-1e308\n",
+                "scale",
+                "the scale factor -1e308",
+            ),
+            (
+                "a,0.1,0,0,1,0,0,0,1.1e9\n",
+                "scale",
+                "the scale factor 1100000000",
+            ),
+        ] {
+            let e = parse_array_layout(&format!("{head}{a}{rest}"), "l.csv")
+                .unwrap_err()
+                .to_string();
+            let start = format!("l.csv: sensor 'a', column '{column}': ");
+            assert!(e.starts_with(&start) && e.contains(shown), "{e}");
+        }
+        // The bounds themselves, and a negative scale (an axis mounted the other way), read.
+        for a in [
+            "a,0.1,0,0,1,0,0,1e9,1\n",
+            "a,0.1,0,0,1,0,0,-1e9,1\n",
+            "a,0.1,0,0,1,0,0,1e18,1e9\n",
+            "a,0.1,0,0,1,0,0,0,1e-9\n",
+            "a,0.1,0,0,1,0,0,0.3,-1.02\n",
         ] {
             parse_array_layout(&format!("{head}{a}{rest}"), "l.csv").unwrap();
         }

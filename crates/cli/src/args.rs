@@ -21,6 +21,23 @@ pub fn parse_vec3(s: &str) -> Result<Vec3, String> {
     Ok(Vec3::new(v[0], v[1], v[2]))
 }
 
+/// Parses an initial rate `X,Y,Z` (rad/s) for the reconstructing commands: three finite
+/// numbers whose squared norm `|Ω|²` is finite too. The estimators square the rate (the
+/// centripetal terms `ΩᵀMΩ`, the state's covariance): from about 1.34e154 rad/s that square
+/// overflows, and `reconstruct` had then dropped the rate without a word, on either route, the
+/// sign included (`1e308,0,0` and `-1e308,0,0` gave the same motion).
+pub fn parse_initial_rate(s: &str) -> Result<Vec3, String> {
+    let w = parse_vec3(s)?;
+    if w.norm_squared().is_finite() {
+        return Ok(w);
+    }
+    Err(format!(
+        "too large a rate: its square |Ω|² overflows the doubles, so no estimator can start \
+         from it (Ω is in rad/s; |Ω| must be below {:.2e})",
+        f64::MAX.sqrt()
+    ))
+}
+
 /// Parses a non-negative finite number (a noise level, a length).
 pub fn parse_nonneg(s: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {
@@ -60,6 +77,16 @@ mod tests {
         assert!(parse_vec3("1,2").is_err());
         assert!(parse_vec3("1,2,nan").is_err());
         assert!(parse_count("-5").unwrap_err().contains("at least 1"));
+        let e = parse_initial_rate("1e308,0,0").unwrap_err();
+        assert!(e.starts_with("too large a rate: its square"), "{e}");
+        assert!(parse_initial_rate("0,-1e200,0").is_err());
+        // 1e154 in each component: |Ω|² = 3e308 overflows; 7e153 each does not.
+        assert!(parse_initial_rate("1e154,1e154,1e154").is_err());
+        assert_eq!(
+            parse_initial_rate("7e153,-7e153,7e153").unwrap(),
+            Vec3::new(7e153, -7e153, 7e153)
+        );
+        assert!(parse_initial_rate("1,nan,0").is_err());
     }
 }
 

@@ -76,7 +76,7 @@ fn refused(out: &Output, dir: &Path, outputs: &[&str]) -> String {
 /// been "data.csv: an entry of the 12-column system [H G] is not finite" in `evaluate`, and
 /// `calibrate-array`'s dynamic fit had not stopped); the layouts whose rows are finite but
 /// which cannot serve (1e154 m and 1e20 m among millimetres, denormal positions, a noise level
-/// of 1e-300 or a scale of 1e308) are refused naming the layout too (`calibrate-array` had named
+/// of 1e-300) are refused naming the layout too (`calibrate-array` had named
 /// the data file: "a sample's H is rank-deficient in the dynamic fit"). A direction of norm
 /// 1e-300 is a direction: the commands run.
 #[test]
@@ -198,6 +198,74 @@ fn hostile_layouts_are_refused_naming_the_layout() {
     ok(&gyrofree(&args, d));
 }
 
+/// A layout whose instrument errors are out of range (a bias of 1e308 or 1e18 m/s², a scale
+/// factor of 5e-324 or 1e308, a bias of 1e5 with a scale of 1e-5: 1e10 m/s² referred to the
+/// input) is refused by the three commands, naming the layout, the sensor and the column. The
+/// bias had made `evaluate` say "imp/data.csv: the start of the refinement is not finite" and
+/// `reconstruct` "imp/data.csv: the smoother solver did not converge at t = 0"; the tiny scale
+/// the same; `calibrate-array` had run (it fits the biases and scales afresh).
+#[test]
+fn instrument_errors_out_of_range_are_the_layouts_fault() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    imported(d);
+    let clean = std::fs::read_to_string(d.join("imp/layout.csv")).unwrap();
+    // The clean layout with the columns bias and scale: 0 and 1, but (b, k) on the first axis.
+    let with_instrument = |b: &str, k: &str| -> String {
+        clean
+            .lines()
+            .enumerate()
+            .map(|(i, l)| match i {
+                0 => format!("{l},bias,scale\n"),
+                1 => format!("{l},{b},{k}\n"),
+                _ => format!("{l},0,1\n"),
+            })
+            .collect()
+    };
+    let commands: [&[&str]; 3] = [
+        &[
+            "evaluate",
+            "--data",
+            "imp/data.csv",
+            "--reference",
+            "imp/reference.csv",
+            "--json",
+            "e.json",
+        ],
+        &[
+            "calibrate-array",
+            "--data",
+            "imp/data.csv",
+            "--reference",
+            "imp/reference.csv",
+            "-o",
+            "cal.csv",
+        ],
+        &["reconstruct", "--data", "imp/data.csv", "-o", "m.csv"],
+    ];
+    for (b, k, column) in [
+        ("1e308", "1", "bias"),
+        ("1e18", "1", "bias"),
+        ("1e5", "1e-5", "bias"),
+        ("0", "5e-324", "scale"),
+        ("0", "1e308", "scale"),
+    ] {
+        std::fs::write(d.join("h.csv"), with_instrument(b, k)).unwrap();
+        for cmd in commands {
+            let mut args = cmd.to_vec();
+            args.extend(["--layout", "h.csv"]);
+            let line = refused(&gyrofree(&args, d), d, &["e.json", "cal.csv", "m.csv"]);
+            let expect = format!("gyrofree: h.csv: sensor 'imu1_x', column '{column}': ");
+            assert!(line.starts_with(&expect), "{b}, {k}, {}: {line}", cmd[0]);
+        }
+    }
+    // A bias of 0.3 m/s² and a scale of 1.02: read and served.
+    std::fs::write(d.join("h.csv"), with_instrument("0.3", "1.02")).unwrap();
+    let mut args = commands[0].to_vec();
+    args.extend(["--layout", "h.csv"]);
+    ok(&gyrofree(&args, d));
+}
+
 /// A calibrated layout with a clock per unit (`calibrate-array` on the excerpt) in `cal.csv`.
 fn calibrated(d: &Path) {
     ok(&gyrofree(
@@ -256,6 +324,55 @@ fn an_input_problem_at_the_end_of_the_timing_route_is_an_input_error() {
             "clocks {clocks}: {err}"
         );
     }
+}
+
+/// An initial rate whose square overflows (1e308 rad/s, or 1e154 in each component) is
+/// refused by `reconstruct` on both routes (the layout's clocks, `--no-clocks`) and by
+/// `evaluate`, exit 2, before anything is read or written. Both routes had dropped it without
+/// a word, its sign included: `1e308,0,0` and `-1e308,0,0` gave the same motion. A rate just
+/// below the bound is taken.
+#[test]
+fn an_initial_rate_whose_square_overflows_is_refused_on_every_route() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    imported(d);
+    calibrated(d);
+    let runs: [&[&str]; 3] = [
+        &["reconstruct", "--layout", "cal.csv", "-o", "m.csv"],
+        &[
+            "reconstruct",
+            "--layout",
+            "cal.csv",
+            "--no-clocks",
+            "-o",
+            "m.csv",
+        ],
+        &[
+            "evaluate",
+            "--layout",
+            "cal.csv",
+            "--reference",
+            "imp/reference.csv",
+            "--json",
+            "e.json",
+        ],
+    ];
+    for rate in ["1e308,0,0", "-1e308,0,0", "0,0,-1e200", "1e154,1e154,1e154"] {
+        for run in runs {
+            let mut args = run.to_vec();
+            let flag = format!("--initial-rate={rate}");
+            args.extend(["--data", "imp/data.csv", &flag]);
+            let line = refused(&gyrofree(&args, d), d, &["m.csv", "e.json"]);
+            let expect = format!(
+                "gyrofree: invalid value '{rate}' for '--initial-rate <INITIAL_RATE>': too large \
+                 a rate: its square |Ω|² overflows"
+            );
+            assert!(line.starts_with(&expect), "{run:?}: {line}");
+        }
+    }
+    let mut args = runs[0].to_vec();
+    args.extend(["--data", "imp/data.csv", "--initial-rate=7e153,0,0"]);
+    ok(&gyrofree(&args, d));
 }
 
 /// The timing route of `reconstruct` takes the layout's units and clocks from the one read of

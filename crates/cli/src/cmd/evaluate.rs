@@ -71,7 +71,7 @@ pub struct Args {
     #[arg(long)]
     pub smoothed: bool,
     /// Ω at the first sample, rad/s (else the sign comes from the accelerometers' dynamics).
-    #[arg(long, allow_hyphen_values = true, value_parser = crate::args::parse_vec3)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::args::parse_initial_rate)]
     pub initial_rate: Option<Vec3>,
     /// Write the results as JSON here.
     #[arg(long)]
@@ -169,8 +169,8 @@ pub(crate) fn blame(e: arrays::ArrayError, layout: &Path, data: &Path) -> crate:
 /// Refuses, naming the layout file `path`, a layout on which one sample does not determine
 /// `Ω` with its noise levels (fewer than 9 independent sensors; an `H` of too low a rank or
 /// too ill-conditioned, weighted by the noise: a position of 1e20 m among millimetres, every
-/// unit at one point, a noise level of 1e-300 or a scale of 1e308; a noise level that is not
-/// positive): the set-up of the per-sample solver (`recon::ml`, given a start rate so that
+/// unit at one point, a noise level of 1e-300; a noise level that is not positive; a scale of
+/// 1e308 is refused before, when the layout is read: `arrays::layout::check_instrument`): the set-up of the per-sample solver (`recon::ml`, given a start rate so that
 /// only the layout is judged). `evaluate` and `calibrate-array` call it before the record is
 /// solved; their errors from the solving had named the data file for these (calibrate-array's
 /// dynamic fit: "a sample's H is rank-deficient").

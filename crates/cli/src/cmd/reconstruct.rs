@@ -62,7 +62,7 @@ pub struct Args {
     #[arg(long)]
     pub solver: Option<String>,
     /// Ω at the first sample, rad/s (fixes the sign and the branch).
-    #[arg(long, allow_hyphen_values = true, value_parser = crate::args::parse_vec3)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::args::parse_initial_rate)]
     pub initial_rate: Option<Vec3>,
     /// White-noise standard deviation of every sensor, m/s² (overrides the layout's `noise`).
     #[arg(long, value_parser = crate::args::parse_nonneg)]
@@ -285,8 +285,11 @@ fn timing_route(
 /// Runs the command.
 pub fn run(args: &Args) -> CliResult {
     let table = crate::plausible::read_layout(&args.layout)?;
-    // A geometry that overflows is refused as every array layout is when read.
-    arrays::layout::check_geometry(&table.layout, &args.layout.display().to_string())?;
+    // A geometry that overflows, or instrument errors out of range, are refused as every array
+    // layout is when read.
+    let shown = args.layout.display().to_string();
+    arrays::layout::check_geometry(&table.layout, &shown)?;
+    arrays::layout::check_instrument(&table.layout, &shown)?;
     let layout = table.layout.clone();
     let noise = match args.noise_sigma {
         Some(s) => Some(vec![s; layout.len()]),
