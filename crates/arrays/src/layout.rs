@@ -11,7 +11,7 @@
 //! | `delay` | a constant sampling delay of the axis, s (positive: sampled later) |
 //! | `clock_period` | `T`, s: the unit's own sample period (≈ 1 ms on the MIMU4444BT) |
 //! | `clock_beat` | `s`, cycles of the unit's clock per host sample, modulo 1 |
-//! | `clock_phase` | `φ`, cycles, at the first host sample of the calibration record |
+//! | `clock_phase` | `φ`, cycles, at the first host sample of the calibration record (within ±[`MAX_PHASE`]) |
 //!
 //! The clock columns are the same on every row of a unit. The sawtooth model of
 //! [`ClockModel`]: the host reads the unit's latest sample, which is `a(n) = T·frac(φ + s·n)`
@@ -114,6 +114,10 @@ impl ArrayLayout {
     }
 }
 
+/// The largest magnitude of a `clock_phase` an array layout accepts, cycles (see
+/// [`from_table`]; the beat's bound is 1).
+pub const MAX_PHASE: f64 = 1e6;
+
 /// Reads an array layout file.
 pub fn read_array_layout(path: impl AsRef<Path>) -> Result<ArrayLayout, FormatError> {
     let path = path.as_ref();
@@ -180,6 +184,23 @@ pub fn from_table(table: LayoutTable, name: &str) -> Result<ArrayLayout, FormatE
                 "the clock_beat {} of unit '{u}' is not within [-1, 1]: a beat is cycles of the \
                  unit's clock per host sample, modulo 1 (give its fractional part)",
                 formats::fmt_f64(c.beat)
+            )));
+        }
+        // A phase counts modulo 1 as well, but only its fractional part is used (the age is
+        // `T·frac(φ + s·n)`), so a whole number of cycles is harmless while the double keeps
+        // that fraction: within ±MAX_PHASE it is kept to 1.2e-10 cycle or better (0.12 ps at
+        // T = 1 ms, far below the microseconds the clocks are estimated to), and a record of
+        // a million host samples reaches that size in `s·n` anyway. Beyond, the fraction
+        // erodes: a phase of 1e20 cycles has no fractional part left (its spacing is 16384
+        // cycles) and stood for any phase at all.
+        if let Some(c) = first
+            && c.phase.abs() > MAX_PHASE
+        {
+            return Err(file(format!(
+                "the clock_phase {} of unit '{u}' is not within ±{MAX_PHASE:e}: a phase is \
+                 cycles modulo 1, and a double that large has no fractional part left (give \
+                 its fractional part)",
+                formats::fmt_f64(c.phase)
             )));
         }
     }
@@ -347,6 +368,24 @@ mod tests {
             e.contains("the clock_beat -1e15 of unit 'u1' is not within"),
             "{e}"
         );
+        // A phase of 1e20 cycles has no fractional part left: refused; 1e6 keeps it.
+        for (phase, read) in [
+            ("1e20", false),
+            ("-1e300", false),
+            ("1e6", true),
+            ("-3.25", true),
+        ] {
+            let t = text.replace("-1e15", "0.01").replace("0.25", phase);
+            match parse_array_layout(&t, "l.csv") {
+                Ok(a) => assert!(read, "{phase}: {:?}", a.clock[0]),
+                Err(e) => {
+                    let e = e.to_string();
+                    let start =
+                        format!("l.csv: the clock_phase {phase} of unit 'u1' is not within");
+                    assert!(!read && e.starts_with(&start), "{phase}: {e}");
+                }
+            }
+        }
         let text = text.replace("-1e15", "-1");
         assert_eq!(
             parse_array_layout(&text, "l.csv").unwrap().clock[0]

@@ -438,7 +438,8 @@ fn reconstruct_reads_a_clock_layout_once() {
 /// where seconds belong, or 1e308 s) is refused by `evaluate` and `reconstruct`, naming the
 /// layout and the data (it had been read: a median error of 17.5 rad/s at 0.1 s, a fitted
 /// reference delay of 4e63 ms at 1e100 s, no end at 1e308 s); a beat beyond ±1 (1e15: the
-/// phase tracking had not finished) is refused when the layout is read; `calibrate-array`
+/// phase tracking had not finished) and a phase beyond ±1e6 cycles (1e20) are refused when the
+/// layout is read; `calibrate-array`
 /// refuses a `--clock-period` of the step or more (1e308 s had kept its clock search running).
 #[test]
 fn clocks_that_cannot_be_a_units_are_refused() {
@@ -516,5 +517,22 @@ fn clocks_that_cannot_be_a_units_are_refused() {
             "{}: {line}",
             cmd[0]
         );
+    }
+    // A phase beyond ±1e6 cycles (1e20: no fractional part left, it had been read as any
+    // phase at all) is refused when the layout is read.
+    for phase in ["1e20", "-1e300"] {
+        std::fs::write(
+            d.join("h.csv"),
+            with_cells(&clean, &all, col("clock_phase"), phase),
+        )
+        .unwrap();
+        for cmd in commands {
+            let mut args = cmd.to_vec();
+            args.extend(["--layout", "h.csv"]);
+            let line = refused(&gyrofree(&args, d), d, &["e.json", "m.csv"]);
+            let expect =
+                format!("gyrofree: h.csv: the clock_phase {phase} of unit 'imu1' is not within");
+            assert!(line.starts_with(&expect), "{}: {line}", cmd[0]);
+        }
     }
 }
