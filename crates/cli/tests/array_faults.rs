@@ -3,35 +3,13 @@
 //! problem met at the end of the timing-aware reconstruction is an input error (exit 2), not a
 //! numerical failure; `reconstruct` reads a clock layout once (it can come from a pipe).
 
+mod common;
+
 use std::io::Write as _;
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::{Output, Stdio};
 
-fn gyrofree(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gyrofree"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("gyrofree runs")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-#[track_caller]
-fn ok(out: &Output) {
-    assert!(out.status.success(), "{}", stderr(out));
-}
-
-/// The MIMU4444BT excerpt imported into `imp/` (layout, data, reference).
-fn imported(dir: &Path) {
-    let fx = Path::new(env!("CARGO_MANIFEST_DIR")).join("../arrays/tests/data/exp_1_excerpt.bin");
-    ok(&gyrofree(
-        &["import", "mimu4444bt", fx.to_str().unwrap(), "--out", "imp"],
-        dir,
-    ));
-}
+use common::{bin, gyrofree, imported, ok, stderr};
 
 /// `text` (a layout CSV) with cell `col` (0-based) of every data line in `rows` (1-based)
 /// replaced by `value`.
@@ -70,6 +48,30 @@ fn refused(out: &Output, dir: &Path, outputs: &[&str]) -> String {
     }
     last
 }
+
+/// `evaluate`, `calibrate-array` and `reconstruct` on the imported excerpt, each writing one
+/// output (`e.json`, `cal.csv`, `m.csv`); the tests add `--layout`.
+const ARRAY_COMMANDS: [&[&str]; 3] = [
+    &[
+        "evaluate",
+        "--data",
+        "imp/data.csv",
+        "--reference",
+        "imp/reference.csv",
+        "--json",
+        "e.json",
+    ],
+    &[
+        "calibrate-array",
+        "--data",
+        "imp/data.csv",
+        "--reference",
+        "imp/reference.csv",
+        "-o",
+        "cal.csv",
+    ],
+    &["reconstruct", "--data", "imp/data.csv", "-o", "m.csv"],
+];
 
 /// A layout whose geometry overflows (a coordinate of 1e308 m: the quadratic form of the
 /// sensor is infinite) is refused when read, naming the layout, by the three commands (it had
@@ -140,27 +142,7 @@ fn hostile_layouts_are_refused_naming_the_layout() {
             "the layout's H = [s c] has rank 1 < 6",
         ),
     ];
-    let commands: [&[&str]; 3] = [
-        &[
-            "evaluate",
-            "--data",
-            "imp/data.csv",
-            "--reference",
-            "imp/reference.csv",
-            "--json",
-            "e.json",
-        ],
-        &[
-            "calibrate-array",
-            "--data",
-            "imp/data.csv",
-            "--reference",
-            "imp/reference.csv",
-            "-o",
-            "cal.csv",
-        ],
-        &["reconstruct", "--data", "imp/data.csv", "-o", "m.csv"],
-    ];
+    let commands = ARRAY_COMMANDS;
     for (what, text, expect) in &cases {
         std::fs::write(d.join("h.csv"), text).unwrap();
         for cmd in commands {
@@ -222,27 +204,7 @@ fn instrument_errors_out_of_range_are_the_layouts_fault() {
             })
             .collect()
     };
-    let commands: [&[&str]; 3] = [
-        &[
-            "evaluate",
-            "--data",
-            "imp/data.csv",
-            "--reference",
-            "imp/reference.csv",
-            "--json",
-            "e.json",
-        ],
-        &[
-            "calibrate-array",
-            "--data",
-            "imp/data.csv",
-            "--reference",
-            "imp/reference.csv",
-            "-o",
-            "cal.csv",
-        ],
-        &["reconstruct", "--data", "imp/data.csv", "-o", "m.csv"],
-    ];
+    let commands = ARRAY_COMMANDS;
     for (b, k, column) in [
         ("1e308", "1", "bias"),
         ("1e18", "1", "bias"),
@@ -268,20 +230,7 @@ fn instrument_errors_out_of_range_are_the_layouts_fault() {
 
 /// A calibrated layout with a clock per unit (`calibrate-array` on the excerpt) in `cal.csv`.
 fn calibrated(d: &Path) {
-    ok(&gyrofree(
-        &[
-            "calibrate-array",
-            "--layout",
-            "imp/layout.csv",
-            "--data",
-            "imp/data.csv",
-            "--reference",
-            "imp/reference.csv",
-            "-o",
-            "cal.csv",
-        ],
-        d,
-    ));
+    common::calibrated(d);
     let text = std::fs::read_to_string(d.join("cal.csv")).unwrap();
     assert!(
         text.lines().next().unwrap().contains("clock_beat"),
@@ -403,7 +352,7 @@ fn reconstruct_reads_a_clock_layout_once() {
         "{}",
         stderr(&from_file)
     );
-    let mut child = Command::new(env!("CARGO_BIN_EXE_gyrofree"))
+    let mut child = bin()
         .args([
             "reconstruct",
             "--layout",
@@ -451,33 +400,29 @@ fn clocks_that_cannot_be_a_units_are_refused() {
     let header: Vec<&str> = clean.lines().next().unwrap().split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
     let all: Vec<usize> = (1..clean.lines().count()).collect();
-    let commands: [&[&str]; 2] = [
-        &[
-            "evaluate",
-            "--data",
-            "imp/data.csv",
-            "--reference",
-            "imp/reference.csv",
-            "--json",
-            "e.json",
-        ],
-        &["reconstruct", "--data", "imp/data.csv", "-o", "m.csv"],
-    ];
+    let commands = [ARRAY_COMMANDS[0], ARRAY_COMMANDS[2]];
+    // Each command with `text` as its layout `h.csv`: the command's name and its error line.
+    let refusals = |text: String| -> Vec<(&str, String)> {
+        std::fs::write(d.join("h.csv"), text).unwrap();
+        commands
+            .iter()
+            .map(|cmd| {
+                let mut args = cmd.to_vec();
+                args.extend(["--layout", "h.csv"]);
+                (
+                    cmd[0],
+                    refused(&gyrofree(&args, d), d, &["e.json", "m.csv"]),
+                )
+            })
+            .collect()
+    };
     for period in ["0.1", "1e308"] {
-        std::fs::write(
-            d.join("h.csv"),
-            with_cells(&clean, &all, col("clock_period"), period),
-        )
-        .unwrap();
-        for cmd in commands {
-            let mut args = cmd.to_vec();
-            args.extend(["--layout", "h.csv"]);
-            let line = refused(&gyrofree(&args, d), d, &["e.json", "m.csv"]);
+        for (cmd, line) in refusals(with_cells(&clean, &all, col("clock_period"), period)) {
             let expect = format!(
                 "gyrofree: h.csv does not fit the data imp/data.csv: the clock period {period} s \
                  of unit 'imu1' is not below the data's sample step (0.016 s)"
             );
-            assert!(line.starts_with(&expect), "{}: {line}", cmd[0]);
+            assert!(line.starts_with(&expect), "{cmd}: {line}");
         }
     }
     // The period `calibrate-array` holds for the clocks it fits: the same rule.
@@ -503,36 +448,19 @@ fn clocks_that_cannot_be_a_units_are_refused() {
         );
         assert!(line.starts_with(&expect), "{line}");
     }
-    std::fs::write(
-        d.join("h.csv"),
-        with_cells(&clean, &all, col("clock_beat"), "1e15"),
-    )
-    .unwrap();
-    for cmd in commands {
-        let mut args = cmd.to_vec();
-        args.extend(["--layout", "h.csv"]);
-        let line = refused(&gyrofree(&args, d), d, &["e.json", "m.csv"]);
+    for (cmd, line) in refusals(with_cells(&clean, &all, col("clock_beat"), "1e15")) {
         assert!(
             line.starts_with("gyrofree: h.csv: the clock_beat 1e15 of unit 'imu1' is not within"),
-            "{}: {line}",
-            cmd[0]
+            "{cmd}: {line}"
         );
     }
     // A phase beyond ±1e6 cycles (1e20: no fractional part left, it had been read as any
     // phase at all) is refused when the layout is read.
     for phase in ["1e20", "-1e300"] {
-        std::fs::write(
-            d.join("h.csv"),
-            with_cells(&clean, &all, col("clock_phase"), phase),
-        )
-        .unwrap();
-        for cmd in commands {
-            let mut args = cmd.to_vec();
-            args.extend(["--layout", "h.csv"]);
-            let line = refused(&gyrofree(&args, d), d, &["e.json", "m.csv"]);
+        for (cmd, line) in refusals(with_cells(&clean, &all, col("clock_phase"), phase)) {
             let expect =
                 format!("gyrofree: h.csv: the clock_phase {phase} of unit 'imu1' is not within");
-            assert!(line.starts_with(&expect), "{}: {line}", cmd[0]);
+            assert!(line.starts_with(&expect), "{cmd}: {line}");
         }
     }
 }

@@ -5,34 +5,11 @@
 //! (the command writes the same bytes) or refused with exit code 2 and one sentence naming the
 //! file (and line and column where one is at fault), with no output file created.
 
+mod common;
+
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn gyrofree(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gyrofree"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("gyrofree runs")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-#[track_caller]
-fn ok(out: &Output) {
-    assert!(out.status.success(), "{}", stderr(out));
-}
-
-/// The MIMU4444BT excerpt imported into `imp/` (layout, data, reference).
-fn imported(dir: &Path) {
-    let fx = Path::new(env!("CARGO_MANIFEST_DIR")).join("../arrays/tests/data/exp_1_excerpt.bin");
-    ok(&gyrofree(
-        &["import", "mimu4444bt", fx.to_str().unwrap(), "--out", "imp"],
-        dir,
-    ));
-}
+use common::{gyrofree, imported, ok, per_line, stderr};
 
 /// What a variant must do.
 #[derive(Clone, Debug)]
@@ -45,14 +22,6 @@ enum Expect {
     Either,
     /// Refused naming another file of the command (where the fault shows), with this text.
     RefusedIn(&'static str, &'static str),
-}
-
-/// `text` with every line passed through `f` (the header is line 0).
-fn per_line(text: &str, f: impl Fn(usize, &str) -> String) -> String {
-    text.lines()
-        .enumerate()
-        .map(|(i, l)| f(i, l) + "\n")
-        .collect()
 }
 
 /// `text` with cell `col` of data line `row` (1-based) replaced by `value`.

@@ -2,24 +2,15 @@
 //! `calibrate-array` on the still poses and `evaluate` on the motion against the gyroscopes;
 //! `reconstruct` with the clocks of a calibrated layout.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
+
+use std::path::Path;
+
+use common::{calibrated, gyrofree, imported, ok};
 
 use arrays::estimator::{RecordOptions, Timing, reconstruct_record};
 use arrays::layout::read_array_layout;
 use formats::{DataMatch, read_data};
-
-fn gyrofree(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gyrofree"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("gyrofree runs")
-}
-
-fn fixture() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../arrays/tests/data/exp_1_excerpt.bin")
-}
 
 fn json_number(text: &str, key: &str) -> f64 {
     let at = text.find(&format!("\"{key}\":")).expect(key);
@@ -35,12 +26,7 @@ fn json_number(text: &str, key: &str) -> f64 {
 fn evaluate_without_fast_samples_says_so_instead_of_nan() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let fx = fixture();
-    let out = gyrofree(
-        &["import", "mimu4444bt", fx.to_str().unwrap(), "--out", "imp"],
-        d,
-    );
-    assert!(out.status.success());
+    imported(d);
     let reference = std::fs::read_to_string(d.join("imp/reference.csv")).unwrap();
     let still: String = reference
         .lines()
@@ -84,16 +70,7 @@ fn evaluate_without_fast_samples_says_so_instead_of_nan() {
 fn import_calibrate_and_evaluate_the_real_excerpt() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let fx = fixture();
-    let out = gyrofree(
-        &["import", "mimu4444bt", fx.to_str().unwrap(), "--out", "imp"],
-        d,
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    imported(d);
     for f in ["layout.csv", "data.csv", "reference.csv"] {
         assert!(d.join("imp").join(f).is_file(), "{f}");
     }
@@ -218,18 +195,7 @@ fn param(text: &str, owner: &str, name: &str) -> f64 {
 fn evaluate_applies_the_calibrated_reference_map() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let fx = fixture();
-    let ok = |out: &Output| {
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-    };
-    ok(&gyrofree(
-        &["import", "mimu4444bt", fx.to_str().unwrap(), "--out", "imp"],
-        d,
-    ));
+    imported(d);
     // The still poses and the first half of the excerpt's motion (t ≈ 192–202 s): the dynamic
     // fit gives the reference's rotation and delay (no clocks: 5 s of motion are too few).
     let out = gyrofree(
@@ -396,14 +362,6 @@ fn evaluate_applies_the_calibrated_reference_map() {
     assert!(!d.join("x.json").exists());
 }
 
-fn ok(out: &Output) {
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
 /// Rows of a motion CSV: header and numbers.
 fn motion_rows(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     let text = std::fs::read_to_string(path).unwrap();
@@ -424,26 +382,8 @@ fn motion_rows(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
 fn reconstruct_follows_the_clocks_of_a_calibrated_layout() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let fx = fixture();
-    ok(&gyrofree(
-        &["import", "mimu4444bt", fx.to_str().unwrap(), "--out", "imp"],
-        d,
-    ));
-    let out = gyrofree(
-        &[
-            "calibrate-array",
-            "--layout",
-            "imp/layout.csv",
-            "--data",
-            "imp/data.csv",
-            "--reference",
-            "imp/reference.csv",
-            "-o",
-            "cal.csv",
-        ],
-        d,
-    );
-    ok(&out);
+    imported(d);
+    let out = calibrated(d);
     let cal = read_array_layout(d.join("cal.csv")).unwrap();
     assert!(cal.has_clocks(), "calibrate-array writes a clock per unit");
     // The clock fit's decisions are reported with their margins (on 10 s of motion they are
@@ -571,11 +511,7 @@ fn unit_positions(path: &Path) -> Vec<kinematics::Vec3> {
 fn self_calibration_with_the_scale_held() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let fx = fixture();
-    ok(&gyrofree(
-        &["import", "mimu4444bt", fx.to_str().unwrap(), "--out", "imp"],
-        d,
-    ));
+    imported(d);
     let out = gyrofree(
         &[
             "calibrate-array",
@@ -676,11 +612,7 @@ fn scale_about(nominal: &[kinematics::Vec3], path: &Path) -> f64 {
 fn the_self_calibration_runs_the_process_model_asked_for() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let fx = fixture();
-    ok(&gyrofree(
-        &["import", "mimu4444bt", fx.to_str().unwrap(), "--out", "imp"],
-        d,
-    ));
+    imported(d);
     let base = [
         "calibrate-array",
         "--layout",

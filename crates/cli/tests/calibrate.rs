@@ -1,15 +1,15 @@
 //! `gyrofree calibrate` end to end: data generated with the library, the binary run on files,
 //! the calibrated layout read back; bad input exits 2 with one sentence.
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
+
+use common::bin;
 
 use kinematics::{Layout, Sensor, Vec3};
 use simgen::{MotionOptions, MotionProfile, SensorNoise, generate_motion, sensor_outputs};
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_gyrofree"))
-}
 
 fn truth() -> Layout {
     Layout::new(vec![

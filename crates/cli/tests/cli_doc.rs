@@ -4,14 +4,15 @@
 //! reference cannot drift from the code. After a change of flags or help text, rewrite the page
 //! with `GYROFREE_BLESS=1 cargo test -p gyrofree --test cli_doc`.
 
+mod common;
+
 use std::path::PathBuf;
-use std::process::Command;
 
 /// The page's first generated heading; everything above it is hand-written prose.
 const FIRST: &str = "## gyrofree\n";
 
 fn help(path: &[&str]) -> String {
-    let out = Command::new(env!("CARGO_BIN_EXE_gyrofree"))
+    let out = common::bin()
         .args(path)
         .arg("--help")
         // clap wraps to the terminal only with its `wrap_help` feature (not enabled); the

@@ -1,13 +1,13 @@
 //! `gyrofree demo` end to end: it runs with no input, writes its files, and calibration makes
 //! the reconstruction better (the point of the demo).
 
-use std::process::Command;
+mod common;
 
 #[test]
 fn demo_runs_and_calibration_pays_off() {
     let dir = tempfile::tempdir().unwrap();
     let out_dir = dir.path().join("demo");
-    let out = Command::new(env!("CARGO_BIN_EXE_gyrofree"))
+    let out = common::bin()
         .args(["demo", "--out"])
         .arg(&out_dir)
         .output()

@@ -7,17 +7,21 @@
 //! tested in their own crates and files; this file covers simulate, calibrate, layout preset,
 //! the output writer and the exit-code mapping.
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
+
+use common::{per_line, stderr, write};
 
 /// Longest a hostile run may take before it counts as a hang. The runs here take well under a
 /// second; 60 s leaves room for a machine loaded by parallel test binaries.
 const HANG: Duration = Duration::from_secs(60);
 
 fn spawn(args: &[&str], dir: &Path) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_gyrofree"))
+    common::bin()
         .args(args)
         .current_dir(dir)
         .stdout(Stdio::piped())
@@ -61,10 +65,6 @@ fn snapshot(dir: &Path) -> BTreeMap<PathBuf, (u64, u64)> {
     out
 }
 
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
 /// Exit code `code`, one sentence on stderr (after any warnings), no panic or backtrace.
 #[track_caller]
 fn assert_fails(out: &Output, code: i32, needle: &str) {
@@ -105,12 +105,6 @@ fn assert_ok_and_finite(out: &Output, dir: &Path) {
             }
         }
     }
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
 }
 
 /// Nine sensors in a 3-2-2-2-like arrangement, with one odd direction.
@@ -806,14 +800,6 @@ fn filtered_rows(text: &str) -> String {
         .filter(|l| !l.starts_with('#'))
         .collect::<Vec<_>>()
         .join("\n")
-}
-
-/// `text` with every line passed through `f` (the header is line 0).
-fn per_line(text: &str, f: impl Fn(usize, &str) -> String) -> String {
-    text.lines()
-        .enumerate()
-        .map(|(i, l)| f(i, l) + "\n")
-        .collect()
 }
 
 #[test]

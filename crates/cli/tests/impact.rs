@@ -1,27 +1,17 @@
 //! The head-impact commands end to end: `filter`, `impact`, `export iso-mme`, `import iso-mme`
 //! and `demo --impact`, with the criteria of reconstructed motions against the true ones.
 
+mod common;
+
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
+
+use common::{gyrofree, ok};
 
 use formats::{DataWriter, MotionWriter, read_data, read_motion, write_layout};
 use kinematics::{Layout, Vec3};
 use simgen::SensorNoise;
 use simgen::impact::HeadImpact;
-
-fn gyrofree(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gyrofree"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("the binary runs")
-}
-
-fn ok(out: &Output) -> String {
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(0), "stderr: {err}");
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
 
 fn assert_bad_input(out: &Output, needle: &str) {
     let err = String::from_utf8_lossy(&out.stderr);

@@ -1,17 +1,13 @@
 //! `gyrofree layout info` end to end: solution classes, bounds against the library, bad input.
 
+mod common;
+
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
+
+use common::gyrofree;
 
 use kinematics::{Layout, Vec3};
-
-fn gyrofree(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gyrofree"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("the binary runs")
-}
 
 fn write_layout(dir: &Path, name: &str, layout: &Layout, noise: Option<&[f64]>) {
     let mut buf = Vec::new();

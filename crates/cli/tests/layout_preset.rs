@@ -1,16 +1,15 @@
 //! `gyrofree layout preset` end to end: every preset round-trips exactly through the layout CSV
 //! and is recognised by its closed-form solver; bad flags are refused with exit code 2.
 
+mod common;
+
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
 use kinematics::Layout;
 
 fn gyrofree(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gyrofree"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
+    common::bin().args(args).output().expect("the binary runs")
 }
 
 fn read_back(out: &Output, dir: &Path) -> Layout {

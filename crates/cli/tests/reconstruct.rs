@@ -1,20 +1,16 @@
 //! `gyrofree reconstruct` end to end: a simulated record reconstructed exactly, streaming
 //! output with diagnostics, and every kind of bad input exiting 2 with one sentence.
 
+mod common;
+
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
+
+use common::gyrofree;
 
 use formats::{DataWriter, read_motion, write_layout};
 use kinematics::{Layout, Motion, Sensor, Vec3};
 use simgen::{Integrator, MotionOptions, MotionProfile, generate_motion};
-
-fn gyrofree(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gyrofree"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("the binary runs")
-}
 
 fn assert_bad_input(out: &Output, needle: &str) {
     let err = String::from_utf8_lossy(&out.stderr);

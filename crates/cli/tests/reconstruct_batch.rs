@@ -2,24 +2,24 @@
 //! by one, a bad file is named without stopping the others (exit 2, summary line), and the
 //! threaded pipeline writes what the inline one writes, failing at the first bad line.
 
+mod common;
+
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
+
+use common::stderr;
 
 use formats::{DataWriter, write_layout};
 use kinematics::Vec3;
 use simgen::{Integrator, MotionOptions, MotionProfile, generate_motion};
 
 fn gyrofree(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gyrofree"))
+    common::bin()
         .args(args)
         .current_dir(dir)
         .env_remove("CI")
         .output()
         .expect("the binary runs")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
 /// A 12-sensor layout `l.csv` and `n` data files `runs/r{i}.csv` of `samples` samples each.

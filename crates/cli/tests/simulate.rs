@@ -1,21 +1,12 @@
 //! `gyrofree simulate` end to end: the paper's example, reproducibility, and bad input.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
+
+use std::process::Output;
+
+use common::{gyrofree, write};
 
 use kinematics::{Motion, Vec3, ideal_output};
-
-fn gyrofree(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gyrofree"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("the binary runs")
-}
-
-fn write(dir: &Path, name: &str, text: &str) {
-    std::fs::write(dir.join(name), text).unwrap();
-}
 
 const PAPER_LAYOUT: &str = "# the paper's example sensor\nname,x,y,z,dx,dy,dz\na1,0.3,0,0,0,1,0\n";
 
