@@ -228,6 +228,85 @@ fn instrument_errors_out_of_range_are_the_layouts_fault() {
     ok(&gyrofree(&args, d));
 }
 
+/// A data cell or a reference rate far beyond any sensor's range (an accelerometer reading of
+/// 1e40 or 1e308 m/s², or 1e10 m/s² through a scale of 1e-6; a rate of 1e40 rad/s) is refused
+/// by `evaluate` and `calibrate-array`, naming the file, the column and the time, with nothing
+/// written. They had stopped with "data.csv: the start of the refinement is not finite",
+/// "data.csv: sensor 'imu1_x': direction is not finite", or, for the reference, an error
+/// naming the layout (its condition number) or the data file.
+#[test]
+fn readings_and_rates_beyond_any_sensors_range_are_refused_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    imported(d);
+    let data = std::fs::read_to_string(d.join("imp/data.csv")).unwrap();
+    let reference = std::fs::read_to_string(d.join("imp/reference.csv")).unwrap();
+    let t_of_line_100 = data.lines().nth(99).unwrap().split(',').next().unwrap();
+    // The layout with a scale of 1e-6 on imu1_x (its data unit 1e6 m/s²: the excerpt's
+    // readings, at most 114, are 1.14e8 m/s² or less).
+    let layout = std::fs::read_to_string(d.join("imp/layout.csv")).unwrap();
+    let tiny_scale: String = layout
+        .lines()
+        .enumerate()
+        .map(|(i, l)| match i {
+            0 => format!("{l},bias,scale\n"),
+            1 => format!("{l},0,1e-6\n"),
+            _ => format!("{l},0,1\n"),
+        })
+        .collect();
+    std::fs::write(d.join("tiny.csv"), tiny_scale).unwrap();
+    let commands = [ARRAY_COMMANDS[0], ARRAY_COMMANDS[1]];
+    for (layout, cell, file, expect) in [
+        (
+            "imp/layout.csv",
+            "1e40",
+            "d.csv",
+            "sensor 'imu1_x' at t = {t} s reads 1e40, beyond",
+        ),
+        (
+            "imp/layout.csv",
+            "-1e308",
+            "d.csv",
+            "sensor 'imu1_x' at t = {t} s reads -1e308,",
+        ),
+        (
+            "tiny.csv",
+            "1e4",
+            "d.csv",
+            "sensor 'imu1_x' at t = {t} s reads 10000 (10000000000 m/s² calibrated by the bias \
+             and scale of tiny.csv), beyond ±1e9 m/s²",
+        ),
+        (
+            "imp/layout.csv",
+            "1e40",
+            "r.csv",
+            "the rate ang_rate_x = 1e40 rad/s at t = {t} s",
+        ),
+    ] {
+        let (d_text, r_text) = if file == "d.csv" {
+            (with_cells(&data, &[99], 1, cell), reference.clone())
+        } else {
+            (data.clone(), with_cells(&reference, &[99], 1, cell))
+        };
+        std::fs::write(d.join("d.csv"), d_text).unwrap();
+        std::fs::write(d.join("r.csv"), r_text).unwrap();
+        for cmd in commands {
+            let args: Vec<&str> = cmd
+                .iter()
+                .map(|a| match *a {
+                    "imp/data.csv" => "d.csv",
+                    "imp/reference.csv" => "r.csv",
+                    other => other,
+                })
+                .chain(["--layout", layout])
+                .collect();
+            let line = refused(&gyrofree(&args, d), d, &["e.json", "cal.csv"]);
+            let expect = format!("gyrofree: {file}: {}", expect.replace("{t}", t_of_line_100));
+            assert!(line.starts_with(&expect), "{}, {cell}: {line}", cmd[0]);
+        }
+    }
+}
+
 /// A calibrated layout with a clock per unit (`calibrate-array` on the excerpt) in `cal.csv`.
 fn calibrated(d: &Path) {
     common::calibrated(d);

@@ -66,6 +66,50 @@ fn evaluate_without_fast_samples_says_so_instead_of_nan() {
     assert!(json_number(&j, "median_all").is_finite(), "{j}");
 }
 
+/// A data file of one or two rows is evaluated without a NaN on stdout or in the JSON: the
+/// recursive estimator's tuning has no fast sample to tune the jerk on, and the model line
+/// says so (it had printed "jerk NaN rad²/s⁵ from 0 fast samples").
+#[test]
+fn evaluate_on_a_record_of_one_or_two_rows_prints_no_nan() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    imported(d);
+    let data = std::fs::read_to_string(d.join("imp/data.csv")).unwrap();
+    for rows in [1, 2] {
+        let short: String = data
+            .lines()
+            .take(1 + rows)
+            .map(|l| l.to_owned() + "\n")
+            .collect();
+        std::fs::write(d.join("short.csv"), short).unwrap();
+        let stdout = ok(&gyrofree(
+            &[
+                "evaluate",
+                "--layout",
+                "imp/layout.csv",
+                "--data",
+                "short.csv",
+                "--reference",
+                "imp/reference.csv",
+                "--json",
+                "e.json",
+            ],
+            d,
+        ));
+        assert!(!stdout.contains("NaN"), "{rows} rows: {stdout}");
+        assert!(
+            stdout.contains("too few to tune the jerk"),
+            "{rows} rows: {stdout}"
+        );
+        assert!(
+            stdout.contains(&format!("evaluated {rows} samples")),
+            "{stdout}"
+        );
+        let j = std::fs::read_to_string(d.join("e.json")).unwrap();
+        assert!(!j.contains("NaN"), "{rows} rows: {j}");
+    }
+}
+
 #[test]
 fn import_calibrate_and_evaluate_the_real_excerpt() {
     let dir = tempfile::tempdir().unwrap();

@@ -112,6 +112,7 @@ pub fn run(args: &Args) -> CliResult {
     // Times in milliseconds questioned as `reconstruct` does (the reference is checked
     // against these times below, so both in milliseconds would pass that check).
     let data = crate::plausible::read_data(&args.data, &layout.layout, args.columns.matching())?;
+    crate::cmd::evaluate::check_readings(&layout.layout, &args.layout, &data, &args.data)?;
     // The stages that solve the samples (the clocks, the self-calibration, and with a
     // reference the dynamic fit and the held-out check) need a layout that resolves them; the
     // static fit alone needs only the directions.
@@ -136,6 +137,9 @@ pub fn run(args: &Args) -> CliResult {
         )));
     }
     let reference = args.reference.as_ref().map(read_reference).transpose()?;
+    if let (Some(r), Some(path)) = (&reference, &args.reference) {
+        crate::cmd::evaluate::check_reference_rates(r, path)?;
+    }
     if let (Some(r), Some(path)) = (&reference, &args.reference) {
         arrays::evaluate::check_time_base("reference", &r.t, &data.t, false)
             .map_err(|e| bad_input(format!("{}: {e}", path.display())))?;

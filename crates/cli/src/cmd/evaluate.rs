@@ -183,6 +183,80 @@ pub(crate) fn check_per_sample(layout: &arrays::layout::ArrayLayout, path: &Path
         .map_err(|e| bad_input(format!("{}: {e}", path.display())))
 }
 
+/// Refuses, naming the data file `data` (sensor and time), a reading whose calibrated value
+/// `(y − b)/k` (with the bias and scale of the layout `layout`, read from `layout_path`) is
+/// beyond [`arrays::layout::MAX_BIAS`] (1e9 m/s², 1e8 g: no accelerometer reads that far).
+/// `evaluate` and `calibrate-array` call it after
+/// reading the data: a cell of 1e40 or 1e308 had stopped `evaluate` with "D.csv: the start of
+/// the refinement is not finite" and `calibrate-array` with "D.csv: sensor 'imu1_x': direction
+/// is not finite".
+pub(crate) fn check_readings(
+    layout: &kinematics::Layout,
+    layout_path: &Path,
+    data: &formats::Data,
+    path: &Path,
+) -> CliResult {
+    let limit = arrays::layout::MAX_BIAS;
+    for (t, row) in data.t.iter().zip(&data.rows) {
+        for (s, &y) in layout.sensors().iter().zip(row) {
+            let p = (y - s.bias()) / s.scale();
+            if p.abs() <= limit {
+                continue;
+            }
+            let calibrated = if p == y {
+                String::new()
+            } else {
+                format!(
+                    " ({} m/s² calibrated by the bias and scale of {})",
+                    formats::fmt_f64(p),
+                    layout_path.display()
+                )
+            };
+            return Err(bad_input(format!(
+                "{}: sensor '{}' at t = {} s reads {}{calibrated}, beyond ±{limit:e} m/s²: no \
+                 accelerometer reads that far (a corrupt cell, or a column in another unit)",
+                path.display(),
+                s.name(),
+                formats::fmt_f64(*t),
+                formats::fmt_f64(y)
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The largest reference rate component [`check_reference_rates`] accepts, rad/s: 160 000
+/// revolutions per second, a thousand times beyond the range of any gyroscope (the
+/// MIMU4444BT's is ±2000 °/s, 35 rad/s).
+pub(crate) const MAX_REFERENCE_RATE: f64 = 1e6;
+
+/// Refuses, naming the reference file `path` and the time, a reference rate component beyond
+/// [`MAX_REFERENCE_RATE`]. `evaluate` and `calibrate-array` call it after reading the
+/// reference: a cell of 1e40 rad/s had stopped the dynamic fit of `calibrate-array` with an
+/// error naming the layout (its condition number), one of 1e100 with one naming the data file.
+pub(crate) fn check_reference_rates(
+    reference: &arrays::evaluate::Reference,
+    path: &Path,
+) -> CliResult {
+    for (t, w) in reference.t.iter().zip(&reference.rate) {
+        if let Some((axis, v)) = ["x", "y", "z"]
+            .iter()
+            .zip(w.iter())
+            .find(|(_, v)| v.abs() > MAX_REFERENCE_RATE)
+        {
+            return Err(bad_input(format!(
+                "{}: the rate ang_rate_{axis} = {} rad/s at t = {} s is beyond \
+                 ±{MAX_REFERENCE_RATE:e} rad/s, which no gyroscope reads (a corrupt cell, or \
+                 a column in another unit: rates are in rad/s)",
+                path.display(),
+                formats::fmt_f64(*v),
+                formats::fmt_f64(*t)
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Refuses the timing table `path` (times `t`, and in each of `rows` the offsets of `units`, s)
 /// for the data file `data` whose times are `data_t`, with one sentence naming both files
 /// (`evaluate --timing` and `reconstruct --timing` call it):
@@ -308,7 +382,9 @@ pub fn run(args: &Args) -> CliResult {
     // Times in milliseconds questioned as `reconstruct` does (the reference is checked
     // against these times below, so both in milliseconds would pass that check).
     let data = crate::plausible::read_data(&args.data, &layout.layout, args.columns.matching())?;
+    check_readings(&layout.layout, &args.layout, &data, &args.data)?;
     let reference = read_reference(&args.reference)?;
+    check_reference_rates(&reference, &args.reference)?;
     let reference_map = args
         .reference_map
         .as_ref()
@@ -388,12 +464,19 @@ pub fn run(args: &Args) -> CliResult {
             } else {
                 "its sign, Ω from the per-sample model"
             },
-            rec.tuning.map_or(String::new(), |tn| format!(
-                ", noise ×{:.1} and jerk {:.3e} rad²/s⁵ from {} fast samples",
-                tn.noise_factor,
-                tn.jerk.unwrap_or(f64::NAN),
-                tn.fast
-            ))
+            // Too few fast samples leave the jerk untuned (`None`): said in words, where
+            // a record of one row had printed "jerk NaN".
+            rec.tuning.map_or(String::new(), |tn| match tn.jerk {
+                Some(q) => format!(
+                    ", noise ×{:.1} and jerk {q:.3e} rad²/s⁵ from {} fast samples",
+                    tn.noise_factor, tn.fast
+                ),
+                None => format!(
+                    ", noise ×{:.1} from {} fast samples (too few to tune the jerk: the \
+                     estimator chooses it)",
+                    tn.noise_factor, tn.fast
+                ),
+            })
         );
     }
     // Without fast samples the statistics on them are not defined: a dash in the table (null
