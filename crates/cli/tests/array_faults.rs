@@ -27,6 +27,19 @@ fn with_cells(text: &str, rows: &[usize], col: usize, value: &str) -> String {
         .collect()
 }
 
+/// `text` (a layout CSV without instrument columns) with the columns bias and scale: 0 and 1,
+/// but `b` and `k` on the first sensor.
+fn with_instrument(text: &str, b: &str, k: &str) -> String {
+    text.lines()
+        .enumerate()
+        .map(|(i, l)| match i {
+            0 => format!("{l},bias,scale\n"),
+            1 => format!("{l},{b},{k}\n"),
+            _ => format!("{l},0,1\n"),
+        })
+        .collect()
+}
+
 /// The error line of a failed run (the last line of stderr; warnings about the layout's
 /// positions in millimetres may come before it), after checking exit code 2 and that no
 /// output was written.
@@ -192,18 +205,7 @@ fn instrument_errors_out_of_range_are_the_layouts_fault() {
     let d = dir.path();
     imported(d);
     let clean = std::fs::read_to_string(d.join("imp/layout.csv")).unwrap();
-    // The clean layout with the columns bias and scale: 0 and 1, but (b, k) on the first axis.
-    let with_instrument = |b: &str, k: &str| -> String {
-        clean
-            .lines()
-            .enumerate()
-            .map(|(i, l)| match i {
-                0 => format!("{l},bias,scale\n"),
-                1 => format!("{l},{b},{k}\n"),
-                _ => format!("{l},0,1\n"),
-            })
-            .collect()
-    };
+    let with_instrument = |b: &str, k: &str| with_instrument(&clean, b, k);
     let commands = ARRAY_COMMANDS;
     for (b, k, column) in [
         ("1e308", "1", "bias"),
@@ -245,16 +247,7 @@ fn readings_and_rates_beyond_any_sensors_range_are_refused_naming_the_file() {
     // The layout with a scale of 1e-6 on imu1_x (its data unit 1e6 m/s²: the excerpt's
     // readings, at most 114, are 1.14e8 m/s² or less).
     let layout = std::fs::read_to_string(d.join("imp/layout.csv")).unwrap();
-    let tiny_scale: String = layout
-        .lines()
-        .enumerate()
-        .map(|(i, l)| match i {
-            0 => format!("{l},bias,scale\n"),
-            1 => format!("{l},0,1e-6\n"),
-            _ => format!("{l},0,1\n"),
-        })
-        .collect();
-    std::fs::write(d.join("tiny.csv"), tiny_scale).unwrap();
+    std::fs::write(d.join("tiny.csv"), with_instrument(&layout, "0", "1e-6")).unwrap();
     let commands = [ARRAY_COMMANDS[0], ARRAY_COMMANDS[1]];
     for (layout, cell, file, expect) in [
         (
