@@ -298,6 +298,26 @@ fn readings_and_rates_beyond_any_sensors_range_are_refused_naming_the_file() {
             assert!(line.starts_with(&expect), "{}, {cell}: {line}", cmd[0]);
         }
     }
+    // `reconstruct` with the clocks of a calibrated layout: its per-sample model refuses the
+    // reading too (it had said "d.csv: the start of the refinement is not finite"); without
+    // the clocks the smoother's innovation gate drops the sample and the run succeeds.
+    calibrated(d);
+    std::fs::write(d.join("d.csv"), with_cells(&data, &[99], 1, "1e40")).unwrap();
+    let run = [
+        "reconstruct",
+        "--layout",
+        "cal.csv",
+        "--data",
+        "d.csv",
+        "-o",
+        "m.csv",
+    ];
+    let line = refused(&gyrofree(&run, d), d, &["m.csv"]);
+    let expect = format!("gyrofree: d.csv: sensor 'imu1_x' at t = {t_of_line_100} s reads 1e40");
+    assert!(line.starts_with(&expect), "{line}");
+    let mut args = run.to_vec();
+    args.push("--no-clocks");
+    ok(&gyrofree(&args, d));
 }
 
 /// A calibrated layout with a clock per unit (`calibrate-array` on the excerpt) in `cal.csv`.

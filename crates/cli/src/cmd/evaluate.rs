@@ -196,31 +196,44 @@ pub(crate) fn check_readings(
     data: &formats::Data,
     path: &Path,
 ) -> CliResult {
-    let limit = arrays::layout::MAX_BIAS;
     for (t, row) in data.t.iter().zip(&data.rows) {
-        for (s, &y) in layout.sensors().iter().zip(row) {
-            let p = (y - s.bias()) / s.scale();
-            if p.abs() <= limit {
-                continue;
-            }
-            let calibrated = if p == y {
-                String::new()
-            } else {
-                format!(
-                    " ({} m/s² calibrated by the bias and scale of {})",
-                    formats::fmt_f64(p),
-                    layout_path.display()
-                )
-            };
-            return Err(bad_input(format!(
-                "{}: sensor '{}' at t = {} s reads {}{calibrated}, beyond ±{limit:e} m/s²: no \
-                 accelerometer reads that far (a corrupt cell, or a column in another unit)",
-                path.display(),
-                s.name(),
-                formats::fmt_f64(*t),
-                formats::fmt_f64(y)
-            )));
+        check_reading_row(layout, layout_path, *t, row, path)?;
+    }
+    Ok(())
+}
+
+/// [`check_readings`] on one row `row` (layout order) at time `t` (`reconstruct`'s timing
+/// route calls it as it reads the data file's times).
+pub(crate) fn check_reading_row(
+    layout: &kinematics::Layout,
+    layout_path: &Path,
+    t: f64,
+    row: &[f64],
+    path: &Path,
+) -> CliResult {
+    let limit = arrays::layout::MAX_BIAS;
+    for (s, &y) in layout.sensors().iter().zip(row) {
+        let p = (y - s.bias()) / s.scale();
+        if p.abs() <= limit {
+            continue;
         }
+        let calibrated = if p == y {
+            String::new()
+        } else {
+            format!(
+                " ({} m/s² calibrated by the bias and scale of {})",
+                formats::fmt_f64(p),
+                layout_path.display()
+            )
+        };
+        return Err(bad_input(format!(
+            "{}: sensor '{}' at t = {} s reads {}{calibrated}, beyond ±{limit:e} m/s²: no \
+             accelerometer reads that far (a corrupt cell, or a column in another unit)",
+            path.display(),
+            s.name(),
+            formats::fmt_f64(t),
+            formats::fmt_f64(y)
+        )));
     }
     Ok(())
 }

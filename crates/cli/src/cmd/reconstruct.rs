@@ -112,7 +112,9 @@ impl TimingRoute {
     /// and solves only at its end anyway. Measured on a 49.6 MB file of 108 750 rows × 24
     /// sensors (release build): this read takes 0.05–0.1 s, the reconstruction 17 s.
     /// The clocks of the layout (`layout_path`) are checked against each data file so too
-    /// ([`crate::cmd::evaluate::check_clocks`]: a clock period below the data's step).
+    /// ([`crate::cmd::evaluate::check_clocks`]: a clock period below the data's step), and so
+    /// are the readings ([`crate::cmd::evaluate::check_reading_row`]: within ±1e9 m/s²
+    /// calibrated).
     fn check(&self, data: &Path, layout: &Layout, layout_path: &Path, m: DataMatch) -> CliResult {
         let table = match (&self.table, &self.timing) {
             (Some((path, units)), arrays::estimator::Timing::Table(t, rows)) => {
@@ -125,6 +127,10 @@ impl TimingRoute {
         let mut row = vec![0.0; reader.width()];
         let mut data_t = Vec::new();
         while let Some(ti) = reader.next_into(&mut row)? {
+            // The per-sample model of this route takes every reading as it is (the recursive
+            // estimators' gate would drop a corrupt one): a reading of 1e40 m/s² had ended the
+            // run with "the start of the refinement is not finite".
+            crate::cmd::evaluate::check_reading_row(layout, layout_path, ti, &row, data)?;
             data_t.push(ti);
         }
         match table {
