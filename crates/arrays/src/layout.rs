@@ -11,7 +11,7 @@
 //! | `delay` | a constant sampling delay of the axis, s (positive: sampled later) |
 //! | `clock_period` | `T`, s: the unit's own sample period (≈ 1 ms on the MIMU4444BT) |
 //! | `clock_beat` | `s`, cycles of the unit's clock per host sample, modulo 1 |
-//! | `clock_phase` | `φ`, cycles, at the first host sample of the calibration record |
+//! | `clock_phase` | `φ`, cycles, at the first host sample of the calibration record (within ±[`MAX_PHASE`]) |
 //!
 //! The clock columns are the same on every row of a unit. The sawtooth model of
 //! [`ClockModel`]: the host reads the unit's latest sample, which is `a(n) = T·frac(φ + s·n)`
@@ -114,6 +114,10 @@ impl ArrayLayout {
     }
 }
 
+/// The largest magnitude of a `clock_phase` an array layout accepts, cycles (see
+/// [`from_table`]; the beat's bound is 1).
+pub const MAX_PHASE: f64 = 1e6;
+
 /// Reads an array layout file.
 pub fn read_array_layout(path: impl AsRef<Path>) -> Result<ArrayLayout, FormatError> {
     let path = path.as_ref();
@@ -162,6 +166,7 @@ pub fn from_table(table: LayoutTable, name: &str) -> Result<ArrayLayout, FormatE
         }
     }
     check_geometry(&a.layout, name)?;
+    check_instrument(&a.layout, name)?;
     for (u, members) in a.units() {
         let first = a.clock[members[0]];
         if members.iter().any(|&j| a.clock[j] != first) {
@@ -179,6 +184,23 @@ pub fn from_table(table: LayoutTable, name: &str) -> Result<ArrayLayout, FormatE
                 "the clock_beat {} of unit '{u}' is not within [-1, 1]: a beat is cycles of the \
                  unit's clock per host sample, modulo 1 (give its fractional part)",
                 formats::fmt_f64(c.beat)
+            )));
+        }
+        // A phase counts modulo 1 as well, but only its fractional part is used (the age is
+        // `T·frac(φ + s·n)`), so a whole number of cycles is harmless while the double keeps
+        // that fraction: within ±MAX_PHASE it is kept to 1.2e-10 cycle or better (0.12 ps at
+        // T = 1 ms, far below the microseconds the clocks are estimated to), and a record of
+        // a million host samples reaches that size in `s·n` anyway. Beyond, the fraction
+        // erodes: a phase of 1e20 cycles has no fractional part left (its spacing is 16384
+        // cycles) and stood for any phase at all.
+        if let Some(c) = first
+            && c.phase.abs() > MAX_PHASE
+        {
+            return Err(file(format!(
+                "the clock_phase {} of unit '{u}' is not within ±{MAX_PHASE:e}: a phase is \
+                 cycles modulo 1, and a double that large has no fractional part left (give \
+                 its fractional part)",
+                formats::fmt_f64(c.phase)
             )));
         }
     }
@@ -212,6 +234,66 @@ pub fn check_geometry(layout: &Layout, name: &str) -> Result<(), FormatError> {
                 formats::fmt_f64(r.z)
             ),
         });
+    }
+    Ok(())
+}
+
+/// The range of a sensor's scale factor `k` that [`check_instrument`] accepts, in magnitude
+/// (its sign may be either). `k` converts m/s² into the data's unit: 1 for m/s², 0.102 for g,
+/// about 4e5 for the counts of a 24-bit converter over ±2 g (2²³ counts per 19.6 m/s²), 1e8
+/// for a 32-bit one; 1e-9 would be data in units of 1e9 m/s². Beyond either end the cell is
+/// not a unit conversion but a typo or a corrupt value, and the solvers would divide the
+/// readings by it or weigh the sensor by it by as many orders of magnitude.
+pub const SCALE_RANGE: (f64, f64) = (1e-9, 1e9);
+
+/// The largest bias referred to the input, `|b/k|` in m/s², that [`check_instrument`]
+/// accepts: 1e8 g, a thousand times the full scale of the largest shock accelerometers
+/// (1e5 g). A bias is an offset within the sensor's measuring range; beyond that bound it is
+/// a typo or a corrupt cell. The per-sample solvers fail from about 1e18 m/s² on one sensor
+/// of the MIMU excerpt ("the start of the refinement is not finite", which `evaluate` had
+/// reported against the data file) and had read 1e9 to 1e16 (scoring garbage, as any wrong
+/// bias does).
+pub const MAX_BIAS: f64 = 1e9;
+
+/// Refuses a layout whose instrument errors are out of range, naming the file, the first
+/// sensor at fault and its column: a scale factor whose magnitude is outside [`SCALE_RANGE`],
+/// or a bias whose value referred to the input (`b/k`, m/s²) exceeds [`MAX_BIAS`]. The
+/// calibrated reading is `(y − b)/k`: with a bias of 1e308 (or 1e18) every reading of the
+/// sensor becomes that large, and the solvers' arithmetic on it failed later in words that
+/// named the data file; with a scale of 5e-324 the calibrated readings overflow.
+pub fn check_instrument(layout: &Layout, name: &str) -> Result<(), FormatError> {
+    let (low, high) = SCALE_RANGE;
+    for s in layout.sensors() {
+        let (b, k) = (s.bias(), s.scale());
+        let fault = if !(low..=high).contains(&k.abs()) {
+            Some((
+                "scale",
+                format!(
+                    "the scale factor {} is not within {low:e} to {high:e} in magnitude: it \
+                     converts m/s² into the data's unit (the calibrated reading is (y − b)/k)",
+                    formats::fmt_f64(k)
+                ),
+            ))
+        } else if (b / k).abs() > MAX_BIAS {
+            Some((
+                "bias",
+                format!(
+                    "the bias {} (b/k = {} m/s² referred to the input) is beyond \
+                     ±{MAX_BIAS:e} m/s²: no accelerometer reads that far, and its calibrated \
+                     readings (y − b)/k would be that large",
+                    formats::fmt_f64(b),
+                    formats::fmt_f64(b / k)
+                ),
+            ))
+        } else {
+            None
+        };
+        if let Some((column, message)) = fault {
+            return Err(FormatError::File {
+                path: name.into(),
+                message: format!("sensor '{}', column '{column}': {message}", s.name()),
+            });
+        }
     }
     Ok(())
 }
@@ -286,6 +368,24 @@ mod tests {
             e.contains("the clock_beat -1e15 of unit 'u1' is not within"),
             "{e}"
         );
+        // A phase of 1e20 cycles has no fractional part left: refused; 1e6 keeps it.
+        for (phase, read) in [
+            ("1e20", false),
+            ("-1e300", false),
+            ("1e6", true),
+            ("-3.25", true),
+        ] {
+            let t = text.replace("-1e15", "0.01").replace("0.25", phase);
+            match parse_array_layout(&t, "l.csv") {
+                Ok(a) => assert!(read, "{phase}: {:?}", a.clock[0]),
+                Err(e) => {
+                    let e = e.to_string();
+                    let start =
+                        format!("l.csv: the clock_phase {phase} of unit 'u1' is not within");
+                    assert!(!read && e.starts_with(&start), "{phase}: {e}");
+                }
+            }
+        }
         let text = text.replace("-1e15", "-1");
         assert_eq!(
             parse_array_layout(&text, "l.csv").unwrap().clock[0]
@@ -321,6 +421,57 @@ mod tests {
             "a,5e-324,5e-324,0,1,0,0\n",
             "a,0.1,0,0,1e-300,0,0\n",
             "a,1e307,0,0,0,1,0\n",
+        ] {
+            parse_array_layout(&format!("{head}{a}{rest}"), "l.csv").unwrap();
+        }
+    }
+
+    #[test]
+    fn instrument_errors_out_of_range_are_refused_naming_sensor_and_column() {
+        let head = "name,x,y,z,dx,dy,dz,bias,scale\n";
+        let rest = "b,0,0.1,0,0,1,0,0,1\nc,0,0,0.1,0,0,1,0,1\n";
+        for (a, column, shown) in [
+            (
+                "a,0.1,0,0,1,0,0,1e308,1\n",
+                "bias",
+                "the bias 1e308 (b/k = 1e308",
+            ),
+            ("a,0.1,0,0,1,0,0,-1e18,1\n", "bias", "the bias -1e18"),
+            // Within the bound as a raw value, beyond it referred to the input.
+            (
+                "a,0.1,0,0,1,0,0,1e5,1e-5\n",
+                "bias",
+                "b/k = 10000000000 m/s²",
+            ),
+            (
+                "a,0.1,0,0,1,0,0,0,5e-324\n",
+                "scale",
+                "the scale factor 5e-324",
+            ),
+            (
+                "a,0.1,0,0,1,0,0,0,-1e308\n",
+                "scale",
+                "the scale factor -1e308",
+            ),
+            (
+                "a,0.1,0,0,1,0,0,0,1.1e9\n",
+                "scale",
+                "the scale factor 1100000000",
+            ),
+        ] {
+            let e = parse_array_layout(&format!("{head}{a}{rest}"), "l.csv")
+                .unwrap_err()
+                .to_string();
+            let start = format!("l.csv: sensor 'a', column '{column}': ");
+            assert!(e.starts_with(&start) && e.contains(shown), "{e}");
+        }
+        // The bounds themselves, and a negative scale (an axis mounted the other way), read.
+        for a in [
+            "a,0.1,0,0,1,0,0,1e9,1\n",
+            "a,0.1,0,0,1,0,0,-1e9,1\n",
+            "a,0.1,0,0,1,0,0,1e18,1e9\n",
+            "a,0.1,0,0,1,0,0,0,1e-9\n",
+            "a,0.1,0,0,1,0,0,0.3,-1.02\n",
         ] {
             parse_array_layout(&format!("{head}{a}{rest}"), "l.csv").unwrap();
         }

@@ -71,7 +71,7 @@ pub struct Args {
     #[arg(long)]
     pub smoothed: bool,
     /// Ω at the first sample, rad/s (else the sign comes from the accelerometers' dynamics).
-    #[arg(long, allow_hyphen_values = true, value_parser = crate::args::parse_vec3)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::args::parse_initial_rate)]
     pub initial_rate: Option<Vec3>,
     /// Write the results as JSON here.
     #[arg(long)]
@@ -169,8 +169,8 @@ pub(crate) fn blame(e: arrays::ArrayError, layout: &Path, data: &Path) -> crate:
 /// Refuses, naming the layout file `path`, a layout on which one sample does not determine
 /// `Ω` with its noise levels (fewer than 9 independent sensors; an `H` of too low a rank or
 /// too ill-conditioned, weighted by the noise: a position of 1e20 m among millimetres, every
-/// unit at one point, a noise level of 1e-300 or a scale of 1e308; a noise level that is not
-/// positive): the set-up of the per-sample solver (`recon::ml`, given a start rate so that
+/// unit at one point, a noise level of 1e-300; a noise level that is not positive; a scale of
+/// 1e308 is refused before, when the layout is read: `arrays::layout::check_instrument`): the set-up of the per-sample solver (`recon::ml`, given a start rate so that
 /// only the layout is judged). `evaluate` and `calibrate-array` call it before the record is
 /// solved; their errors from the solving had named the data file for these (calibrate-array's
 /// dynamic fit: "a sample's H is rank-deficient").
@@ -181,6 +181,93 @@ pub(crate) fn check_per_sample(layout: &arrays::layout::ArrayLayout, path: &Path
     recon::ml::MlSolver::new(&layout.layout, &opts)
         .map(|_| ())
         .map_err(|e| bad_input(format!("{}: {e}", path.display())))
+}
+
+/// Refuses, naming the data file `data` (sensor and time), a reading whose calibrated value
+/// `(y − b)/k` (with the bias and scale of the layout `layout`, read from `layout_path`) is
+/// beyond [`arrays::layout::MAX_BIAS`] (1e9 m/s², 1e8 g: no accelerometer reads that far).
+/// `evaluate` and `calibrate-array` call it after
+/// reading the data: a cell of 1e40 or 1e308 had stopped `evaluate` with "D.csv: the start of
+/// the refinement is not finite" and `calibrate-array` with "D.csv: sensor 'imu1_x': direction
+/// is not finite".
+pub(crate) fn check_readings(
+    layout: &kinematics::Layout,
+    layout_path: &Path,
+    data: &formats::Data,
+    path: &Path,
+) -> CliResult {
+    for (t, row) in data.t.iter().zip(&data.rows) {
+        check_reading_row(layout, layout_path, *t, row, path)?;
+    }
+    Ok(())
+}
+
+/// [`check_readings`] on one row `row` (layout order) at time `t` (`reconstruct`'s timing
+/// route calls it as it reads the data file's times).
+pub(crate) fn check_reading_row(
+    layout: &kinematics::Layout,
+    layout_path: &Path,
+    t: f64,
+    row: &[f64],
+    path: &Path,
+) -> CliResult {
+    let limit = arrays::layout::MAX_BIAS;
+    for (s, &y) in layout.sensors().iter().zip(row) {
+        let p = (y - s.bias()) / s.scale();
+        if p.abs() <= limit {
+            continue;
+        }
+        let calibrated = if p == y {
+            String::new()
+        } else {
+            format!(
+                " ({} m/s² calibrated by the bias and scale of {})",
+                formats::fmt_f64(p),
+                layout_path.display()
+            )
+        };
+        return Err(bad_input(format!(
+            "{}: sensor '{}' at t = {} s reads {}{calibrated}, beyond ±{limit:e} m/s²: no \
+             accelerometer reads that far (a corrupt cell, or a column in another unit)",
+            path.display(),
+            s.name(),
+            formats::fmt_f64(t),
+            formats::fmt_f64(y)
+        )));
+    }
+    Ok(())
+}
+
+/// The largest reference rate component [`check_reference_rates`] accepts, rad/s: 160 000
+/// revolutions per second, a thousand times beyond the range of any gyroscope (the
+/// MIMU4444BT's is ±2000 °/s, 35 rad/s).
+pub(crate) const MAX_REFERENCE_RATE: f64 = 1e6;
+
+/// Refuses, naming the reference file `path` and the time, a reference rate component beyond
+/// [`MAX_REFERENCE_RATE`]. `evaluate` and `calibrate-array` call it after reading the
+/// reference: a cell of 1e40 rad/s had stopped the dynamic fit of `calibrate-array` with an
+/// error naming the layout (its condition number), one of 1e100 with one naming the data file.
+pub(crate) fn check_reference_rates(
+    reference: &arrays::evaluate::Reference,
+    path: &Path,
+) -> CliResult {
+    for (t, w) in reference.t.iter().zip(&reference.rate) {
+        if let Some((axis, v)) = ["x", "y", "z"]
+            .iter()
+            .zip(w.iter())
+            .find(|(_, v)| v.abs() > MAX_REFERENCE_RATE)
+        {
+            return Err(bad_input(format!(
+                "{}: the rate ang_rate_{axis} = {} rad/s at t = {} s is beyond \
+                 ±{MAX_REFERENCE_RATE:e} rad/s, which no gyroscope reads (a corrupt cell, or \
+                 a column in another unit: rates are in rad/s)",
+                path.display(),
+                formats::fmt_f64(*v),
+                formats::fmt_f64(*t)
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Refuses the timing table `path` (times `t`, and in each of `rows` the offsets of `units`, s)
@@ -308,7 +395,9 @@ pub fn run(args: &Args) -> CliResult {
     // Times in milliseconds questioned as `reconstruct` does (the reference is checked
     // against these times below, so both in milliseconds would pass that check).
     let data = crate::plausible::read_data(&args.data, &layout.layout, args.columns.matching())?;
+    check_readings(&layout.layout, &args.layout, &data, &args.data)?;
     let reference = read_reference(&args.reference)?;
+    check_reference_rates(&reference, &args.reference)?;
     let reference_map = args
         .reference_map
         .as_ref()
@@ -388,12 +477,19 @@ pub fn run(args: &Args) -> CliResult {
             } else {
                 "its sign, Ω from the per-sample model"
             },
-            rec.tuning.map_or(String::new(), |tn| format!(
-                ", noise ×{:.1} and jerk {:.3e} rad²/s⁵ from {} fast samples",
-                tn.noise_factor,
-                tn.jerk.unwrap_or(f64::NAN),
-                tn.fast
-            ))
+            // Too few fast samples leave the jerk untuned (`None`): said in words, where
+            // a record of one row had printed "jerk NaN".
+            rec.tuning.map_or(String::new(), |tn| match tn.jerk {
+                Some(q) => format!(
+                    ", noise ×{:.1} and jerk {q:.3e} rad²/s⁵ from {} fast samples",
+                    tn.noise_factor, tn.fast
+                ),
+                None => format!(
+                    ", noise ×{:.1} from {} fast samples (too few to tune the jerk: the \
+                     estimator chooses it)",
+                    tn.noise_factor, tn.fast
+                ),
+            })
         );
     }
     // Without fast samples the statistics on them are not defined: a dash in the table (null
