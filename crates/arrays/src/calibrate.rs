@@ -338,6 +338,14 @@ pub fn calibrate_array(
         if let Some(m) = &fit.margin {
             notes.push(clock_margins_note(m, &clock_layout.units()));
         }
+        let blocks = fit.track.at.len();
+        if phase_sigma(&vec![0.0; blocks]).is_infinite() {
+            notes.push(format!(
+                "the clock phases' 1-σ are not estimated (written as inf): the moving part gives \
+                 {blocks} phase block(s) a unit, and their scatter needs at least {}",
+                2 * OVERLAP + 3
+            ));
+        }
         let units = layout.units();
         for (k, (name, members)) in units.iter().enumerate() {
             let c = fit.clocks[k];
@@ -874,11 +882,14 @@ fn slope_moments(d: &[f64], sxx: f64) -> (f64, f64) {
 /// `√(Σ(φ_k − (φ_{k−L} + φ_{k+L})/2)²/(m·3/2))`, `L = OVERLAP + 1` (the three values
 /// independent, the second difference has variance `(1 + ¼ + ¼)σ²`; a linear drift cancels).
 /// Through the immediate neighbours, which share half their samples, the sum would be
-/// `(1 + ½ − 1)σ² = σ²/2` a term and the 1-σ `√3` times too small.
+/// `(1 + ½ − 1)σ² = σ²/2` a term and the 1-σ `√3` times too small. With fewer than
+/// `2L + 1` blocks (a short moving part) there is no such second difference and the 1-σ is
+/// infinite: not estimated, as a static fit's undetermined gains are reported (it was NaN
+/// until 2026-12-24, and `calibrate-array --params` wrote it).
 pub fn phase_sigma(ph: &[f64]) -> f64 {
     let l = OVERLAP + 1;
     if ph.len() < 2 * l + 1 {
-        return f64::NAN;
+        return f64::INFINITY;
     }
     let m = ph.len() - 2 * l;
     let s: f64 = (l..ph.len() - l)
@@ -1067,6 +1078,10 @@ mod tests {
         let blocks: Vec<f64> = halves.windows(2).map(|w| 0.5 * (w[0] + w[1])).collect();
         let got = phase_sigma(&blocks);
         assert!((got / sigma - 1.0).abs() < 0.02, "{got} against {sigma}");
+        // Four blocks have no second difference between disjoint ones: not estimated (inf,
+        // never NaN); five have one.
+        assert_eq!(phase_sigma(&blocks[..4]), f64::INFINITY);
+        assert!(phase_sigma(&blocks[..5]).is_finite());
     }
 
     /// The 1-σ of a unit's block phases is estimated from that unit's own blocks (24 on a

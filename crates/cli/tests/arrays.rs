@@ -439,6 +439,12 @@ fn reconstruct_follows_the_clocks_of_a_calibrated_layout() {
         .unwrap_or_else(|| panic!("no line of the clock decisions in {stdout}"));
     assert!(line.matches(", ").count() >= 7, "{line}");
     assert!(line.contains("ambiguous beats: imu"), "{line}");
+    // Too few phase blocks to estimate the phases' 1-σ: said, and written as inf, not NaN.
+    assert!(!stdout.contains("NaN"), "{stdout}");
+    assert!(
+        stdout.contains("the clock phases' 1-σ are not estimated (written as inf)"),
+        "{stdout}"
+    );
 
     let out = gyrofree(
         &[
