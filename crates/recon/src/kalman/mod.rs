@@ -456,6 +456,10 @@ struct Runner {
     core: Core,
     p_start: Mat6,
     counts: Counts,
+    /// Samples stepped.
+    steps: usize,
+    /// The first re-acquisition: its sample (from 0) and time.
+    first: Option<(usize, f64)>,
 }
 
 /// `diag(1, 1, 1, τ, τ, τ)` as a vector.
@@ -472,15 +476,20 @@ impl Runner {
             core: Core::new(Scaled::new(&setup.model, tau), tau, q, fixed, t0, x, p),
             p_start: p,
             counts: Counts::default(),
+            steps: 0,
+            first: None,
         }
     }
 
     /// Steps one sample; returns the flag (0 updated, 1 rejected, 2 re-acquired) and the
     /// normalised innovation squared.
     fn step(&mut self, setup: &mut Setup, t: f64, y: &[f64], z: &[f64], gap: bool) -> (u8, f64) {
+        let sample = self.steps;
+        self.steps += 1;
         if gap || t - self.core.t > GAP * self.core.tau {
             let (xbar, pbar) = self.core.predict(t);
             self.counts.gaps += 1;
+            self.first.get_or_insert((sample, t));
             if self.reacquire(setup, t, y, xbar) {
                 return (2, 0.0);
             }
@@ -494,6 +503,7 @@ impl Runner {
         let (flag, cost) = self.plain_step(t, z);
         let runaway = !self.core.healthy();
         if runaway || self.core.rejected_run >= REJECT_RUN {
+            self.first.get_or_insert((sample, t));
             if runaway {
                 self.counts.runaways += 1;
             } else {
@@ -1189,7 +1199,12 @@ impl Engine {
         emit(&step)
     }
 
-    /// Tunes on the window and replays it through the chosen run.
+    /// Tunes on the window and replays it through the chosen run. A given initial rate that
+    /// the first samples contradict (the chosen run re-acquired within the first
+    /// [`REJECT_RUN`] samples: a rate off by far more than its 1e-3 relative prior) is
+    /// dropped, and the window tuned again as if none had been given (the sign then decided
+    /// by the likelihood), with a line in the report; otherwise, and in every step before
+    /// the check, the same as without it.
     fn start(
         &mut self,
         emit: &mut dyn FnMut(&Step) -> Result<(), ReconError>,
@@ -1197,20 +1212,45 @@ impl Engine {
         if self.window.is_empty() {
             return Ok(());
         }
-        let mut tuned = tune(&mut self.setup, &self.window)?;
         let window = std::mem::take(&mut self.window);
-        // The tuning's own run over the window when it is the replay's (`Kept`).
+        let (mut run, mut tuned, mut steps) = self.tuned_run(&window)?;
+        let contradicted = run.first.filter(|f| f.0 <= REJECT_RUN);
+        if let (None, Some(w), Some((k, t))) = (
+            &self.setup.opts.prior,
+            self.setup.opts.initial_rate,
+            contradicted,
+        ) {
+            self.setup.opts.initial_rate = None;
+            let (r, mut again, st) = self.tuned_run(&window)?;
+            again.lines.insert(
+                0,
+                format!(
+                    "{}: the given initial rate ({}, {}, {}) rad/s does not fit the first \
+                     samples (the track started from it was re-acquired at sample {k}, t = {t} \
+                     s): started without it",
+                    self.setup.name, w.x, w.y, w.z
+                ),
+            );
+            (run, tuned, steps) = (r, again, st);
+        }
+        for s in &steps {
+            if s.flag == 1 {
+                self.rejected += 1;
+            }
+            emit(s)?;
+        }
+        self.run = Some((run, tuned));
+        Ok(())
+    }
+
+    /// The tuning on `window` and the chosen run over it with its steps (the tuning's own
+    /// run when it is the replay's, `Kept`).
+    fn tuned_run(&mut self, window: &[Sample]) -> Result<(Runner, Tuned, Vec<Step>), ReconError> {
+        let mut tuned = tune(&mut self.setup, window)?;
         if let Some(kept) = tuned.kept.take().filter(|k| k.is_the_replay(tuned.lambda)) {
             let mut run = kept.runner;
             run.core.fix_noise(tuned.lambda);
-            for s in &kept.steps {
-                if s.flag == 1 {
-                    self.rejected += 1;
-                }
-                emit(s)?;
-            }
-            self.run = Some((run, tuned));
-            return Ok(());
+            return Ok((run, tuned, kept.steps));
         }
         let fixed = Some(tuned.lambda);
         let mut run = Runner::new(
@@ -1221,15 +1261,12 @@ impl Engine {
             tuned.q,
             fixed,
         );
-        for s in &window {
+        let mut steps = Vec::with_capacity(window.len());
+        for s in window {
             let (flag, cost) = run.step(&mut self.setup, s.t, &s.y, &s.red.z, s.gap);
-            if flag == 1 {
-                self.rejected += 1;
-            }
-            emit(&make_step(&run, s.t, s.red.d, flag, cost))?;
+            steps.push(make_step(&run, s.t, s.red.d, flag, cost));
         }
-        self.run = Some((run, tuned));
-        Ok(())
+        Ok((run, tuned, steps))
     }
 
     fn finish(

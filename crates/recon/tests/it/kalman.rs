@@ -134,6 +134,55 @@ fn sign_is_decided_by_the_likelihood() {
     }
 }
 
+/// A given initial rate that the first samples contradict (1e4 rad/s against a record that
+/// starts at 1–5 rad/s) is dropped and the record started as without it, with a line in the
+/// report: the smoother and the filter then give exactly what they give with no initial rate
+/// (bit for bit; and the smoother, noise-free N = 12, within 1e-6 of max(|Ω|, 1 rad/s) at
+/// every sample). Given the true initial rate, no such line.
+#[test]
+fn a_contradicted_initial_rate_is_dropped_and_reported() {
+    let layout = simgen::random_layout(12, 0.3, 4242);
+    let rec = smooth(77, 600);
+    let w0 = rec[0].1.ang_rate;
+    let with = |rate: Option<Vec3>| KalmanOptions {
+        initial_rate: rate,
+        ..KalmanOptions::default()
+    };
+    let line = "does not fit the first samples";
+    for smoother in [true, false] {
+        let est = |rate| -> Box<dyn Estimator> {
+            if smoother {
+                Box::new(Smoother::new(&layout, &with(rate)).unwrap())
+            } else {
+                Box::new(Filter::new(&layout, &with(rate)).unwrap())
+            }
+        };
+        let mut free = est(None);
+        let free_out = run(free.as_mut(), &layout, &rec, 0.0, 0);
+        let mut wrong = est(Some(Vec3::new(1e4, 0.0, 0.0)));
+        let wrong_out = run(wrong.as_mut(), &layout, &rec, 0.0, 0);
+        let report = wrong.report().join("\n");
+        assert!(report.contains(line), "smoother {smoother}: {report}");
+        for (a, b) in wrong_out.iter().zip(&free_out) {
+            assert_eq!(a.motion, b.motion, "smoother {smoother}, t = {}", a.t);
+        }
+        let mut right = est(Some(w0));
+        let right_out = run(right.as_mut(), &layout, &rec, 0.0, 0);
+        let report = right.report().join("\n");
+        assert!(!report.contains(line), "smoother {smoother}: {report}");
+        if smoother {
+            for (o, (_, m)) in wrong_out
+                .iter()
+                .chain(&right_out)
+                .zip(rec.iter().chain(&rec))
+            {
+                let e = (o.motion.ang_rate - m.ang_rate).norm() / m.ang_rate.norm().max(1.0);
+                assert!(e < 1e-6, "t = {}: error {e:e}", o.t);
+            }
+        }
+    }
+}
+
 /// The smoother's reported 1-σ of Ω against a Monte Carlo of 40 noise draws on one motion
 /// (N = 10, σ = 0.01 m/s², q, noise and initial rate given): the mean squared error over
 /// components and 10 samples matches the mean reported variance within 35 % (the Monte Carlo
