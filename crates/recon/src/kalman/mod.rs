@@ -1123,6 +1123,11 @@ fn argmin(v: &[f64]) -> usize {
 struct Engine {
     setup: Setup,
     window_len: usize,
+    /// The tuning window when not everything is given (`window_len` is 2 when it is).
+    full_window: usize,
+    /// A given initial rate that the first samples contradicted: the rate, the sample and
+    /// the time of the re-acquisition (reported with the tuning that replaced it).
+    dropped: Option<(Vec3, usize, f64)>,
     window: Vec<Sample>,
     run: Option<(Runner, Tuned)>,
     reduced: Reduced,
@@ -1155,11 +1160,14 @@ impl Engine {
         let given = opts.jerk.is_some()
             && setup.model.known_noise()
             && (opts.initial_rate.is_some() || opts.prior.is_some());
+        let full_window = window_len;
         let window_len = if given { 2 } else { window_len };
         let reduced = setup.model.reduce(&vec![0.0; layout.len()]);
         Ok(Self {
             setup,
             window_len,
+            full_window,
+            dropped: None,
             window: Vec::new(),
             run: None,
             reduced,
@@ -1202,9 +1210,10 @@ impl Engine {
     /// Tunes on the window and replays it through the chosen run. A given initial rate that
     /// the first samples contradict (the chosen run re-acquired within the first
     /// [`REJECT_RUN`] samples: a rate off by far more than its 1e-3 relative prior) is
-    /// dropped, and the window tuned again as if none had been given (the sign then decided
-    /// by the likelihood), with a line in the report; otherwise, and in every step before
-    /// the check, the same as without it.
+    /// dropped, and the record started as if none had been given (the sign then decided by
+    /// the likelihood; where everything else was given too and the window was two samples,
+    /// after collecting the full window first), with a line in the report; otherwise, and in
+    /// every step before the check, the same as without it.
     fn start(
         &mut self,
         emit: &mut dyn FnMut(&Step) -> Result<(), ReconError>,
@@ -1212,6 +1221,8 @@ impl Engine {
         if self.window.is_empty() {
             return Ok(());
         }
+        // From `push` (the window full), not from `finish` (the record shorter than it).
+        let from_push = self.window.len() >= self.window_len;
         let window = std::mem::take(&mut self.window);
         let (mut run, mut tuned, mut steps) = self.tuned_run(&window)?;
         let contradicted = run.first.filter(|f| f.0 <= REJECT_RUN);
@@ -1221,8 +1232,16 @@ impl Engine {
             contradicted,
         ) {
             self.setup.opts.initial_rate = None;
-            let (r, mut again, st) = self.tuned_run(&window)?;
-            again.lines.insert(
+            self.dropped = Some((w, k, t));
+            if from_push && window.len() < self.full_window {
+                self.window = window;
+                self.window_len = self.full_window;
+                return Ok(());
+            }
+            (run, tuned, steps) = self.tuned_run(&window)?;
+        }
+        if let Some((w, k, t)) = self.dropped.take() {
+            tuned.lines.insert(
                 0,
                 format!(
                     "{}: the given initial rate ({}, {}, {}) rad/s does not fit the first \
@@ -1231,7 +1250,6 @@ impl Engine {
                     self.setup.name, w.x, w.y, w.z
                 ),
             );
-            (run, tuned, steps) = (r, again, st);
         }
         for s in &steps {
             if s.flag == 1 {

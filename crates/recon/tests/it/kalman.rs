@@ -138,18 +138,23 @@ fn sign_is_decided_by_the_likelihood() {
 /// starts at 1–5 rad/s) is dropped and the record started as without it, with a line in the
 /// report: the smoother and the filter then give exactly what they give with no initial rate
 /// (bit for bit; and the smoother, noise-free N = 12, within 1e-6 of max(|Ω|, 1 rad/s) at
-/// every sample). Given the true initial rate, no such line.
+/// every sample). Given the true initial rate, no such line. The same with the jerk density
+/// and the noise given too (σ = 0.01 m/s²), where a start from a given rate tunes nothing and
+/// needs two samples: the dropped rate's run waits for the full window, as a run without it.
 #[test]
 fn a_contradicted_initial_rate_is_dropped_and_reported() {
     let layout = simgen::random_layout(12, 0.3, 4242);
     let rec = smooth(77, 600);
     let w0 = rec[0].1.ang_rate;
-    let with = |rate: Option<Vec3>| KalmanOptions {
-        initial_rate: rate,
-        ..KalmanOptions::default()
-    };
     let line = "does not fit the first samples";
-    for smoother in [true, false] {
+    for (smoother, given) in [(true, false), (false, false), (true, true), (false, true)] {
+        let with = |rate: Option<Vec3>| KalmanOptions {
+            initial_rate: rate,
+            jerk: given.then_some(1e3),
+            noise: given.then(|| vec![0.01; 12]),
+            ..KalmanOptions::default()
+        };
+        let noise = if given { 0.01 } else { 0.0 };
         let est = |rate| -> Box<dyn Estimator> {
             if smoother {
                 Box::new(Smoother::new(&layout, &with(rate)).unwrap())
@@ -158,19 +163,19 @@ fn a_contradicted_initial_rate_is_dropped_and_reported() {
             }
         };
         let mut free = est(None);
-        let free_out = run(free.as_mut(), &layout, &rec, 0.0, 0);
+        let free_out = run(free.as_mut(), &layout, &rec, noise, 0);
         let mut wrong = est(Some(Vec3::new(1e4, 0.0, 0.0)));
-        let wrong_out = run(wrong.as_mut(), &layout, &rec, 0.0, 0);
+        let wrong_out = run(wrong.as_mut(), &layout, &rec, noise, 0);
         let report = wrong.report().join("\n");
         assert!(report.contains(line), "smoother {smoother}: {report}");
         for (a, b) in wrong_out.iter().zip(&free_out) {
             assert_eq!(a.motion, b.motion, "smoother {smoother}, t = {}", a.t);
         }
         let mut right = est(Some(w0));
-        let right_out = run(right.as_mut(), &layout, &rec, 0.0, 0);
+        let right_out = run(right.as_mut(), &layout, &rec, noise, 0);
         let report = right.report().join("\n");
         assert!(!report.contains(line), "smoother {smoother}: {report}");
-        if smoother {
+        if smoother && !given {
             for (o, (_, m)) in wrong_out
                 .iter()
                 .chain(&right_out)
