@@ -458,8 +458,9 @@ struct Runner {
     counts: Counts,
     /// Samples stepped.
     steps: usize,
-    /// The first re-acquisition: its sample (from 0) and time.
-    first: Option<(usize, f64)>,
+    /// The first re-acquisition the data forced (a runaway or a run of rejected samples; a
+    /// time gap is not the start's fault): its sample (from 0) and time.
+    forced: Option<(usize, f64)>,
 }
 
 /// `diag(1, 1, 1, τ, τ, τ)` as a vector.
@@ -477,7 +478,7 @@ impl Runner {
             p_start: p,
             counts: Counts::default(),
             steps: 0,
-            first: None,
+            forced: None,
         }
     }
 
@@ -489,7 +490,6 @@ impl Runner {
         if gap || t - self.core.t > GAP * self.core.tau {
             let (xbar, pbar) = self.core.predict(t);
             self.counts.gaps += 1;
-            self.first.get_or_insert((sample, t));
             if self.reacquire(setup, t, y, xbar) {
                 return (2, 0.0);
             }
@@ -503,7 +503,7 @@ impl Runner {
         let (flag, cost) = self.plain_step(t, z);
         let runaway = !self.core.healthy();
         if runaway || self.core.rejected_run >= REJECT_RUN {
-            self.first.get_or_insert((sample, t));
+            self.forced.get_or_insert((sample, t));
             if runaway {
                 self.counts.runaways += 1;
             } else {
@@ -1208,8 +1208,9 @@ impl Engine {
     }
 
     /// Tunes on the window and replays it through the chosen run. A given initial rate that
-    /// the first samples contradict (the chosen run re-acquired within the first
-    /// [`REJECT_RUN`] samples: a rate off by far more than its 1e-3 relative prior) is
+    /// the first samples contradict (the chosen run forced to re-acquire, by a runaway or a
+    /// run of rejected samples, within the first [`REJECT_RUN`] samples: a rate off by far
+    /// more than its 1e-3 relative prior; a time gap there says nothing of the rate) is
     /// dropped, and the record started as if none had been given (the sign then decided by
     /// the likelihood; where everything else was given too and the window was two samples,
     /// after collecting the full window first), with a line in the report; otherwise, and in
@@ -1225,7 +1226,7 @@ impl Engine {
         let from_push = self.window.len() >= self.window_len;
         let window = std::mem::take(&mut self.window);
         let (mut run, mut tuned, mut steps) = self.tuned_run(&window)?;
-        let contradicted = run.first.filter(|f| f.0 <= REJECT_RUN);
+        let contradicted = run.forced.filter(|f| f.0 <= REJECT_RUN);
         if let (None, Some(w), Some((k, t))) = (
             &self.setup.opts.prior,
             self.setup.opts.initial_rate,

@@ -175,6 +175,21 @@ fn a_contradicted_initial_rate_is_dropped_and_reported() {
         let right_out = run(right.as_mut(), &layout, &rec, noise, 0);
         let report = right.report().join("\n");
         assert!(!report.contains(line), "smoother {smoother}: {report}");
+        // A time gap at the second sample re-acquires there, but it is no contradiction of
+        // the rate: kept, and no such line.
+        let gapped: Vec<(f64, Motion)> = rec
+            .iter()
+            .enumerate()
+            .map(|(i, (t, m))| (if i >= 2 { t + 1.0 } else { *t }, *m))
+            .collect();
+        let mut gap = est(Some(w0));
+        run(gap.as_mut(), &layout, &gapped, noise, 0);
+        let report = gap.report().join("\n");
+        assert!(
+            report.contains("1 after time gaps"),
+            "smoother {smoother}: {report}"
+        );
+        assert!(!report.contains(line), "smoother {smoother}: {report}");
         if smoother && !given {
             for (o, (_, m)) in wrong_out
                 .iter()
