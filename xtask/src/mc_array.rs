@@ -64,9 +64,9 @@ use arrays::selfcal::Process;
 use arrays::sim::{self, DYNAMIC_GROUPS, DynamicSummary, SelfCalMotion};
 
 /// The standard normal quantile of a two-sided probability of 10⁻³.
-const Z: f64 = 3.29;
+const Z: f64 = sim::MC_Z;
 /// The relative error allowed in the reported variances (χ²/ν within `1 ± TOL`).
-const TOL: f64 = 0.1;
+const TOL: f64 = sim::MC_TOL;
 /// `P(|z| ≤ 1)` of a standard normal.
 const WITHIN: f64 = 0.682_689_5;
 
@@ -188,14 +188,6 @@ fn parse(args: &[String]) -> Result<Args> {
     })
 }
 
-/// The bound of χ²/ν with `nu` degrees of freedom.
-fn chi2_bounds(nu: usize) -> (f64, f64) {
-    (
-        (1.0 - TOL) * sim::chi2_ratio_quantile(nu, -Z),
-        (1.0 + TOL) * sim::chi2_ratio_quantile(nu, Z),
-    )
-}
-
 /// Prints one case and returns its failed checks.
 fn report(mc: &DynamicSummary, samples: usize) -> Vec<String> {
     let counted = mc.draws - mc.flagged.len() - mc.failed.len();
@@ -219,7 +211,7 @@ fn report(mc: &DynamicSummary, samples: usize) -> Vec<String> {
     let half = 2.0 * 0.242 * TOL / 2.0 + Z * (WITHIN * (1.0 - WITHIN) / counted as f64).sqrt();
     for (name, g) in DYNAMIC_GROUPS.iter().zip(&mc.groups) {
         let r = g.chi2 / g.dof.max(1) as f64;
-        let (lo, hi) = chi2_bounds(g.dof);
+        let (lo, hi) = sim::chi2_ratio_bounds(g.dof);
         println!(
             "| {name} | {:.3} | {:.1} % ({:.1}–{:.1} %) | {r:.3} | {} | {lo:.3}–{hi:.3} | {:.2} |",
             g.mean_z2,
@@ -242,7 +234,7 @@ fn report(mc: &DynamicSummary, samples: usize) -> Vec<String> {
         }
     }
     let r = mc.chi2.0 / mc.chi2.1.max(1) as f64;
-    let (lo, hi) = chi2_bounds(mc.chi2.1);
+    let (lo, hi) = sim::chi2_ratio_bounds(mc.chi2.1);
     println!(
         "| all (full covariance) | | | {r:.3} | {} | {lo:.3}–{hi:.3} | |",
         mc.chi2.1
@@ -354,7 +346,7 @@ impl Pool {
     /// Prints the group's row and returns its failed checks.
     fn report(&self, name: &str, counted: usize) -> Vec<String> {
         let r = self.chi2 / self.nu.max(1) as f64;
-        let (lo, hi) = chi2_bounds(self.nu);
+        let (lo, hi) = sim::chi2_ratio_bounds(self.nu);
         let share = self.within as f64 / self.nz.max(1) as f64;
         let half =
             2.0 * 0.242 * TOL / 2.0 + Z * (WITHIN * (1.0 - WITHIN) / counted.max(1) as f64).sqrt();
@@ -457,7 +449,7 @@ fn self_calibration(
         bad.extend(rotations.report("unit rotations", counted));
     }
     let s2 = scale2 / counted.max(1) as f64;
-    let (slo, shi) = chi2_bounds(counted);
+    let (slo, shi) = sim::chi2_ratio_bounds(counted);
     println!("| scale (one per draw) | {s2:.3} | | {s2:.3} | {counted} | {slo:.3}–{shi:.3} |");
     // The scale's mean z: a bias shows there first (sampling 1-σ 1/√D).
     let s1 = scale1 / counted.max(1) as f64;
@@ -484,12 +476,6 @@ fn self_calibration(
         ));
     }
     bad
-}
-
-/// Satterthwaite's degrees of freedom of a sum of squared normal errors of variances `σ_i²`,
-/// `(Σσ²)²/Σσ⁴`, from `(_, Σσ², Σσ⁴)`: the `ν` of the χ² whose first two moments the sum has.
-fn satterthwaite(v: (f64, f64, f64)) -> usize {
-    (v.1 * v.1 / v.2).floor() as usize
 }
 
 /// The clocks' Monte Carlo (`sim::clock_draw`, module doc): per draw the beats' z, the
@@ -635,16 +621,16 @@ fn clock_fit(seed: u64, draws: usize, samples: usize) -> Vec<String> {
             "beats' variance ratio",
             beat_ratio,
             &beat_z,
-            satterthwaite(beat_variance),
+            sim::satterthwaite_dof(beat_variance.1, beat_variance.2),
         ),
         (
             "block phases' variance ratio",
             ratio,
             &phase_z,
-            satterthwaite(variance) / 2,
+            sim::satterthwaite_dof(variance.1, variance.2) / 2,
         ),
     ] {
-        let (lo, hi) = chi2_bounds(nu);
+        let (lo, hi) = sim::chi2_ratio_bounds(nu);
         println!("  {name} {m:.3} in [{lo:.3}, {hi:.3}] (ν = {nu})");
         if !(lo..=hi).contains(&m) {
             bad.push(format!("clocks: {name} {m:.3} outside [{lo:.3}, {hi:.3}]"));

@@ -1202,12 +1202,6 @@ mod tests {
     /// `T/(2U)`: 0.089 % over the 200 draws of docs/real-data.md, 0.067 % on these four).
     #[test]
     fn the_clocks_of_simulated_arrays_are_within_their_reported_sigma() {
-        let bounds = |nu: usize| {
-            (
-                0.9 * crate::sim::chi2_ratio_quantile(nu, -3.29),
-                1.1 * crate::sim::chi2_ratio_quantile(nu, 3.29),
-            )
-        };
         let (mut beat, mut phase) = (Vec::new(), Vec::new());
         // Σe², Σσ² and Σσ⁴ of the phases and of the beats.
         let (mut variance, mut beat_variance) = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0));
@@ -1246,9 +1240,8 @@ mod tests {
             mean_z2(&phase)
         );
         // A sum of squared errors of unequal variances is a χ² with Satterthwaite's
-        // `(Σσ²)²/Σσ⁴` degrees of freedom (`mc-array`'s `satterthwaite`); half of that for the
-        // block phases.
-        let dof = |v: (f64, f64, f64)| (v.1 * v.1 / v.2).floor() as usize;
+        // `(Σσ²)²/Σσ⁴` degrees of freedom; half of that for the block phases.
+        let dof = |v: (f64, f64, f64)| crate::sim::satterthwaite_dof(v.1, v.2);
         for (name, m, nu) in [
             (
                 "beats' variance ratio",
@@ -1261,7 +1254,7 @@ mod tests {
                 dof(variance) / 2,
             ),
         ] {
-            let (lo, hi) = bounds(nu);
+            let (lo, hi) = crate::sim::chi2_ratio_bounds(nu);
             eprintln!("{name} {m:.3} in [{lo:.3}, {hi:.3}] (ν = {nu})");
             assert!((lo..=hi).contains(&m), "{name} {m} outside [{lo}, {hi}]");
         }

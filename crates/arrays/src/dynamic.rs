@@ -915,12 +915,6 @@ mod tests {
         eprintln!("{mc:?}");
         assert!(mc.failed.is_empty(), "draws refused: {:?}", mc.failed);
         assert!(mc.flagged.len() <= 1, "draws flagged: {:?}", mc.flagged);
-        let bound = |nu: usize| {
-            (
-                0.9 * sim::chi2_ratio_quantile(nu, -3.29),
-                1.1 * sim::chi2_ratio_quantile(nu, 3.29),
-            )
-        };
         let mut pooled = vec![("all", mc.chi2)];
         for k in [0, 3] {
             pooled.push((
@@ -929,7 +923,7 @@ mod tests {
             ));
         }
         for (name, (chi2, nu)) in pooled {
-            let (lo, hi) = bound(nu);
+            let (lo, hi) = sim::chi2_ratio_bounds(nu);
             let r = chi2 / nu as f64;
             assert!(
                 (lo..hi).contains(&r),

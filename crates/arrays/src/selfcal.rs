@@ -1333,16 +1333,6 @@ mod tests {
         out
     }
 
-    /// The bounds of `χ²_ν/ν` used here: `[0.9 q(−3.29), 1.1 q(3.29)]`, `q` its quantiles at
-    /// a two-sided 10⁻³, the 1-σ asked to be right to 5 % (the fit is linearised), as in
-    /// `cargo xtask mc-array`.
-    fn bounds(nu: usize) -> (f64, f64) {
-        (
-            0.9 * sim::chi2_ratio_quantile(nu, -3.29),
-            1.1 * sim::chi2_ratio_quantile(nu, 3.29),
-        )
-    }
-
     /// The checks of the positions. With the reported covariance right, a draw's χ² of its
     /// position errors is `χ²_k` (`k` = 21 gauge-free coordinates, 20 with the scale held)
     /// and the pooled χ² of the independent draws `χ²_{Dk}`: χ²/ν within [`bounds`], [0.689,
@@ -1355,7 +1345,7 @@ mod tests {
     /// 15–120).
     fn check_positions(p: &Pooled, k: usize) {
         let r = p.chi2 / p.dof as f64;
-        let (lo, hi) = bounds(p.dof);
+        let (lo, hi) = sim::chi2_ratio_bounds(p.dof);
         assert!(
             (lo..=hi).contains(&r),
             "pooled χ²/ν {r} outside [{lo}, {hi}]"
@@ -1395,7 +1385,7 @@ mod tests {
             mean.abs() < bound,
             "the scale's mean z {mean} beyond ±{bound}"
         );
-        let (lo, hi) = bounds(p.scale_z.len());
+        let (lo, hi) = sim::chi2_ratio_bounds(p.scale_z.len());
         assert!(
             (lo..=hi).contains(&mean2),
             "the scale's mean z² {mean2} outside [{lo}, {hi}]"

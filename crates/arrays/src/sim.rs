@@ -573,6 +573,33 @@ pub fn chi2_ratio_quantile(nu: usize, z: f64) -> f64 {
     (1.0 - v + z * v.sqrt()).powi(3)
 }
 
+/// The standard normal quantile of a two-sided probability of 10⁻³: the sampling allowance of
+/// the Monte Carlo checks ([`chi2_ratio_bounds`], `cargo xtask mc-array`).
+pub const MC_Z: f64 = 3.29;
+
+/// The relative error the Monte Carlo checks allow in a reported variance: `χ²/ν` within
+/// `1 ± MC_TOL` beyond its sampling allowance (the 1-σ right to 5 %; the fits are
+/// linearised).
+pub const MC_TOL: f64 = 0.1;
+
+/// The bounds every Monte Carlo check puts on a pooled `χ²_ν/ν`, or on a variance ratio with
+/// `ν` degrees of freedom: `[(1 − MC_TOL) q_ν(−MC_Z), (1 + MC_TOL) q_ν(MC_Z)]`, `q` of
+/// [`chi2_ratio_quantile`].
+pub fn chi2_ratio_bounds(nu: usize) -> (f64, f64) {
+    (
+        (1.0 - MC_TOL) * chi2_ratio_quantile(nu, -MC_Z),
+        (1.0 + MC_TOL) * chi2_ratio_quantile(nu, MC_Z),
+    )
+}
+
+/// Satterthwaite's degrees of freedom of a sum of squared normal errors of variances `σ_i²`,
+/// from `Σσ²` and `Σσ⁴`: `(Σσ²)²/Σσ⁴`, the `ν` of the scaled χ² with the sum's first two
+/// moments (the count of the errors when their variances are equal, fewer when one weighs
+/// more).
+pub fn satterthwaite_dof(sum_var: f64, sum_var2: f64) -> usize {
+    (sum_var * sum_var / sum_var2).floor() as usize
+}
+
 /// One draw of the self-calibration's Monte Carlo (module `selfcal`).
 #[derive(Clone, Debug)]
 pub struct SelfCalDraw {
