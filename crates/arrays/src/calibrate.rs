@@ -339,11 +339,11 @@ pub fn calibrate_array(
             notes.push(clock_margins_note(m, &clock_layout.units()));
         }
         let blocks = fit.track.at.len();
-        if phase_sigma(&vec![0.0; blocks]).is_infinite() {
+        if blocks < MIN_PHASE_BLOCKS {
             notes.push(format!(
                 "the clock phases' 1-σ are not estimated (written as inf): the moving part gives \
-                 {blocks} phase block(s) a unit, and their scatter needs at least {}",
-                2 * OVERLAP + 3
+                 {blocks} phase block(s) a unit, and their scatter needs at least \
+                 {MIN_PHASE_BLOCKS}"
             ));
         }
         let units = layout.units();
@@ -711,6 +711,8 @@ pub fn clocks_of_record(
     let omega: Vec<Vec3> = base.motion.iter().map(|m| m.ang_rate).collect();
     let accel: Vec<Vec3> = base.motion.iter().map(|m| m.ang_accel).collect();
     let index = crate::estimator::host_index(t);
+    // The mean projected cost per sample from `from` on: what the routes are compared by.
+    let mean_cost = |cost: &[f64]| cost[from..].iter().sum::<f64>() / (t.len() - from) as f64;
     let estimate = |route: Tracker| -> Result<(ClockFit, f64, Tracker), ArrayError> {
         let mut fit = match route {
             Tracker::Differences => crate::clocks::estimate_clocks_ls(
@@ -745,10 +747,9 @@ pub fn clocks_of_record(
             fit.track = track;
         }
         let tracker = rec.tracked.map_or(Tracker::Windows, |r| r.0);
-        let cost = rec.cost[from..].iter().sum::<f64>() / (t.len() - from) as f64;
-        Ok((fit, cost, tracker))
+        Ok((fit, mean_cost(&rec.cost), tracker))
     };
-    let none = base.cost[from..].iter().sum::<f64>() / (t.len() - from) as f64;
+    let none = mean_cost(&base.cost);
     let mut notes = Vec::new();
     let mut best: Option<(ClockFit, f64, Tracker, Tracker)> = None;
     let mut first_error = None;
@@ -793,6 +794,10 @@ pub fn clocks_of_record(
 /// `clocks::track_phases`), so a block overlaps its neighbours by half and is disjoint from
 /// the blocks two away.
 pub const OVERLAP: usize = 1;
+
+/// The fewest blocks a unit's phase track needs for [`phase_sigma`]: one block with a
+/// disjoint block `OVERLAP + 1` away on each side.
+pub const MIN_PHASE_BLOCKS: usize = 2 * (OVERLAP + 1) + 1;
 
 /// The beats refined by the drift of their tracked phases, with 1-σ from the scatter of the
 /// track (the last step of [`clocks_of_record`]). A beat off by `ε` leaves the tracked phases
@@ -883,12 +888,12 @@ fn slope_moments(d: &[f64], sxx: f64) -> (f64, f64) {
 /// independent, the second difference has variance `(1 + ¼ + ¼)σ²`; a linear drift cancels).
 /// Through the immediate neighbours, which share half their samples, the sum would be
 /// `(1 + ½ − 1)σ² = σ²/2` a term and the 1-σ `√3` times too small. With fewer than
-/// `2L + 1` blocks (a short moving part) there is no such second difference and the 1-σ is
+/// [`MIN_PHASE_BLOCKS`] (`2L + 1`) blocks (a short moving part) there is no such second difference and the 1-σ is
 /// infinite: not estimated, as a static fit's undetermined gains are reported (it was NaN
 /// until 2026-12-24, and `calibrate-array --params` wrote it).
 pub fn phase_sigma(ph: &[f64]) -> f64 {
     let l = OVERLAP + 1;
-    if ph.len() < 2 * l + 1 {
+    if ph.len() < MIN_PHASE_BLOCKS {
         return f64::INFINITY;
     }
     let m = ph.len() - 2 * l;

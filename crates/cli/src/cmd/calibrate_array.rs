@@ -139,8 +139,6 @@ pub fn run(args: &Args) -> CliResult {
     let reference = args.reference.as_ref().map(read_reference).transpose()?;
     if let (Some(r), Some(path)) = (&reference, &args.reference) {
         crate::cmd::evaluate::check_reference_rates(r, path)?;
-    }
-    if let (Some(r), Some(path)) = (&reference, &args.reference) {
         arrays::evaluate::check_time_base("reference", &r.t, &data.t, false)
             .map_err(|e| bad_input(format!("{}: {e}", path.display())))?;
     }
