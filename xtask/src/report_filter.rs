@@ -30,7 +30,9 @@
 //!   the ratios pool the D × `--samples` samples (sum of squared errors over sum of bounds);
 //!   the smallest and largest single-draw ratio are printed beside them, and the ML's squared
 //!   error is split into squared bias (unbiased from the D draws of each sample) and scatter.
-//!   Then `--starts` random N = 10 records against the bounds of `recon::auto`'s property
+//!   The last column is the second-order Bhattacharyya bound summed over the same samples
+//!   over the summed CRB (`CrbModel::bhattacharyya_rate_mse`): what an unbiased per-sample
+//!   estimator cannot beat once the model's curvature in Ω is counted. Then `--starts` random N = 10 records against the bounds of `recon::auto`'s property
 //!   test (which covers N = 11, 12).
 //! - **speed**: CPU seconds (from /proc/self/stat) of the filter and the smoother at N = 12 on
 //!   200 000 samples with q, σ and the initial rate given, and with nothing given.
@@ -504,7 +506,8 @@ fn auto_table(c: &Config, md: &mut String) {
         "### `auto` at N = {n} against the per-sample CRB (σ = {SIGMA} m/s², {} samples{}, the \
          layouts and motions of the smooth table, true initial rate and σ given)\n\n\
          | layout | mean |ΔΩ|² / mean CRB |{} samples with |ΔΩ|² > 10× CRB | ≤ 1.1 | ML from the \
-         true Ω: mean |ΔΩ|² / mean CRB |{} samples off that minimum |\n|---|---|{}---|---|---|{}---|\n",
+         true Ω: mean |ΔΩ|² / mean CRB |{} samples off that minimum | second-order Bhattacharyya \
+         bound / CRB |\n|---|---|{}---|---|---|{}---|---|\n",
         c.samples,
         if spread {
             format!(" × {} noise draws, pooled", c.draws)
@@ -524,8 +527,9 @@ fn auto_table(c: &Config, md: &mut String) {
         if spread { "---|" } else { "" },
         if spread { "---|" } else { "" },
     ));
-    // Per draw: (Σ|ΔΩ|², Σ|ΔΩ_ML|², ΣCRB, samples, far, off).
-    type Sums = (f64, f64, f64, f64, f64, f64);
+    // Per draw: (Σ|ΔΩ|², Σ|ΔΩ_ML|², ΣCRB, samples, far, off, Σ second-order Bhattacharyya
+    // bound: on the first draw only, as it depends on the truth alone).
+    type Sums = (f64, f64, f64, f64, f64, f64, f64);
     let jobs: Vec<(usize, usize)> = (0..c.layouts)
         .flat_map(|l| (0..c.draws).map(move |d| (l, d)))
         .collect();
@@ -543,11 +547,14 @@ fn auto_table(c: &Config, md: &mut String) {
             let out = drive(est.as_mut(), &rec, &ys)?;
             let proj = recon::Projection::new(&layout, Some(&vec![SIGMA; n])).ok()?;
             let ropts = recon::ml::RefineOptions::default();
-            let mut s: Sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+            let mut s: Sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
             let mut errs = Vec::with_capacity(rec.len());
             for ((o, (_, t)), y) in out.iter().zip(&rec).zip(&ys) {
                 let e2 = (o.motion.ang_rate - t.ang_rate).norm_squared();
                 let b = crb.rate_bound(&t.ang_rate).powi(2);
+                if d == 0 && b.is_finite() {
+                    s.6 += crb.bhattacharyya_rate_mse(&t.ang_rate);
+                }
                 let ml = recon::ml::refine(&proj, y, t.ang_rate, &ropts)
                     .ok()?
                     .motion
@@ -582,7 +589,7 @@ fn auto_table(c: &Config, md: &mut String) {
             .collect::<Option<Vec<(Sums, Vec<Vec3>)>>>()
         else {
             md.push_str(&format!(
-                "| {l} | failed |{} — | no | — |{} — |\n",
+                "| {l} | failed |{} — | no | — |{} — | — |\n",
                 if spread { " — |" } else { "" },
                 if spread { " — |" } else { "" }
             ));
@@ -636,12 +643,13 @@ fn auto_table(c: &Config, md: &mut String) {
             String::new()
         };
         md.push_str(&format!(
-            "| {l} | {} |{range} {:.2} % | {} | {} |{split} {:.2} % |\n",
+            "| {l} | {} |{range} {:.2} % | {} | {} |{split} {:.2} % | {} |\n",
             cell(Some(ratio)),
             100.0 * tot.4 / tot.3,
             if ok { "yes" } else { "no" },
             cell(Some(tot.1 / tot.2)),
-            100.0 * tot.5 / tot.3
+            100.0 * tot.5 / tot.3,
+            cell(Some(per[0].6 / per[0].2))
         ));
     }
     md.push_str(&format!(

@@ -32,6 +32,28 @@
 //! [`CrbModel::worst_direction`] scans a Fibonacci lattice of the half sphere (the bound is even
 //! in `u`) and polishes the worst point by a shrinking pattern search.
 //!
+//! # Beyond the Cramér–Rao bound
+//!
+//! The bound is reached by an estimator only where the model is linear over the noise's reach.
+//! Here the outputs are quadratic in `Ω`, and on weak samples (small `|Ω|`, a poorly resolved
+//! direction) the curvature matters. The second-order Bhattacharyya bound
+//! ([`CrbModel::bhattacharyya_rate_mse`]) adds the second derivatives of the density to the
+//! scores: with whitened noise `e ~ N(0, I)`, Jacobian rows `g_j` and second derivatives
+//! `h_ab` of the whitened outputs (non-zero for the `Ω`–`Ω` pairs only, `2 M_j[a, b]/σ_j`),
+//!
+//! ```text
+//! v_a  = gᵀ_a e                              (the scores, covariance F)
+//! w_ab = (∂²p/∂x_a∂x_b)/p = eᵀh_ab − F_ab + v_a v_b
+//! E[v w_ab] = C = gᵀh_ab,   E[w_ab w_cd] = D = h_abᵀh_cd + F_ac F_bd + F_ad F_bc
+//! cov(x̂) ⪰ (F − C D⁻¹ Cᵀ)⁻¹ ⪰ F⁻¹
+//! ```
+//!
+//! for every estimator whose bias and its first two derivatives vanish at the truth. The
+//! excess over `F⁻¹` is of relative order `σ²` (quartering `σ` divides it by 16). It tells whether a ratio of
+//! an estimator to the Cramér–Rao bound above 1 is the problem's or the estimator's: where
+//! this bound is near the Cramér–Rao bound and the estimator is not, another unbiased
+//! estimator could do better.
+//!
 //! # Example
 //! ```
 //! use kinematics::Vec3;
@@ -218,6 +240,102 @@ impl CrbModel {
         tr.sqrt() * self.sigma_ref / rho
     }
 
+    /// The second-order Bhattacharyya bound on `E|Ω̂ − Ω|²` at `rate` (rad/s), (rad/s)²: a
+    /// bound for every estimator unbiased near the truth that is at least the Cramér–Rao bound
+    /// ([`Crb::rate_mse`]) and tighter where the model's curvature in `Ω` matters (weak
+    /// samples; see the module doc, "Beyond the Cramér–Rao bound"). Infinite where the Fisher
+    /// matrix is singular, as the Cramér–Rao bound is.
+    pub fn bhattacharyya_rate_mse(&self, rate: &Vec3) -> f64 {
+        let Some(b) = self.bhattacharyya_blocks(rate) else {
+            return f64::INFINITY;
+        };
+        let Some(chol) = b.d.clone().cholesky() else {
+            return f64::INFINITY;
+        };
+        let schur = &b.f - &b.c * chol.solve(&b.c.transpose());
+        let schur = (&schur + schur.transpose()) * 0.5;
+        let eig = SymmetricEigen::new(schur);
+        let lmax = eig.eigenvalues.max();
+        if !(lmax.is_finite() && lmax > 0.0) {
+            return f64::INFINITY;
+        }
+        let mut tr = 0.0;
+        for (k, l) in eig.eigenvalues.iter().enumerate() {
+            let w: f64 = (6..9)
+                .map(|i| (eig.eigenvectors[(i, k)] / b.scale[i]).powi(2))
+                .sum();
+            if w == 0.0 {
+                continue;
+            }
+            if *l <= 1e-14 * lmax {
+                return f64::INFINITY;
+            }
+            tr += w / l;
+        }
+        tr
+    }
+
+    /// The blocks of the second-order Bhattacharyya matrix at `rate`, in equilibrated
+    /// parameters; `None` where a parameter has no information (or a value is not finite).
+    fn bhattacharyya_blocks(&self, rate: &Vec3) -> Option<Bhattacharyya> {
+        if !rate.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        // Whitened Jacobian rows g_j (true units) and the Ω–Ω second derivatives 2 M_j / σ_ref.
+        let n = self.rows.len();
+        let s = self.sigma_ref;
+        let mut g = DMatrix::zeros(n, 9);
+        for (r, (hc, m)) in self.rows.iter().enumerate() {
+            let gw = m * rate * 2.0;
+            for k in 0..6 {
+                g[(r, k)] = hc[k] / s;
+            }
+            for k in 0..3 {
+                g[(r, 6 + k)] = gw[k] / s;
+            }
+        }
+        // Equilibrate: x̃_k = d_k x_k with d_k = √F_kk. The bound is covariant under a linear
+        // change of parameters (the span of the scores and their second derivatives does not
+        // change), so it is computed for x̃ and scaled back.
+        let scale: Vec<f64> = (0..9).map(|k| g.column(k).norm()).collect();
+        if scale.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+            return None;
+        }
+        for (k, dk) in scale.iter().enumerate() {
+            g.column_mut(k).iter_mut().for_each(|v| *v /= dk);
+        }
+        let f = g.transpose() * &g;
+        // h_ab(j) = ∂²(whitened output j)/∂x̃_a∂x̃_b, non-zero for the Ω–Ω pairs only.
+        let np = PAIRS.len();
+        let mut h = DMatrix::zeros(n, np);
+        for (p, &(a, b)) in PAIRS.iter().enumerate() {
+            if a >= 6 {
+                for (r, (_, m)) in self.rows.iter().enumerate() {
+                    h[(r, p)] = 2.0 * m[(a - 6, b - 6)] / (s * scale[a] * scale[b]);
+                }
+            }
+        }
+        // Scores v = gᵀe and w_ab = eᵀh_ab − F_ab + v_a v_b for whitened noise e ~ N(0, I):
+        // E[v vᵀ] = F, E[v w_ab] = gᵀh_ab (the third moments vanish), and by Isserlis
+        // E[w_ab w_cd] = h_abᵀh_cd + F_ac F_bd + F_ad F_bc.
+        let c = g.transpose() * &h;
+        let hh = h.transpose() * &h;
+        let d = DMatrix::from_fn(np, np, |p, q| {
+            let ((a, b), (cc, dd)) = (PAIRS[p], PAIRS[q]);
+            hh[(p, q)] + f[(a, cc)] * f[(b, dd)] + f[(a, dd)] * f[(b, cc)]
+        });
+        Some(Bhattacharyya {
+            #[cfg(test)]
+            g,
+            #[cfg(test)]
+            h,
+            f,
+            c,
+            d,
+            scale,
+        })
+    }
+
     /// The direction of `Ω` where the bound is largest (see the module doc).
     pub fn worst_direction(&self) -> WorstDirection {
         // Smallest eigenvalue of J_r(u)ᵀJ_r(u): the inverse of the largest variance at |Ω| = 1.
@@ -274,6 +392,38 @@ impl CrbModel {
     }
 }
 
+/// The pairs `a ≤ b` of the nine parameters, in the order of the Bhattacharyya blocks.
+const PAIRS: [(usize, usize); 45] = {
+    let mut out = [(0, 0); 45];
+    let (mut a, mut k) = (0, 0);
+    while a < 9 {
+        let mut b = a;
+        while b < 9 {
+            out[k] = (a, b);
+            k += 1;
+            b += 1;
+        }
+        a += 1;
+    }
+    out
+};
+
+/// The second-order Bhattacharyya matrix `[[F, C], [Cᵀ, D]]` of one sample: the covariance of
+/// the scores `v_a = ∂ log p/∂x_a` and of `w_ab = (∂²p/∂x_a∂x_b)/p` (pairs [`PAIRS`]), for the
+/// parameters `x̃_a = scale_a x_a`.
+struct Bhattacharyya {
+    /// Whitened Jacobian of the outputs (one row a sensor), for the tests.
+    #[cfg(test)]
+    g: DMatrix<f64>,
+    /// Whitened second derivatives of the outputs, one column a pair, for the tests.
+    #[cfg(test)]
+    h: DMatrix<f64>,
+    f: DMatrix<f64>,
+    c: DMatrix<f64>,
+    d: DMatrix<f64>,
+    scale: Vec<f64>,
+}
+
 /// `|v|` without overflow or underflow of the squares (components near 1e±300).
 fn safe_norm(v: &Vec3) -> f64 {
     let m = v.amax();
@@ -305,6 +455,7 @@ mod tests {
     use super::*;
     use crate::ml::{RefineOptions, refine};
     use kinematics::Motion;
+    use nalgebra::DVector;
     use proptest::prelude::*;
     use simgen::{SensorNoise, sensor_outputs};
 
@@ -407,6 +558,176 @@ mod tests {
             "trace ratio {}",
             tr / bound.rate_mse()
         );
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(32))]
+
+        /// The second-order Bhattacharyya bound is at least the Cramér–Rao bound, and its
+        /// excess over it is of relative order σ² (the curvature terms against the Fisher
+        /// information): quartering σ divides the excess by 16.
+        #[test]
+        fn bhattacharyya_is_above_the_bound_by_order_sigma_squared(
+            (layout, m) in (9usize..=16).prop_flat_map(|n| (
+                testkit::layout(n, 0.3),
+                testkit::motion(10.0, 20.0, 5.0),
+            )),
+            sigma in 1e-3..1e-2f64,
+        ) {
+            prop_assume!(m.ang_rate.norm() > 1.0);
+            let Ok(model) = CrbModel::uniform(&layout, sigma) else {
+                return Err(TestCaseError::reject("ill-conditioned H"));
+            };
+            let Ok(b) = model.at(&m.ang_rate) else {
+                return Err(TestCaseError::reject("singular rate"));
+            };
+            let crb = b.rate_mse();
+            let bb = model.bhattacharyya_rate_mse(&m.ang_rate);
+            // The two bounds come by different factorisations of matrices of condition up to
+            // ~1e6 here: 1e-9 relative covers their rounding.
+            prop_assert!(bb.is_finite() && bb >= crb * (1.0 - 1e-9), "{bb} < {crb}");
+            let quarter = CrbModel::uniform(&layout, sigma / 4.0).unwrap();
+            let crb4 = quarter.at(&m.ang_rate).unwrap().rate_mse();
+            let bb4 = quarter.bhattacharyya_rate_mse(&m.ang_rate);
+            let (ex, ex4) = ((bb - crb) / crb, (bb4 - crb4) / crb4);
+            // Where the excess is below 1e-7 relative it is rounding, not curvature.
+            prop_assume!(ex4 > 1e-7);
+            // The next term is of relative order σ⁴: at an excess ex ≤ 0.1 it moves the ratio
+            // by at most a few times ex; 16 ± 20 % leaves room for that and nothing else.
+            prop_assume!(ex < 0.1);
+            let r = ex / ex4;
+            prop_assert!((12.8..=19.2).contains(&r), "excess ratio {r} ({ex} / {ex4})");
+        }
+    }
+
+    /// The Bhattacharyya matrix by another route: the covariance of the scores `∂l` and of
+    /// `∂²l + ∂l ∂lᵀ` (`l` the log-density), formed from central differences of `l` itself
+    /// over 50 000 noise draws, against the closed-form moments of `bhattacharyya_blocks`.
+    /// At σ = 0.1 m/s² and |Ω| ≈ 0.8 rad/s, where the bound is twice the Cramér–Rao bound: the
+    /// test fails when the cross moments `C` are off by 30 % or the `F ⊗ F` terms are
+    /// replaced by `2 F_ac F_bd`; the pointwise check covers the second derivatives `h`.
+    #[test]
+    fn bhattacharyya_blocks_are_the_moments_of_the_scores() {
+        use rand::RngExt;
+        let layout = simgen::random_layout(10, 0.3, 7);
+        let m = Motion::new(
+            Vec3::new(1.0, 2.0, 9.8),
+            Vec3::new(5.0, -3.0, 2.0),
+            Vec3::new(0.6, -0.4, 0.3),
+        );
+        let sigma = 0.1;
+        let model = CrbModel::uniform(&layout, sigma).unwrap();
+        let b = model.bhattacharyya_blocks(&m.ang_rate).unwrap();
+        let x0 = m.to_array();
+        // Steps of H = 1e-3 in the equilibrated parameters (unit information each).
+        const H: f64 = 1e-3;
+        let step: Vec<f64> = b.scale.iter().map(|s| H / s).collect();
+        let at = |dx: &[(usize, f64)]| {
+            let mut x = x0;
+            for &(k, v) in dx {
+                x[k] += v * step[k];
+            }
+            layout.outputs(&Motion::from_array(&x))
+        };
+        // Every point the differences need, computed once: l then costs a dot product a draw.
+        let mut points = vec![at(&[])];
+        for k in 0..9 {
+            points.push(at(&[(k, 1.0)]));
+            points.push(at(&[(k, -1.0)]));
+        }
+        for &(a, c) in PAIRS.iter() {
+            for (sa, sc) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+                points.push(at(&[(a, sa), (c, sc)]));
+            }
+        }
+        let mu = points[0].clone();
+        let np = PAIRS.len();
+        let dim = 9 + np;
+        let mut rng = simgen::rng(11, simgen::Stream::SensorNoise);
+        const DRAWS: usize = 50_000;
+        let mut sum = DMatrix::<f64>::zeros(dim, dim);
+        let mut sum2 = DMatrix::<f64>::zeros(dim, dim);
+        let mut z = vec![0.0; dim];
+        for _ in 0..DRAWS {
+            let y: Vec<f64> = mu
+                .iter()
+                .map(|v| {
+                    // Box–Muller.
+                    let (u1, u2): (f64, f64) = (rng.random_range(1e-300..1.0), rng.random());
+                    v + sigma * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+                })
+                .collect();
+            let l: Vec<f64> = points
+                .iter()
+                .map(|p| {
+                    -0.5 * p
+                        .iter()
+                        .zip(&y)
+                        .map(|(pi, yi)| ((yi - pi) / sigma).powi(2))
+                        .sum::<f64>()
+                })
+                .collect();
+            for k in 0..9 {
+                z[k] = (l[1 + 2 * k] - l[2 + 2 * k]) / (2.0 * H);
+            }
+            for (p, &(a, c)) in PAIRS.iter().enumerate() {
+                let q = &l[19 + 4 * p..23 + 4 * p];
+                let second = if a == c {
+                    // The (+,+) and (−,−) points are ±2 steps along a.
+                    (q[0] - 2.0 * l[0] + q[3]) / (4.0 * H * H)
+                } else {
+                    (q[0] - q[1] - q[2] + q[3]) / (4.0 * H * H)
+                };
+                z[9 + p] = second + z[a] * z[c];
+            }
+            // Pointwise: the differences are the closed-form scores of this draw's whitened
+            // noise e (v = gᵀe, w_ab = eᵀh_ab − F_ab + v_a v_b) to truncation and rounding
+            // (the log-density is quartic, so the truncation is ~H² times its third and fourth
+            // derivatives, O(1) in these units, and the rounding ~1e-16·|l|/H²: 1e-6 covers both).
+            let e =
+                DVector::from_iterator(mu.len(), y.iter().zip(&mu).map(|(y, m)| (y - m) / sigma));
+            let v = b.g.transpose() * &e;
+            let he = b.h.transpose() * &e;
+            for k in 0..dim {
+                let closed = if k < 9 {
+                    v[k]
+                } else {
+                    let (a, c) = PAIRS[k - 9];
+                    he[k - 9] - b.f[(a, c)] + v[a] * v[c]
+                };
+                let tol = 1e-6 * (1.0 + closed.abs());
+                assert!(
+                    (z[k] - closed).abs() <= tol,
+                    "score {k}: {} vs {closed}",
+                    z[k]
+                );
+            }
+            for i in 0..dim {
+                for j in 0..dim {
+                    let v = z[i] * z[j];
+                    sum[(i, j)] += v;
+                    sum2[(i, j)] += v * v;
+                }
+            }
+        }
+        let n = DRAWS as f64;
+        let want = |i: usize, j: usize| match (i < 9, j < 9) {
+            (true, true) => b.f[(i, j)],
+            (true, false) => b.c[(i, j - 9)],
+            (false, true) => b.c[(j, i - 9)],
+            (false, false) => b.d[(i - 9, j - 9)],
+        };
+        let mut worst: f64 = 0.0;
+        for i in 0..dim {
+            for j in 0..dim {
+                let mean = sum[(i, j)] / n;
+                let se = ((sum2[(i, j)] / n - mean * mean) / n).sqrt();
+                worst = worst.max((mean - want(i, j)).abs() / se.max(1e-12));
+            }
+        }
+        // 2 916 entries (1 485 distinct), each a mean of 50 000 draws: |z| beyond 5.5 has a
+        // chance of about 4e-8 each, so one such entry anywhere is a wrong moment.
+        assert!(worst < 5.5, "largest |MC − closed form| / SE = {worst}");
     }
 
     #[test]
