@@ -38,6 +38,14 @@ pub fn parse_initial_rate(s: &str) -> Result<Vec3, String> {
     ))
 }
 
+/// Parses a finite number of either sign (a time).
+pub fn parse_finite(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() => Ok(x),
+        _ => Err(format!("'{s}' is not a finite number")),
+    }
+}
+
 /// Parses a non-negative finite number (a noise level, a length).
 pub fn parse_nonneg(s: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {

@@ -189,6 +189,32 @@ fn import_calibrate_and_evaluate_the_real_excerpt() {
         ));
     }
     assert!(d.join("svg/omega.svg").is_file() && d.join("svg/error.svg").is_file());
+    // A --from after the record names the file that ends first (it had blamed the reference
+    // for finding nothing to score); a --from that is not a finite time is refused.
+    for (from, said) in [
+        ("1e308", "after the last sample of imp/data.csv"),
+        ("nan", "is not a finite number"),
+    ] {
+        let out = gyrofree(
+            &[
+                "evaluate",
+                "--layout",
+                "cal.csv",
+                "--data",
+                "imp/data.csv",
+                "--reference",
+                "imp/reference.csv",
+                &format!("--from={from}"),
+                "--json",
+                "late.json",
+            ],
+            d,
+        );
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.contains(said) && err.lines().count() == 1, "{err}");
+        assert!(!d.join("late.json").exists());
+    }
     // Measured on this excerpt with the default estimator (the smoother's sign, the per-sample
     // model's value): nominal 2.19 rad/s (10.2 %), calibrated 2.03 rad/s (8.6 %), sign 97.5 %
     // for both (the per-segment sign rule of a per-sample solver gave 94–95 %). The static

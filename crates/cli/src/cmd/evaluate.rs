@@ -44,7 +44,7 @@ pub struct Args {
     #[arg(long)]
     pub reference: PathBuf,
     /// Score samples at or after this time, s.
-    #[arg(long, allow_hyphen_values = true)]
+    #[arg(long, allow_hyphen_values = true, value_parser = crate::args::parse_finite)]
     pub from: Option<f64>,
     /// |Ω| above which a sample counts as fast, rad/s.
     #[arg(long, default_value_t = 5.0, value_parser = crate::args::parse_nonneg)]
@@ -365,6 +365,30 @@ pub(crate) fn check_clocks(
     Ok(())
 }
 
+/// Refuses a `--from` after the last sample of the data or of the reference, naming the
+/// file that ends first (before the reconstruction, whose time it would waste; the
+/// comparison would otherwise find nothing to score and could only blame the reference).
+fn check_from(args: &Args, data_t: &[f64], reference_t: &[f64]) -> CliResult {
+    let Some(from) = args.from else {
+        return Ok(());
+    };
+    let last = |t: &[f64]| t.last().copied().unwrap_or(f64::NEG_INFINITY);
+    let (file, end) = if last(data_t) <= last(reference_t) {
+        (&args.data, last(data_t))
+    } else {
+        (&args.reference, last(reference_t))
+    };
+    if from > end {
+        return Err(bad_input(format!(
+            "--from {} s is after the last sample of {} (t = {} s): nothing would be evaluated",
+            formats::fmt_f64(from),
+            file.display(),
+            formats::fmt_f64(end)
+        )));
+    }
+    Ok(())
+}
+
 /// Runs the command.
 pub fn run(args: &Args) -> CliResult {
     let mut inputs = vec![
@@ -405,6 +429,7 @@ pub fn run(args: &Args) -> CliResult {
         .transpose()?;
     arrays::evaluate::check_time_base("reference", &reference.t, &data.t, false)
         .map_err(|e| bad_input(format!("{}: {e}", args.reference.display())))?;
+    check_from(args, &data.t, &reference.t)?;
     let units: Vec<String> = layout.units().into_iter().map(|(u, _)| u).collect();
     let (timing, model) = match (&args.timing, args.no_clocks) {
         (Some(path), _) => {
