@@ -66,10 +66,10 @@ pub fn warn_slow_times(shown: &str, dt: f64) {
     }
 }
 
-/// A coordinate (m) from which a layout's positions are questioned: 10 m
-/// is beyond any array on a head, a dummy or a vehicle, and what a 10 mm arm written in
-/// millimetres reads as.
-pub const FAR_POSITION: f64 = 10.0;
+/// A coordinate (m) from which a layout's positions are questioned: 5 m is beyond any array
+/// on a head, a dummy or a car (a car is about 4.5 m long), and what a 5 mm arm written in
+/// millimetres reads as. (It was 10 m, which let the MIMU4444BT board, ±9.45 mm, through.)
+pub const FAR_POSITION: f64 = 5.0;
 
 /// Warns on stderr when a sensor of `layout` (read from the file shown as `shown`)
 /// has a coordinate of [`FAR_POSITION`] or more in magnitude (the largest, which cannot

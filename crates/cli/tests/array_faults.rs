@@ -300,7 +300,8 @@ fn readings_and_rates_beyond_any_sensors_range_are_refused_naming_the_file() {
     }
     // `reconstruct` with the clocks of a calibrated layout: its per-sample model refuses the
     // reading too (it had said "d.csv: the start of the refinement is not finite"); without
-    // the clocks the smoother's innovation gate drops the sample and the run succeeds.
+    // the clocks the driver's range rule refuses it (before, the smoother's innovation gate
+    // dropped the sample and the run succeeded: the two routes now agree).
     calibrated(d);
     std::fs::write(d.join("d.csv"), with_cells(&data, &[99], 1, "1e40")).unwrap();
     let run = [
@@ -317,7 +318,12 @@ fn readings_and_rates_beyond_any_sensors_range_are_refused_naming_the_file() {
     assert!(line.starts_with(&expect), "{line}");
     let mut args = run.to_vec();
     args.push("--no-clocks");
-    ok(&gyrofree(&args, d));
+    let line = refused(&gyrofree(&args, d), d, &["m.csv"]);
+    let expect = format!(
+        "gyrofree: d.csv line 100: output 1 of the sample at t = {t_of_line_100} is 1e40: with \
+         the layout's bias and scale that is an acceleration beyond ±1e9 m/s²"
+    );
+    assert!(line.starts_with(&expect), "{line}");
 }
 
 /// A calibrated layout with a clock per unit (`calibrate-array` on the excerpt) in `cal.csv`.

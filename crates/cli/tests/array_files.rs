@@ -810,12 +810,13 @@ fn layouts_in_millimetres_are_questioned() {
         }
         let mut cells: Vec<String> = l.split(',').map(str::to_owned).collect();
         for c in &mut cells[1..4] {
-            *c = format!("{}", c.parse::<f64>().unwrap() * 3000.0);
+            // The board in millimetres (±9.45 mm read as metres).
+            *c = format!("{}", c.parse::<f64>().unwrap() * 1000.0);
         }
         cells.join(",")
     });
     std::fs::write(d.join("mm.csv"), mm).unwrap();
-    let warning = "gyrofree: warning: mm.csv: sensor 'imu1_x' has a coordinate of 28.35 m: \
+    let warning = "gyrofree: warning: mm.csv: sensor 'imu1_x' has a coordinate of 9.45 m: \
                    positions are read in metres (if they are millimetres, divide x, y and z by \
                    1000)";
     let commands: [&[&str]; 4] = [

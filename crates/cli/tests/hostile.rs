@@ -1080,3 +1080,57 @@ fn positions_that_look_like_millimetres_are_questioned() {
         );
     }
 }
+
+/// Values no accelerometer record holds (the driver's rules 3 and 4): a reading of 1e308,
+/// every reading times 1e300, time steps of 1e-303 s or 1e290 s. `reconstruct` had written
+/// σ_L of 3e307, an infinite `nis` or infinite 1-σ columns for them with exit 0; now each is
+/// refused with the line and the reason, exit 2, and no output is written, on every solver
+/// the layout has.
+#[test]
+fn readings_and_time_steps_beyond_any_instrument_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    exporter_set(d);
+    let clean = std::fs::read_to_string(d.join("d.csv")).unwrap();
+    let edit = |f: &dyn Fn(usize, &str) -> String| {
+        per_line(&clean, |i, l| if i == 0 { l.to_owned() } else { f(i, l) })
+    };
+    let one_huge = edit(&|i, l| {
+        if i == 7 {
+            let (t, rest) = l.split_once(',').unwrap();
+            let (_, rest) = rest.split_once(',').unwrap();
+            format!("{t},1e308,{rest}")
+        } else {
+            l.to_owned()
+        }
+    });
+    let all_huge = edit(&|_, l| {
+        let mut c: Vec<String> = l.split(',').map(str::to_owned).collect();
+        for v in &mut c[1..] {
+            *v = format!("{:e}", v.parse::<f64>().unwrap() * 1e300);
+        }
+        c.join(",")
+    });
+    let scaled_time = |factor: f64| {
+        edit(&|_, l| {
+            let (t, rest) = l.split_once(',').unwrap();
+            format!("{:e},{rest}", t.parse::<f64>().unwrap() * factor)
+        })
+    };
+    let cases = [
+        ("one.csv", one_huge, "line 8: output 1 of the sample"),
+        ("all.csv", all_huge, "line 2: output 4 of the sample"),
+        ("tiny.csv", scaled_time(1e-300), "line 3: the step of"),
+        ("big.csv", scaled_time(1e293), "line 3: the step of"),
+    ];
+    for (name, text, said) in cases {
+        write(d, name, &text);
+        for solver in ["smoother", "filter", "ml", "auto", "pencil"] {
+            let mut args = reconstruct_args(name, "out.csv");
+            args.extend(["--solver", solver]);
+            let out = run(&args, d);
+            assert_fails(&out, 2, said);
+            assert!(!d.join("out.csv").exists(), "{name} {solver}");
+        }
+    }
+}

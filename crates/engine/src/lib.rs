@@ -139,7 +139,7 @@ pub fn reconstruct<R: AsRef<[f64]>>(
     }
     let estimator =
         build(name, layout, opts).map_err(|source| RecordError { sample: 0, source })?;
-    let mut driver = Driver::new(estimator, layout.len());
+    let mut driver = Driver::for_layout(estimator, layout);
     let mut out = Vec::with_capacity(t.len());
     for (i, (ti, y)) in t.iter().zip(rows).enumerate() {
         driver

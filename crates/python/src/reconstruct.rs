@@ -174,7 +174,7 @@ pub fn reconstruct<'py>(
         ))
         .into());
     }
-    let mut driver = Driver::new(estimator, n_sensors);
+    let mut driver = Driver::for_layout(estimator, &lay);
     let view = view2(&data);
     let mut out: Vec<Output> = Vec::with_capacity(rows);
     let mut start = 0;

@@ -145,6 +145,12 @@ def test_bad_input_raises_value_error_with_the_cli_sentence(record, cli, tmp_pat
     bad[7, 2] = np.nan
     with pytest.raises(ValueError, match=r"data row 7 .*output 3 of the sample at t = .* is not finite"):
         gyrofree.reconstruct(lay, bad, t=t)
+    # Beyond any instrument: an output of 1e308 m/s², steps between samples of 1e-300·dt.
+    bad[7, 2] = 1e308
+    with pytest.raises(ValueError, match=r"data row 7 .*output 3 of the sample at t = .* is 1e308: .*beyond"):
+        gyrofree.reconstruct(lay, bad, t=t)
+    with pytest.raises(ValueError, match=r"data row 1 .*the step of .* is outside \[1e-9, 1e9\] s"):
+        gyrofree.reconstruct(lay, y, t=t * 1e-300)
     t2 = t.copy()
     t2[5] = t2[4]
     with pytest.raises(ValueError, match=r"data row 5 .*does not follow the previous sample time"):

@@ -73,7 +73,7 @@ pub enum ReconError {
         what: String,
     },
     /// Sample times do not increase.
-    #[error("time {t} does not follow the previous sample time {previous}")]
+    #[error("time {t_} does not follow the previous sample time {previous_}", t_ = Num(*.t), previous_ = Num(*.previous))]
     TimeNotIncreasing {
         /// This sample's time.
         t: f64,
@@ -81,13 +81,13 @@ pub enum ReconError {
         previous: f64,
     },
     /// The equations of a sample have no real solution (noise pushed them past a fold).
-    #[error("the sample at t = {t} has no real solution")]
+    #[error("the sample at t = {t_} has no real solution", t_ = Num(*.t))]
     NoRealSolution {
         /// Sample time.
         t: f64,
     },
     /// An iterative solver did not converge at a sample.
-    #[error("the {solver} solver did not converge at t = {t}: {reason}")]
+    #[error("the {solver} solver did not converge at t = {t_}: {reason}", t_ = Num(*.t))]
     NotConverged {
         /// Solver name.
         solver: String,
@@ -117,8 +117,8 @@ pub enum ReconError {
     /// The time step before a sample is far above the record's running median: a dropout or a
     /// time-stamp jump, across which nothing may be integrated (see [`crate::sequence`]).
     #[error(
-        "time gap: {dt:.6e} s since the previous sample at t = {previous}, {ratio:.1}× the \
-         running median step {median:.6e} s (a dropout or a time-stamp jump)"
+        "time gap: {dt:.6e} s since the previous sample at t = {previous_}, {ratio:.1}× the \
+         running median step {median:.6e} s (a dropout or a time-stamp jump)", previous_ = Num(*.previous)
     )]
     TimeGap {
         /// This sample's time.
@@ -132,9 +132,44 @@ pub enum ReconError {
         /// `dt / median`.
         ratio: f64,
     },
+    /// The step between two samples is outside what any accelerometer record has (see
+    /// [`crate::sequence`], rule 3): time stamps in another unit, or corrupt.
+    #[error(
+        "the step of {dt_} s from t = {previous_} to t = {t_} is outside [{min:e}, {max:e}] s \
+         (a sample rate above 1 GHz, or decades between samples: are the times in seconds?)", t_ = Num(*.t),
+        previous_ = Num(*.previous), dt_ = Num(*.dt)
+    )]
+    ImplausibleStep {
+        /// This sample's time.
+        t: f64,
+        /// The previous sample's time.
+        previous: f64,
+        /// The step `t − previous`.
+        dt: f64,
+        /// The shortest step accepted.
+        min: f64,
+        /// The longest step accepted.
+        max: f64,
+    },
+    /// An output stands for an acceleration no accelerometer gives (see [`crate::sequence`],
+    /// rule 4): a corrupt value, or a layout whose scale or bias does not fit the data.
+    #[error(
+        "output {sensor} of the sample at t = {t_} is {value_}: with the layout's bias and scale \
+         that is an acceleration beyond ±{limit:e} m/s², which no accelerometer reads", t_ = Num(*.t), value_ = Num(*.value)
+    )]
+    ImplausibleReading {
+        /// Sensor, counted from 1 in layout order.
+        sensor: usize,
+        /// Sample time.
+        t: f64,
+        /// The output as given.
+        value: f64,
+        /// The bound on the acceleration, m/s².
+        limit: f64,
+    },
     /// An estimator produced a non-finite value (a defect or an input far outside its range);
     /// the [`crate::Driver`] stops rather than writing it.
-    #[error("the {solver} solver produced a non-finite {what} at t = {t}")]
+    #[error("the {solver} solver produced a non-finite {what} at t = {t_}", t_ = Num(*.t))]
     NonFiniteOutput {
         /// Solver name.
         solver: String,
@@ -171,6 +206,21 @@ impl ReconError {
             what: what.into(),
             value: value.to_string(),
             reason: reason.into(),
+        }
+    }
+}
+
+/// A number as an error message shows it: plainly in [1e-4, 1e15) (and zero), in scientific
+/// notation beyond (Rust's plain notation writes every digit of 1e300).
+struct Num(f64);
+
+impl std::fmt::Display for Num {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let a = self.0.abs();
+        if a == 0.0 || (1e-4..1e15).contains(&a) || !a.is_finite() {
+            write!(f, "{}", self.0)
+        } else {
+            write!(f, "{:e}", self.0)
         }
     }
 }

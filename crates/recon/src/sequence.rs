@@ -16,7 +16,13 @@
 //!    [`ReconError::TimeNotIncreasing`]);
 //! 2. there is one value per sensor and every value is finite ([`ReconError::WrongLength`],
 //!    [`ReconError::NonFinite`]);
-//! 3. **gaps**: once [`GAP_WARMUP`] steps are known, a step `dt` above [`GAP_FACTOR`] times the
+//! 3. every step `dt` is within [[`MIN_STEP`], [`MAX_STEP`]] ([`ReconError::ImplausibleStep`]):
+//!    no accelerometer record is sampled faster than 1 GHz or has 30 years between two
+//!    samples, and beyond those the process models' `dt⁵` terms leave the range of a double;
+//! 4. with the layout's instrument ([`Driver::for_layout`]), every output is one an
+//!    accelerometer can give: `|y − b| ≤` [`MAX_ACCELERATION`]` · |k|`
+//!    ([`ReconError::ImplausibleReading`]);
+//! 5. **gaps**: once [`GAP_WARMUP`] steps are known, a step `dt` above [`GAP_FACTOR`] times the
 //!    running median of the last [`GAP_WINDOW`] steps is a gap (a dropout of rows, or a jump of
 //!    the time stamps). Nothing may be integrated across it: the driver calls
 //!    [`Estimator::gap`], and an estimator that can re-acquire (every per-sample solver of this
@@ -25,10 +31,11 @@
 //!    counted and said by [`Driver::report`]. The gap's step joins the window, so a record that
 //!    changes its sampling rate for good is judged by the new rate after half a window.
 //!
-//! After the estimator, every emitted [`Output`] must have a finite time and motion: otherwise
-//! the driver returns [`ReconError::NonFiniteOutput`] and none of that push's outputs, so a
-//! caller that writes what the driver returns never writes NaN or infinity. (Diagnostic columns
-//! may be infinite by design, e.g. `separation` with one branch.)
+//! After the estimator, every emitted [`Output`] must have a finite time, motion and diagnostic
+//! values: otherwise the driver returns [`ReconError::NonFiniteOutput`] and none of that push's
+//! outputs, so a caller that writes what the driver returns never writes NaN or infinity. The
+//! diagnostic columns that may be infinite by design are `separation` (one branch) and
+//! `crb_rate` (an unbounded bound): [`MAY_BE_INFINITE`].
 
 use kinematics::Motion;
 
@@ -41,6 +48,17 @@ pub const GAP_FACTOR: f64 = 10.0;
 pub const GAP_WINDOW: usize = 32;
 /// Steps that must be known before a gap can be judged.
 pub const GAP_WARMUP: usize = 4;
+
+/// The shortest step between samples, s (a sample rate of 1 GHz).
+pub const MIN_STEP: f64 = 1e-9;
+/// The longest step between samples, s (about 30 years; a gap, not a sampling interval).
+pub const MAX_STEP: f64 = 1e9;
+/// The largest acceleration an output may stand for, m/s² (1e8 g: shock accelerometers end
+/// near 1e6 m/s²). The array commands bound their calibrated readings by the same value.
+pub const MAX_ACCELERATION: f64 = 1e9;
+/// The diagnostic columns that may hold an infinity by design: the distance to the second
+/// branch when there is one branch, and an unbounded Cramér–Rao bound.
+pub const MAY_BE_INFINITE: [&str; 2] = ["separation", "crb_rate"];
 
 /// Most diagnostic columns an estimator may write after the ten motion columns.
 pub const MAX_DIAG: usize = 8;
@@ -165,6 +183,8 @@ pub struct Driver<E> {
     median: f64,
     gaps: usize,
     first_gap: Option<(f64, f64)>,
+    /// Per sensor, the largest `|y − b|` ([`MAX_ACCELERATION`]` · |k|`) and the bias `b`.
+    range: Option<Vec<(f64, f64)>>,
 }
 
 impl<E: Estimator> Driver<E> {
@@ -179,7 +199,22 @@ impl<E: Estimator> Driver<E> {
             median: f64::NAN,
             gaps: 0,
             first_gap: None,
+            range: None,
         }
+    }
+
+    /// Drives `estimator` over samples of the sensors of `layout`, checking also that every
+    /// output is within the range an accelerometer can give (rule 4 of the module doc).
+    pub fn for_layout(estimator: E, layout: &kinematics::Layout) -> Self {
+        let mut d = Self::new(estimator, layout.len());
+        d.range = Some(
+            layout
+                .sensors()
+                .iter()
+                .map(|s| (MAX_ACCELERATION * s.scale().abs(), s.bias()))
+                .collect(),
+        );
+        d
     }
 
     /// The estimator driven.
@@ -216,8 +251,30 @@ impl<E: Estimator> Driver<E> {
                 what: format!("output {} of the sample at t = {t}", j + 1),
             });
         }
+        if let Some(range) = &self.range
+            && let Some(j) = y
+                .iter()
+                .zip(range)
+                .position(|(v, (limit, bias))| (v - bias).abs() > *limit)
+        {
+            return Err(ReconError::ImplausibleReading {
+                sensor: j + 1,
+                t,
+                value: y[j],
+                limit: MAX_ACCELERATION,
+            });
+        }
         if let Some(previous) = self.previous {
             let dt = t - previous;
+            if !(MIN_STEP..=MAX_STEP).contains(&dt) {
+                return Err(ReconError::ImplausibleStep {
+                    t,
+                    previous,
+                    dt,
+                    min: MIN_STEP,
+                    max: MAX_STEP,
+                });
+            }
             if self.seen >= GAP_WARMUP && dt > GAP_FACTOR * self.median {
                 if !self.estimator.gap(previous, t) {
                     return Err(ReconError::TimeGap {
@@ -302,7 +359,22 @@ impl<E: Estimator> Driver<E> {
     }
 
     fn check_outputs(&self, outs: &[Output]) -> Result<(), ReconError> {
-        check_outputs(self.estimator.name(), outs)
+        check_outputs(self.estimator.name(), outs)?;
+        let columns = self.estimator.columns();
+        for o in outs {
+            if let Some((name, _)) = columns
+                .iter()
+                .zip(&o.diag)
+                .find(|(name, v)| !v.is_finite() && !MAY_BE_INFINITE.contains(name))
+            {
+                return Err(ReconError::NonFiniteOutput {
+                    solver: self.estimator.name().into(),
+                    what: format!("diagnostic '{name}'"),
+                    t: o.t,
+                });
+            }
+        }
+        Ok(())
     }
 }
 

@@ -230,7 +230,7 @@ impl Setup<'_> {
             failed: &failed,
             write_failed: &write_failed,
         };
-        let mut driver = Driver::new(estimator, self.layout.len());
+        let mut driver = Driver::for_layout(estimator, &self.layout);
         let (writer, samples) =
             pipeline::run(reader, &mut driver, writer, &stages, mode, progress)?;
         writer.finish().map_err(write_error(output))?.commit()?;

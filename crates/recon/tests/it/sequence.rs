@@ -147,6 +147,112 @@ fn refusals_of_the_driver() {
     assert!(out.iter().all(|o| o.motion.is_finite()));
 }
 
+/// An estimator with one diagnostic column, named by the test, whose value is the sample's
+/// first output: the driver must refuse a non-finite value unless the column may be infinite.
+struct OneColumn(&'static [&'static str]);
+
+impl recon::Estimator for OneColumn {
+    fn name(&self) -> &str {
+        "one-column"
+    }
+    fn columns(&self) -> &[&'static str] {
+        self.0
+    }
+    fn push(&mut self, t: f64, y: &[f64], out: &mut Vec<Output>) -> Result<(), ReconError> {
+        let mut diag = [0.0; recon::sequence::MAX_DIAG];
+        diag[0] = if y[0] > 0.0 { f64::INFINITY } else { 1.0 };
+        out.push(Output {
+            t,
+            motion: Motion::new(Vec3::zeros(), Vec3::zeros(), Vec3::zeros()),
+            diag,
+        });
+        Ok(())
+    }
+    fn finish(&mut self, _out: &mut Vec<Output>) -> Result<(), ReconError> {
+        Ok(())
+    }
+}
+
+/// Rules 3 and 4 of the driver: a step outside [MIN_STEP, MAX_STEP] and, with the layout's
+/// instrument, an output beyond MAX_ACCELERATION are the input's fault and named; the bounds
+/// themselves are accepted; a non-finite diagnostic value is refused except in the columns
+/// that may be infinite.
+#[test]
+fn steps_readings_and_diagnostics_beyond_any_instruments_range_are_refused() {
+    use recon::sequence::{MAX_ACCELERATION, MAX_STEP, MIN_STEP};
+    let columns: &'static [&'static str] = &["nis"];
+    for (dt, ok) in [
+        (MIN_STEP, true),
+        (MAX_STEP, true),
+        (MIN_STEP * 0.5, false),
+        (MAX_STEP * 2.0, false),
+        (1e-303, false),
+    ] {
+        let mut d = Driver::new(OneColumn(columns), 1);
+        let mut out = Vec::new();
+        d.push(0.0, &[0.0], &mut out).unwrap();
+        match d.push(dt, &[0.0], &mut out) {
+            Ok(()) => assert!(ok, "step {dt} accepted"),
+            Err(e) => {
+                assert!(!ok, "step {dt} refused: {e}");
+                assert!(
+                    matches!(e, ReconError::ImplausibleStep { .. }) && e.is_input_fault(),
+                    "{e}"
+                );
+                assert!(e.to_string().contains("are the times in seconds"), "{e}");
+            }
+        }
+    }
+    // Bias 0.5 and scale 2 on every sensor: |y − 0.5| ≤ 2e9 is the range.
+    let base = simgen::random_layout(9, 0.3, 1);
+    let layout = kinematics::Layout::new(
+        base.sensors()
+            .iter()
+            .map(|s| s.with_instrument(0.5, 2.0).unwrap())
+            .collect(),
+    )
+    .unwrap();
+    let limit = 2.0 * MAX_ACCELERATION;
+    for (value, ok) in [
+        (0.5 + limit, true),
+        (0.5 - limit, true),
+        (0.5 + limit * (1.0 + 1e-9), false),
+        (-1e308, false),
+    ] {
+        let mut d = Driver::for_layout(OneColumn(&[]), &layout);
+        let mut y = vec![0.0; 9];
+        y[4] = value;
+        let r = d.push(0.0, &y, &mut Vec::new());
+        match r {
+            Ok(()) => assert!(ok, "output {value} accepted"),
+            Err(e) => {
+                assert!(!ok, "output {value} refused: {e}");
+                assert!(
+                    matches!(e, ReconError::ImplausibleReading { sensor: 5, .. })
+                        && e.is_input_fault(),
+                    "{e}"
+                );
+            }
+        }
+        // Without the layout only finiteness is checked.
+        let mut d = Driver::new(OneColumn(&[]), 9);
+        assert!(d.push(0.0, &y, &mut Vec::new()).is_ok());
+    }
+    // A non-finite diagnostic value: refused in 'nis', kept in 'separation'.
+    let mut d = Driver::new(OneColumn(columns), 1);
+    let mut out = Vec::new();
+    d.push(0.0, &[0.0], &mut out).unwrap();
+    let e = d.push(1.0, &[1.0], &mut out).unwrap_err();
+    assert!(
+        matches!(e, ReconError::NonFiniteOutput { ref what, .. } if what.contains("nis")),
+        "{e}"
+    );
+    assert_eq!(out.len(), 1);
+    let mut d = Driver::new(OneColumn(&["separation"]), 1);
+    d.push(0.0, &[1.0], &mut out).unwrap();
+    assert!(out[1].diag[0].is_infinite());
+}
+
 /// Extreme but finite inputs (issue 12): noise levels near 1e-300, rates near 1e300,
 /// coordinates near 1e300 give values or errors, never a panic, and never a non-finite output.
 #[test]
