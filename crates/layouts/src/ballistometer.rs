@@ -301,15 +301,14 @@ impl BallistometerGeometry {
                 ),
             });
         }
-        Ok(Self::from_parts(
-            rb,
-            ab,
-            SlotMap::new(layout, index, sign),
-            layout.len(),
-        ))
+        // The general solvers' rule on H = [s c] (rank 6, condition ≤ MAX_CONDITION): a
+        // ballistometer of 1e-300 m had passed the checks above and panicked inverting the
+        // pairs' matrix (det −2ab³ = 0 in floating point).
+        recon::Elimination::new(layout)?;
+        Self::from_parts(rb, ab, SlotMap::new(layout, index, sign), layout.len())
     }
 
-    fn from_parts(rb: f64, ab: f64, map: SlotMap, n: usize) -> Self {
+    fn from_parts(rb: f64, ab: f64, map: SlotMap, n: usize) -> Result<Self, ReconError> {
         let slots = ballistometer_slots(rb, ab);
         let pairs = PAIRS.map(|(a, b)| Pair {
             d: slots[a].0 - slots[b].0,
@@ -321,15 +320,21 @@ impl BallistometerGeometry {
             .collect();
         let diff = Mat3::from_rows(&rows);
         // The rows are ab·(−1,−1,0)-type patterns; det = −2ab³ ≠ 0 for ab ≠ 0.
-        let diff_inv = diff.try_inverse().expect("ab ≠ 0 checked");
-        Self {
+        let diff_inv = diff
+            .try_inverse()
+            .ok_or_else(|| ReconError::IllConditioned {
+                matrix: "the ballistometer's pair matrix".into(),
+                cond: f64::INFINITY,
+                limit: recon::MAX_CONDITION,
+            })?;
+        Ok(Self {
             rb,
             ab,
             map,
             n,
             pairs,
             diff_inv,
-        }
+        })
     }
 
     /// The ideal readings `p₁ … p₉` (paper numbering, along the nominal inward directions) of

@@ -144,6 +144,9 @@ impl ThreeTwoGeometry {
                 ));
             }
         }
+        // The general solvers' rule on H = [s c] (rank 6, condition ≤ MAX_CONDITION): an arm
+        // of 1e-300 m had passed the checks above and given Ω̇ of 1e299 rad/s².
+        recon::Elimination::new(layout)?;
         Ok(Self::from_parts(
             arm,
             SlotMap::new(layout, index, sign),

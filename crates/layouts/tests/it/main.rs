@@ -328,6 +328,35 @@ fn refuses_other_layouts() {
     // Eight sensors.
     let eight = Layout::new(ball.sensors()[..8].to_vec()).unwrap();
     assert!(not_this(build_solver("ballistometer", &eight, &opts)));
+    // The arrangements at dimensions where H = [s c] is singular or ill-conditioned in
+    // floating point are refused by the general solvers' rule, as the general solvers refuse
+    // them: a ballistometer of 1e-300 m had panicked, a 3-2-2-2 of arm 1e-300 m had given
+    // Ω̇ of 1e299 rad/s². The dimensions the presets are used at are served.
+    let refused = |r: Option<Result<Box<dyn Solver>, ReconError>>| {
+        matches!(
+            r,
+            Some(Err(
+                ReconError::RankDeficient { .. } | ReconError::IllConditioned { .. }
+            ))
+        )
+    };
+    for (rb, ab) in [(1e-300, 3e-301), (1e200, 3e199), (1e9, 3e8)] {
+        let b = ballistometer(rb, ab).unwrap();
+        assert!(
+            refused(build_solver("ballistometer", &b, &opts)),
+            "{rb} {ab}"
+        );
+    }
+    for arm in [1e-300, 1e-12, 1e9, 1e200] {
+        let t = three_two_two_two(arm).unwrap();
+        assert!(refused(build_solver("3-2-2-2", &t, &opts)), "{arm}");
+    }
+    for (rb, ab, arm) in [(0.01, 0.003, 0.005), (1.0, 0.3, 2.0)] {
+        let b = ballistometer(rb, ab).unwrap();
+        assert!(build_solver("ballistometer", &b, &opts).unwrap().is_ok());
+        let t = three_two_two_two(arm).unwrap();
+        assert!(build_solver("3-2-2-2", &t, &opts).unwrap().is_ok());
+    }
 }
 
 #[test]
