@@ -4,7 +4,7 @@
 use std::f64::consts::FRAC_1_SQRT_2;
 
 use kinematics::{Layout, Mat3, Motion, Vec3};
-use recon::{Estimate, Options, ReconError, Solver};
+use recon::{Estimate, Num, Options, ReconError, Solver};
 
 use crate::matching::{
     ARRANGEMENT_TOL, SlotMap, check_options, not_this, parallel_sign, time_step,
@@ -297,7 +297,9 @@ impl BallistometerGeometry {
                 rank: 5,
                 need: 6,
                 reason: format!(
-                    "a ballistometer with Rb = {rb} m, ab = {ab} m is degenerate (needs ab ≠ 0, Rb ≠ ab)"
+                    "a ballistometer with Rb = {} m, ab = {} m is degenerate (needs ab ≠ 0, Rb ≠ ab)",
+                    Num(rb),
+                    Num(ab)
                 ),
             });
         }

@@ -1,6 +1,7 @@
 //! The special arrangements as validated [`Layout`]s, with their dimensions as parameters.
 
 use kinematics::{Layout, Sensor, Vec3};
+use recon::Num;
 
 /// Default ballistometer dimension `Rb`, m (the paper gives no numbers; a hand-sized flat case).
 pub const DEFAULT_RB: f64 = 0.1;
@@ -68,7 +69,7 @@ pub fn ballistometer_slots(rb: f64, ab: f64) -> [(Vec3, Vec3); 9] {
 fn check_ballistometer(arrangement: &'static str, rb: f64, ab: f64) -> Result<(), PresetError> {
     finite("Rb", rb)?;
     finite("ab", ab)?;
-    let detail = format!("Rb = {rb} m, ab = {ab} m");
+    let detail = format!("Rb = {} m, ab = {} m", Num(rb), Num(ab));
     let scale = rb.abs().max(ab.abs());
     if ab == 0.0 || ab.abs() <= 1e-9 * scale {
         return Err(PresetError::Degenerate {

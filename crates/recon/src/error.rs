@@ -210,9 +210,9 @@ impl ReconError {
     }
 }
 
-/// A number as an error message shows it: plainly in [1e-4, 1e15) (and zero), in scientific
+/// A number as a message shows it: plainly in [1e-4, 1e15) (and zero), in scientific
 /// notation beyond (Rust's plain notation writes every digit of 1e300).
-struct Num(f64);
+pub struct Num(pub f64);
 
 impl std::fmt::Display for Num {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {

@@ -82,7 +82,7 @@ pub mod linear;
 pub mod ml;
 
 pub use auto::{AutoSolver, PencilSolver};
-pub use error::ReconError;
+pub use error::{Num, ReconError};
 pub use linalg::MAX_CONDITION;
 pub use pencil::{Branch, Pencil};
 pub use projection::{Elimination, Projection, Reduced};

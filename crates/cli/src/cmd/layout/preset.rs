@@ -6,6 +6,7 @@
 use std::io::Write;
 
 use clap::ValueEnum;
+use recon::Num;
 
 use crate::error::{CliResult, bad_input, failure};
 
@@ -64,7 +65,7 @@ pub fn run(args: &Args) -> CliResult {
             };
             (
                 layout.map_err(bad_input)?,
-                format!("{name}, Rb = {rb} m, ab = {ab} m"),
+                format!("{name}, Rb = {} m, ab = {} m", Num(rb), Num(ab)),
             )
         }
         Preset::ThreeTwo => {
@@ -76,7 +77,7 @@ pub fn run(args: &Args) -> CliResult {
             let arm = args.arm.unwrap_or(layouts::DEFAULT_ARM);
             (
                 layouts::three_two_two_two(arm).map_err(bad_input)?,
-                format!("3-2-2-2 (Padgaonkar), L = {arm} m"),
+                format!("3-2-2-2 (Padgaonkar), L = {} m", Num(arm)),
             )
         }
     };
