@@ -244,35 +244,19 @@ impl CrbModel {
     /// bound for every estimator unbiased near the truth that is at least the Cramér–Rao bound
     /// ([`Crb::rate_mse`]) and tighter where the model's curvature in `Ω` matters (weak
     /// samples; see the module doc, "Beyond the Cramér–Rao bound"). Infinite where the Fisher
-    /// matrix is singular, as the Cramér–Rao bound is.
+    /// matrix is singular, as the Cramér–Rao bound is; where the computation leaves double
+    /// precision (the Fisher matrix's condition near 1e15 in equilibrated units) the
+    /// Cramér–Rao bound itself, which is still a bound.
     pub fn bhattacharyya_rate_mse(&self, rate: &Vec3) -> f64 {
         let Some(b) = self.bhattacharyya_blocks(rate) else {
             return f64::INFINITY;
         };
-        let Some(chol) = b.d.clone().cholesky() else {
-            return f64::INFINITY;
-        };
-        let schur = &b.f - &b.c * chol.solve(&b.c.transpose());
-        let schur = (&schur + schur.transpose()) * 0.5;
-        let eig = SymmetricEigen::new(schur);
-        let lmax = eig.eigenvalues.max();
-        if !(lmax.is_finite() && lmax > 0.0) {
-            return f64::INFINITY;
+        match b.rate_mse() {
+            Some(v) => v,
+            // Beyond double precision (F's condition near 1e15 in equilibrated units): the
+            // Cramér–Rao bound, which the Bhattacharyya bound always exceeds, is still a bound.
+            None => self.at(rate).map_or(f64::INFINITY, |c| c.rate_mse()),
         }
-        let mut tr = 0.0;
-        for (k, l) in eig.eigenvalues.iter().enumerate() {
-            let w: f64 = (6..9)
-                .map(|i| (eig.eigenvectors[(i, k)] / b.scale[i]).powi(2))
-                .sum();
-            if w == 0.0 {
-                continue;
-            }
-            if *l <= 1e-14 * lmax {
-                return f64::INFINITY;
-            }
-            tr += w / l;
-        }
-        tr
     }
 
     /// The blocks of the second-order Bhattacharyya matrix at `rate`, in equilibrated
@@ -306,8 +290,7 @@ impl CrbModel {
         }
         let f = g.transpose() * &g;
         // h_ab(j) = ∂²(whitened output j)/∂x̃_a∂x̃_b, non-zero for the Ω–Ω pairs only.
-        let np = PAIRS.len();
-        let mut h = DMatrix::zeros(n, np);
+        let mut h = DMatrix::zeros(n, PAIRS.len());
         for (p, &(a, b)) in PAIRS.iter().enumerate() {
             if a >= 6 {
                 for (r, (_, m)) in self.rows.iter().enumerate() {
@@ -315,25 +298,7 @@ impl CrbModel {
                 }
             }
         }
-        // Scores v = gᵀe and w_ab = eᵀh_ab − F_ab + v_a v_b for whitened noise e ~ N(0, I):
-        // E[v vᵀ] = F, E[v w_ab] = gᵀh_ab (the third moments vanish), and by Isserlis
-        // E[w_ab w_cd] = h_abᵀh_cd + F_ac F_bd + F_ad F_bc.
-        let c = g.transpose() * &h;
-        let hh = h.transpose() * &h;
-        let d = DMatrix::from_fn(np, np, |p, q| {
-            let ((a, b), (cc, dd)) = (PAIRS[p], PAIRS[q]);
-            hh[(p, q)] + f[(a, cc)] * f[(b, dd)] + f[(a, dd)] * f[(b, cc)]
-        });
-        Some(Bhattacharyya {
-            #[cfg(test)]
-            g,
-            #[cfg(test)]
-            h,
-            f,
-            c,
-            d,
-            scale,
-        })
+        Some(Bhattacharyya { g, h, f, scale })
     }
 
     /// The direction of `Ω` where the bound is largest (see the module doc).
@@ -410,18 +375,87 @@ const PAIRS: [(usize, usize); 45] = {
 
 /// The second-order Bhattacharyya matrix `[[F, C], [Cᵀ, D]]` of one sample: the covariance of
 /// the scores `v_a = ∂ log p/∂x_a` and of `w_ab = (∂²p/∂x_a∂x_b)/p` (pairs [`PAIRS`]), for the
-/// parameters `x̃_a = scale_a x_a`.
+/// parameters `x̃_a = scale_a x_a`. With whitened noise `e ~ N(0, I)`, `v = gᵀe` and
+/// `w_ab = eᵀh_ab − F_ab + v_a v_b`, so `F = gᵀg`, `C = gᵀh` (the third moments vanish) and
+/// `D = hᵀh + K`, `K` the covariance of the quadratic parts `v_a v_b − F_ab` (Isserlis).
 struct Bhattacharyya {
-    /// Whitened Jacobian of the outputs (one row a sensor), for the tests.
-    #[cfg(test)]
+    /// Whitened Jacobian of the outputs (one row a sensor).
     g: DMatrix<f64>,
-    /// Whitened second derivatives of the outputs, one column a pair, for the tests.
-    #[cfg(test)]
+    /// Whitened second derivatives of the outputs, one column a pair.
     h: DMatrix<f64>,
+    /// `gᵀg`.
     f: DMatrix<f64>,
-    c: DMatrix<f64>,
-    d: DMatrix<f64>,
     scale: Vec<f64>,
+}
+
+impl Bhattacharyya {
+    /// `K_(ab),(cd) = F_ac F_bd + F_ad F_bc`.
+    #[cfg(test)]
+    fn quadratic_part(&self) -> DMatrix<f64> {
+        let f = &self.f;
+        DMatrix::from_fn(PAIRS.len(), PAIRS.len(), |p, q| {
+            let ((a, b), (c, d)) = (PAIRS[p], PAIRS[q]);
+            f[(a, c)] * f[(b, d)] + f[(a, d)] * f[(b, c)]
+        })
+    }
+
+    /// A square root `B` of `K` (`K = B Bᵀ`) from a Cholesky factor `L` of `F`: with
+    /// `v = L u`, `u ~ N(0, I)`, `v_a v_b − F_ab = Σ_i L_ai L_bi (u_i² − 1) + Σ_{i<j} (L_ai L_bj
+    /// + L_aj L_bi) u_i u_j`, terms uncorrelated of variances 2 and 1. Its condition number is
+    /// `F`'s, where forming `K` and factoring it would square it.
+    fn quadratic_root(&self) -> Option<DMatrix<f64>> {
+        let l = self.f.clone().cholesky()?.l();
+        Some(DMatrix::from_fn(PAIRS.len(), PAIRS.len(), |p, q| {
+            let ((a, b), (i, j)) = (PAIRS[p], PAIRS[q]);
+            if i == j {
+                std::f64::consts::SQRT_2 * l[(a, i)] * l[(b, i)]
+            } else {
+                l[(a, i)] * l[(b, j)] + l[(a, j)] * l[(b, i)]
+            }
+        }))
+    }
+
+    /// The bound on `E|Ω̂ − Ω|²`; `None` where a factorisation fails in double precision.
+    ///
+    /// `S = F − C D⁻¹ Cᵀ` with `C = gᵀh`, `D = hᵀh + K` is, by Woodbury, `gᵀ(I + h K⁻¹ hᵀ)⁻¹ g`:
+    /// with `K = B Bᵀ`, `W = h B⁻ᵀ` and `I + WWᵀ = RRᵀ`, `S = (R⁻¹g)ᵀ(R⁻¹g)`. A Gram matrix, so
+    /// no cancellation: the direct difference loses every digit on weak samples, where
+    /// `C D⁻¹ Cᵀ` is nearly `F`.
+    fn rate_mse(&self) -> Option<f64> {
+        let root = self.quadratic_root()?.lu();
+        let w = root.solve(&self.h.transpose())?.transpose();
+        let n = self.g.nrows();
+        let a = DMatrix::<f64>::identity(n, n) + &w * w.transpose();
+        let y = a.cholesky()?.l().solve_lower_triangular(&self.g)?;
+        let eig = SymmetricEigen::new(y.transpose() * &y);
+        let lmax = eig.eigenvalues.max();
+        if !(lmax.is_finite() && lmax > 0.0) {
+            return None;
+        }
+        let mut tr = 0.0;
+        for (k, l) in eig.eigenvalues.iter().enumerate() {
+            let w: f64 = (6..9)
+                .map(|i| (eig.eigenvectors[(i, k)] / self.scale[i]).powi(2))
+                .sum();
+            if w == 0.0 {
+                continue;
+            }
+            if *l <= 1e-15 * lmax {
+                return None;
+            }
+            tr += w / l;
+        }
+        tr.is_finite().then_some(tr)
+    }
+
+    /// `C = gᵀh` and `D = hᵀh + K`, the blocks the bound eliminates.
+    #[cfg(test)]
+    fn moments(&self) -> (DMatrix<f64>, DMatrix<f64>) {
+        (
+            self.g.transpose() * &self.h,
+            self.h.transpose() * &self.h + self.quadratic_part(),
+        )
+    }
 }
 
 /// `|v|` without overflow or underflow of the squares (components near 1e±300).
@@ -563,9 +597,12 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(32))]
 
-        /// The second-order Bhattacharyya bound is at least the Cramér–Rao bound, and its
-        /// excess over it is of relative order σ² (the curvature terms against the Fisher
-        /// information): quartering σ divides the excess by 16.
+        /// The second-order Bhattacharyya bound is at least the Cramér–Rao bound (finite where
+        /// that one is), and its excess over it is of relative order σ²: near σ → 0, quartering
+        /// σ divides the excess by 16. The expansion is not uniform (a random draw had an excess
+        /// of 0.07 whose quarter-σ value was 8.5 times smaller, not 16: there the σ⁴ term is
+        /// about −½ the σ² one), so the ratio is checked where the excess is about 1e-5, σ
+        /// rescaled to it.
         #[test]
         fn bhattacharyya_is_above_the_bound_by_order_sigma_squared(
             (layout, m) in (9usize..=16).prop_flat_map(|n| (
@@ -575,28 +612,63 @@ mod tests {
             sigma in 1e-3..1e-2f64,
         ) {
             prop_assume!(m.ang_rate.norm() > 1.0);
-            let Ok(model) = CrbModel::uniform(&layout, sigma) else {
-                return Err(TestCaseError::reject("ill-conditioned H"));
+            let w = m.ang_rate;
+            // (relative excess, condition number of the Fisher matrix in equilibrated units)
+            let excess = |sigma: f64| -> Option<(f64, f64)> {
+                let model = CrbModel::uniform(&layout, sigma).ok()?;
+                let crb = model.at(&w).ok()?;
+                let bb = model.bhattacharyya_rate_mse(&w);
+                let c = &crb.covariance;
+                let corr = SMatrix::<f64, 9, 9>::from_fn(|i, j| c[(i, j)] / (c[(i, i)] * c[(j, j)]).sqrt());
+                let e = SymmetricEigen::new(corr).eigenvalues;
+                Some(((bb - crb.rate_mse()) / crb.rate_mse(), e.max() / e.min()))
             };
-            let Ok(b) = model.at(&m.ang_rate) else {
-                return Err(TestCaseError::reject("singular rate"));
+            let Some((ex0, cond)) = excess(sigma) else {
+                return Err(TestCaseError::reject("ill-conditioned H or a singular rate"));
             };
-            let crb = b.rate_mse();
-            let bb = model.bhattacharyya_rate_mse(&m.ang_rate);
-            // The two bounds come by different factorisations of matrices of condition up to
-            // ~1e6 here: 1e-9 relative covers their rounding.
-            prop_assert!(bb.is_finite() && bb >= crb * (1.0 - 1e-9), "{bb} < {crb}");
-            let quarter = CrbModel::uniform(&layout, sigma / 4.0).unwrap();
-            let crb4 = quarter.at(&m.ang_rate).unwrap().rate_mse();
-            let bb4 = quarter.bhattacharyya_rate_mse(&m.ang_rate);
-            let (ex, ex4) = ((bb - crb) / crb, (bb4 - crb4) / crb4);
-            // Where the excess is below 1e-7 relative it is rounding, not curvature.
-            prop_assume!(ex4 > 1e-7);
-            // The next term is of relative order σ⁴: at an excess ex ≤ 0.1 it moves the ratio
-            // by at most a few times ex; 16 ± 20 % leaves room for that and nothing else.
-            prop_assume!(ex < 0.1);
+            // The two bounds come by different factorisations: their rounding is about
+            // cond·1e-16 relative.
+            prop_assert!(ex0.is_finite() && ex0 >= -1e-12 * cond, "excess {ex0} (cond {cond:.1e})");
+            prop_assume!(ex0 > 1e-12 * cond);
+            let mut s = sigma * (1e-5 / ex0).sqrt();
+            let mut ex = excess(s).expect("the same layout and rate").0;
+            if !(1e-6..=1e-4).contains(&ex) {
+                s *= (1e-5 / ex).sqrt();
+                ex = excess(s).expect("the same layout and rate").0;
+            }
+            prop_assume!((1e-6..=1e-4).contains(&ex));
+            let ex4 = excess(s / 4.0).expect("the same layout and rate").0;
+            // Rounding must be far below the quarter-σ excess (about 6e-7) for the ratio to
+            // mean anything.
+            prop_assume!(1e-16 * cond < 1e-3 * ex4);
             let r = ex / ex4;
-            prop_assert!((12.8..=19.2).contains(&r), "excess ratio {r} ({ex} / {ex4})");
+            // At an excess of 1e-5 the σ⁴ term moves the ratio by well under 1 % unless it is
+            // hundreds of times the σ² term's square; 15–17 leaves room for that.
+            prop_assert!((15.0..=17.0).contains(&r), "excess ratio {r} ({ex} / {ex4}, σ = {s})");
+        }
+    }
+
+    /// The bound's Woodbury route against the Schur complement `F − C D⁻¹ Cᵀ` formed
+    /// directly, on samples where the direct route keeps its digits (excess over the CRB from
+    /// 1e-4 to 2: σ = 0.01 … 0.3 m/s² at |Ω| ≈ 1 rad/s): equal to 1e-9 relative.
+    #[test]
+    fn bhattacharyya_woodbury_route_is_the_schur_complement() {
+        for (seed, sigma) in [(7, 0.01), (8, 0.03), (9, 0.1), (10, 0.3)] {
+            let layout = simgen::random_layout(11, 0.3, seed);
+            let rate = Vec3::new(0.6, -0.5, 0.5);
+            let model = CrbModel::uniform(&layout, sigma).unwrap();
+            let b = model.bhattacharyya_blocks(&rate).unwrap();
+            let (c, d) = b.moments();
+            let schur = &b.f - &c * d.cholesky().unwrap().solve(&c.transpose());
+            let inv = schur.try_inverse().unwrap();
+            let direct: f64 = (6..9).map(|i| inv[(i, i)] / b.scale[i].powi(2)).sum();
+            let bb = model.bhattacharyya_rate_mse(&rate);
+            let crb = model.at(&rate).unwrap().rate_mse();
+            assert!(bb > crb * (1.0 + 1e-5), "seed {seed}: no excess to compare");
+            assert!(
+                (bb - direct).abs() <= 1e-9 * direct,
+                "seed {seed}: {bb} against {direct}"
+            );
         }
     }
 
@@ -711,11 +783,12 @@ mod tests {
             }
         }
         let n = DRAWS as f64;
+        let (c, d) = b.moments();
         let want = |i: usize, j: usize| match (i < 9, j < 9) {
             (true, true) => b.f[(i, j)],
-            (true, false) => b.c[(i, j - 9)],
-            (false, true) => b.c[(j, i - 9)],
-            (false, false) => b.d[(i - 9, j - 9)],
+            (true, false) => c[(i, j - 9)],
+            (false, true) => c[(j, i - 9)],
+            (false, false) => d[(i - 9, j - 9)],
         };
         let mut worst: f64 = 0.0;
         for i in 0..dim {
