@@ -1,6 +1,7 @@
 //! `cargo xtask mc-array [--draws N] [--seed S] [--samples N] [--selfcal N]
 //! [--selfcal-samples N] [--white-jerk Q] [--rates exact|trapezoid] [--process jerk|snap]
-//! [--unit-rotations DEG] [--fit-rotations yes|no] [--clocks N] [--clock-samples N]`:
+//! [--unit-rotations DEG] [--fit-rotations yes|no] [--clocks N] [--clock-samples N]
+//! [--clock-route auto|windows|differences]`:
 //! the Monte Carlo of the array's dynamic fit (`arrays::dynamic`) on simulated MIMU4444BT-like arrays (`arrays::sim`), with
 //! and without the units' clocks: per parameter group (positions, reference rotation, delay,
 //! unit rotations) the mean z², the share within 1σ and the pooled χ² per degree of freedom, the χ² of all
@@ -46,7 +47,12 @@
 //! the MIMU4444BT-like array with its true gains and positions given, units on their own
 //! 1-kHz clocks read every 16 ms, `--clock-samples` host samples of the violent tumbling
 //! motion, default 3000 = 48 s, at least 1000; the clock stage of `calibrate-array` with
-//! default options, `calibrate::clocks_of_record`), run in parallel: the beats' errors
+//! default options, `calibrate::clocks_of_record`; `--clock-route` sets its
+//! `CalibrateOptions::clock_route`: `auto`, the default, both routes with the lower cost kept,
+//! as `calibrate-array` does; `windows` the window patterns of `arrays::timing` alone, the
+//! route the recording exp_1 chooses; `differences` the differenced rates of `arrays::clocks`
+//! alone; the phases are then tracked on the record by both trackers, the better kept, as
+//! in `calibrate-array`), run in parallel: the beats' errors
 //! against their reported 1-σ (one per unit and draw: the mean squared error over the mean
 //! reported variance bounded as a χ²/ν above with Satterthwaite's `ν = (Σσ²)²/Σσ⁴`, at most
 //! `8N`), each block phase's error (the
@@ -60,6 +66,7 @@
 //! refused fails the check.
 
 use anyhow::{Context, Result, bail};
+use arrays::estimator::Tracker;
 use arrays::selfcal::Process;
 use arrays::sim::{self, DYNAMIC_GROUPS, DynamicSummary, SelfCalMotion};
 
@@ -83,20 +90,24 @@ struct Args {
     process: Process,
     clocks: usize,
     clock_samples: usize,
+    clock_route: Tracker,
 }
 
 /// The arguments, for `--help` (the module doc has what each one does).
 const USAGE: &str = "cargo xtask mc-array [--draws N] [--seed S] [--samples N] [--selfcal N] \
 [--selfcal-samples N] [--white-jerk Q] [--rates exact|trapezoid] [--process jerk|snap] \
-[--unit-rotations DEG] [--fit-rotations yes|no] [--clocks N] [--clock-samples N]\n\nMonte Carlo \
-of the array's dynamic fit (--draws, default 200; 0 skips it), of the self-calibration \
-(--selfcal draws) and of the clocks from the accelerometers alone (--clocks draws) on simulated \
+[--unit-rotations DEG] [--fit-rotations yes|no] [--clocks N] [--clock-samples N] \
+[--clock-route auto|windows|differences]\n\nMonte Carlo of the array's dynamic fit (--draws, \
+default 200; 0 skips it), of the self-calibration (--selfcal draws) and of the clocks from the \
+accelerometers alone (--clocks draws, estimated by the --clock-route: both routes with the \
+better kept, the default, or the window patterns or the differenced rates alone) on simulated \
 MIMU4444BT-like arrays; exits non-zero when a statistic leaves its bound (xtask/src/mc_array.rs).";
 
 fn parse(args: &[String]) -> Result<Args> {
     let (mut draws, mut seed, mut samples, mut selfcal) = (200usize, 1u64, 400usize, 0usize);
     let mut selfcal_samples = 500usize;
     let (mut clocks, mut clock_samples) = (0usize, 3000usize);
+    let mut clock_route = Tracker::Auto;
     let mut motion = SelfCalMotion::Tumbling;
     let mut trapezoid = false;
     let mut process = arrays::selfcal::SelfCalOptions::default().process;
@@ -141,6 +152,14 @@ fn parse(args: &[String]) -> Result<Args> {
                 }
                 unit_rotations = d.to_radians();
             }
+            "--clock-route" => {
+                clock_route = match v.as_str() {
+                    "auto" => Tracker::Auto,
+                    "windows" => Tracker::Windows,
+                    "differences" => Tracker::Differences,
+                    _ => bail!("--clock-route needs auto, windows or differences"),
+                }
+            }
             "--fit-rotations" => {
                 fit_rotations = match v.as_str() {
                     "yes" => true,
@@ -151,7 +170,7 @@ fn parse(args: &[String]) -> Result<Args> {
             other => bail!(
                 "unknown argument {other} (use --draws, --seed, --samples, --selfcal, \
                  --selfcal-samples, --white-jerk, --rates, --process, --unit-rotations, \
-                 --fit-rotations, --clocks, --clock-samples)"
+                 --fit-rotations, --clocks, --clock-samples, --clock-route)"
             ),
         }
     }
@@ -185,6 +204,7 @@ fn parse(args: &[String]) -> Result<Args> {
         process,
         clocks,
         clock_samples,
+        clock_route,
     })
 }
 
@@ -286,6 +306,7 @@ pub fn run(args: &[String]) -> Result<()> {
         process,
         clocks,
         clock_samples,
+        clock_route,
     } = parse(args)?;
     println!(
         "# Monte Carlo of the dynamic fit (arrays::dynamic) on simulated MIMU4444BT-like arrays"
@@ -309,7 +330,7 @@ pub fn run(args: &[String]) -> Result<()> {
         ));
     }
     if clocks > 0 {
-        bad.extend(clock_fit(seed, clocks, clock_samples));
+        bad.extend(clock_fit(seed, clocks, clock_samples, clock_route));
     }
     if bad.is_empty() {
         println!("\nAll statistics within their bounds.");
@@ -478,12 +499,13 @@ fn self_calibration(
     bad
 }
 
-/// The clocks' Monte Carlo (`sim::clock_draw`, module doc): per draw the beats' z, the
-/// block phases' z, the offsets' error; pooled, the bounds.
-fn clock_fit(seed: u64, draws: usize, samples: usize) -> Vec<String> {
+/// The clocks' Monte Carlo (`sim::clock_draw` with the clock route `route`, module doc): per
+/// draw the beats' z, the block phases' z, the offsets' error; pooled, the bounds.
+fn clock_fit(seed: u64, draws: usize, samples: usize, route: Tracker) -> Vec<String> {
     println!(
         "\n## the clocks from the accelerometers alone: {draws} draws from seed {seed}, {samples} \
-         samples at 62.5 Hz (the calibrate-array route, default options)"
+         samples at 62.5 Hz (the calibrate-array stage, default options but the clock route: {})",
+        route.name()
     );
     let (mut beat_z, mut phase_z) = (Vec::new(), Vec::new());
     let (mut core, mut far, mut total) = (Vec::new(), 0usize, 0usize);
@@ -500,7 +522,7 @@ fn clock_fit(seed: u64, draws: usize, samples: usize) -> Vec<String> {
         use rayon::prelude::*;
         (0..draws as u64)
             .into_par_iter()
-            .map(|d| (seed + d, sim::clock_draw(seed + d, samples)))
+            .map(|d| (seed + d, sim::clock_draw(seed + d, samples, route)))
             .collect()
     };
     for (s, result) in results {

@@ -705,7 +705,14 @@ pub fn clocks_of_record(
             t.len()
         )));
     }
-    let base = reconstruct_record(layout, t, rows, &Timing::None, &RecordOptions::default())?;
+    // Step 1 of the reconstruction (no timing) once: the base and each route's reconstruction
+    // with its clocks share it (it had run three times under `Tracker::Auto`).
+    let record_options = RecordOptions::default();
+    let stage = crate::estimator::first_stage(layout, t, rows, &record_options)?;
+    let reconstruct = |timing: &Timing| {
+        crate::estimator::reconstruct_from(layout, t, rows, &stage, timing, &record_options)
+    };
+    let base = reconstruct(&Timing::None)?;
     let model = crate::timing::ArrayModel::new(layout, None)?;
     let p: Vec<Vec<f64>> = rows.iter().map(|y| model.calibrate(y)).collect();
     let omega: Vec<Vec3> = base.motion.iter().map(|m| m.ang_rate).collect();
@@ -733,13 +740,7 @@ pub fn clocks_of_record(
                 opts.fit_period,
             )?,
         };
-        let rec = reconstruct_record(
-            layout,
-            t,
-            rows,
-            &Timing::Clocks(fit.clocks.clone()),
-            &RecordOptions::default(),
-        )?;
+        let rec = reconstruct(&Timing::Clocks(fit.clocks.clone()))?;
         if let Some(track) = rec.track {
             for (k, c) in fit.clocks.iter_mut().enumerate() {
                 c.phase = track.phase(k, 0.0);
@@ -1212,7 +1213,7 @@ mod tests {
         let (mut variance, mut beat_variance) = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0));
         let (mut far, mut total) = (0usize, 0usize);
         for seed in 1..=4 {
-            let d = crate::sim::clock_draw(seed, 3000).unwrap();
+            let d = crate::sim::clock_draw(seed, 3000, Tracker::Auto).unwrap();
             assert!(
                 d.route.contains("differenced rates"),
                 "seed {seed}: {}",

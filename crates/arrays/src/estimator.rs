@@ -168,6 +168,10 @@ pub struct Record {
     /// With clocks: the tracking route used and, under [`Tracker::Auto`], the total
     /// projected cost of each route (window patterns, differenced rates).
     pub tracked: Option<(Tracker, Option<(f64, f64)>)>,
+    /// The report of the step-1 estimator (module doc, step 1; `Estimator::report`: the
+    /// smoother's start, tuning and re-acquisitions, a contradicted initial rate), one line
+    /// each; empty for a per-sample estimator without one.
+    pub first_report: Vec<String>,
 }
 
 /// `|Ω|` (rad/s) above which a sample is fast for [`tune_recursive`].
@@ -537,6 +541,37 @@ pub fn reconstruct_record(
     timing: &Timing,
     opts: &RecordOptions,
 ) -> Result<Record, ArrayError> {
+    let stage = first_stage(a, t, rows, opts)?;
+    reconstruct_from(a, t, rows, &stage, timing, opts)
+}
+
+/// Step 1 of [`reconstruct_record`] (module doc), which does not depend on the timing: the
+/// calibrated model and rows, the step-1 estimator's options and output, its `Ω` with the
+/// signs decided, and its report. Computed once by [`first_stage`], it serves every timing of
+/// the same layout, record and options ([`reconstruct_from`]).
+pub(crate) struct FirstStage {
+    model: ArrayModel,
+    p: Vec<Vec<f64>>,
+    name: Option<String>,
+    recursive: bool,
+    base_noise: Vec<f64>,
+    ropts: Options,
+    tuning: Option<RecursiveTuning>,
+    first: Vec<Output>,
+    omega: Vec<Vec3>,
+    ang_accel: Vec<Vec3>,
+    segments: (usize, usize),
+    index: Vec<f64>,
+    report: Vec<String>,
+}
+
+/// Step 1 of [`reconstruct_record`] on the layout `a`, the record `t`, `rows` with `opts`.
+pub(crate) fn first_stage(
+    a: &ArrayLayout,
+    t: &[f64],
+    rows: &[Vec<f64>],
+    opts: &RecordOptions,
+) -> Result<FirstStage, ArrayError> {
     let model = ArrayModel::new(a, opts.noise.as_deref())?;
     let noise = opts.noise.clone().or_else(|| a.noise.clone());
     let name = opts.estimator.as_deref();
@@ -571,7 +606,7 @@ pub fn reconstruct_record(
             .with_initial_rate(opts.initial_rate)
             .with_noise(noise.clone())
     };
-    let first = run_engine(&a.layout, t, rows, name, &ropts)?;
+    let (first, report) = run_engine(&a.layout, t, rows, name, &ropts)?;
     let mut omega: Vec<Vec3> = first.iter().map(|o| o.motion.ang_rate).collect();
     let ang_accel: Vec<Vec3> = first.iter().map(|o| o.motion.ang_accel).collect();
     let segments = if recursive {
@@ -580,6 +615,51 @@ pub fn reconstruct_record(
         signs_from_dynamics(t, &mut omega, &ang_accel, opts.initial_rate)
     };
     let index = host_index(t);
+    Ok(FirstStage {
+        model,
+        p,
+        name: name.map(str::to_string),
+        recursive,
+        base_noise,
+        ropts,
+        tuning,
+        first,
+        omega,
+        ang_accel,
+        segments,
+        index,
+        report,
+    })
+}
+
+/// Steps 2–4 of [`reconstruct_record`] with `timing`, from `stage`, which must be
+/// [`first_stage`] of the same `a`, `t`, `rows` and `opts`.
+pub(crate) fn reconstruct_from(
+    a: &ArrayLayout,
+    t: &[f64],
+    rows: &[Vec<f64>],
+    stage: &FirstStage,
+    timing: &Timing,
+    opts: &RecordOptions,
+) -> Result<Record, ArrayError> {
+    let FirstStage {
+        model,
+        p,
+        name,
+        recursive,
+        base_noise,
+        ropts,
+        tuning,
+        first,
+        omega,
+        ang_accel,
+        segments,
+        index,
+        report,
+    } = stage;
+    let (model, p, name, recursive, first) = (model, p, name.as_deref(), *recursive, first);
+    let (omega, ang_accel, segments, index) = (omega, ang_accel, *segments, index);
+    let mut tuning = *tuning;
     let units = model.units;
     // Candidate offsets: one per tracking route (two under `Tracker::Auto` with clocks).
     let candidates: Vec<Candidate> = match timing {
@@ -609,9 +689,8 @@ pub fn reconstruct_record(
                 .routes()
                 .iter()
                 .map(|&route| {
-                    let track = track_clocks(
-                        &model, &p, &omega, &ang_accel, &index, t, clocks, route, opts,
-                    );
+                    let track =
+                        track_clocks(model, p, omega, ang_accel, index, t, clocks, route, opts);
                     let off = index
                         .iter()
                         .map(|&k| offsets_at(clocks, |u, x| track.phase(u, x), k))
@@ -625,12 +704,12 @@ pub fn reconstruct_record(
         // No timing: the step-1 estimate is the result (its projected cost per sample).
         let motion: Vec<Motion> = first
             .iter()
-            .zip(&omega)
+            .zip(omega)
             .map(|(o, w)| Motion::new(o.motion.accel, o.motion.ang_accel, *w))
             .collect();
         let cost = motion
             .iter()
-            .zip(&p)
+            .zip(p)
             .map(|(m, pi)| model.projected_cost(pi, &m.ang_rate))
             .collect();
         return Ok(Record {
@@ -642,15 +721,14 @@ pub fn reconstruct_record(
             tuning,
             jumps: 0,
             tracked: None,
+            first_report: report.clone(),
         });
     }
     // Each candidate solved; the lowest total projected cost kept.
     let mut best: Option<(f64, Solved, Candidate)> = None;
     let mut totals = Vec::new();
     for (offsets, track, route) in candidates {
-        let solved = solve_samples(
-            &model, &p, rows, t, &offsets, &omega, &ang_accel, &first, opts,
-        )?;
+        let solved = solve_samples(model, p, rows, t, &offsets, omega, ang_accel, first, opts)?;
         let total: f64 = solved.cost.iter().sum();
         totals.push(total);
         if best.as_ref().is_none_or(|b| total < b.0) {
@@ -668,16 +746,16 @@ pub fn reconstruct_record(
     if !opts.smoothed && !opts.step1_sign && !offsets.is_empty() {
         let mut w: Vec<Vec3> = motion.iter().map(|m| m.ang_rate).collect();
         let a: Vec<Vec3> = motion.iter().map(|m| m.ang_accel).collect();
-        signs_by_continuity(t, &mut w, &a, &omega);
+        signs_by_continuity(t, &mut w, &a, omega);
         for (m, w) in motion.iter_mut().zip(&w) {
             m.ang_rate = *w;
         }
         if !opts.no_restart
-            && restart_inconsistent(&model, &p, &offsets, t, &mut motion, &mut cost) > 0
+            && restart_inconsistent(model, p, &offsets, t, &mut motion, &mut cost) > 0
         {
             let mut w: Vec<Vec3> = motion.iter().map(|m| m.ang_rate).collect();
             let a: Vec<Vec3> = motion.iter().map(|m| m.ang_accel).collect();
-            signs_by_continuity(t, &mut w, &a, &omega);
+            signs_by_continuity(t, &mut w, &a, omega);
             for (m, w) in motion.iter_mut().zip(&w) {
                 m.ang_rate = *w;
             }
@@ -688,7 +766,7 @@ pub fn reconstruct_record(
             let pc: Vec<Vec<f64>> = corrected.iter().map(|y| model.calibrate(y)).collect();
             let omega: Vec<Vec3> = motion.iter().map(|m| m.ang_rate).collect();
             let accel: Vec<Vec3> = motion.iter().map(|m| m.ang_accel).collect();
-            let tn = tune_recursive(&model, &pc, t, &omega, &accel, opts.jerk);
+            let tn = tune_recursive(model, &pc, t, &omega, &accel, opts.jerk);
             let o = ropts
                 .clone()
                 .with_noise(
@@ -701,9 +779,9 @@ pub fn reconstruct_record(
             tuning = Some(tn);
             o
         } else {
-            ropts
+            ropts.clone()
         };
-        let second = run_engine(&a.layout, t, &corrected, name, &ropts)?;
+        let (second, _) = run_engine(&a.layout, t, &corrected, name, &ropts)?;
         let mut w: Vec<Vec3> = second.iter().map(|o| o.motion.ang_rate).collect();
         if !recursive {
             // A per-sample estimator keeps the sign of the timing solve.
@@ -733,6 +811,7 @@ pub fn reconstruct_record(
         tuning,
         jumps,
         tracked,
+        first_report: report.clone(),
     })
 }
 
@@ -896,20 +975,22 @@ fn per_sample_ml(
 
 /// Runs an `engine` estimator over a record in memory (`ml` without the driver, see
 /// [`per_sample_ml`]).
+/// The estimator `name` on the record, with its report (`Estimator::report`; none for `ml`).
 fn run_engine(
     layout: &kinematics::Layout,
     t: &[f64],
     rows: &[Vec<f64>],
     name: Option<&str>,
     opts: &Options,
-) -> Result<Vec<Output>, ArrayError> {
+) -> Result<(Vec<Output>, Vec<String>), ArrayError> {
     if name == Some("ml") {
-        return per_sample_ml(layout, t, rows, opts);
+        return Ok((per_sample_ml(layout, t, rows, opts)?, Vec::new()));
     }
     // The estimator's own error, so that its kind survives (an option or the data at fault,
     // or a numerical failure; it had become `Degenerate` text, which `TimingEstimator::finish`
     // reported as a numerical failure). The errors that concern a sample say its time.
-    engine::reconstruct(layout, t, rows, name, opts).map_err(|e| ArrayError::Recon(e.source))
+    engine::reconstruct_reported(layout, t, rows, name, opts)
+        .map_err(|e| ArrayError::Recon(e.source))
 }
 
 /// The timing-aware estimator: buffers the record, reconstructs it at `finish`.
@@ -1013,6 +1094,28 @@ impl Estimator for TimingEstimator {
         }
         let rec = reconstruct_record(&self.layout, &self.t, &self.rows, &self.timing, &self.opts)
             .map_err(|e| finish_error(e, &self.timing))?;
+        // The step-1 estimator's own report (a contradicted `--initial-rate`, the smoother's
+        // start and tuning), once, labelled by its stage: it had not been shown on this route.
+        for line in &rec.first_report {
+            self.notes
+                .push(format!("timing, step 1 (without the offsets): {line}"));
+        }
+        // The noise and jerk that step 1's lines call given were given by this route
+        // (`tune_recursive`), unless the jerk was an option; the record's tuning is step 1's
+        // unless step 4 ran the estimator again.
+        if let (Some(tn), false) = (rec.tuning, self.opts.smoothed) {
+            let jerk = match (self.opts.jerk, tn.jerk) {
+                (Some(_), _) => "the jerk density as given".to_string(),
+                (None, Some(q)) => format!("the jerk density {q:.3e} rad²/s⁵"),
+                (None, None) => "no jerk density (the estimator's own)".to_string(),
+            };
+            self.notes.push(format!(
+                "timing, step 1: the estimator was given the noise levels times {:.3} and {jerk} \
+                 by the timing route, from the {} samples with |Ω| > {TUNE_FAST} rad/s of the \
+                 per-sample solution",
+                tn.noise_factor, tn.fast
+            ));
+        }
         if rec.segments.0 > 0 {
             self.notes.push(format!(
                 "timing: sign decided on {} segments from the dynamics ({} flipped)",

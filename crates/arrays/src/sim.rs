@@ -929,9 +929,14 @@ pub struct ClockDraw {
 /// clocks (period 1 ms, beats in ±0.045 cycles per sample, phases uniform), its true gains,
 /// biases and positions given, `samples` host samples every 16 ms of the [`violent`] motion
 /// (the recording's), noise 0.03 m/s²; the clocks estimated from the accelerometers alone as
-/// `calibrate-array` does ([`crate::calibrate::clocks_of_record`], default options, the whole
-/// record moving).
-pub fn clock_draw(seed: u64, samples: usize) -> Result<ClockDraw, crate::ArrayError> {
+/// `calibrate-array` does ([`crate::calibrate::clocks_of_record`], the whole record moving,
+/// default options but the clock route: `route`, [`crate::estimator::Tracker::Auto`] for
+/// `calibrate-array`'s default).
+pub fn clock_draw(
+    seed: u64,
+    samples: usize,
+    route: crate::estimator::Tracker,
+) -> Result<ClockDraw, crate::ArrayError> {
     use rand::SeedableRng;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut truth = random_truth(&mimu_array(0.03), 0.0, true, &mut rng);
@@ -944,7 +949,10 @@ pub fn clock_draw(seed: u64, samples: usize) -> Result<ClockDraw, crate::ArrayEr
         &rec.t,
         &rec.rows,
         0,
-        &crate::calibrate::CalibrateOptions::default(),
+        &crate::calibrate::CalibrateOptions {
+            clock_route: route,
+            ..crate::calibrate::CalibrateOptions::default()
+        },
     )?;
     let clocks = truth.clocks.clone().expect("clocks simulated");
     let wrap = |x: f64| x - (x + 0.5).floor();

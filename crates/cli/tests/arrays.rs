@@ -706,3 +706,65 @@ fn the_self_calibration_runs_the_process_model_asked_for() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(!d.join("bad.csv").exists());
 }
+
+/// The timing route (a layout with clocks) prints the report of its step 1, the default
+/// estimator without the offsets, once and labelled by the stage: with `--initial-rate`
+/// 1e10,0,0 the smoother's line saying the rate was contradicted and dropped is the
+/// no-timing route's line (`--no-clocks`) behind the label, and every smoother line appears
+/// once, with one line saying which noise and jerk the route gave the smoother. Without the
+/// option there is no such line. The timing route had printed none of the smoother's lines.
+#[test]
+fn the_timing_route_prints_its_first_stage_report_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    imported(d);
+    calibrated(d);
+    let run = |extra: &[&str], out: &str| {
+        let mut args = vec![
+            "reconstruct",
+            "--layout",
+            "cal.csv",
+            "--data",
+            "imp/data.csv",
+            "-o",
+            out,
+        ];
+        args.extend_from_slice(extra);
+        let o = gyrofree(&args, d);
+        ok(&o);
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let contradicted = "does not fit the first samples";
+    let plain = run(&["--no-clocks", "--initial-rate=1e10,0,0"], "plain.csv");
+    let dropped = plain
+        .lines()
+        .find(|l| l.contains(contradicted))
+        .unwrap_or_else(|| panic!("the no-timing route does not say it: {plain}"));
+    let (file, line) = dropped.split_once(": smoother: ").unwrap();
+    let timed = run(&["--initial-rate=1e10,0,0"], "timed.csv");
+    let label = format!("{file}: timing, step 1 (without the offsets): smoother: ");
+    let want = format!("{label}{line}");
+    assert_eq!(
+        timed.lines().filter(|l| l.contains(contradicted)).count(),
+        1,
+        "{timed}"
+    );
+    assert!(timed.lines().any(|l| l == want), "{want} not in {timed}");
+    let smoother: Vec<&str> = timed.lines().filter(|l| l.contains("smoother: ")).collect();
+    assert!(smoother.len() >= 3, "{timed}");
+    for l in &smoother {
+        assert!(l.starts_with(&label), "unlabelled: {l}");
+        assert_eq!(timed.lines().filter(|m| m == l).count(), 1, "twice: {l}");
+    }
+    assert_eq!(
+        timed
+            .lines()
+            .filter(|l| l.contains("timing, step 1: the estimator was given the noise levels"))
+            .count(),
+        1,
+        "{timed}"
+    );
+    let without = run(&[], "without.csv");
+    assert!(!without.contains(contradicted), "{without}");
+    assert!(without.contains(&label), "{without}");
+}

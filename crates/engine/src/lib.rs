@@ -127,6 +127,18 @@ pub fn reconstruct<R: AsRef<[f64]>>(
     name: Option<&str>,
     opts: &Options,
 ) -> Result<Vec<Output>, RecordError> {
+    reconstruct_reported(layout, t, rows, name, opts).map(|(out, _)| out)
+}
+
+/// [`reconstruct`], and the estimator's report once the record is done
+/// (`Estimator::report`: what the CLI prints on stderr after a file, one line each).
+pub fn reconstruct_reported<R: AsRef<[f64]>>(
+    layout: &Layout,
+    t: &[f64],
+    rows: &[R],
+    name: Option<&str>,
+    opts: &Options,
+) -> Result<(Vec<Output>, Vec<String>), RecordError> {
     if t.len() != rows.len() {
         return Err(RecordError {
             sample: t.len().min(rows.len()),
@@ -150,7 +162,8 @@ pub fn reconstruct<R: AsRef<[f64]>>(
         sample: t.len(),
         source,
     })?;
-    Ok(out)
+    let report = driver.estimator().report();
+    Ok((out, report))
 }
 
 /// A record that cannot be reconstructed: the sample (index from 0) and why.
