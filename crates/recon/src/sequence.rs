@@ -318,14 +318,16 @@ impl<E: Estimator> Driver<E> {
     }
 
     /// Ends the record, streaming: every estimate still held goes to `sink` in chunks, each
-    /// checked before `sink` sees it (so `sink` never receives a non-finite motion; on such an
+    /// checked before `sink` sees it (so `sink` never receives a non-finite motion or
+    /// diagnostic value; on such an
     /// output the error is returned and the chunks before it have been delivered already).
     /// The first error of `sink` stops the flush and is returned.
     pub fn finish_into(&mut self, sink: &mut Sink<'_>) -> Result<(), ReconError> {
         let Self { estimator, .. } = self;
         let name = estimator.name().to_owned();
+        let columns = estimator.columns().to_vec();
         estimator.finish_into(&mut |chunk: &[Output]| {
-            check_outputs(&name, chunk)?;
+            check_outputs(&name, &columns, chunk)?;
             sink(chunk)
         })
     }
@@ -359,27 +361,13 @@ impl<E: Estimator> Driver<E> {
     }
 
     fn check_outputs(&self, outs: &[Output]) -> Result<(), ReconError> {
-        check_outputs(self.estimator.name(), outs)?;
-        let columns = self.estimator.columns();
-        for o in outs {
-            if let Some((name, _)) = columns
-                .iter()
-                .zip(&o.diag)
-                .find(|(name, v)| !v.is_finite() && !MAY_BE_INFINITE.contains(name))
-            {
-                return Err(ReconError::NonFiniteOutput {
-                    solver: self.estimator.name().into(),
-                    what: format!("diagnostic '{name}'"),
-                    t: o.t,
-                });
-            }
-        }
-        Ok(())
+        check_outputs(self.estimator.name(), self.estimator.columns(), outs)
     }
 }
 
-/// [`ReconError::NonFiniteOutput`] for the first output with a non-finite time or motion.
-fn check_outputs(solver: &str, outs: &[Output]) -> Result<(), ReconError> {
+/// [`ReconError::NonFiniteOutput`] for the first output with a non-finite time, motion or
+/// diagnostic value (of `columns`, those of [`MAY_BE_INFINITE`] excepted).
+fn check_outputs(solver: &str, columns: &[&str], outs: &[Output]) -> Result<(), ReconError> {
     for o in outs {
         let m = o.motion.to_array();
         if let Some(i) = m.iter().position(|v| !v.is_finite()) {
@@ -394,6 +382,17 @@ fn check_outputs(solver: &str, outs: &[Output]) -> Result<(), ReconError> {
             return Err(ReconError::NonFiniteOutput {
                 solver: solver.into(),
                 what: "time".into(),
+                t: o.t,
+            });
+        }
+        if let Some((name, _)) = columns
+            .iter()
+            .zip(&o.diag)
+            .find(|(name, v)| !v.is_finite() && !MAY_BE_INFINITE.contains(name))
+        {
+            return Err(ReconError::NonFiniteOutput {
+                solver: solver.into(),
+                what: format!("diagnostic '{name}'"),
                 t: o.t,
             });
         }

@@ -251,6 +251,42 @@ fn steps_readings_and_diagnostics_beyond_any_instruments_range_are_refused() {
     let mut d = Driver::new(OneColumn(&["separation"]), 1);
     d.push(0.0, &[1.0], &mut out).unwrap();
     assert!(out[1].diag[0].is_infinite());
+    // The same at the streaming end, where a smoother emits everything: the chunk with the
+    // infinite 'nis' is not delivered.
+    let mut d = Driver::new(Held(OneColumn(columns), Vec::new()), 1);
+    d.push(0.0, &[0.0], &mut Vec::new()).unwrap();
+    d.push(1.0, &[1.0], &mut Vec::new()).unwrap();
+    let mut delivered = 0;
+    let e = d
+        .finish_into(&mut |chunk: &[Output]| {
+            delivered += chunk.len();
+            Ok(())
+        })
+        .unwrap_err();
+    assert!(
+        matches!(e, ReconError::NonFiniteOutput { ref what, .. } if what.contains("nis")),
+        "{e}"
+    );
+    assert_eq!(delivered, 0);
+}
+
+/// [`OneColumn`] holding its estimates to the end, as a smoother does.
+struct Held(OneColumn, Vec<Output>);
+
+impl recon::Estimator for Held {
+    fn name(&self) -> &str {
+        "held"
+    }
+    fn columns(&self) -> &[&'static str] {
+        self.0.columns()
+    }
+    fn push(&mut self, t: f64, y: &[f64], _out: &mut Vec<Output>) -> Result<(), ReconError> {
+        self.0.push(t, y, &mut self.1)
+    }
+    fn finish(&mut self, out: &mut Vec<Output>) -> Result<(), ReconError> {
+        out.append(&mut self.1);
+        Ok(())
+    }
 }
 
 /// Extreme but finite inputs (issue 12): noise levels near 1e-300, rates near 1e300,
