@@ -253,7 +253,7 @@ pub const SCALE_RANGE: (f64, f64) = (1e-9, 1e9);
 /// of the MIMU excerpt ("the start of the refinement is not finite", which `evaluate` had
 /// reported against the data file) and had read 1e9 to 1e16 (scoring garbage, as any wrong
 /// bias does).
-pub const MAX_BIAS: f64 = 1e9;
+pub const MAX_BIAS: f64 = recon::sequence::MAX_ACCELERATION;
 
 /// Refuses a layout whose instrument errors are out of range, naming the file, the first
 /// sensor at fault and its column: a scale factor whose magnitude is outside [`SCALE_RANGE`],
