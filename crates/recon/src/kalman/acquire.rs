@@ -56,7 +56,8 @@ impl Branches {
         })
     }
 
-    /// Every branch `(Ω, Ω̇)` of the raw sample `y`, polished by weighted least squares, with
+    /// Every branch `(Ω, Ω̇, cost)` of the raw sample `y`, polished by weighted least squares
+    /// (`cost`: the sample's projected cost at the branch, χ² when the noise is given), with
     /// `seeds` (e.g. a prediction) among the starts; `noise_tol` is an absolute residual of the
     /// projected equations allowed by noise.
     ///
@@ -69,7 +70,7 @@ impl Branches {
         seeds: &[Vec3],
         noise_tol: f64,
         multistart: bool,
-    ) -> Vec<(Vec3, Vec3)> {
+    ) -> Vec<(Vec3, Vec3, f64)> {
         if self.elim.ideal_outputs(y, &mut self.p).is_err() {
             return Vec::new();
         }
@@ -122,7 +123,7 @@ impl Branches {
         out.retain(|o| o.2 <= 4.0 * best + 1e-20 * zz);
         out.sort_by(|a, b| a.2.total_cmp(&b.2));
         out.truncate(8);
-        out.into_iter().map(|(w, b, _)| (w, b)).collect()
+        out
     }
 }
 

@@ -226,6 +226,40 @@ impl Core {
         }
     }
 
+    /// After a rejected sample (the state its prediction): the iterated update of the
+    /// projected sample `z` from the prediction moved by `shift` with covariance `widen`
+    /// added, as `(cost, x, P)`, the state left as it is; `None` when a factorisation fails.
+    pub(crate) fn retry(
+        &mut self,
+        z: &[f64],
+        shift: &Vec6,
+        widen: &Mat6,
+    ) -> Option<(f64, Vec6, Mat6)> {
+        self.scratch.xbar = self.x + shift;
+        self.scratch.pbar = self.p + widen;
+        self.last = None;
+        self.update(z)?;
+        // The cost evaluated at the end point, not the Gauss–Newton model's running account
+        // of it: from a prior moved far, the account can run below zero (clamped to 0) at a
+        // point that fits neither the data nor the prior.
+        let x = self.scratch.x;
+        let mut jtr = Vec6::zeros();
+        let rr = self.sc.linearise(z, &x, &mut self.scratch.jtj, &mut jtr);
+        let dx = x - self.scratch.xbar;
+        let cost = rr + dx.dot(&(self.scratch.pinv * dx));
+        cost.is_finite().then_some((cost, x, self.scratch.p))
+    }
+
+    /// Takes `(x, p)` (from [`Core::retry`]) as the state at the rejected sample: no longer
+    /// counted as rejected.
+    pub(crate) fn follow(&mut self, x: Vec6, p: Mat6) {
+        self.x = x;
+        self.p = p;
+        self.rejected_run = 0;
+        self.rejected -= 1;
+        self.last = None;
+    }
+
     /// Keeps the prediction.
     fn reject(&mut self) {
         self.last = None;

@@ -24,9 +24,14 @@
 //!   difference of the projected outputs over its white-noise value): a ratio whose filter
 //!   cannot follow the motion inflates `λ̂` (by 200× on an impact pulse at N = 9, where the
 //!   likelihood then preferred such a ratio), and there the likelihood is taken at the bound.
+//!   Once `q` is chosen, a `λ̂` more than 4 times the bulk's (`bulk_lambda`:
+//!   the median accepted cost over the median of χ²_m) gives way to it: the mean is then
+//!   inflated by a minority of samples the process model does not fit (on exact outputs of
+//!   the paper's motion its one-sample pulses of `Ω̇`, 1000× the bulk's cost), and only the
+//!   gate and the reported 1-σ depend on `λ` (`q̃` is per unit variance).
 //! - **Jerk density `q`**: `jerk` when given; otherwise the maximum of the (Laplace) innovation
 //!   likelihood `Σ [c_k/λ + m log λ + log det S_k]` in the dimensionless ratio
-//!   `ρ = q̃ τ tr(GᵀG)/3`, `log10 ρ ∈ [−14, 10]`: a coarse grid (steps of 10²) with both signs on
+//!   `ρ = q̃ τ tr(GᵀG)/3`, `log10 ρ ∈ [−14, 16]`: a coarse grid (steps of 10²) with both signs on
 //!   the first [`SHORT_SAMPLES`], then on the first [`TUNING_SAMPLES_SMOOTHER`] (smoother) or
 //!   [`TUNING_SAMPLES_FILTER`] (filter, which holds back only these) a walk in steps of one
 //!   decade from the coarse optimum to a local minimum and one parabolic step.
@@ -42,7 +47,12 @@
 //!   refused without an initial rate (only `Ω̇` is measured: Ω by integration alone). With
 //!   `jerk`, the noise and the start all given, no sample is held back.
 //! - **Robustness**: an innovation gate (`c_k/λ > m + 10√(2m) + 20` rejects the sample: the
-//!   prediction is kept); a run of [`REJECT_RUN`] rejected samples, a time gap of more than
+//!   prediction is kept); for N ≥ 9 a rejected sample that fits a rigid motion on its own and
+//!   moves the state as a step of `Ω̇` within the interval does (`ΔΩ ≈ u·dt·ΔΩ̇`, `u ∈ [0, 1]`,
+//!   within the errors) is followed instead: the state restarts from that branch with the
+//!   sample's own covariance (`Runner::jump`; the paper's motion has such steps and one-sample
+//!   pulses, and a prediction kept there was wrong by up to 2.7 rad/s on exact data); a run of
+//!   [`REJECT_RUN`] rejected samples, a time gap of more than
 //!   [`GAP`] intervals or a runaway state (non-finite, `|Ω| >` 10⁵ rad/s) re-acquires: for N ≥ 9
 //!   from the per-sample branch nearest the prediction, for N = 7, 8 by widening the covariance
 //!   to the start's. Both are counted and reported; the RTS recursion is cut at a re-acquisition.
@@ -123,8 +133,8 @@ pub const SHORT_SAMPLES: usize = 1000;
 /// before the refinement on the whole tuning window (a likelihood ratio of e²⁵).
 const SIGN_SETTLED: f64 = 25.0;
 /// Coarse grid of `log10 ρ`.
-const GRID: [f64; 13] = [
-    -14.0, -12.0, -10.0, -8.0, -6.0, -4.0, -2.0, 0.0, 2.0, 4.0, 6.0, 8.0, 10.0,
+const GRID: [f64; 16] = [
+    -14.0, -12.0, -10.0, -8.0, -6.0, -4.0, -2.0, 0.0, 2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 16.0,
 ];
 /// The diagnostic columns of both estimators.
 pub const COLUMNS: [&str; 8] = [
@@ -346,7 +356,7 @@ impl Setup {
                 4.0 * self.sigma_max.unwrap_or(0.0) * ((self.model.sensors() - 6) as f64).sqrt();
             let found = br.all(&first.y, &[], tol, true);
             let mut hyps: Vec<Hypothesis> = Vec::new();
-            for (w, b) in found {
+            for (w, b, _) in found {
                 for (sw, sign) in [(w, "+"), (-w, "−")] {
                     if hyps
                         .iter()
@@ -442,11 +452,13 @@ struct Counts {
     gaps: usize,
     rejected_runs: usize,
     runaways: usize,
+    /// Rejected samples followed as a step of `Ω̇` ([`Runner::jump`]).
+    jumps: usize,
 }
 
 impl Counts {
     fn total(&self) -> usize {
-        self.gaps + self.rejected_runs + self.runaways
+        self.gaps + self.rejected_runs + self.runaways + self.jumps
     }
 }
 
@@ -500,7 +512,12 @@ impl Runner {
             let (_, cost) = self.plain_step(t, z);
             return (2, cost);
         }
+        let t_prev = self.core.t;
         let (flag, cost) = self.plain_step(t, z);
+        if flag == 1 && self.jump(setup, t - t_prev, y, z) {
+            self.counts.jumps += 1;
+            return (2, cost);
+        }
         let runaway = !self.core.healthy();
         if runaway || self.core.rejected_run >= REJECT_RUN {
             self.forced.get_or_insert((sample, t));
@@ -539,8 +556,32 @@ impl Runner {
     /// Re-acquires at `t` from the per-sample branch nearest the predicted state `xbar`
     /// (scaled); `false` when the layout has none (N < 9) or the sample has none.
     fn reacquire(&mut self, setup: &mut Setup, t: f64, y: &[f64], xbar: Vec6) -> bool {
-        let Some(br) = &mut setup.branches else {
+        let Some((w, b, _)) = self.nearest_branch(setup, y, &xbar) else {
             return false;
+        };
+        self.restart_at(setup, t, &w, &b);
+        true
+    }
+
+    /// The per-sample branch `(Ω, Ω̇, cost)` of the raw sample `y` nearest the scaled state
+    /// `xbar` in `Ω` (`None` below 9 independent sensors or when the sample has none).
+    fn nearest_branch(
+        &self,
+        setup: &mut Setup,
+        y: &[f64],
+        xbar: &Vec6,
+    ) -> Option<(Vec3, Vec3, f64)> {
+        let wbar = Vec3::new(xbar[0], xbar[1], xbar[2]);
+        self.branches_near(setup, y, xbar)
+            .into_iter()
+            .min_by(|a, b| (a.0 - wbar).norm().total_cmp(&(b.0 - wbar).norm()))
+    }
+
+    /// Every per-sample branch `(Ω, Ω̇, cost)` of the raw sample `y`, the scaled state `xbar`'s
+    /// `±Ω` among the starts (none below 9 independent sensors).
+    fn branches_near(&self, setup: &mut Setup, y: &[f64], xbar: &Vec6) -> Vec<(Vec3, Vec3, f64)> {
+        let Some(br) = setup.branches.as_mut() else {
+            return Vec::new();
         };
         let wbar = Vec3::new(xbar[0], xbar[1], xbar[2]);
         let sigma = setup
@@ -548,20 +589,75 @@ impl Runner {
             .or_else(|| self.core.lambda().map(f64::sqrt))
             .unwrap_or(0.0);
         let tol = 4.0 * sigma * ((setup.model.sensors() - 6) as f64).sqrt();
-        let found = br.all(y, &[wbar, -wbar], tol, false);
-        let Some((w, b)) = found
-            .into_iter()
-            .min_by(|a, b| (a.0 - wbar).norm().total_cmp(&(b.0 - wbar).norm()))
-        else {
-            return false;
-        };
+        br.all(y, &[wbar, -wbar], tol, false)
+    }
+
+    /// Restarts the state at `t` from the per-sample solution `(w, b)` (physical units) with
+    /// the start covariance of its information.
+    fn restart_at(&mut self, setup: &Setup, t: f64, w: &Vec3, b: &Vec3) {
         let tau = self.core.tau;
         let s = scale(tau);
-        let info = setup.model.information(&w);
-        let p = setup.start_cov(&info, &w);
-        let x = join(&w, &b).component_mul(&s);
+        let info = setup.model.information(w);
+        let p = setup.start_cov(&info, w);
+        let x = join(w, b).component_mul(&s);
         let p = Mat6::from_fn(|i, j| p[(i, j)] * s[i] * s[j]);
         self.core.reset(t, x, p);
+    }
+
+    /// Follows a sample the gate rejected (the state now its prediction over the step `dt`)
+    /// when the sample is a step of `Ω̇` between two samples: the motion the process model
+    /// cannot follow (a torque switched on or off, a one-sample pulse of the paper's motion),
+    /// not a sensor fault (`true`, the state then the update below).
+    ///
+    /// A step `J` of `Ω̇` at a fraction `1 − u` of the interval before the sample moves `Ω̇`
+    /// by `J` and `Ω` by `u·dt·J` against the prediction (`u = ½` for the trapezoid over a
+    /// one-sample pulse). Each per-sample branch `(Ω_b, Ω̇_b)` of the sample proposes
+    /// `J = Ω̇_b − Ω̄̇` and the `u` in `[0, 1]` that best explains its `Ω_b − Ω̄` (with `0`, `½`,
+    /// `1` besides, for a branch whose `Ω` the sample resolves poorly); the iterated update of
+    /// the sample from the prediction moved by that step, with the prediction's covariance
+    /// plus the step's (the branch's covariance of `Ω̇` carried along `(u·dt, 1)`), must then
+    /// pass the gate. The cheapest passing update is taken. A reading the motion
+    /// cannot explain fails: at a dropout to zero the only branch is the array at rest, whose
+    /// `J = −Ω̄̇` leaves `Ω` near the prediction where the zeros need `Ω = 0`; a shock read as
+    /// a wild rate proposes a step whose `Ω` and `Ω̇` the sample's other equations contradict
+    /// (at N ≥ 10), or that the prediction's covariance in `Ω` does not allow.
+    fn jump(&mut self, setup: &mut Setup, dt: f64, y: &[f64], z: &[f64]) -> bool {
+        let Some(lambda) = self.core.lambda() else {
+            return false;
+        };
+        let xbar = self.core.x;
+        let tau = self.core.tau;
+        let wbar = Vec3::new(xbar[0], xbar[1], xbar[2]);
+        let bbar = Vec3::new(xbar[3], xbar[4], xbar[5]) / tau;
+        let mut best: Option<(f64, Vec6, Mat6)> = None;
+        for (w, b, _) in self.branches_near(setup, y, &xbar) {
+            // The step's uncertainty: the branch's own in `Ω̇` (its regularised inverse
+            // information, unit noise as the state's covariance).
+            let cb = setup.start_cov(&setup.model.information(&w), &w) / START_INFLATION;
+            let cj = cb.fixed_view::<3, 3>(3, 3).into_owned();
+            let j = b - bbar;
+            let jj = j.norm_squared() * dt * dt;
+            let fit = if jj > 0.0 {
+                ((w - wbar).dot(&j) * dt / jj).clamp(0.0, 1.0)
+            } else {
+                0.5
+            };
+            for u in [fit, 0.0, 0.5, 1.0] {
+                let shift = join(&(j * (u * dt)), &(j * tau));
+                let d = [u * dt, tau];
+                let widen = Mat6::from_fn(|r, c| d[r / 3] * d[c / 3] * cj[(r % 3, c % 3)]);
+                let Some((cost, x, p)) = self.core.retry(z, &shift, &widen) else {
+                    continue;
+                };
+                if !self.core.gates(cost, lambda) && best.as_ref().is_none_or(|b| cost < b.0) {
+                    best = Some((cost, x, p));
+                }
+            }
+        }
+        let Some((_, x, p)) = best else {
+            return false;
+        };
+        self.core.follow(x, p);
         true
     }
 }
@@ -694,6 +790,29 @@ fn scores(
         }
         out
     })
+}
+
+/// The likelihood's `λ̂` gives way to the bulk's (`bulk_lambda`) when it is more than this
+/// many times that: Gaussian innovations put the two within a few percent of each other.
+const BULK_FACTOR: f64 = 4.0;
+
+/// The noise variance of the bulk of a run's samples: the median cost of the accepted updates
+/// over the median of χ² with `m` degrees of freedom (Wilson–Hilferty, `m (1 − 2/(9m))³`, to
+/// 0.3 % at m = 4); `None` with fewer than 20 accepted samples.
+fn bulk_lambda(steps: &[Step], m: usize) -> Option<f64> {
+    let mut c: Vec<f64> = steps
+        .iter()
+        .filter(|s| s.flag == 0 && s.nis.is_finite())
+        .map(|s| s.nis)
+        .collect();
+    if c.len() < 20 {
+        return None;
+    }
+    let mid = c.len() / 2;
+    let (_, med, _) = c.select_nth_unstable_by(mid, f64::total_cmp);
+    let m = m as f64;
+    let chi2_median = m * (1.0 - 2.0 / (9.0 * m)).powi(3);
+    Some((*med / chi2_median).max(f64::MIN_POSITIVE))
 }
 
 /// The fourth-difference stencil of [`noise_bound`] (the sum of its squares is 70).
@@ -1024,6 +1143,16 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
             cache.take_kept(best.0, e_best),
         )
     };
+    // The noise level of the bulk of the samples when a minority the process model does not
+    // fit (steps and pulses of Ω̇) inflates the likelihood's mean: only with q chosen here and
+    // the noise not given (q is per unit variance, so the estimates do not change: the gate
+    // and the reported 1-σ do).
+    let ml_lambda = lambda;
+    let bulk = (!known && setup.opts.jerk.is_none())
+        .then(|| kept.as_ref().and_then(|k| bulk_lambda(&k.steps, m)))
+        .flatten()
+        .filter(|b| BULK_FACTOR * b < lambda);
+    let lambda = bulk.unwrap_or(lambda);
     lines.push(format!(
         "{name}: jerk spectral density q = {:.3e} rad²/s⁵, {choice}",
         q * lambda
@@ -1038,6 +1167,12 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
              from the innovations{} (no --noise-sigma, no noise column in the layout)",
             lambda.sqrt(),
             match setup.lambda_bound {
+                _ if bulk.is_some() => format!(
+                    " of the bulk of the samples: the median innovation's (the mean gives {:.4e} \
+                     m/s², more than {BULK_FACTOR} times the median's variance: samples the \
+                     process model does not fit, such as steps of Ω̇, inflate it)",
+                    ml_lambda.sqrt()
+                ),
                 Some(b) if lambda >= b => format!(
                     ", at its bound of {:.4e} m/s² from the record's fourth differences (the \
                      chosen q does not explain the data to the noise level)",
@@ -1327,11 +1462,13 @@ impl Engine {
         let c = run.counts;
         lines.push(format!(
             "{name}: {} re-acquisitions ({} after time gaps, {} after {REJECT_RUN} rejected \
-             samples in a row, {} after a runaway){}; {} rejected by the innovation gate",
+             samples in a row, {} after a runaway, {} at a rejected sample that fits a step of \
+             Ω̇){}; {} rejected by the innovation gate",
             c.total(),
             c.gaps,
             c.rejected_runs,
             c.runaways,
+            c.jumps,
             if self.setup.branches.is_some() {
                 ", each from the per-sample branch nearest the prediction"
             } else {

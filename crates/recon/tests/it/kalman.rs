@@ -84,6 +84,57 @@ fn smoother_is_exact_on_noise_free_data() {
     }
 }
 
+/// The paper's motion (steps of `Ω̇` between blocks and one-sample pulses of ±1 rad/s² on top
+/// of the sines, `simgen::MotionProfile::paper`), noise-free, on random layouts N = 9…16 at
+/// steps of 0.1, 0.01 and 0.001 s, from a random initial rate (or the paper's zero), nothing
+/// given: both estimators exact to 1e-6 of max(|value|, 1) in `Ω` and `Ω̇` at every sample,
+/// with the sign of the truth. Before the steps were followed (`Runner::jump`) the gate
+/// rejected them and kept the prediction: at 0.01 s 352 of 2000 samples of the ballistometer
+/// were off by up to 2.7, and 393 of a random N = 12 layout.
+mod paper_motion {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(8))]
+        #[test]
+        fn both_estimators_are_exact_across_its_steps(
+            n in 9usize..=16,
+            layout_seed in 0u64..100_000,
+            step in 1usize..3,
+            rate in prop::array::uniform3(-3.0f64..3.0),
+            zero_start in any::<bool>(),
+        ) {
+            let layout = simgen::random_layout(n, 0.3, layout_seed);
+            let dt = [0.1, 0.01, 0.001][step];
+            let opts = simgen::MotionOptions {
+                samples: 1500,
+                dt,
+                initial_rate: if zero_start { Vec3::zeros() } else { Vec3::from(rate) },
+                ..simgen::MotionOptions::paper()
+            };
+            let r = simgen::generate_motion(&simgen::MotionProfile::paper(), &opts).unwrap();
+            let rec: Vec<(f64, Motion)> = r.t.into_iter().zip(r.motion).collect();
+            let ko = KalmanOptions::default();
+            for filter in [false, true] {
+                let mut est: Box<dyn Estimator> = if filter {
+                    Box::new(Filter::new(&layout, &ko).unwrap())
+                } else {
+                    Box::new(Smoother::new(&layout, &ko).unwrap())
+                };
+                let out = run(est.as_mut(), &layout, &rec, 0.0, 0);
+                for (o, (_, m)) in out.iter().zip(&rec) {
+                    // The "exact" of the noise-free solvers: 1e-6 of max(|value|, 1).
+                    let ew = (o.motion.ang_rate - m.ang_rate).norm() / m.ang_rate.norm().max(1.0);
+                    let eb = (o.motion.ang_accel - m.ang_accel).norm() / m.ang_accel.norm().max(1.0);
+                    prop_assert!(ew < 1e-6 && eb < 1e-6,
+                        "filter {} dt {} t {}: Ω error {:e}, Ω̇ error {:e}", filter, dt, o.t, ew, eb);
+                }
+            }
+        }
+    }
+}
+
 /// On exact data with the initial rate, the causal filter equals the per-sample `ml` solver
 /// (tracked from the same initial rate) to 1e-9 of max(|Ω|, 1 rad/s), N = 10…16.
 #[test]
@@ -542,4 +593,76 @@ fn the_gains_computed_ahead_change_no_bit() {
         bits(&one) == bits(&streamed),
         "streamed chunks: the estimates differ"
     );
+}
+
+/// A step of `Ω̇` is followed, a reading of zero is not (`Runner::jump`'s step test): on a
+/// noisy smooth record (σ = 0.01 m/s², N = 9 and 10, nothing given) one sample has every
+/// output 0 (a dropout of the whole array; the per-sample solution is the array at rest, which
+/// fits exactly): `Ω` would have to fall by |Ω| ≈ 1–5 rad/s in 2 ms with `Ω̇` moving by tens of
+/// rad/s², 100× what a step allows, so the gate's rejection stands (flag 1) and the estimate
+/// there stays on the truth. A record with a step of 40 rad/s² in `Ω̇` halfway: the sample is
+/// followed (flag 2, or an update the gate passed), never kept at the prediction, and its
+/// estimate is within 6 of its reported 1-σ of the truth in every component of `Ω` and `Ω̇`.
+#[test]
+fn a_step_is_followed_and_a_zero_reading_is_not() {
+    for n in [9usize, 10] {
+        let layout = simgen::random_layout(n, 0.3, 700 + n as u64);
+        let rec = smooth(71, 1200);
+        let ms = motions(&rec);
+        let mut ys = simgen::sensor_outputs(&layout, &ms, SensorNoise::Gaussian { sigma: 0.01 }, 5);
+        ys[800].iter_mut().for_each(|v| *v = 0.0);
+        let mut s = Smoother::new(&layout, &KalmanOptions::default()).unwrap();
+        let mut out = Vec::new();
+        for ((t, _), y) in rec.iter().zip(&ys) {
+            s.push(*t, y, &mut out).unwrap();
+        }
+        s.finish(&mut out).unwrap();
+        assert_eq!(out[800].diag[7], 1.0, "N={n}: the zero reading is rejected");
+        let e = (out[800].motion.ang_rate - rec[800].1.ang_rate).norm();
+        assert!(e < 0.05, "N={n}: error {e} at the zero reading");
+        let report = s.report().join("\n");
+        assert!(
+            report.contains(", 0 at a rejected sample that fits a step"),
+            "{report}"
+        );
+
+        // The step: Ω̇ jumps by J at sample 600 and stays (Ω integrates it exactly).
+        let jump = Vec3::new(40.0, -25.0, 10.0);
+        let t0 = rec[600].0 - 0.5 * (rec[600].0 - rec[599].0);
+        let stepped: Vec<(f64, Motion)> = rec
+            .iter()
+            .map(|(t, m)| {
+                let mut m = *m;
+                if *t > t0 {
+                    m.ang_accel += jump;
+                    m.ang_rate += jump * (t - t0);
+                }
+                (*t, m)
+            })
+            .collect();
+        let mut s = Smoother::new(&layout, &KalmanOptions::default()).unwrap();
+        let out = run(&mut s, &layout, &stepped, 0.01, 6);
+        let o = &out[600];
+        assert_ne!(
+            o.diag[7], 1.0,
+            "N={n}: the step is not kept at the prediction"
+        );
+        let m = &stepped[600].1;
+        for i in 0..3 {
+            let (dw, db) = (
+                o.motion.ang_rate[i] - m.ang_rate[i],
+                o.motion.ang_accel[i] - m.ang_accel[i],
+            );
+            assert!(
+                dw.abs() <= 6.0 * o.diag[i],
+                "N={n}: Ω[{i}] off by {dw} (1-σ {})",
+                o.diag[i]
+            );
+            assert!(
+                db.abs() <= 6.0 * o.diag[3 + i],
+                "N={n}: Ω̇[{i}] off by {db} (1-σ {})",
+                o.diag[3 + i]
+            );
+        }
+    }
 }
