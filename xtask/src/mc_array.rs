@@ -1,7 +1,7 @@
 //! `cargo xtask mc-array [--draws N] [--seed S] [--samples N] [--selfcal N]
 //! [--selfcal-samples N] [--white-jerk Q] [--rates exact|trapezoid] [--process jerk|snap]
 //! [--unit-rotations DEG] [--fit-rotations yes|no] [--clocks N] [--clock-samples N]
-//! [--clock-route auto|windows|differences]`:
+//! [--clock-route auto|windows|differences] [--clock-motion violent|hand]`:
 //! the Monte Carlo of the array's dynamic fit (`arrays::dynamic`) on simulated MIMU4444BT-like arrays (`arrays::sim`), with
 //! and without the units' clocks: per parameter group (positions, reference rotation, delay,
 //! unit rotations) the mean z², the share within 1σ and the pooled χ² per degree of freedom, the χ² of all
@@ -52,7 +52,9 @@
 //! as `calibrate-array` does; `windows` the window patterns of `arrays::timing` alone, the
 //! route the recording exp_1 chooses; `differences` the differenced rates of `arrays::clocks`
 //! alone; the phases are then tracked on the record by both trackers, the better kept, as
-//! in `calibrate-array`), run in parallel: the beats' errors
+//! in `calibrate-array`; `--clock-motion` the simulated motion, `sim::ClockMotion`: `violent`,
+//! the default, or `hand`, the recording's rates and jerk, on which the window patterns find
+//! the clocks), run in parallel: the beats' errors
 //! against their reported 1-σ (one per unit and draw: the mean squared error over the mean
 //! reported variance bounded as a χ²/ν above with Satterthwaite's `ν = (Σσ²)²/Σσ⁴`, at most
 //! `8N`), each block phase's error (the
@@ -68,7 +70,7 @@
 use anyhow::{Context, Result, bail};
 use arrays::estimator::Tracker;
 use arrays::selfcal::Process;
-use arrays::sim::{self, DYNAMIC_GROUPS, DynamicSummary, SelfCalMotion};
+use arrays::sim::{self, ClockMotion, DYNAMIC_GROUPS, DynamicSummary, SelfCalMotion};
 
 /// The standard normal quantile of a two-sided probability of 10⁻³.
 const Z: f64 = sim::MC_Z;
@@ -91,16 +93,18 @@ struct Args {
     clocks: usize,
     clock_samples: usize,
     clock_route: Tracker,
+    clock_motion: ClockMotion,
 }
 
 /// The arguments, for `--help` (the module doc has what each one does).
 const USAGE: &str = "cargo xtask mc-array [--draws N] [--seed S] [--samples N] [--selfcal N] \
 [--selfcal-samples N] [--white-jerk Q] [--rates exact|trapezoid] [--process jerk|snap] \
 [--unit-rotations DEG] [--fit-rotations yes|no] [--clocks N] [--clock-samples N] \
-[--clock-route auto|windows|differences]\n\nMonte Carlo of the array's dynamic fit (--draws, \
+[--clock-route auto|windows|differences] [--clock-motion violent|hand]\n\nMonte Carlo of the array's dynamic fit (--draws, \
 default 200; 0 skips it), of the self-calibration (--selfcal draws) and of the clocks from the \
 accelerometers alone (--clocks draws, estimated by the --clock-route: both routes with the \
-better kept, the default, or the window patterns or the differenced rates alone) on simulated \
+better kept, the default, or the window patterns or the differenced rates alone, on the \
+--clock-motion: violent, the default, or hand) on simulated \
 MIMU4444BT-like arrays; exits non-zero when a statistic leaves its bound (xtask/src/mc_array.rs).";
 
 fn parse(args: &[String]) -> Result<Args> {
@@ -108,6 +112,7 @@ fn parse(args: &[String]) -> Result<Args> {
     let mut selfcal_samples = 500usize;
     let (mut clocks, mut clock_samples) = (0usize, 3000usize);
     let mut clock_route = Tracker::Auto;
+    let mut clock_motion = ClockMotion::Violent;
     let mut motion = SelfCalMotion::Tumbling;
     let mut trapezoid = false;
     let mut process = arrays::selfcal::SelfCalOptions::default().process;
@@ -160,6 +165,13 @@ fn parse(args: &[String]) -> Result<Args> {
                     _ => bail!("--clock-route needs auto, windows or differences"),
                 }
             }
+            "--clock-motion" => {
+                clock_motion = match v.as_str() {
+                    "violent" => ClockMotion::Violent,
+                    "hand" => ClockMotion::Hand,
+                    _ => bail!("--clock-motion needs violent or hand"),
+                }
+            }
             "--fit-rotations" => {
                 fit_rotations = match v.as_str() {
                     "yes" => true,
@@ -170,7 +182,7 @@ fn parse(args: &[String]) -> Result<Args> {
             other => bail!(
                 "unknown argument {other} (use --draws, --seed, --samples, --selfcal, \
                  --selfcal-samples, --white-jerk, --rates, --process, --unit-rotations, \
-                 --fit-rotations, --clocks, --clock-samples, --clock-route)"
+                 --fit-rotations, --clocks, --clock-samples, --clock-route, --clock-motion)"
             ),
         }
     }
@@ -205,6 +217,7 @@ fn parse(args: &[String]) -> Result<Args> {
         clocks,
         clock_samples,
         clock_route,
+        clock_motion,
     })
 }
 
@@ -307,6 +320,7 @@ pub fn run(args: &[String]) -> Result<()> {
         clocks,
         clock_samples,
         clock_route,
+        clock_motion,
     } = parse(args)?;
     println!(
         "# Monte Carlo of the dynamic fit (arrays::dynamic) on simulated MIMU4444BT-like arrays"
@@ -330,7 +344,13 @@ pub fn run(args: &[String]) -> Result<()> {
         ));
     }
     if clocks > 0 {
-        bad.extend(clock_fit(seed, clocks, clock_samples, clock_route));
+        bad.extend(clock_fit(
+            seed,
+            clocks,
+            clock_samples,
+            clock_route,
+            clock_motion,
+        ));
     }
     if bad.is_empty() {
         println!("\nAll statistics within their bounds.");
@@ -501,10 +521,17 @@ fn self_calibration(
 
 /// The clocks' Monte Carlo (`sim::clock_draw` with the clock route `route`, module doc): per
 /// draw the beats' z, the block phases' z, the offsets' error; pooled, the bounds.
-fn clock_fit(seed: u64, draws: usize, samples: usize, route: Tracker) -> Vec<String> {
+fn clock_fit(
+    seed: u64,
+    draws: usize,
+    samples: usize,
+    route: Tracker,
+    motion: ClockMotion,
+) -> Vec<String> {
     println!(
         "\n## the clocks from the accelerometers alone: {draws} draws from seed {seed}, {samples} \
-         samples at 62.5 Hz (the calibrate-array stage, default options but the clock route: {})",
+         samples at 62.5 Hz of the {motion:?} motion (the calibrate-array stage, default options \
+         but the clock route: {})",
         route.name()
     );
     let (mut beat_z, mut phase_z) = (Vec::new(), Vec::new());
@@ -522,7 +549,7 @@ fn clock_fit(seed: u64, draws: usize, samples: usize, route: Tracker) -> Vec<Str
         use rayon::prelude::*;
         (0..draws as u64)
             .into_par_iter()
-            .map(|d| (seed + d, sim::clock_draw(seed + d, samples, route)))
+            .map(|d| (seed + d, sim::clock_draw(seed + d, samples, route, motion)))
             .collect()
     };
     for (s, result) in results {

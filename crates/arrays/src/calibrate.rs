@@ -1195,8 +1195,10 @@ mod tests {
 
     /// The clocks' Monte Carlo in CI (`cargo xtask mc-array --clocks 200` is the full one,
     /// docs/real-data.md): the fixed draws 1–4 of `sim::clock_draw` (3000 samples, the
-    /// calibrate-array route with default options), every one of them. The data must choose
-    /// the differenced rates (the window patterns fail on these smooth motions); the mean
+    /// calibrate-array route with default options, the `sim::violent` motion), every one of
+    /// them. The data must choose the differenced rates (the window patterns do not find the
+    /// clocks on this motion: its rates are three times the recording's and its specific force
+    /// six times as slow, `sim::hand`); the mean
     /// squared error over the mean reported variance of the beats (32 of them, with the
     /// degrees of freedom of a sum of unequal variances, `(Σσ²)²/Σσ⁴`) and of the
     /// block phases (half of that independent: neighbouring blocks share half their samples;
@@ -1208,17 +1210,38 @@ mod tests {
     /// `T/(2U)`: 0.089 % over the 200 draws of docs/real-data.md, 0.067 % on these four).
     #[test]
     fn the_clocks_of_simulated_arrays_are_within_their_reported_sigma() {
+        clocks_within_their_sigma(
+            Tracker::Auto,
+            crate::sim::ClockMotion::Violent,
+            "differenced rates",
+        );
+    }
+
+    /// The same check of the window patterns' route, the one the recording exp_1 chooses, on
+    /// the fixed draws 1–4 of the motion like the recording's (`sim::hand`; on `sim::violent`
+    /// that route does not find the clocks, docs/real-data.md "Simulated checks"): the route
+    /// forced (`Tracker::Windows`), its phases then tracked on the record as calibrate-array
+    /// does, the same bounds. (`cargo xtask mc-array --clocks 200 --clock-route windows
+    /// --clock-motion hand` is the full one.)
+    #[test]
+    fn the_window_route_clocks_of_a_hand_motion_are_within_their_reported_sigma() {
+        clocks_within_their_sigma(
+            Tracker::Windows,
+            crate::sim::ClockMotion::Hand,
+            "window patterns",
+        );
+    }
+
+    /// The body of the two clocks' Monte Carlo tests above: draws 1–4 of `sim::clock_draw`
+    /// with `route` on `motion`, the route noted must contain `chosen`.
+    fn clocks_within_their_sigma(route: Tracker, motion: crate::sim::ClockMotion, chosen: &str) {
         let (mut beat, mut phase) = (Vec::new(), Vec::new());
         // Σe², Σσ² and Σσ⁴ of the phases and of the beats.
         let (mut variance, mut beat_variance) = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0));
         let (mut far, mut total) = (0usize, 0usize);
         for seed in 1..=4 {
-            let d = crate::sim::clock_draw(seed, 3000, Tracker::Auto).unwrap();
-            assert!(
-                d.route.contains("differenced rates"),
-                "seed {seed}: {}",
-                d.route
-            );
+            let d = crate::sim::clock_draw(seed, 3000, route, motion).unwrap();
+            assert!(d.route.contains(chosen), "seed {seed}: {}", d.route);
             let units = d.truth.len();
             for u in 0..units {
                 let e = d.fit.clocks[u].beat - d.truth[u].beat;

@@ -160,12 +160,54 @@ pub fn tumbling(seed: u64) -> (MotionProfile, Vec3) {
     )
 }
 
-/// A hand-tumbling motion as strong as the MIMU4444BT recording's (|Ω̇| of about 900 rad/s²).
+/// A hand-tumbling motion as strong as the MIMU4444BT recording's (|Ω̇| of about 900 rad/s²),
+/// but at lower frequencies (sines up to 2.5 Hz): its rates are about three times the
+/// recording's and its specific force changes six times as slowly ([`hand`] has both like
+/// the recording).
 pub fn violent(seed: u64) -> (MotionProfile, Vec3) {
     (
         MotionProfile::random_sines(seed, 3, 20.0, 900.0, 2.5),
         Vec3::new(15.0, -10.0, 8.0),
     )
+}
+
+/// A hand-tumbling motion like the MIMU4444BT recording's moving part as the accelerometers
+/// see it (exp_1, t = 495–545.6 s, no-timing reconstruction on the nominal layout, medians:
+/// |Ω| 30 rad/s, |Ω̇| 1021 rad/s², |σ_L| 30 m/s², |σ̇_L| 1003 m/s³ and |Ω̈| 3.3·10⁴ rad/s³ by
+/// central differences at 62.5 Hz): sines up to 10 Hz, specific force of 35 m/s² and angular
+/// acceleration of 1200 rad/s² (sums of amplitudes). On seed 1 (3000 samples) the same
+/// measures read 27, 921, 25, 980 and 3.9·10⁴. [`violent`] has the recording's |Ω̇| but rates
+/// about three times as large (median 85 rad/s) and a specific force six times as slow
+/// (|σ̇_L| 155 m/s³): there the term `δ_u·2ΩᵀM_jΩ̇` of the timing model, which the window
+/// patterns of module `timing` leave out, is the largest timing signal, and that route does
+/// not find the clocks (docs/real-data.md, "Simulated checks"). The recording's motion is
+/// rougher still (content up to the 31-Hz Nyquist frequency), which sums of sines up to
+/// 10 Hz do not imitate.
+pub fn hand(seed: u64) -> (MotionProfile, Vec3) {
+    (
+        MotionProfile::random_sines(seed, 3, 35.0, 1200.0, 10.0),
+        Vec3::new(5.0, -10.0, 8.0),
+    )
+}
+
+/// The motion of a clock draw ([`clock_draw`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ClockMotion {
+    /// [`violent`]: the recording's |Ω̇| at low frequency (large rates, slow specific force).
+    #[default]
+    Violent,
+    /// [`hand`]: the recording's rates, angular acceleration and jerk of the specific force.
+    Hand,
+}
+
+impl ClockMotion {
+    /// The profile and the initial rate of draw `seed`.
+    pub fn profile(self, seed: u64) -> (MotionProfile, Vec3) {
+        match self {
+            Self::Violent => violent(seed),
+            Self::Hand => hand(seed),
+        }
+    }
 }
 
 /// Draws a rotation vector per unit, each component normal with 1-σ `sd / √3` (RMS angle
@@ -927,8 +969,8 @@ pub struct ClockDraw {
 
 /// One draw of the clocks' Monte Carlo: the MIMU4444BT-like array of [`random_truth`] with
 /// clocks (period 1 ms, beats in ±0.045 cycles per sample, phases uniform), its true gains,
-/// biases and positions given, `samples` host samples every 16 ms of the [`violent`] motion
-/// (the recording's), noise 0.03 m/s²; the clocks estimated from the accelerometers alone as
+/// biases and positions given, `samples` host samples every 16 ms of `motion` ([`violent`] or
+/// [`hand`], [`ClockMotion`]), noise 0.03 m/s²; the clocks estimated from the accelerometers alone as
 /// `calibrate-array` does ([`crate::calibrate::clocks_of_record`], the whole record moving,
 /// default options but the clock route: `route`, [`crate::estimator::Tracker::Auto`] for
 /// `calibrate-array`'s default).
@@ -936,12 +978,13 @@ pub fn clock_draw(
     seed: u64,
     samples: usize,
     route: crate::estimator::Tracker,
+    motion: ClockMotion,
 ) -> Result<ClockDraw, crate::ArrayError> {
     use rand::SeedableRng;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut truth = random_truth(&mimu_array(0.03), 0.0, true, &mut rng);
     truth.position = positions(&truth.nominal);
-    let (profile, w0) = violent(seed);
+    let (profile, w0) = motion.profile(seed);
     let rec = simulate(&truth, &profile, w0, samples, 0.016, &mut rng);
     let a = with_true_instrument(&truth);
     let (fit, notes) = crate::calibrate::clocks_of_record(
