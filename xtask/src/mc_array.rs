@@ -64,8 +64,9 @@
 //! (their mean `z²` is printed, not bounded: each 1-σ is estimated from the few blocks it
 //! describes, which inflates `z²` where the variance is right; see `clock_fit`); the offsets' errors are printed (the share of unit-samples with a
 //! sawtooth wrap on the wrong side of them, beyond `T/(2U)`, and the RMS of the rest against
-//! what the phases' 1-σ imply), the route the data chose per draw counted, and a draw
-//! refused fails the check.
+//! what the phases' 1-σ imply), the route the data chose per draw counted (and, for the
+//! window patterns, each draw's margins: `timing::Margins`, joint, least beat and sign), and
+//! a draw refused fails the check.
 
 use anyhow::{Context, Result, bail};
 use arrays::estimator::Tracker;
@@ -606,8 +607,18 @@ fn clock_fit(
                 core.push(*e);
             }
         }
+        // The route's own margins (window patterns only): whether it reported its decisions
+        // ambiguous.
+        let margins = fit.margin.as_ref().map_or(String::new(), |m| {
+            let least = m.beat.iter().copied().fold(f64::INFINITY, f64::min);
+            format!(
+                "; margins: joint {:.2}, least beat {least:.2}, sign {:.2}",
+                m.joint, m.sign
+            )
+        });
         println!(
-            "seed {s}: {}; beat z {:.2?}; block phases mean z² {:.2}; offsets beyond T/2U {draw_far}",
+            "seed {s}: {}; beat z {:.2?}; block phases mean z² {:.2}; offsets beyond T/2U \
+             {draw_far}{margins}",
             draw.route,
             bz,
             pz2 / pn.max(1) as f64
