@@ -125,6 +125,31 @@ impl Branches {
         out.truncate(8);
         out
     }
+
+    /// The weighted least-squares minima `(Ω, Ω̇, cost)` of the raw sample `y` reached from
+    /// `seeds` alone (no pencil: a few refinements, a fraction of [`Branches::all`]'s cost),
+    /// duplicates merged.
+    pub(crate) fn seeded(&mut self, y: &[f64], seeds: &[Vec3]) -> Vec<(Vec3, Vec3, f64)> {
+        if self.proj.reduce_into(y, &mut self.reduced).is_err() {
+            return Vec::new();
+        }
+        let opts = RefineOptions::default();
+        let mut out: Vec<(Vec3, Vec3, f64)> = Vec::new();
+        for start in seeds {
+            let Ok(r) = refine_reduced(&self.proj, &self.reduced, *start, &opts) else {
+                continue;
+            };
+            let w = r.motion.ang_rate;
+            if r.motion.is_finite()
+                && !out
+                    .iter()
+                    .any(|(o, _, _)| (o - w).norm() <= 1e-6 * (1.0 + w.norm()))
+            {
+                out.push((w, r.motion.ang_accel, r.cost));
+            }
+        }
+        out
+    }
 }
 
 /// Samples of the constant-jerk batch fit at the head of the start window.

@@ -63,7 +63,7 @@
 //! # Output
 //! Every [`Output`] carries the posterior 1-σ of each component of `Ω` and `Ω̇`, the normalised
 //! innovation squared per equation (`c_k/(mλ)`, ≈ 1 when the model fits) and a flag (0 updated,
-//! 1 rejected by the gate, 2 re-acquired).
+//! 1 rejected by the gate, 2 re-acquired or a step of `Ω̇` followed).
 //!
 //! # Example
 //! ```
@@ -494,8 +494,8 @@ impl Runner {
         }
     }
 
-    /// Steps one sample; returns the flag (0 updated, 1 rejected, 2 re-acquired) and the
-    /// normalised innovation squared.
+    /// Steps one sample; returns the flag (0 updated, 1 rejected, 2 re-acquired or a step of
+    /// `Ω̇` followed) and the normalised innovation squared.
     fn step(&mut self, setup: &mut Setup, t: f64, y: &[f64], z: &[f64], gap: bool) -> (u8, f64) {
         let sample = self.steps;
         self.steps += 1;
@@ -626,11 +626,51 @@ impl Runner {
             return false;
         };
         let xbar = self.core.x;
+        let wbar = Vec3::new(xbar[0], xbar[1], xbar[2]);
+        // First the minimum reached from the predicted rate alone (`Ω` is continuous, so a
+        // step leaves the true branch next to the prediction), taken when its update costs no
+        // more than the `m` equations' expected `m λ`; else every branch of the sample, the
+        // cheapest (at long steps a branch near the prediction can pass the gate and be wrong).
+        let seeded = match setup.branches.as_mut() {
+            Some(br) => br.seeded(y, &[wbar]),
+            None => return false,
+        };
+        let first = self.best_step(setup, dt, z, lambda, &seeded);
+        let expected = setup.model.equations() as f64 * lambda;
+        let best = match first {
+            Some(f) if f.0 <= expected => Some(f),
+            _ => {
+                let all = self.branches_near(setup, y, &xbar);
+                let rest = self.best_step(setup, dt, z, lambda, &all);
+                match (first, rest) {
+                    (Some(f), Some(r)) => Some(if f.0 <= r.0 { f } else { r }),
+                    (f, r) => f.or(r),
+                }
+            }
+        };
+        let Some((_, x, p)) = best else {
+            return false;
+        };
+        self.core.follow(x, p);
+        true
+    }
+
+    /// The cheapest update of [`Runner::jump`] that passes the gate among the steps the
+    /// `branches` propose, as `(cost, x, P)`.
+    fn best_step(
+        &mut self,
+        setup: &Setup,
+        dt: f64,
+        z: &[f64],
+        lambda: f64,
+        branches: &[(Vec3, Vec3, f64)],
+    ) -> Option<(f64, Vec6, Mat6)> {
+        let xbar = self.core.x;
         let tau = self.core.tau;
         let wbar = Vec3::new(xbar[0], xbar[1], xbar[2]);
         let bbar = Vec3::new(xbar[3], xbar[4], xbar[5]) / tau;
         let mut best: Option<(f64, Vec6, Mat6)> = None;
-        for (w, b, _) in self.branches_near(setup, y, &xbar) {
+        for &(w, b, _) in branches {
             // The step's uncertainty: the branch's own in `Ω̇` (its regularised inverse
             // information, unit noise as the state's covariance).
             let cb = setup.start_cov(&setup.model.information(&w), &w) / START_INFLATION;
@@ -654,11 +694,7 @@ impl Runner {
                 }
             }
         }
-        let Some((_, x, p)) = best else {
-            return false;
-        };
-        self.core.follow(x, p);
-        true
+        best
     }
 }
 
