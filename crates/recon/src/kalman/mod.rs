@@ -616,7 +616,10 @@ impl Runner {
     /// `1` besides, for a branch whose `Ω` the sample resolves poorly); the iterated update of
     /// the sample from the prediction moved by that step, with the prediction's covariance
     /// plus the step's (the branch's covariance of `Ω̇` carried along `(u·dt, 1)`), must then
-    /// pass the gate. The cheapest passing update is taken. A reading the motion
+    /// pass the gate. The branches are first the one minimum reached from the predicted rate
+    /// alone, taken when its update costs at most `m λ` (on a noisy record full of steps a
+    /// full branch search every time took twice as long); else every branch of the sample,
+    /// and the cheapest passing update is taken. A reading the motion
     /// cannot explain fails: at a dropout to zero the only branch is the array at rest, whose
     /// `J = −Ω̄̇` leaves `Ω` near the prediction where the zeros need `Ω = 0`; a shock read as
     /// a wild rate proposes a step whose `Ω` and `Ω̇` the sample's other equations contradict
