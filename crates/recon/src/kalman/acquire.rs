@@ -103,21 +103,7 @@ impl Branches {
                 }
             }
         }
-        let mut out: Vec<(Vec3, Vec3, f64)> = Vec::new();
-        for start in starts {
-            let Ok(r) = refine_reduced(&self.proj, &self.reduced, start, &opts) else {
-                continue;
-            };
-            let w = r.motion.ang_rate;
-            // A refinement that crossed to the other sign is kept as found; duplicates merged.
-            if r.motion.is_finite()
-                && !out
-                    .iter()
-                    .any(|(o, _, _)| (o - w).norm() <= 1e-6 * (1.0 + w.norm()))
-            {
-                out.push((w, r.motion.ang_accel, r.cost));
-            }
-        }
+        let mut out = self.refined(&starts, &opts);
         let best = out.iter().map(|o| o.2).fold(f64::INFINITY, f64::min);
         let zz: f64 = self.reduced.rhs.iter().map(|v| v * v).sum();
         out.retain(|o| o.2 <= 4.0 * best + 1e-20 * zz);
@@ -133,10 +119,16 @@ impl Branches {
         if self.proj.reduce_into(y, &mut self.reduced).is_err() {
             return Vec::new();
         }
-        let opts = RefineOptions::default();
+        self.refined(seeds, &RefineOptions::default())
+    }
+
+    /// The minima `(Ω, Ω̇, cost)` of the reduced sample refined from each of `starts`, in
+    /// their order; a refinement that crossed to the other sign is kept as found, duplicates
+    /// merged.
+    fn refined(&self, starts: &[Vec3], opts: &RefineOptions) -> Vec<(Vec3, Vec3, f64)> {
         let mut out: Vec<(Vec3, Vec3, f64)> = Vec::new();
-        for start in seeds {
-            let Ok(r) = refine_reduced(&self.proj, &self.reduced, *start, &opts) else {
+        for start in starts {
+            let Ok(r) = refine_reduced(&self.proj, &self.reduced, *start, opts) else {
                 continue;
             };
             let w = r.motion.ang_rate;
