@@ -559,7 +559,11 @@ impl Runner {
         let Some((w, b, _)) = self.nearest_branch(setup, y, &xbar) else {
             return false;
         };
-        self.restart_at(setup, t, &w, &b);
+        let s = scale(self.core.tau);
+        let p = setup.start_cov(&setup.model.information(&w), &w);
+        let x = join(&w, &b).component_mul(&s);
+        let p = Mat6::from_fn(|i, j| p[(i, j)] * s[i] * s[j]);
+        self.core.reset(t, x, p);
         true
     }
 
@@ -590,18 +594,6 @@ impl Runner {
             .unwrap_or(0.0);
         let tol = 4.0 * sigma * ((setup.model.sensors() - 6) as f64).sqrt();
         br.all(y, &[wbar, -wbar], tol, false)
-    }
-
-    /// Restarts the state at `t` from the per-sample solution `(w, b)` (physical units) with
-    /// the start covariance of its information.
-    fn restart_at(&mut self, setup: &Setup, t: f64, w: &Vec3, b: &Vec3) {
-        let tau = self.core.tau;
-        let s = scale(tau);
-        let info = setup.model.information(w);
-        let p = setup.start_cov(&info, w);
-        let x = join(w, b).component_mul(&s);
-        let p = Mat6::from_fn(|i, j| p[(i, j)] * s[i] * s[j]);
-        self.core.reset(t, x, p);
     }
 
     /// Follows a sample the gate rejected (the state now its prediction over the step `dt`)
