@@ -56,14 +56,23 @@
 //!   [`GAP`] intervals or a runaway state (non-finite, `|Ω| >` 10⁵ rad/s) re-acquires: for N ≥ 9
 //!   from the per-sample branch nearest the prediction, for N = 7, 8 by widening the covariance
 //!   to the start's. Both are counted and reported; the RTS recursion is cut at a re-acquisition.
+//! - **The sample's own fit** (module `exact`): for N ≥ 10 the noise of the per-sample
+//!   least-squares fit (`m − 6` degrees of freedom a sample, no process model) is measured on
+//!   the tuning window; an estimate whose residual on its own sample fails the gate at that
+//!   noise is replaced by the sample's minimum nearest it, when that minimum fits and is not a
+//!   choice of sign. On noise-free outputs `λ` measures the process model's misfit, and this
+//!   makes the estimates exact where a coarse step (0.1 s on the paper's motion) and `Ω = 0`
+//!   left them 2·10⁻⁵ off. For N = 9 (no residual) only on noise-free outputs.
 //! - **Memory**: the smoother keeps 33 numbers per sample (state, covariance, the `σ_L` data,
-//!   flags), in memory up to 2²⁰ samples and in an anonymous temporary file beyond; the filter
-//!   holds only its tuning window.
+//!   flags), and for N ≥ 9 the `N − 3` projected outputs, in memory up to 2²⁰ samples and in an
+//!   anonymous temporary file beyond; the filter holds only its tuning window.
 //!
 //! # Output
 //! Every [`Output`] carries the posterior 1-σ of each component of `Ω` and `Ω̇`, the normalised
 //! innovation squared per equation (`c_k/(mλ)`, ≈ 1 when the model fits) and a flag (0 updated,
-//! 1 rejected by the gate, 2 re-acquired or a step of `Ω̇` followed).
+//! 1 rejected by the gate, 2 re-acquired or a step of `Ω̇` followed, 3 updated and then set to
+//! the sample's own least-squares fit because the estimate contradicted the sample beyond its
+//! noise: module `exact`, N ≥ 10 only).
 //!
 //! # Example
 //! ```
@@ -93,6 +102,7 @@
 mod acquire;
 mod ahead;
 mod core;
+mod exact;
 mod linalg;
 pub mod model;
 pub mod pcrb;
@@ -1300,7 +1310,14 @@ struct Engine {
     rejected: usize,
     /// The driver reported a gap before the next sample.
     gap: bool,
+    /// The noise variance of the per-sample fit (`exact`), once started, where it exists.
+    fit_lambda: Option<f64>,
+    /// Outputs set to their sample's own fit (`exact`).
+    settled: std::cell::Cell<usize>,
 }
+
+/// Where the engine hands each processed sample, with its projected outputs.
+type Emit<'a> = dyn FnMut(&Step, &[f64]) -> Result<(), ReconError> + 'a;
 
 /// One processed sample as the estimators keep it.
 #[derive(Clone, Copy, Debug)]
@@ -1339,16 +1356,13 @@ impl Engine {
             reduced,
             rejected: 0,
             gap: false,
+            fit_lambda: None,
+            settled: std::cell::Cell::new(0),
         })
     }
 
     /// Takes a sample; calls `emit` for every sample processed by the chosen run.
-    fn push(
-        &mut self,
-        t: f64,
-        y: &[f64],
-        emit: &mut dyn FnMut(&Step) -> Result<(), ReconError>,
-    ) -> Result<(), ReconError> {
+    fn push(&mut self, t: f64, y: &[f64], emit: &mut Emit<'_>) -> Result<(), ReconError> {
         if self.run.is_none() {
             let red = self.setup.model.reduce(y);
             self.window.push(Sample {
@@ -1370,7 +1384,7 @@ impl Engine {
         if flag == 1 {
             self.rejected += 1;
         }
-        emit(&step)
+        emit(&step, &self.reduced.z)
     }
 
     /// Tunes on the window and replays it through the chosen run. A given initial rate that
@@ -1381,10 +1395,7 @@ impl Engine {
     /// the likelihood; where everything else was given too and the window was two samples,
     /// after collecting the full window first), with a line in the report; otherwise, and in
     /// every step before the check, the same as without it.
-    fn start(
-        &mut self,
-        emit: &mut dyn FnMut(&Step) -> Result<(), ReconError>,
-    ) -> Result<(), ReconError> {
+    fn start(&mut self, emit: &mut Emit<'_>) -> Result<(), ReconError> {
         if self.window.is_empty() {
             return Ok(());
         }
@@ -1418,11 +1429,24 @@ impl Engine {
                 ),
             );
         }
-        for s in &steps {
+        debug_assert_eq!(steps.len(), window.len());
+        let m = self.setup.model.equations();
+        let accepted: Vec<usize> = (0..steps.len()).filter(|&k| steps[k].flag == 0).collect();
+        let every = accepted.len().div_ceil(exact::FIT_SAMPLES).max(1);
+        self.fit_lambda = exact::fit_lambda(
+            &run.core.sc,
+            m,
+            tuned.lambda,
+            accepted
+                .iter()
+                .step_by(every)
+                .map(|&k| (window[k].red.z.as_slice(), steps[k].x)),
+        );
+        for (s, w) in steps.iter().zip(&window) {
             if s.flag == 1 {
                 self.rejected += 1;
             }
-            emit(s)?;
+            emit(s, &w.red.z)?;
         }
         self.run = Some((run, tuned));
         Ok(())
@@ -1454,10 +1478,7 @@ impl Engine {
         Ok((run, tuned, steps))
     }
 
-    fn finish(
-        &mut self,
-        emit: &mut dyn FnMut(&Step) -> Result<(), ReconError>,
-    ) -> Result<(), ReconError> {
+    fn finish(&mut self, emit: &mut Emit<'_>) -> Result<(), ReconError> {
         if self.run.is_none() {
             self.start(emit)?;
         }
@@ -1468,9 +1489,34 @@ impl Engine {
         self.run.as_ref().map_or(1.0, |r| r.1.lambda)
     }
 
-    fn output(&self, t: f64, x: &Vec6, p: &Mat6, d: &Vec3, flag: u8, nis: f64) -> Output {
+    /// The output of the (filtered or smoothed) state `x`, `p` of the sample with projected
+    /// outputs `z` (the sample's own fit when it settles it: module `exact`, flag 3).
+    #[allow(clippy::too_many_arguments)]
+    fn output(
+        &self,
+        t: f64,
+        x: &Vec6,
+        p: &Mat6,
+        d: &Vec3,
+        z: &[f64],
+        flag: u8,
+        nis: f64,
+    ) -> Output {
         let tau = self.run.as_ref().map_or(1.0, |r| r.1.tau);
         let lambda = self.lambda();
+        let settled = match (&self.run, self.fit_lambda) {
+            (Some((run, _)), Some(lf)) if flag != 1 => exact::settle(&run.core.sc, z, x, lf),
+            _ => None,
+        };
+        // A re-acquisition or a followed step keeps its flag 2 (the RTS recursion was cut
+        // there); an update set to its sample's own fit is flagged 3.
+        let (x, flag) = match &settled {
+            Some(xs) => {
+                self.settled.set(self.settled.get() + 1);
+                (xs, if flag == 2 { 2 } else { 3 })
+            }
+            None => (x, flag),
+        };
         let w = Vec3::new(x[0], x[1], x[2]);
         let b = Vec3::new(x[3], x[4], x[5]) / tau;
         let motion: Motion = self.setup.model.motion(d, &w, &b);
@@ -1511,6 +1557,26 @@ impl Engine {
                 k => format!("{k} samples"),
             }
         ));
+        if let Some(lf) = self.fit_lambda {
+            let k = self.settled.get();
+            lines.push(format!(
+                "{name}: {k} estimate{} set to {} own least-squares fit (the estimate \
+                 contradicted the sample beyond the noise of the per-sample fit, σ = {:.4e} \
+                 m/s²{})",
+                if k == 1 { "" } else { "s" },
+                if k == 1 {
+                    "its sample's"
+                } else {
+                    "their samples'"
+                },
+                lf.sqrt(),
+                if self.setup.model.known_noise() {
+                    " in units of the given noise"
+                } else {
+                    ""
+                }
+            ));
+        }
         lines
     }
 }
@@ -1533,6 +1599,8 @@ fn make_step(run: &Runner, t: f64, d: Vec3, flag: u8, cost: f64) -> Step {
 pub struct Filter {
     engine: Engine,
     steps: Vec<Step>,
+    /// The projected outputs of `steps`, one after another.
+    zs: Vec<f64>,
 }
 
 impl Filter {
@@ -1541,7 +1609,18 @@ impl Filter {
         Ok(Self {
             engine: Engine::new("filter", layout, opts, TUNING_SAMPLES_FILTER)?,
             steps: Vec::new(),
+            zs: Vec::new(),
         })
+    }
+}
+
+impl Filter {
+    /// The outputs of `steps` (projected outputs `zs`, one after another) onto `out`.
+    fn emit(&self, steps: &[Step], zs: &[f64], out: &mut Vec<Output>) {
+        let m = self.engine.setup.model.equations();
+        for (s, z) in steps.iter().zip(zs.chunks_exact(m)) {
+            out.push(self.engine.output(s.t, &s.x, &s.p, &s.d, z, s.flag, s.nis));
+        }
     }
 }
 
@@ -1555,30 +1634,36 @@ impl Estimator for Filter {
     }
 
     fn push(&mut self, t: f64, y: &[f64], out: &mut Vec<Output>) -> Result<(), ReconError> {
-        let mut steps = std::mem::take(&mut self.steps);
+        let (mut steps, mut zs) = (
+            std::mem::take(&mut self.steps),
+            std::mem::take(&mut self.zs),
+        );
         steps.clear();
-        let r = self.engine.push(t, y, &mut |s| {
+        zs.clear();
+        let r = self.engine.push(t, y, &mut |s, z| {
             steps.push(*s);
+            zs.extend_from_slice(z);
             Ok(())
         });
-        for s in &steps {
-            out.push(self.engine.output(s.t, &s.x, &s.p, &s.d, s.flag, s.nis));
-        }
-        self.steps = steps;
+        self.emit(&steps, &zs, out);
+        (self.steps, self.zs) = (steps, zs);
         r
     }
 
     fn finish(&mut self, out: &mut Vec<Output>) -> Result<(), ReconError> {
-        let mut steps = std::mem::take(&mut self.steps);
+        let (mut steps, mut zs) = (
+            std::mem::take(&mut self.steps),
+            std::mem::take(&mut self.zs),
+        );
         steps.clear();
-        let r = self.engine.finish(&mut |s| {
+        zs.clear();
+        let r = self.engine.finish(&mut |s, z| {
             steps.push(*s);
+            zs.extend_from_slice(z);
             Ok(())
         });
-        for s in &steps {
-            out.push(self.engine.output(s.t, &s.x, &s.p, &s.d, s.flag, s.nis));
-        }
-        self.steps = steps;
+        self.emit(&steps, &zs, out);
+        (self.steps, self.zs) = (steps, zs);
         r
     }
 
@@ -1641,6 +1726,9 @@ fn unpack(rec: &[f64]) -> Step {
 pub struct Smoother {
     engine: Engine,
     forward: Store,
+    /// The projected outputs of the forward records, for the sample's own fit (module
+    /// `exact`; N ≥ 10 only, where it exists), kept and spilled alike.
+    zs: Option<Store>,
     /// The gains computed ahead on a second thread (`None` before the first job, without a
     /// second core or with `serial`, and once the record spilled).
     ahead: Option<Ahead>,
@@ -1651,9 +1739,12 @@ pub struct Smoother {
 impl Smoother {
     /// Sets up `layout`.
     pub fn new(layout: &Layout, opts: &KalmanOptions) -> Result<Self, ReconError> {
+        let engine = Engine::new("smoother", layout, opts, TUNING_SAMPLES_SMOOTHER)?;
+        let m = engine.setup.model.equations();
         Ok(Self {
-            engine: Engine::new("smoother", layout, opts, TUNING_SAMPLES_SMOOTHER)?,
+            engine,
             forward: Store::new(FWD),
+            zs: (m >= 6).then(|| Store::new(m)),
             ahead: None,
             ahead_off: opts.serial
                 || !std::thread::available_parallelism().is_ok_and(|n| n.get() >= 2),
@@ -1721,10 +1812,13 @@ impl Smoother {
     /// Runs the forward pass to the end of the record (tuning first when the record was
     /// shorter than the tuning window).
     fn end_forward(&mut self) -> Result<(), ReconError> {
-        let forward = &mut self.forward;
+        let (forward, zs) = (&mut self.forward, &mut self.zs);
         let mut rec = [0.0; FWD];
-        self.engine.finish(&mut |s| {
+        self.engine.finish(&mut |s, z| {
             pack(s, &mut rec);
+            if let Some(zs) = zs {
+                zs.push(z)?;
+            }
             forward.push(&rec)
         })?;
         if let Some(a) = &mut self.ahead {
@@ -1780,31 +1874,43 @@ impl Smoother {
         let mut next: Option<(Step, Vec6, Mat6)> = None; // (forward record k+1, x_s, P_s)
         let mut k = n;
         let mut gains = Gains::new(self.ahead.as_mut());
-        let mut process = |r: &[f64]| -> Result<(), ReconError> {
+        let m = self
+            .zs
+            .as_ref()
+            .map_or(0, |_| engine.setup.model.equations());
+        let mut process = |r: &[f64], z: &[f64]| -> Result<(), ReconError> {
             k -= 1;
-            let o = smooth_record(engine, tau, q, r, &mut next, gains.at(k));
+            let o = smooth_record(engine, tau, q, r, z, &mut next, gains.at(k));
             emit(k, &o)
         };
-        let forward = &mut self.forward;
+        let (forward, zs) = (&mut self.forward, &mut self.zs);
         if forward.in_memory() {
             for b in (0..forward.blocks()).rev() {
-                for r in forward.block(b).chunks_exact(FWD).rev() {
-                    process(r)?;
+                let zb = zs.as_ref().map_or(&[][..], |zs| zs.block(b));
+                let records = forward.block(b).chunks_exact(FWD);
+                for (i, r) in records.enumerate().rev() {
+                    process(r, zb.get(i * m..(i + 1) * m).unwrap_or(&[]))?;
                 }
             }
         } else {
-            let mut buf = Vec::new();
+            let (mut buf, mut zbuf) = (Vec::new(), Vec::new());
             let mut end = n;
             while end > 0 {
                 let start = end.saturating_sub(CHUNK);
                 forward.read(start, end, &mut buf)?;
-                for r in buf.chunks_exact(FWD).rev() {
-                    process(r)?;
+                if let Some(zs) = zs.as_mut() {
+                    zs.read(start, end, &mut zbuf)?;
+                }
+                for (i, r) in buf.chunks_exact(FWD).enumerate().rev() {
+                    process(r, zbuf.get(i * m..(i + 1) * m).unwrap_or(&[]))?;
                 }
                 end = start;
             }
         }
         forward.clear();
+        if let Some(zs) = zs {
+            zs.clear();
+        }
         self.ahead = None;
         Ok(())
     }
@@ -1829,18 +1935,27 @@ impl Smoother {
             .expect("started by end_forward");
         let engine = &self.engine;
         let forward = &mut self.forward;
+        let m = self
+            .zs
+            .as_ref()
+            .map_or(0, |_| engine.setup.model.equations());
         let mut gains = Gains::new(self.ahead.as_mut());
         let mut next: Option<(Step, Vec6, Mat6)> = None;
         let mut block_start = forward.len();
         for b in (0..forward.blocks()).rev() {
+            let zb = self.zs.as_ref().map_or(&[][..], |zs| zs.block(b));
             let block = forward.block_mut(b);
             let records = block.len() / FWD;
             block_start -= records;
             for (i, r) in block.chunks_exact_mut(FWD).enumerate().rev() {
                 let g = gains.at(block_start + i);
-                let o = smooth_record(engine, tau, q, r, &mut next, g);
+                let z = zb.get(i * m..(i + 1) * m).unwrap_or(&[]);
+                let o = smooth_record(engine, tau, q, r, z, &mut next, g);
                 pack_output(&o, (&mut r[..OUT]).try_into().expect("OUT values"));
             }
+        }
+        if let Some(zs) = &mut self.zs {
+            zs.clear();
         }
         debug_assert_eq!(block_start, 0);
         self.ahead = None;
@@ -1889,6 +2004,7 @@ fn smooth_record(
     tau: f64,
     q: f64,
     r: &[f64],
+    z: &[f64],
     next: &mut Option<(Step, Vec6, Mat6)>,
     gain: Option<Mat6>,
 ) -> Output {
@@ -1905,7 +2021,7 @@ fn smooth_record(
         }
         _ => (cur.x, cur.p),
     };
-    let o = engine.output(cur.t, &xs, &ps, &cur.d, cur.flag, cur.nis);
+    let o = engine.output(cur.t, &xs, &ps, &cur.d, z, cur.flag, cur.nis);
     *next = Some((cur, xs, ps));
     o
 }
@@ -1946,11 +2062,14 @@ impl Estimator for Smoother {
     }
 
     fn push(&mut self, t: f64, y: &[f64], _out: &mut Vec<Output>) -> Result<(), ReconError> {
-        let forward = &mut self.forward;
+        let (forward, zs) = (&mut self.forward, &mut self.zs);
         let before = forward.len() / JOB;
         let mut rec = [0.0; FWD];
-        self.engine.push(t, y, &mut |s| {
+        self.engine.push(t, y, &mut |s, z| {
             pack(s, &mut rec);
+            if let Some(zs) = zs {
+                zs.push(z)?;
+            }
             forward.push(&rec)
         })?;
         // The jobs this sample's records completed (the tuning's end emits many at once).

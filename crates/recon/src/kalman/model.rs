@@ -265,6 +265,20 @@ impl Scaled {
         }
     }
 
+    /// `‖z − h(x)‖²` at the scaled state `x` alone (what [`Scaled::linearise`] returns, without
+    /// the derivatives).
+    #[inline]
+    pub(crate) fn residual(&self, z: &[f64], x: &Vec6) -> f64 {
+        let w = Vec3::new(x[0], x[1], x[2]);
+        let b = Vec3::new(x[3], x[4], x[5]);
+        self.a
+            .iter()
+            .zip(&self.g)
+            .zip(z)
+            .map(|((a, g), z)| (z - g.dot(&b) - w.dot(&(a * w))).powi(2))
+            .sum()
+    }
+
     /// Residual `r = z − h(x)`, `JᵀJ` and `Jᵀr` at the scaled state `x`; returns `‖r‖²`.
     #[inline]
     pub(crate) fn linearise(&self, z: &[f64], x: &Vec6, jtj: &mut Mat6, jtr: &mut Vec6) -> f64 {

@@ -32,7 +32,8 @@ fn io_error(e: std::io::Error) -> ReconError {
     ReconError::Numerical {
         what: "the smoother's temporary file".into(),
         reason: format!(
-            "{e} (it needs about 270 bytes of disk per sample beyond the first million)"
+            "{e} (it needs about 270 bytes of disk per sample beyond the first million, 8 more per \
+                 sensor)"
         ),
     }
 }

@@ -132,6 +132,45 @@ mod paper_motion {
                 }
             }
         }
+
+        /// At 0.1 s the white-jerk model misfits the motion by far more than the rounding (its
+        /// noise estimate is 10⁹ times that), and at rest the outputs hold `Ω` only
+        /// quadratically: there the sample's own fit decides (flag 3, module `exact`). From 11
+        /// sensors; at N = 9 and 10 some records keep samples off near rest, where the smoother
+        /// takes the wrong sign of a small rate (docs/filtering.md, "Steps of Ω̇").
+        #[test]
+        fn both_estimators_are_exact_at_a_step_of_a_tenth_of_a_second(
+            n in 11usize..=16,
+            layout_seed in 0u64..100_000,
+            rate in prop::array::uniform3(-3.0f64..3.0),
+            zero_start in any::<bool>(),
+        ) {
+            let layout = simgen::random_layout(n, 0.3, layout_seed);
+            let dt = 0.1;
+            let opts = simgen::MotionOptions {
+                samples: 600,
+                dt,
+                initial_rate: if zero_start { Vec3::zeros() } else { Vec3::from(rate) },
+                ..simgen::MotionOptions::paper()
+            };
+            let r = simgen::generate_motion(&simgen::MotionProfile::paper(), &opts).unwrap();
+            let rec: Vec<(f64, Motion)> = r.t.into_iter().zip(r.motion).collect();
+            let ko = KalmanOptions::default();
+            for filter in [false, true] {
+                let mut est: Box<dyn Estimator> = if filter {
+                    Box::new(Filter::new(&layout, &ko).unwrap())
+                } else {
+                    Box::new(Smoother::new(&layout, &ko).unwrap())
+                };
+                let out = run(est.as_mut(), &layout, &rec, 0.0, 0);
+                for (o, (_, m)) in out.iter().zip(&rec) {
+                    let ew = (o.motion.ang_rate - m.ang_rate).norm() / m.ang_rate.norm().max(1.0);
+                    let eb = (o.motion.ang_accel - m.ang_accel).norm() / m.ang_accel.norm().max(1.0);
+                    prop_assert!(ew < 1e-6 && eb < 1e-6,
+                        "filter {} dt {} t {}: Ω error {:e}, Ω̇ error {:e}", filter, dt, o.t, ew, eb);
+                }
+            }
+        }
     }
 }
 

@@ -1,0 +1,351 @@
+//! The sample's own fit: where an estimate of the filter or the smoother contradicts the sample
+//! it belongs to beyond that sample's noise, the sample's least-squares minimum nearest the
+//! estimate replaces it.
+//!
+//! # Why
+//! Without given noise levels the filter's variance `λ` comes from the innovations, which hold
+//! the process model's misfit as well as the outputs' noise. On noise-free outputs of a motion
+//! the white-jerk model does not describe (the paper's blocks of `Ω̇` sampled at 0.1 s), `λ`
+//! is the misfit's, about 10⁹ times the rounding level, and where the sample carries little on
+//! `Ω` the posterior keeps an error the data could settle: at rest (`Ω = 0`) the outputs
+//! depend on `Ω` only quadratically, and `|ΔΩ| = 2·10⁻⁵ rad/s` moves them by `|R|·|ΔΩ|²`, below
+//! that `λ` but 10⁵ times above rounding.
+//!
+//! # The noise of the per-sample fit
+//! For `N ≥ 10` the projected model `z = G Ω̇ + h(Ω) + v` has `m = N − 3 > 6` equations for the
+//! six unknowns of a sample, so the residual `r* = min ‖z − G Ω̇ − h(Ω)‖²` of each sample alone
+//! measures the noise with no process model: `r*/λ_fit ~ χ²_{m−6}`. [`fit_lambda`] takes the
+//! median of `r*` over up to [`FIT_SAMPLES`] accepted samples of the tuning window (each
+//! refined from its filtered state) over the median of `χ²_{m−6}`, at least
+//! [`ROUNDING_FLOOR`] of the mean squared projected output (the rounding of the outputs).
+//! With `N = 9` a sample fits any state exactly and there is no such measure: nothing is done.
+//!
+//! # The rule
+//! An updated (not gate-rejected) estimate `x` whose residual `r(x)` on its own sample exceeds
+//! the gate at `λ_fit` (`m + 10√(2m) + 20` times it, as the innovation gate) is refined on that
+//! sample alone, from `x`, by damped Gauss–Newton ([`nearest_fit`]) to `x*`. `x*` replaces `x`
+//! when it fits within the gate itself (a sample that nothing fits, a shock, keeps the
+//! filter's estimate), improves on `x` by more than the gate, and is not a choice of sign: the
+//! outputs are even in `Ω`, so `−Ω*` fits as well, and `x*` must be clearly nearer `x` (by half)
+//! than its mirror, or nearer zero than `x` (at rest the two coincide). Under noise with a fitting
+//! model `r(x) − r(x*)` is of the order of `λ_fit` times the six unknowns, and the rule acts on
+//! about one sample in 10⁹; on exact outputs it makes the estimate exact wherever the sample
+//! decides it. The reported 1-σ stay the estimator's.
+
+use kinematics::Vec3;
+
+use super::linalg::Chol6;
+use super::model::{Mat6, Scaled, Vec6};
+
+/// Most damped Gauss–Newton steps of [`nearest_fit`]: at `Ω = 0` the residual is quadratic in
+/// `Ω` and each step halves the error, so 60 reach 10⁻¹⁸ of the start's.
+const FIT_ITERATIONS: usize = 60;
+/// Samples of the tuning window refined for [`fit_lambda`] (evenly spaced).
+pub(crate) const FIT_SAMPLES: usize = 1000;
+/// `λ_fit` is at least this fraction of the mean squared projected output per equation: a
+/// noise amplitude of 10⁻¹³ of the outputs' RMS, a few hundred times their rounding.
+pub(crate) const ROUNDING_FLOOR: f64 = 1e-30;
+
+/// With six equations (N = 9) the rule acts only when the median residual of the filtered states
+/// on their samples is below this fraction of the filter's noise variance: noise-free outputs
+/// whose `λ` is the process model's misfit (10⁻¹⁰ of it on the paper's motion), never noisy
+/// ones (a fraction of order one).
+pub(crate) const NOISE_FREE_RATIO: f64 = 1e-6;
+
+/// The gate on a residual of `m` equations in units of its variance (the innovation gate's).
+pub(crate) fn gate(m: usize) -> f64 {
+    let m = m as f64;
+    m + 10.0 * (2.0 * m).sqrt() + 20.0
+}
+
+/// The least-squares minimum of one sample's residual `‖z − h(x)‖²` nearest `x0` (damped
+/// Gauss–Newton from `x0`, each step accepted only when it lowers the residual), with that
+/// residual. Returns `x0` and its residual when no step lowers it.
+pub(crate) fn nearest_fit(sc: &Scaled, z: &[f64], x0: &Vec6) -> (Vec6, f64) {
+    let (mut jtj, mut jtr) = (Mat6::zeros(), Vec6::zeros());
+    let (mut jtj1, mut jtr1) = (Mat6::zeros(), Vec6::zeros());
+    let mut x = *x0;
+    let mut rr = sc.linearise(z, &x, &mut jtj, &mut jtr);
+    let mut mu = 1e-12;
+    for _ in 0..FIT_ITERATIONS {
+        let dmax = (0..6).map(|i| jtj[(i, i)]).fold(0.0, f64::max);
+        // Also a NaN `dmax` (a non-finite state) stops here.
+        if dmax.is_nan() || dmax <= 0.0 || rr == 0.0 {
+            break;
+        }
+        let mut a = jtj;
+        for i in 0..6 {
+            // Marquardt's scaling, floored so that the column of a vanishing `∂h/∂Ω` (at rest)
+            // still damps.
+            a[(i, i)] += mu * jtj[(i, i)].max(1e-12 * dmax);
+        }
+        let Some(chol) = Chol6::new(&a) else {
+            mu *= 10.0;
+            continue;
+        };
+        let step = chol.solve(&jtr);
+        let next = x + step;
+        let r1 = sc.linearise(z, &next, &mut jtj1, &mut jtr1);
+        if r1 < rr && r1.is_finite() {
+            let small = step.norm() <= 1e-15 * next.norm().max(1.0);
+            x = next;
+            rr = r1;
+            std::mem::swap(&mut jtj, &mut jtj1);
+            std::mem::swap(&mut jtr, &mut jtr1);
+            mu = (mu / 10.0).max(1e-15);
+            if small {
+                break;
+            }
+        } else {
+            mu *= 10.0;
+            if mu > 1e8 {
+                break;
+            }
+        }
+    }
+    (x, rr)
+}
+
+/// The median of χ² with `k ≥ 1` degrees of freedom (Wilson–Hilferty; exact for `k = 1`).
+fn chi2_median(k: usize) -> f64 {
+    if k == 1 {
+        return 0.454_936_423_119_572_8;
+    }
+    let k = k as f64;
+    k * (1.0 - 2.0 / (9.0 * k)).powi(3)
+}
+
+/// `λ_fit` (module doc) from `(z, x)` pairs of accepted samples (projected outputs and the
+/// filtered state) with `m` equations each, given the filter's noise variance `lambda`;
+/// `None` for `m < 6`, fewer than 20 samples, or (for `m = 6`) outputs that are not noise-free.
+pub(crate) fn fit_lambda<'a>(
+    sc: &Scaled,
+    m: usize,
+    lambda: f64,
+    samples: impl Iterator<Item = (&'a [f64], Vec6)>,
+) -> Option<f64> {
+    if m < 6 {
+        return None;
+    }
+    let mut r = Vec::new();
+    let mut zz = 0.0;
+    for (z, x) in samples {
+        zz += z.iter().map(|v| v * v).sum::<f64>();
+        r.push(if m > 6 {
+            nearest_fit(sc, z, &x).1
+        } else {
+            sc.residual(z, &x)
+        });
+    }
+    if r.len() < 20 {
+        return None;
+    }
+    let floor = ROUNDING_FLOOR * zz / (r.len() * m) as f64;
+    let mid = r.len() / 2;
+    let (_, med, _) = r.select_nth_unstable_by(mid, f64::total_cmp);
+    if m > 6 {
+        return Some(
+            (*med / chi2_median(m - 6))
+                .max(floor)
+                .max(f64::MIN_POSITIVE),
+        );
+    }
+    // Six equations: the filtered states' own residuals, which noise keeps near `λ` (the prior
+    // pulls every state off its sample's exact fit) and only noise-free outputs bring down to
+    // the rounding.
+    (*med <= NOISE_FREE_RATIO * lambda).then(|| med.max(floor).max(f64::MIN_POSITIVE))
+}
+
+/// The rule of the module doc: `Some(x*)` when the sample's own fit replaces `x`.
+pub(crate) fn settle(sc: &Scaled, z: &[f64], x: &Vec6, lambda_fit: f64) -> Option<Vec6> {
+    let g = gate(z.len()) * lambda_fit;
+    let r = sc.residual(z, x);
+    if r.is_nan() || r <= g {
+        return None;
+    }
+    let (mut xs, rs) = nearest_fit(sc, z, x);
+    let w = Vec3::new(x[0], x[1], x[2]);
+    let mut ws = Vec3::new(xs[0], xs[1], xs[2]);
+    if (w + ws).norm() < (w - ws).norm() {
+        // The mirror of the fit is the nearer (a fit reached across zero).
+        ws = -ws;
+        xs.fixed_rows_mut::<3>(0).copy_from(&ws);
+    }
+    // `−Ω*` fits as well as `Ω*` (the outputs are even in `Ω`), and the nearer of the two to `x`
+    // is taken; it replaces `x` only when it is clearly nearer `x` than its mirror, or nearer
+    // zero than `x` (at rest, where the two coincide). A state near zero with a fit far from it
+    // is left (its sign is not the sample's to decide).
+    let unambiguous = ws.norm() <= 0.5 * w.norm() || (w - ws).norm() <= 0.5 * (w + ws).norm();
+    (rs <= g
+        && r - rs > g
+        && unambiguous
+        && xs.iter().all(|v| v.is_finite())
+        && ws.norm() < super::core::OMEGA_LIMIT)
+        .then_some(xs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kalman::model::Model;
+    use kinematics::{Motion, Vec3};
+    use rand::{RngExt, SeedableRng};
+
+    /// The scaled model of a random layout and the projected outputs of `truth` (plus white
+    /// noise of amplitude `sigma` on each raw output), with the scaled true state.
+    fn sample(n: usize, seed: u64, truth: &Motion, sigma: f64) -> (Scaled, Vec<f64>, Vec6) {
+        sample_drawn(n, seed, seed, truth, sigma)
+    }
+
+    /// [`sample`] with the noise drawn from its own seed.
+    fn sample_drawn(
+        n: usize,
+        seed: u64,
+        noise_seed: u64,
+        truth: &Motion,
+        sigma: f64,
+    ) -> (Scaled, Vec<f64>, Vec6) {
+        let tau = 0.01;
+        let layout = simgen::random_layout(n, 0.3, seed);
+        let model = Model::new(&layout, None).unwrap();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(noise_seed);
+        let y: Vec<f64> = layout
+            .outputs(truth)
+            .iter()
+            .map(|v| v + sigma * (rng.random::<f64>() - 0.5) * 12f64.sqrt())
+            .collect();
+        let z = model.reduce(&y).z;
+        let w = truth.ang_rate;
+        let b = truth.ang_accel * tau;
+        (
+            Scaled::new(&model, tau),
+            z,
+            Vec6::new(w.x, w.y, w.z, b.x, b.y, b.z),
+        )
+    }
+
+    fn motion(w: Vec3) -> Motion {
+        Motion::new(Vec3::new(0.3, -1.0, 9.8), Vec3::new(2.0, -1.0, 0.5), w)
+    }
+
+    #[test]
+    fn the_residual_alone_is_the_linearisation_s() {
+        let (sc, z, x) = sample(11, 3, &motion(Vec3::new(1.0, 2.0, -0.5)), 0.01);
+        let off = x + Vec6::new(0.1, -0.2, 0.05, 0.01, 0.0, -0.02);
+        let (mut jtj, mut jtr) = (Mat6::zeros(), Vec6::zeros());
+        let rr = sc.linearise(&z, &off, &mut jtj, &mut jtr);
+        let r = sc.residual(&z, &off);
+        assert!((r - rr).abs() <= 1e-14 * rr, "{r} against {rr}");
+    }
+
+    /// At rest the residual is quadratic in `Ω` and Gauss–Newton halves the error each step:
+    /// from 2·10⁻⁵ rad/s off (what the smoother kept on the paper's motion at 0.1 s) the fit
+    /// goes on until the quadratic term `|R|·|ΔΩ|²` reaches the rounding of outputs of
+    /// 10 m/s² (10⁻¹⁵): `|ΔΩ| ≈ 10⁻⁷`, the best floating point allows at rest, within the
+    /// "exact" of 10⁻⁶.
+    #[test]
+    fn the_nearest_fit_at_rest_is_the_rest() {
+        for n in [9usize, 10, 16] {
+            let (sc, z, x) = sample(n, 40 + n as u64, &motion(Vec3::zeros()), 0.0);
+            let start = x + Vec6::new(1.9e-5, -3e-6, 8e-6, 1e-9, 0.0, 0.0);
+            let (fit, r) = nearest_fit(&sc, &z, &start);
+            let e = (fit - x).norm();
+            assert!(e < 5e-7, "N = {n}: {e:e} off, residual {r:e}");
+            // What `fit_lambda` measures on exact data: the rounding of the outputs (of the raw
+            // outputs, 10 m/s² here, not of the projected ones), at least its floor.
+            let floor = ROUNDING_FLOOR * z.iter().map(|v| v * v).sum::<f64>() / z.len() as f64;
+            let lf = sc.residual(&z, &x).max(floor);
+            assert!(
+                settle(&sc, &z, &start, lf).is_some(),
+                "N = {n}: residual {:e} from {:e}, gate {:e}",
+                r,
+                sc.residual(&z, &start),
+                gate(z.len()) * lf
+            );
+        }
+    }
+
+    /// Under noise the truth is not the fit, and the fit nearest it moves by about the noise's
+    /// own error; the rule does not act on a state that fits within the noise (the truth, or
+    /// the fit itself), and acts on one far off.
+    #[test]
+    fn the_rule_leaves_a_state_within_the_noise() {
+        let sigma: f64 = 0.01;
+        for seed in 0..20u64 {
+            let (sc, z, x) = sample(12, 100 + seed, &motion(Vec3::new(3.0, -2.0, 1.0)), sigma);
+            // The projection keeps unit weights: the noise variance of `z` is σ².
+            let lambda = sigma * sigma;
+            assert!(settle(&sc, &z, &x, lambda).is_none(), "seed {seed}");
+            let (fit, _) = nearest_fit(&sc, &z, &x);
+            assert!(settle(&sc, &z, &fit, lambda).is_none(), "seed {seed}");
+            let far = x + Vec6::new(0.5, 0.0, 0.0, 0.0, 0.0, 0.0);
+            let back = settle(&sc, &z, &far, lambda).expect("far off");
+            assert!(
+                (back - fit).norm() < 1e-6,
+                "seed {seed}: {:e}",
+                (back - fit).norm()
+            );
+        }
+    }
+
+    /// A state near zero whose sample's fits are `±Ω*` far from it is not the sample's to sign:
+    /// left. One near `Ω*` is set to it, and one near `−Ω*` to `−Ω*` (both fit exactly).
+    #[test]
+    fn the_rule_does_not_choose_a_sign() {
+        let w = Vec3::new(0.0, 0.0, 0.005);
+        let (sc, z, x) = sample(10, 61, &motion(w), 0.0);
+        let lf = sc.residual(&z, &x).max(1e-40);
+        let near_zero = x + Vec6::new(0.0, 0.0, -0.0051, 0.0, 0.0, 0.0);
+        assert!(settle(&sc, &z, &near_zero, lf).is_none());
+        let near = x + Vec6::new(1e-4, -2e-4, 3e-4, 0.0, 0.0, 0.0);
+        let back = settle(&sc, &z, &near, lf).expect("near the truth");
+        assert!((back - x).norm() < 1e-9, "{:e}", (back - x).norm());
+        let mut mirror = x;
+        mirror[2] = -x[2];
+        let near_mirror = mirror + Vec6::new(1e-4, -2e-4, 3e-4, 0.0, 0.0, 0.0);
+        let back = settle(&sc, &z, &near_mirror, lf).expect("near the mirror");
+        assert!(
+            (back - mirror).norm() < 1e-9,
+            "{:e}",
+            (back - mirror).norm()
+        );
+    }
+
+    /// The noise of the per-sample fit measures the noise (N ≥ 10) within the scatter of a
+    /// median of 200 draws (about 10 % of the variance), and the floor holds it on exact data.
+    #[test]
+    fn the_fit_noise_is_the_noise() {
+        let sigma: f64 = 0.01;
+        let (sc0, _, _) = sample(12, 7, &motion(Vec3::zeros()), 0.0);
+        let draws: Vec<(Vec<f64>, Vec6)> = (0..200u64)
+            .map(|k| {
+                let w = Vec3::new(3.0 * (k as f64).sin(), 2.0, -1.0 + 0.01 * k as f64);
+                let (_, z, x) = sample_drawn(12, 7, 1000 + k, &motion(w), sigma);
+                (z, x)
+            })
+            .collect();
+        let m = draws[0].0.len();
+        let lf = fit_lambda(&sc0, m, 1.0, draws.iter().map(|(z, x)| (z.as_slice(), *x))).unwrap();
+        let ratio = lf / (sigma * sigma);
+        assert!((0.75..1.33).contains(&ratio), "λ_fit / σ² = {ratio}");
+        let exact: Vec<(Vec<f64>, Vec6)> = (0..50u64)
+            .map(|k| {
+                let (_, z, x) = sample(12, 7, &motion(Vec3::new(1.0, 0.1 * k as f64, 2.0)), 0.0);
+                (z, x)
+            })
+            .collect();
+        let lf = fit_lambda(&sc0, m, 1.0, exact.iter().map(|(z, x)| (z.as_slice(), *x))).unwrap();
+        let zz: f64 = exact
+            .iter()
+            .flat_map(|(z, _)| z)
+            .map(|v| v * v)
+            .sum::<f64>();
+        assert!(lf < 1e-20 * zz / (50 * m) as f64 && lf > 0.0, "{lf:e}");
+        // Six equations: only when the states fit far better than the filter's noise.
+        let (sc9, z9, x9) = sample(9, 8, &motion(Vec3::new(1.0, 2.0, 3.0)), 0.0);
+        let nine = vec![(z9.clone(), x9); 30];
+        let it = || nine.iter().map(|(z, x)| (z.as_slice(), *x));
+        assert!(fit_lambda(&sc9, 6, 1e-10, it()).is_some());
+        assert!(fit_lambda(&sc9, 6, 1e-30, it()).is_none());
+    }
+}
