@@ -54,6 +54,75 @@
 //! this bound is near the Cramér–Rao bound and the estimator is not, another unbiased
 //! estimator could do better.
 //!
+//! # Second order of the maximum likelihood
+//!
+//! Which estimator reaches what, beyond the Cramér–Rao bound, follows from the perturbation
+//! expansion of the per-sample maximum likelihood ([`crate::ml`]). Eliminating `σ_L` and `Ω̇`
+//! leaves `z = f(Ω) + ε` with `f_ℓ(Ω) = ΩᵀA_ℓΩ` (`ℓ = 1 … m = N − 6`) and `ε ~ N(0, σ²I)`
+//! (the projection whitens the noise; `σ` the largest noise level), and the ML of `Ω` is the
+//! least-squares fit of it. `f` is quadratic: with `J = ∂f/∂Ω` (rows `2(A_ℓΩ)ᵀ`) and
+//! `H_ℓ = 2A_ℓ`, exactly `f(Ω + δ) = f(Ω) + Jδ + ½H[δ, δ]` and `J(Ω + δ) = J + H[δ]`, where
+//! `H[x, y]` is the vector `[xᵀH_ℓy]`, `H[x]` the matrix of rows `(H_ℓx)ᵀ` and
+//! `H(v) = Σ_ℓ v_ℓ H_ℓ`, so that `H[x]ᵀv = H(v)x`. The error `δ = Ω̂ − Ω` solves the normal
+//! equations `(J + H[δ])ᵀ(ε − Jδ − ½H[δ, δ]) = 0`. With `δ = a₁ + a₂ + a₃ + …`, `a_k` of
+//! order `σᵏ`, `N = JᵀJ` and the residual `u = (I − JN⁻¹Jᵀ)ε` (independent of `a₁`), the
+//! orders one to three give
+//!
+//! ```text
+//! a₁ = N⁻¹Jᵀε
+//! N a₂ = H(u) a₁ − ½ JᵀH[a₁, a₁]
+//! N a₃ = H(u) a₂ − JᵀH[a₁, a₂] − H(J a₂ + ½H[a₁, a₁]) a₁
+//! ```
+//!
+//! and, the odd moments of `ε` vanishing, `E δδᵀ = σ²N⁻¹ + E a₂a₂ᵀ + E(a₁a₃ᵀ + a₃a₁ᵀ) + O(σ⁶)`
+//! (Clarke 1980 derives the same for a general regression, where third derivatives add terms
+//! that vanish here). The moments are simplest in normalised coordinates: with the SVD
+//! `J = U₁SVᵀ`, `U = [U₁ U₂]` square, put `δ = VS⁻¹δ'`, so that `J' = U₁` and `N' = I`, and
+//! split the second derivatives `H'_ℓ = S⁻¹VᵀH_ℓVS⁻¹` along the tangent and the normal space
+//! of the surface `f`:
+//!
+//! ```text
+//! Γ_a = Σ_ℓ (U₁)_ℓa H'_ℓ   (a = 1…3, tangential: the parametrisation's curvature)
+//! Ñ_r = Σ_ℓ (U₂)_ℓr H'_ℓ   (r = 1…m−3, normal: the surface's own curvature)
+//! γ_a = tr Γ_a,   ν_r = tr Ñ_r,   R = Σ_r Ñ_r²,   S_ab = tr(Γ_a Γ_b)
+//! ```
+//!
+//! Then `a₁' = U₁ᵀε` and `U₂ᵀε` are independent `N(0, σ²I)`, and Isserlis' theorem gives,
+//! per `σ⁴` (per `σ²` for the bias):
+//!
+//! ```text
+//! b'       = E a₂'                = −½ γ
+//! E a₂'a₂'ᵀ                       = R + ¼ γγᵀ + ½ S
+//! X_ab     = (E a₃'a₁'ᵀ)_ab       = Σ_ij Γ_a,ij Γ_j,ib + ½ Σ_j γ_j Γ_a,bj − ½ Σ_r ν_r Ñ_r,ab
+//! ```
+//!
+//! (in `E a₃'a₁'ᵀ` the term `H(u)N⁻¹H(u)a₁` contributes `+R` and the term
+//! `−½H(H[a₁, a₁])a₁` contains `−R`: they cancel). Differentiating the bias
+//! `b(Ω) = −½σ²N⁻¹Jᵀ[tr(H_ℓN⁻¹)]` along `Ω` gives `∂b/∂Ω = X` in the same units: the cross
+//! moment is the bias's Jacobian times the covariance, `E a₃a₁ᵀ = (∂b/∂Ω) σ²N⁻¹`. Hence, per
+//! `σ⁴` in normalised units,
+//!
+//! ```text
+//! ML:                  E δ'δ'ᵀ − I = R + ¼ γγᵀ + ½ S + X + Xᵀ
+//! bias-corrected ML:   cov − I     = R + ½ S           (Ω̃ = Ω̂ − b(Ω̂))
+//! ```
+//!
+//! since `Ω̃ − Ω = a₁ + (a₂ − b) + (a₃ − (∂b/∂Ω)a₁) + O(σ⁴)` and the last bracket is
+//! uncorrelated with `a₁`. Back in `Ω` each matrix `M'` is `VS⁻¹M'S⁻¹Vᵀ`; as `J` is linear in
+//! `Ω`, the excess over the bound is of relative order `σ²/|Ω|⁴`. The corrected form is the
+//! classical one for curved exponential families (Efron 1975, Amari 1982; one sample at noise
+//! `σ` is `n` samples at `σ√n`): `½S` is the connection term of the parametrisation and `R`
+//! the statistical (Efron) curvature of the surface, both the same for every estimator that
+//! is efficient to first order and unbiased to second; any other such estimator adds a third,
+//! non-negative term (the curvature of its ancillary family), which vanishes for the maximum
+//! likelihood. So no per-sample estimator unbiased to second order does better than
+//! `σ²N⁻¹ + σ⁴VS⁻¹(R + ½S)S⁻¹Vᵀ` to this order. The second-order Bhattacharyya bound recovers
+//! the `½S` term only (for the three-parameter model of `z`, `C K⁻¹ Cᵀ = ½S` in these units;
+//! the nine-parameter bound of [`CrbModel::bhattacharyya_rate_mse`] equals the corrected ML at
+//! `N = 9`, where `m = 3` leaves no normal space and `R = 0`, in the tests): the gap between it
+//! and the bias-corrected ML is `R`, which no such estimator closes.
+//! [`CrbModel::second_order_rate`] returns all three.
+//!
 //! # Example
 //! ```
 //! use kinematics::Vec3;
@@ -91,6 +160,39 @@ impl Crb {
     /// The bound on the mean squared error `E|Ω̂ − Ω|²` (trace of the `Ω` block), (rad/s)².
     pub fn rate_mse(&self) -> f64 {
         (6..9).map(|i| self.covariance[(i, i)]).sum()
+    }
+}
+
+/// The second-order moments of the per-sample maximum-likelihood estimate of `Ω` at one
+/// sample, from [`CrbModel::second_order_rate`] (module doc, "Second order of the maximum
+/// likelihood"). Matrices in (rad/s)², the bias in rad/s.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SecondOrder {
+    /// The Cramér–Rao bound on the `Ω` block, `σ²(JᵀJ)⁻¹` (order `σ²`).
+    pub crb: Mat3,
+    /// The bias `E Ω̂ − Ω` of the maximum likelihood to order `σ²`.
+    pub bias: Vec3,
+    /// `E (Ω̂ − Ω)(Ω̂ − Ω)ᵀ` of the maximum likelihood to order `σ⁴`.
+    pub ml: Mat3,
+    /// The covariance of the bias-corrected `Ω̂ − b(Ω̂)` to order `σ⁴` (its bias is of order
+    /// `σ⁴`, so this is its mean squared error to that order too).
+    pub corrected: Mat3,
+}
+
+impl SecondOrder {
+    /// The Cramér–Rao bound on `E|Ω̂ − Ω|²` (equals [`Crb::rate_mse`]), (rad/s)².
+    pub fn crb_mse(&self) -> f64 {
+        self.crb.trace()
+    }
+
+    /// `E|Ω̂ − Ω|²` of the maximum likelihood to order `σ⁴`, (rad/s)².
+    pub fn ml_mse(&self) -> f64 {
+        self.ml.trace()
+    }
+
+    /// `E|Ω̃ − Ω|²` of the bias-corrected maximum likelihood to order `σ⁴`, (rad/s)².
+    pub fn corrected_mse(&self) -> f64 {
+        self.corrected.trace()
     }
 }
 
@@ -301,6 +403,103 @@ impl CrbModel {
         Some(Bhattacharyya { g, h, f, scale })
     }
 
+    /// The second-order moments of the per-sample maximum-likelihood estimate of `Ω` at the
+    /// true rate `rate` (rad/s): its bias to order `σ²`, its mean squared error to order `σ⁴`
+    /// and the covariance to order `σ⁴` of the bias-corrected estimate `Ω̂ − b(Ω̂)`, the least
+    /// among estimators efficient to first order (module doc, "Second order of the maximum
+    /// likelihood"). Refused with [`ReconError::RankDeficient`] where the Cramér–Rao bound is
+    /// unbounded (`Ω = 0`, a singular direction), [`ReconError::NonFinite`] for a rate that is
+    /// not finite and [`ReconError::Numerical`] where a moment leaves the f64 range.
+    pub fn second_order_rate(&self, rate: &Vec3) -> Result<SecondOrder, ReconError> {
+        if !rate.iter().all(|v| v.is_finite()) {
+            return Err(ReconError::NonFinite {
+                what: "the angular rate".into(),
+            });
+        }
+        let singular = |rank| ReconError::RankDeficient {
+            matrix: "Fisher information of Ω at this rate".into(),
+            rank,
+            need: 3,
+            reason: "the rate is not identifiable to first order here (Ω = 0, or Ω on a \
+                     singular direction of the layout)"
+                .into(),
+        };
+        let rho = safe_norm(rate);
+        if rho == 0.0 {
+            return Err(singular(0));
+        }
+        // Everything at the unit rate u and unit noise, scaled at the end (J(ρu) = ρ J(u)).
+        let u = rate / rho;
+        let forms = self.projection.forms();
+        let m = forms.len();
+        let mut j = DMatrix::zeros(m, 3);
+        for (l, a) in forms.iter().enumerate() {
+            let au = a * u * 2.0;
+            for k in 0..3 {
+                j[(l, k)] = au[k];
+            }
+        }
+        let f = svd(&j, "the Jacobian of the projected equations")?;
+        let rank = f.rank();
+        if rank < 3 {
+            return Err(singular(rank));
+        }
+        // Normalised coordinates δ = T δ', T = V S⁻¹: the Jacobian becomes U₁, orthonormal.
+        let t = Mat3::from_fn(|i, k| f.v[(i, k)] / f.s[k]);
+        let hp: Vec<Mat3> = forms.iter().map(|a| t.transpose() * a * t * 2.0).collect();
+        let along = |c: usize| {
+            hp.iter()
+                .enumerate()
+                .fold(Mat3::zeros(), |acc, (l, h)| acc + h * f.u[(l, c)])
+        };
+        // Tangential (Γ_a) and normal (Ñ_r) parts of the second derivatives.
+        let gam = [along(0), along(1), along(2)];
+        let normal: Vec<Mat3> = (3..m).map(along).collect();
+        let g = Vec3::new(gam[0].trace(), gam[1].trace(), gam[2].trace());
+        let r = normal.iter().fold(Mat3::zeros(), |acc, n| acc + n * n);
+        let nu = normal
+            .iter()
+            .fold(Mat3::zeros(), |acc, n| acc + n * n.trace());
+        let s = Mat3::from_fn(|a, b| gam[a].component_mul(&gam[b]).sum());
+        // X = E a₃a₁ᵀ (= the bias's Jacobian in these coordinates).
+        let x = Mat3::from_fn(|a, b| {
+            let mut v = -0.5 * nu[(a, b)];
+            for i in 0..3 {
+                v += 0.5 * g[i] * gam[a][(b, i)];
+                for k in 0..3 {
+                    v += gam[a][(i, k)] * gam[k][(i, b)];
+                }
+            }
+            v
+        });
+        let corrected = r + s * 0.5;
+        let second = corrected + g * g.transpose() * 0.25;
+        let ml = second + x + x.transpose();
+        // Back to Ω: first order (σ/ρ)² T Tᵀ, second order (σ/ρ)² (σ/ρ²)² T M' Tᵀ, bias
+        // (σ/ρ)²/ρ · T b'.
+        let k1 = (self.sigma_ref / rho).powi(2);
+        let k2 = k1 * (self.sigma_ref / rho / rho).powi(2);
+        let tt = t * t.transpose();
+        let out = SecondOrder {
+            crb: tt * k1,
+            bias: t * g * (-0.5 * k1 / rho),
+            ml: tt * k1 + t * ml * t.transpose() * k2,
+            corrected: tt * k1 + t * corrected * t.transpose() * k2,
+        };
+        let finite = |m: &Mat3| m.iter().all(|v| v.is_finite());
+        if !(finite(&out.crb)
+            && finite(&out.ml)
+            && finite(&out.corrected)
+            && out.bias.iter().all(|v| v.is_finite()))
+        {
+            return Err(ReconError::Numerical {
+                what: "the second-order moments of the rate".into(),
+                reason: "a moment overflowed (a rate or noise level out of range)".into(),
+            });
+        }
+        Ok(out)
+    }
+
     /// The direction of `Ω` where the bound is largest (see the module doc).
     pub fn worst_direction(&self) -> WorstDirection {
         // Smallest eigenvalue of J_r(u)ᵀJ_r(u): the inverse of the largest variance at |Ω| = 1.
@@ -489,7 +688,7 @@ mod tests {
     use super::*;
     use crate::ml::{RefineOptions, refine};
     use kinematics::Motion;
-    use nalgebra::DVector;
+    use nalgebra::{DVector, Matrix3xX};
     use proptest::prelude::*;
     use simgen::{SensorNoise, sensor_outputs};
 
@@ -801,6 +1000,259 @@ mod tests {
         // 2 916 entries (1 485 distinct), each a mean of 50 000 draws: |z| beyond 5.5 has a
         // chance of about 4e-8 each, so one such entry anywhere is a wrong moment.
         assert!(worst < 5.5, "largest |MC − closed form| / SE = {worst}");
+    }
+
+    /// Monte Carlo of the maximum likelihood refined from the truth, on antithetic pairs of
+    /// noise draws `±e`: per pair the mean of `|δ|²` over the two, minus `|a₁|²`
+    /// (`a₁ = (JᵀJ)⁻¹Jᵀε`, the first-order error of the same draw, whose mean is the
+    /// Cramér–Rao bound exactly). The odd orders of the expansion cancel in the pair and the
+    /// first order is subtracted, so what is left has mean `E|a₂|² + 2E a₁·a₃ + O(σ⁶)` and a
+    /// standard deviation of order `σ⁴` too, not `σ³`: its relative Monte Carlo error does
+    /// not grow as `σ → 0`.
+    struct SecondOrderMc {
+        /// Mean and standard error of the pair statistic, for the ML and the bias-corrected ML.
+        ml: (f64, f64),
+        corrected: (f64, f64),
+        /// Mean of `(δ⁺ + δ⁻)/2` (the bias to order σ²) and the standard error of each component.
+        bias: (Vec3, Vec3),
+    }
+
+    fn second_order_mc(
+        layout: &Layout,
+        m: &Motion,
+        sigma: f64,
+        unit_noise: &[Vec<f64>],
+    ) -> SecondOrderMc {
+        let proj = Projection::new(layout, None).unwrap();
+        let model = CrbModel::uniform(layout, sigma).unwrap();
+        let w = m.ang_rate;
+        let y0 = layout.outputs(m);
+        let jac = Matrix3xX::from_fn(proj.equations(), |k, l| 2.0 * (proj.forms()[l] * w)[k]);
+        let normal = (&jac * jac.transpose()).try_inverse().unwrap();
+        let opts = RefineOptions::default();
+        let (mut q, mut qc, mut b) = (Vec::new(), Vec::new(), Vec::new());
+        for e in unit_noise {
+            let mut d2 = [0.0; 2];
+            let mut dc2 = [0.0; 2];
+            let mut mean = Vec3::zeros();
+            let mut a1 = Vec3::zeros();
+            for (k, sign) in [1.0, -1.0].into_iter().enumerate() {
+                let y: Vec<f64> = y0
+                    .iter()
+                    .zip(e)
+                    .map(|(y, e)| y + sign * sigma * e)
+                    .collect();
+                let r = proj.reduce(&y).unwrap();
+                let fit = refine(&proj, &y, w, &opts).unwrap();
+                assert_eq!(fit.termination, crate::ml::Termination::Converged);
+                let d = fit.motion.ang_rate - w;
+                if k == 0 {
+                    let eps = DVector::from_iterator(
+                        proj.equations(),
+                        proj.forms()
+                            .iter()
+                            .zip(&r.rhs)
+                            .map(|(a, p)| p - w.dot(&(a * w))),
+                    );
+                    a1 = normal * (&jac * eps);
+                }
+                let bias = model.second_order_rate(&fit.motion.ang_rate).unwrap().bias;
+                d2[k] = d.norm_squared();
+                dc2[k] = (d - bias).norm_squared();
+                mean += d * 0.5;
+            }
+            q.push(0.5 * (d2[0] + d2[1]) - a1.norm_squared());
+            qc.push(0.5 * (dc2[0] + dc2[1]) - a1.norm_squared());
+            b.push(mean);
+        }
+        let stats = |v: &[f64]| {
+            let n = v.len() as f64;
+            let mean = v.iter().sum::<f64>() / n;
+            let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+            (mean, (var / n).sqrt())
+        };
+        let n = b.len() as f64;
+        let bm = b.iter().fold(Vec3::zeros(), |a, x| a + x) / n;
+        let bse = b
+            .iter()
+            .fold(Vec3::zeros(), |a, x| a + (x - bm).map(|v| v * v))
+            .map(|v| (v / (n - 1.0) / n).sqrt());
+        SecondOrderMc {
+            ml: stats(&q),
+            corrected: stats(&qc),
+            bias: (bm, bse),
+        }
+    }
+
+    /// Unit Gaussian noise, `draws` samples of `n` sensors.
+    fn unit_noise(n: usize, draws: usize, seed: u64) -> Vec<Vec<f64>> {
+        let layout = simgen::random_layout(n, 0.3, 1);
+        let m = Motion::new(Vec3::zeros(), Vec3::zeros(), Vec3::zeros());
+        let y0 = layout.outputs(&m);
+        sensor_outputs(
+            &layout,
+            &vec![m; draws],
+            SensorNoise::Gaussian { sigma: 1.0 },
+            seed,
+        )
+        .into_iter()
+        .map(|y| y.iter().zip(&y0).map(|(a, b)| a - b).collect())
+        .collect()
+    }
+
+    /// The second-order moments against a Monte Carlo of the refinement from the truth
+    /// ([`second_order_mc`], 16 000 antithetic pairs) on random layouts of 9–12 sensors at a
+    /// weak rate (|Ω| ≈ 0.78 rad/s, bounds 10²–10⁴ times those at 10 rad/s), σ set so that the
+    /// ML's predicted excess over the Cramér–Rao bound is 1e-3 of it: the excess of the ML and
+    /// of the bias-corrected ML and each component of the bias agree within 4 standard errors
+    /// (plus 2 % of the prediction for the terms of order σ⁶). At σ/4, the same draws scaled,
+    /// the Monte Carlo excess is 16 times smaller (15–17) and agrees again. On these layouts
+    /// the test fails when the normal-curvature term `R` or the cross moment `X` is left out
+    /// or the tangential term `S` is counted fully instead of halved.
+    #[test]
+    fn second_order_moments_match_a_monte_carlo_of_the_refinement() {
+        let m = Motion::new(
+            Vec3::new(1.0, 2.0, 9.8),
+            Vec3::new(5.0, -3.0, 2.0),
+            Vec3::new(0.6, -0.4, 0.3),
+        );
+        for (n, seed) in [(9, 3), (10, 7), (10, 1007), (11, 9), (12, 4)] {
+            let layout = simgen::random_layout(n, 0.3, seed);
+            let noise = unit_noise(n, 16_000, seed + 100);
+            let unit = CrbModel::uniform(&layout, 1.0)
+                .unwrap()
+                .second_order_rate(&m.ang_rate)
+                .unwrap();
+            let c = (unit.ml_mse() - unit.crb_mse()) / unit.crb_mse();
+            let s0 = (1e-3 / c.abs()).sqrt();
+            let mut mc_excess = Vec::new();
+            for sigma in [s0, s0 / 4.0] {
+                let so = CrbModel::uniform(&layout, sigma)
+                    .unwrap()
+                    .second_order_rate(&m.ang_rate)
+                    .unwrap();
+                let crb = so.crb_mse();
+                let mc = second_order_mc(&layout, &m, sigma, &noise);
+                for (what, pred, (mean, se)) in [
+                    ("ML", so.ml_mse() - crb, mc.ml),
+                    ("bias-corrected ML", so.corrected_mse() - crb, mc.corrected),
+                ] {
+                    assert!(
+                        (mean - pred).abs() <= 4.0 * se + 0.02 * pred.abs(),
+                        "N = {n}, seed {seed}, σ = {sigma:.3e}: {what} excess / CRB predicted \
+                         {:.4e}, Monte Carlo {:.4e} ± {:.1e}",
+                        pred / crb,
+                        mean / crb,
+                        se / crb
+                    );
+                }
+                for k in 0..3 {
+                    let (mean, se) = (mc.bias.0[k], mc.bias.1[k]);
+                    assert!(
+                        (mean - so.bias[k]).abs() <= 4.0 * se + 0.02 * so.bias[k].abs(),
+                        "N = {n}, seed {seed}, σ = {sigma:.3e}: bias {k} predicted {:.4e}, \
+                         Monte Carlo {mean:.4e} ± {se:.1e}",
+                        so.bias[k]
+                    );
+                }
+                mc_excess.push(mc.ml.0 / crb);
+            }
+            let r = mc_excess[0] / mc_excess[1];
+            assert!(
+                (15.0..=17.0).contains(&r),
+                "N = {n}, seed {seed}: quartering σ divides the relative Monte Carlo excess by {r}"
+            );
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(32))]
+
+        /// The bias-corrected ML's second-order mean squared error is at least the
+        /// second-order Bhattacharyya bound (to order σ⁴, compared where the bound's excess
+        /// over the Cramér–Rao bound is about 1e-5), and equals it at N = 9, where the
+        /// projected model has as many equations as unknowns and no normal curvature (`R = 0`,
+        /// module doc). Also: the order-σ² term is the Cramér–Rao bound of [`CrbModel::at`].
+        #[test]
+        fn corrected_second_order_is_above_the_bhattacharyya_bound(
+            (layout, m) in (9usize..=16).prop_flat_map(|n| (
+                testkit::layout(n, 0.3),
+                testkit::motion(10.0, 20.0, 5.0),
+            )),
+            sigma in 1e-3..1e-2f64,
+        ) {
+            prop_assume!(m.ang_rate.norm() > 1.0);
+            let w = m.ang_rate;
+            let n = layout.len();
+            // (Bhattacharyya excess, corrected ML excess, condition number of the equilibrated
+            // Fisher matrix, relative distance of the second-order CRB to that of `at`)
+            let at = |sigma: f64| -> Option<(f64, f64, f64, f64)> {
+                let model = CrbModel::uniform(&layout, sigma).ok()?;
+                let crb = model.at(&w).ok()?;
+                let so = model.second_order_rate(&w).ok()?;
+                let bb = model.bhattacharyya_rate_mse(&w);
+                let c = &crb.covariance;
+                let corr = SMatrix::<f64, 9, 9>::from_fn(|i, j| c[(i, j)] / (c[(i, i)] * c[(j, j)]).sqrt());
+                let e = SymmetricEigen::new(corr).eigenvalues;
+                let base = crb.rate_mse();
+                Some((
+                    (bb - base) / base,
+                    (so.corrected_mse() - base) / base,
+                    e.max() / e.min(),
+                    (so.crb_mse() - base).abs() / base,
+                ))
+            };
+            let Some((ex0, _, cond, crb_diff)) = at(sigma) else {
+                return Err(TestCaseError::reject("ill-conditioned H or a singular rate"));
+            };
+            prop_assert!(crb_diff <= 1e-9 * cond, "second-order CRB off by {crb_diff:.1e} (cond {cond:.1e})");
+            prop_assume!(ex0 > 1e-12 * cond);
+            let mut s = sigma * (1e-5 / ex0).sqrt();
+            let (mut bb, mut corrected, _, _) = at(s).expect("the same layout and rate");
+            if !(1e-6..=1e-4).contains(&bb) {
+                s *= (1e-5 / bb).sqrt();
+                (bb, corrected, _, _) = at(s).expect("the same layout and rate");
+            }
+            prop_assume!((1e-6..=1e-4).contains(&bb));
+            // Rounding of the two routes (~cond·1e-16) far below the excess.
+            prop_assume!(1e-16 * cond < 1e-3 * bb);
+            prop_assert!(corrected >= bb * (1.0 - 1e-2), "N = {n}: corrected {corrected:.6e} < Bhattacharyya {bb:.6e}");
+            if n == 9 {
+                prop_assert!(corrected <= bb * (1.0 + 1e-2), "N = 9: corrected {corrected:.6e} ≠ Bhattacharyya {bb:.6e}");
+            }
+        }
+    }
+
+    #[test]
+    fn second_order_refusals() {
+        let layout = simgen::random_layout(10, 0.3, 1);
+        let model = CrbModel::uniform(&layout, 0.01).unwrap();
+        assert!(matches!(
+            model.second_order_rate(&Vec3::zeros()),
+            Err(ReconError::RankDeficient { .. })
+        ));
+        assert!(matches!(
+            model.second_order_rate(&Vec3::new(1.0, f64::INFINITY, 0.0)),
+            Err(ReconError::NonFinite { .. })
+        ));
+        let nine = simgen::random_layout(9, 0.3, 8);
+        let model = CrbModel::uniform(&nine, 0.01).unwrap();
+        // On the cone of the worst direction: refused, or (the direction is polished to
+        // about 1e-9, above the rank threshold) a bound far above that of a generic rate.
+        let w = model.worst_direction();
+        let generic = model.second_order_rate(&Vec3::new(1.0, 2.0, 3.0)).unwrap();
+        match model.second_order_rate(&(w.direction * 2.0)) {
+            Err(ReconError::RankDeficient { .. }) => {}
+            Ok(s) => assert!(s.crb_mse() > 1e6 * generic.crb_mse(), "{}", s.crb_mse()),
+            Err(e) => panic!("{e}"),
+        }
+        // The excess over the bound is of relative order σ²/|Ω|⁴: doubling the rate at the same
+        // σ divides it by 16, and the bound by 4.
+        let a = generic;
+        let b = model.second_order_rate(&Vec3::new(2.0, 4.0, 6.0)).unwrap();
+        let ex = |s: &SecondOrder| (s.ml_mse() - s.crb_mse()) / s.crb_mse();
+        assert!((a.crb_mse() / b.crb_mse() - 4.0).abs() < 1e-9);
+        assert!((ex(&a) / ex(&b) - 16.0).abs() < 1e-6);
     }
 
     #[test]
