@@ -32,7 +32,16 @@
 //!   error is split into squared bias (unbiased from the D draws of each sample) and scatter.
 //!   The last column is the second-order Bhattacharyya bound summed over the same samples
 //!   over the summed CRB (`CrbModel::bhattacharyya_rate_mse`): what an unbiased per-sample
-//!   estimator cannot beat once the model's curvature in Ω is counted. Then `--starts` random N = 10 records against the bounds of `recon::auto`'s property
+//!   estimator cannot beat once the model's curvature in Ω is counted. The two columns after
+//!   it are the second-order mean squared error of the per-sample ML and of the bias-corrected
+//!   ML (`CrbModel::second_order_rate`, order σ⁴ of the perturbation expansion), summed the
+//!   same way: the prediction for the reference column, and what no per-sample estimator
+//!   unbiased to second order beats to that order. With `--draws D > 1` a second table checks
+//!   the expansion on the samples where it should hold (predicted ML excess at most 5 % of the
+//!   bound): there the truth-started ML's measured MSE against its second-order value, and the
+//!   same for that ML corrected by its second-order bias at the estimate (`Ω̂ − b(Ω̂)` where
+//!   the expansion holds at `Ω̂`, `Ω̂` elsewhere), with that corrected ML over all samples.
+//!   Then `--starts` random N = 10 records against the bounds of `recon::auto`'s property
 //!   test (which covers N = 11, 12).
 //! - **speed**: CPU seconds (from /proc/self/stat) of the filter and the smoother at N = 12 on
 //!   200 000 samples with q, σ and the initial rate given, and with nothing given.
@@ -507,7 +516,8 @@ fn auto_table(c: &Config, md: &mut String) {
          layouts and motions of the smooth table, true initial rate and σ given)\n\n\
          | layout | mean |ΔΩ|² / mean CRB |{} samples with |ΔΩ|² > 10× CRB | ≤ 1.1 | ML from the \
          true Ω: mean |ΔΩ|² / mean CRB |{} samples off that minimum | second-order Bhattacharyya \
-         bound / CRB |\n|---|---|{}---|---|---|{}---|---|\n",
+         bound / CRB | second-order ML MSE / CRB | second-order bias-corrected ML / CRB |\n\
+         |---|---|{}---|---|---|{}---|---|---|---|\n",
         c.samples,
         if spread {
             format!(" × {} noise draws, pooled", c.draws)
@@ -528,13 +538,17 @@ fn auto_table(c: &Config, md: &mut String) {
         if spread { "---|" } else { "" },
     ));
     // Per draw: (Σ|ΔΩ|², Σ|ΔΩ_ML|², ΣCRB, samples, far, off, Σ second-order Bhattacharyya
-    // bound: on the first draw only, as it depends on the truth alone).
-    type Sums = (f64, f64, f64, f64, f64, f64, f64);
+    // bound, Σ second-order ML MSE, Σ second-order bias-corrected ML MSE: the last three on the
+    // first draw only, as they depend on the truth alone).
+    type Sums = (f64, f64, f64, f64, f64, f64, f64, f64, f64);
     let jobs: Vec<(usize, usize)> = (0..c.layouts)
         .flat_map(|l| (0..c.draws).map(move |d| (l, d)))
         .collect();
-    // With the ML's error at each sample (NaN where the bound is infinite), for its bias.
-    let sums: Vec<Option<(Sums, Vec<Vec3>)>> = jobs
+    // With the ML's error at each sample (NaN where the bound is infinite), for its bias, and
+    // on the first draw the CRB and the second-order ML and bias-corrected MSE of each sample,
+    // and the error of that ML corrected by its second-order bias at the estimate.
+    type Job = (Sums, Vec<Vec3>, Vec<[f64; 3]>, Vec<Vec3>);
+    let sums: Vec<Option<Job>> = jobs
         .into_par_iter()
         .map(|(l, d)| {
             let seed = 1000 * n as u64 + l as u64;
@@ -547,13 +561,25 @@ fn auto_table(c: &Config, md: &mut String) {
             let out = drive(est.as_mut(), &rec, &ys)?;
             let proj = recon::Projection::new(&layout, Some(&vec![SIGMA; n])).ok()?;
             let ropts = recon::ml::RefineOptions::default();
-            let mut s: Sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+            let mut s: Sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
             let mut errs = Vec::with_capacity(rec.len());
+            let mut preds = Vec::with_capacity(if d == 0 { rec.len() } else { 0 });
+            let mut corrected = Vec::with_capacity(rec.len());
             for ((o, (_, t)), y) in out.iter().zip(&rec).zip(&ys) {
                 let e2 = (o.motion.ang_rate - t.ang_rate).norm_squared();
                 let b = crb.rate_bound(&t.ang_rate).powi(2);
                 if d == 0 && b.is_finite() {
                     s.6 += crb.bhattacharyya_rate_mse(&t.ang_rate);
+                    let (ml, corrected) = crb
+                        .second_order_rate(&t.ang_rate)
+                        .map_or((f64::INFINITY, f64::INFINITY), |so| {
+                            (so.ml_mse(), so.corrected_mse())
+                        });
+                    s.7 += ml;
+                    s.8 += corrected;
+                    preds.push([b, ml, corrected]);
+                } else if d == 0 {
+                    preds.push([f64::NAN; 3]);
                 }
                 let ml = recon::ml::refine(&proj, y, t.ang_rate, &ropts)
                     .ok()?
@@ -564,6 +590,14 @@ fn auto_table(c: &Config, md: &mut String) {
                 } else {
                     Vec3::repeat(f64::NAN)
                 });
+                // Ω̂ − b(Ω̂) where the expansion holds at the estimate (plugged in everywhere,
+                // the correction has tails of 1e19× the bound: Ω̂ near a singular direction);
+                // Ω̂ elsewhere.
+                let bc = match crb.second_order_rate(&ml) {
+                    Ok(so) if (so.ml_mse() / so.crb_mse() - 1.0).abs() <= HOLDS => ml - so.bias,
+                    _ => ml,
+                };
+                corrected.push(bc - t.ang_rate);
                 if b.is_finite() {
                     s.0 += if e2.is_finite() { e2 } else { f64::INFINITY };
                     s.1 += (ml - t.ang_rate).norm_squared();
@@ -578,24 +612,27 @@ fn auto_table(c: &Config, md: &mut String) {
                     }
                 }
             }
-            Some((s, errs))
+            Some((s, errs, preds, corrected))
         })
         .collect();
     let mut met = 0;
+    let mut valid = Vec::new();
     for (l, per) in sums.chunks(c.draws).enumerate() {
-        let Some(per) = per
-            .iter()
-            .cloned()
-            .collect::<Option<Vec<(Sums, Vec<Vec3>)>>>()
-        else {
+        let Some(per) = per.iter().cloned().collect::<Option<Vec<Job>>>() else {
             md.push_str(&format!(
-                "| {l} | failed |{} — | no | — |{} — | — |\n",
+                "| {l} | failed |{} — | no | — |{} — | — | — | — |\n",
                 if spread { " — |" } else { "" },
                 if spread { " — |" } else { "" }
             ));
             continue;
         };
-        let (per, errs): (Vec<Sums>, Vec<Vec<Vec3>>) = per.into_iter().unzip();
+        let preds = per[0].2.clone();
+        let corrected: Vec<Vec<Vec3>> = per.iter().map(|j| j.3.clone()).collect();
+        let (per, errs): (Vec<Sums>, Vec<Vec<Vec3>>) =
+            per.into_iter().map(|(s, e, _, _)| (s, e)).unzip();
+        if spread {
+            valid.push((l, where_expansion_holds(&preds, &errs, &corrected)));
+        }
         let tot = per.iter().fold((0.0, 0.0, 0.0, 0.0, 0.0, 0.0), |a, s| {
             (
                 a.0 + s.0,
@@ -643,21 +680,93 @@ fn auto_table(c: &Config, md: &mut String) {
             String::new()
         };
         md.push_str(&format!(
-            "| {l} | {} |{range} {:.2} % | {} | {} |{split} {:.2} % | {} |\n",
+            "| {l} | {} |{range} {:.2} % | {} | {} |{split} {:.2} % | {} | {} | {} |\n",
             cell(Some(ratio)),
             100.0 * tot.4 / tot.3,
             if ok { "yes" } else { "no" },
             cell(Some(tot.1 / tot.2)),
             100.0 * tot.5 / tot.3,
-            cell(Some(per[0].6 / per[0].2))
+            cell(Some(per[0].6 / per[0].2)),
+            cell(Some(per[0].7 / per[0].2)),
+            cell(Some(per[0].8 / per[0].2))
         ));
     }
     md.push_str(&format!(
         "\n{met} of {} layouts within 1.1× the bound.\n\n",
         c.layouts
     ));
+    if spread {
+        md.push_str(&format!(
+            "The second-order columns on the samples where the expansion holds (predicted ML \
+             excess over the CRB at most {HOLDS} of it), against the truth-started ML there \
+             and that ML corrected by its second-order bias at the estimate (Ω̂ − b(Ω̂), where \
+             the expansion holds at Ω̂; Ω̂ elsewhere), each \
+             its mean squared error over the {} draws; last column: the corrected ML measured on \
+             all samples:\n\n\
+             | layout | share of the summed CRB | ML: measured / CRB | ML: second order / CRB | \
+             bias-corrected ML: measured / CRB | bias-corrected ML: second order / CRB | \
+             bias-corrected ML, all samples: measured / CRB |\n|---|---|---|---|---|---|---|\n",
+            c.draws
+        ));
+        for (l, [share, measured, ml, bc_measured, bc, bc_all]) in valid {
+            md.push_str(&format!(
+                "| {l} | {:.1} % | {} | {} | {} | {} | {} |\n",
+                100.0 * share,
+                cell(Some(measured)),
+                cell(Some(ml)),
+                cell(Some(bc_measured)),
+                cell(Some(bc)),
+                cell(Some(bc_all))
+            ));
+        }
+        md.push('\n');
+    }
     eprintln!("auto N = {n} done");
     auto_random_records(c, md);
+}
+
+/// The predicted relative excess of the ML over the CRB up to which the second-order expansion
+/// is taken to hold on a sample (beyond it the next order need not be small).
+const HOLDS: f64 = 0.05;
+
+/// On the samples where the second-order expansion holds (`preds`: CRB, second-order ML and
+/// bias-corrected MSE per sample, NaN where the bound is infinite; `errs`: the truth-started
+/// ML's error per draw and sample; `corrected`: the same corrected by its bias): their share of
+/// the summed CRB, the measured ML MSE (mean over the draws), the second-order ML MSE, the
+/// measured and the second-order bias-corrected MSE, each summed over them over their summed
+/// CRB; and the measured bias-corrected MSE over all samples over the summed CRB.
+fn where_expansion_holds(
+    preds: &[[f64; 3]],
+    errs: &[Vec<Vec3>],
+    corrected: &[Vec<Vec3>],
+) -> [f64; 6] {
+    let mse = |e: &[Vec<Vec3>], k: usize| {
+        e.iter().map(|e| e[k].norm_squared()).sum::<f64>() / e.len() as f64
+    };
+    let (mut all, mut crb, mut measured, mut ml) = (0.0, 0.0, 0.0, 0.0);
+    let (mut bc_measured, mut bc, mut bc_all) = (0.0, 0.0, 0.0);
+    for (k, &[b, m, c]) in preds.iter().enumerate() {
+        if !b.is_finite() {
+            continue;
+        }
+        all += b;
+        bc_all += mse(corrected, k);
+        if (m / b - 1.0).abs() <= HOLDS {
+            crb += b;
+            ml += m;
+            bc += c;
+            measured += mse(errs, k);
+            bc_measured += mse(corrected, k);
+        }
+    }
+    [
+        crb / all,
+        measured / crb,
+        ml / crb,
+        bc_measured / crb,
+        bc / crb,
+        bc_all / all,
+    ]
 }
 
 /// `auto` at N = 10 on `--starts` random (layout, motion, noise) records of 1000 samples
