@@ -75,8 +75,8 @@
 //! ```
 //!
 //! and, the odd moments of `ε` vanishing, `E δδᵀ = σ²N⁻¹ + E a₂a₂ᵀ + E(a₁a₃ᵀ + a₃a₁ᵀ) + O(σ⁶)`
-//! (Clarke 1980 derives the same for a general regression, where third derivatives add terms
-//! that vanish here). The moments are simplest in normalised coordinates: with the SVD
+//! (Clarke 1980 treats the general non-linear regression this way; the terms of its third
+//! derivatives vanish here). The moments are simplest in normalised coordinates: with the SVD
 //! `J = U₁SVᵀ`, `U = [U₁ U₂]` square, put `δ = VS⁻¹δ'`, so that `J' = U₁` and `N' = I`, and
 //! split the second derivatives `H'_ℓ = S⁻¹VᵀH_ℓVS⁻¹` along the tangent and the normal space
 //! of the surface `f`:
@@ -115,7 +115,8 @@
 //! the statistical (Efron) curvature of the surface, both the same for every estimator that
 //! is efficient to first order and unbiased to second; any other such estimator adds a third,
 //! non-negative term (the curvature of its ancillary family), which vanishes for the maximum
-//! likelihood. So no per-sample estimator unbiased to second order does better than
+//! likelihood (in Amari's count of orders, the bias-corrected ML is third-order efficient). So
+//! no per-sample estimator efficient to first order and unbiased to second does better than
 //! `σ²N⁻¹ + σ⁴VS⁻¹(R + ½S)S⁻¹Vᵀ` to this order. The second-order Bhattacharyya bound recovers
 //! the `½S` term only (for the three-parameter model of `z`, `C K⁻¹ Cᵀ = ½S` in these units;
 //! the nine-parameter bound of [`CrbModel::bhattacharyya_rate_mse`] equals the corrected ML at
