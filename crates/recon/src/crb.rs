@@ -407,8 +407,10 @@ impl CrbModel {
     /// The second-order moments of the per-sample maximum-likelihood estimate of `Ω` at the
     /// true rate `rate` (rad/s): its bias to order `σ²`, its mean squared error to order `σ⁴`
     /// and the covariance to order `σ⁴` of the bias-corrected estimate `Ω̂ − b(Ω̂)`, the least
-    /// among estimators efficient to first order (module doc, "Second order of the maximum
-    /// likelihood"). Refused with [`ReconError::RankDeficient`] where the Cramér–Rao bound is
+    /// among estimators efficient to first order and unbiased to second (module doc, "Second
+    /// order of the maximum likelihood"). The expansion holds where the excess it gives is
+    /// small against the bound: on weak samples (an excess of tens of per cent and more) it is
+    /// no prediction. Refused with [`ReconError::RankDeficient`] where the Cramér–Rao bound is
     /// unbounded (`Ω = 0`, a singular direction), [`ReconError::NonFinite`] for a rate that is
     /// not finite and [`ReconError::Numerical`] where a moment leaves the f64 range.
     pub fn second_order_rate(&self, rate: &Vec3) -> Result<SecondOrder, ReconError> {
