@@ -94,6 +94,49 @@ fn smoother_is_exact_on_noise_free_data() {
 mod paper_motion {
     use super::*;
     use proptest::prelude::*;
+    use proptest::test_runner::TestCaseError;
+
+    /// Both estimators on exact outputs of the paper's motion (`samples` at `dt` from
+    /// `initial_rate`) on `layout`: `Ω` and `Ω̇` within the "exact" of the noise-free solvers,
+    /// 1e-6 of max(|value|, 1), at every sample.
+    fn both_exact(
+        layout: &Layout,
+        samples: usize,
+        dt: f64,
+        initial_rate: Vec3,
+    ) -> Result<(), TestCaseError> {
+        let opts = simgen::MotionOptions {
+            samples,
+            dt,
+            initial_rate,
+            ..simgen::MotionOptions::paper()
+        };
+        let r = simgen::generate_motion(&simgen::MotionProfile::paper(), &opts).unwrap();
+        let rec: Vec<(f64, Motion)> = r.t.into_iter().zip(r.motion).collect();
+        let ko = KalmanOptions::default();
+        for filter in [false, true] {
+            let mut est: Box<dyn Estimator> = if filter {
+                Box::new(Filter::new(layout, &ko).unwrap())
+            } else {
+                Box::new(Smoother::new(layout, &ko).unwrap())
+            };
+            let out = run(est.as_mut(), layout, &rec, 0.0, 0);
+            for (o, (_, m)) in out.iter().zip(&rec) {
+                let ew = (o.motion.ang_rate - m.ang_rate).norm() / m.ang_rate.norm().max(1.0);
+                let eb = (o.motion.ang_accel - m.ang_accel).norm() / m.ang_accel.norm().max(1.0);
+                prop_assert!(
+                    ew < 1e-6 && eb < 1e-6,
+                    "filter {} dt {} t {}: Ω error {:e}, Ω̇ error {:e}",
+                    filter,
+                    dt,
+                    o.t,
+                    ew,
+                    eb
+                );
+            }
+        }
+        Ok(())
+    }
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(8))]
@@ -106,31 +149,8 @@ mod paper_motion {
             zero_start in any::<bool>(),
         ) {
             let layout = simgen::random_layout(n, 0.3, layout_seed);
-            let dt = [0.1, 0.01, 0.001][step];
-            let opts = simgen::MotionOptions {
-                samples: 1500,
-                dt,
-                initial_rate: if zero_start { Vec3::zeros() } else { Vec3::from(rate) },
-                ..simgen::MotionOptions::paper()
-            };
-            let r = simgen::generate_motion(&simgen::MotionProfile::paper(), &opts).unwrap();
-            let rec: Vec<(f64, Motion)> = r.t.into_iter().zip(r.motion).collect();
-            let ko = KalmanOptions::default();
-            for filter in [false, true] {
-                let mut est: Box<dyn Estimator> = if filter {
-                    Box::new(Filter::new(&layout, &ko).unwrap())
-                } else {
-                    Box::new(Smoother::new(&layout, &ko).unwrap())
-                };
-                let out = run(est.as_mut(), &layout, &rec, 0.0, 0);
-                for (o, (_, m)) in out.iter().zip(&rec) {
-                    // The "exact" of the noise-free solvers: 1e-6 of max(|value|, 1).
-                    let ew = (o.motion.ang_rate - m.ang_rate).norm() / m.ang_rate.norm().max(1.0);
-                    let eb = (o.motion.ang_accel - m.ang_accel).norm() / m.ang_accel.norm().max(1.0);
-                    prop_assert!(ew < 1e-6 && eb < 1e-6,
-                        "filter {} dt {} t {}: Ω error {:e}, Ω̇ error {:e}", filter, dt, o.t, ew, eb);
-                }
-            }
+            let w0 = if zero_start { Vec3::zeros() } else { Vec3::from(rate) };
+            both_exact(&layout, 1500, [0.1, 0.01, 0.001][step], w0)?;
         }
 
         /// At 0.1 s the white-jerk model misfits the motion by far more than the rounding (its
@@ -146,30 +166,8 @@ mod paper_motion {
             zero_start in any::<bool>(),
         ) {
             let layout = simgen::random_layout(n, 0.3, layout_seed);
-            let dt = 0.1;
-            let opts = simgen::MotionOptions {
-                samples: 600,
-                dt,
-                initial_rate: if zero_start { Vec3::zeros() } else { Vec3::from(rate) },
-                ..simgen::MotionOptions::paper()
-            };
-            let r = simgen::generate_motion(&simgen::MotionProfile::paper(), &opts).unwrap();
-            let rec: Vec<(f64, Motion)> = r.t.into_iter().zip(r.motion).collect();
-            let ko = KalmanOptions::default();
-            for filter in [false, true] {
-                let mut est: Box<dyn Estimator> = if filter {
-                    Box::new(Filter::new(&layout, &ko).unwrap())
-                } else {
-                    Box::new(Smoother::new(&layout, &ko).unwrap())
-                };
-                let out = run(est.as_mut(), &layout, &rec, 0.0, 0);
-                for (o, (_, m)) in out.iter().zip(&rec) {
-                    let ew = (o.motion.ang_rate - m.ang_rate).norm() / m.ang_rate.norm().max(1.0);
-                    let eb = (o.motion.ang_accel - m.ang_accel).norm() / m.ang_accel.norm().max(1.0);
-                    prop_assert!(ew < 1e-6 && eb < 1e-6,
-                        "filter {} dt {} t {}: Ω error {:e}, Ω̇ error {:e}", filter, dt, o.t, ew, eb);
-                }
-            }
+            let w0 = if zero_start { Vec3::zeros() } else { Vec3::from(rate) };
+            both_exact(&layout, 600, 0.1, w0)?;
         }
     }
 }
