@@ -1214,35 +1214,60 @@ mod tests {
             Tracker::Auto,
             crate::sim::ClockMotion::Violent,
             "differenced rates",
+            &[1, 2, 3, 4],
         );
     }
 
     /// The same check of the window patterns' route, the one the recording exp_1 chooses, on
     /// the fixed draws 1–4 of the motion like the recording's (`sim::hand`; on `sim::violent`
-    /// that route does not find the clocks, docs/real-data.md "Simulated checks"): the route
+    /// that route does not find the clocks, docs/real-data.md "Simulated checks") and draws 14
+    /// and 65, on which the route's search ended on lower maxima than the truth's until
+    /// 2026-12-25 (two and all eight beats wrong; its start from the periodogram with the
+    /// units' relative signs enumerated and the climb to higher maxima find them): the route
     /// forced (`Tracker::Windows`), its phases then tracked on the record as calibrate-array
-    /// does, the same bounds. (`cargo xtask mc-array --clocks 200 --clock-route windows
-    /// --clock-motion hand` is the full one.)
+    /// does, the same bounds, and on every draw each beat within the resolution (one cycle
+    /// over the record) unless the route reports the draw ambiguous. (`cargo xtask mc-array
+    /// --clocks 200 --clock-route windows --clock-motion hand` is the full one.)
     #[test]
     fn the_window_route_clocks_of_a_hand_motion_are_within_their_reported_sigma() {
         clocks_within_their_sigma(
             Tracker::Windows,
             crate::sim::ClockMotion::Hand,
             "window patterns",
+            &[1, 2, 3, 4, 14, 65],
         );
     }
 
-    /// The body of the two clocks' Monte Carlo tests above: draws 1–4 of `sim::clock_draw`
-    /// with `route` on `motion`, the route noted must contain `chosen`.
-    fn clocks_within_their_sigma(route: Tracker, motion: crate::sim::ClockMotion, chosen: &str) {
+    /// The body of the two clocks' Monte Carlo tests above: the draws `seeds` of
+    /// `sim::clock_draw` with `route` on `motion`, the route noted must contain `chosen`; a
+    /// beat off by more than the resolution must come with a margin the route reports
+    /// ambiguous.
+    fn clocks_within_their_sigma(
+        route: Tracker,
+        motion: crate::sim::ClockMotion,
+        chosen: &str,
+        seeds: &[u64],
+    ) {
         let (mut beat, mut phase) = (Vec::new(), Vec::new());
         // Σe², Σσ² and Σσ⁴ of the phases and of the beats.
         let (mut variance, mut beat_variance) = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0));
         let (mut far, mut total) = (0usize, 0usize);
-        for seed in 1..=4 {
+        for &seed in seeds {
             let d = crate::sim::clock_draw(seed, 3000, route, motion).unwrap();
             assert!(d.route.contains(chosen), "seed {seed}: {}", d.route);
             let units = d.truth.len();
+            let ambiguous = d
+                .fit
+                .margin
+                .as_ref()
+                .is_some_and(|m| !m.ambiguous_units().is_empty() || m.ambiguous_sign());
+            for u in 0..units {
+                let e = d.fit.clocks[u].beat - d.truth[u].beat;
+                assert!(
+                    ambiguous || e.abs() <= 1.0 / 3000.0,
+                    "seed {seed}, unit {u}: beat off by {e:e}, not reported ambiguous"
+                );
+            }
             for u in 0..units {
                 let e = d.fit.clocks[u].beat - d.truth[u].beat;
                 beat.push(e / d.fit.beat_sigma[u]);

@@ -32,7 +32,10 @@
 //!    and the model offsets in the window's metric `G`, coordinate sweeps on grids, each grid
 //!    winner then refined continuously (the match's pieces between the sawtooths' wraps
 //!    located, the best piece refined by a golden section: `match_max`), from [`STARTS`]
-//!    starts, the best kept); the period `T` and the global sign together (neither is
+//!    starts and one from the periodogram alone (each unit's candidate peaks and the phase of
+//!    its coefficient, the units' relative signs enumerated: `signed_start`), the best kept
+//!    and then moved to a higher maximum while some unit has one with the others held
+//!    (`climb_alternatives`); the period `T` and the global sign together (neither is
 //!    observable to first order: scaling the offsets leaves the span of the timing columns
 //!    unchanged) from the model cost with the second-order term on the most excited
 //!    samples, which is a convex quadratic in `±T` with the beats and phases held
@@ -734,49 +737,7 @@ pub fn estimate_clocks(
             patterns.len()
         )));
     }
-    // Periodogram per unit over (0, 1/(2·WINDOW)) cycles per sample: the patterns are
-    // sampled once per window, so a faster beat would alias.
-    let span = patterns[patterns.len() - 1].center - patterns[0].center;
-    let df = 0.25 / span.max(1.0);
-    let nf = (0.5 / WINDOW as f64 / df) as usize;
-    let mut candidates: Vec<Vec<f64>> = vec![Vec::new(); u];
-    let mut beat_sigma = vec![0.0; u];
-    for k in 0..u {
-        let power: Vec<f64> = (1..nf)
-            .map(|i| {
-                let (re, im) = coefficient(&patterns, k, i as f64 * df);
-                re * re + im * im
-            })
-            .collect();
-        // Local maxima, strongest first, each refined by a parabola through its neighbours.
-        let mut peaks: Vec<(usize, f64)> = (1..power.len().saturating_sub(1))
-            .filter(|&i| power[i] >= power[i - 1] && power[i] >= power[i + 1])
-            .map(|i| (i, power[i]))
-            .collect();
-        peaks.sort_by(|a, b| b.1.total_cmp(&a.1));
-        for &(i, pmax) in peaks.iter().take(CANDIDATES) {
-            let (a, b, c) = (power[i - 1], pmax, power[i + 1]);
-            let den = a - 2.0 * b + c;
-            let shift = if den < 0.0 { 0.5 * (a - c) / den } else { 0.0 };
-            candidates[k].push((i + 1) as f64 * df + shift * df);
-        }
-        if candidates[k].is_empty() {
-            return Err(ArrayError::Degenerate(format!(
-                "unit {}: no beat found in the offset patterns",
-                k + 1
-            )));
-        }
-        // Half width at half maximum of the main peak as its 1-σ scale.
-        let (best, pmax) = peaks[0];
-        let mut w = 1;
-        while best >= w
-            && best + w < power.len()
-            && power[best - w].max(power[best + w]) > pmax / 2.0
-        {
-            w += 1;
-        }
-        beat_sigma[k] = w as f64 * df / 2.0;
-    }
+    let (candidates, beat_sigma) = periodogram_candidates(&patterns, u)?;
     // Signed beats and phases by the direct match of the sawtooth model to the patterns of the
     // moving part, from the strongest peaks.
     let mean_w = patterns.iter().map(|p| p.weight).sum::<f64>() / patterns.len() as f64;
@@ -791,7 +752,7 @@ pub fn estimate_clocks(
         phases: phases0,
         joint,
         ..
-    } = fit_pattern_clocks_starts(&moving, &start, STARTS);
+    } = fit_pattern_clocks_candidates(&moving, &start, &candidates, STARTS);
     let base_track = track_phases_fit(&patterns, &beats, &phases0);
     // Score on the most excited samples, Ω held at the no-timing solution.
     let mut order: Vec<usize> = (0..p.len()).collect();
@@ -870,6 +831,59 @@ pub fn estimate_clocks(
         cost: (zero, keep.min(flip)),
         margin: Some(margin),
     })
+}
+
+/// Per unit the [`CANDIDATES`] strongest peaks of the periodogram of `d_u²` (module doc,
+/// step 3), strongest first, each refined by a parabola through its neighbours, and the main
+/// peak's half width at half maximum as a 1-σ scale of the beat.
+fn periodogram_candidates(
+    patterns: &[WindowPattern],
+    u: usize,
+) -> Result<(Vec<Vec<f64>>, Vec<f64>), ArrayError> {
+    // Periodogram per unit over (0, 1/(2·WINDOW)) cycles per sample: the patterns are
+    // sampled once per window, so a faster beat would alias.
+    let span = patterns[patterns.len() - 1].center - patterns[0].center;
+    let df = 0.25 / span.max(1.0);
+    let nf = (0.5 / WINDOW as f64 / df) as usize;
+    let mut candidates: Vec<Vec<f64>> = vec![Vec::new(); u];
+    let mut beat_sigma = vec![0.0; u];
+    for k in 0..u {
+        let power: Vec<f64> = (1..nf)
+            .map(|i| {
+                let (re, im) = coefficient(patterns, k, i as f64 * df);
+                re * re + im * im
+            })
+            .collect();
+        // Local maxima, strongest first, each refined by a parabola through its neighbours.
+        let mut peaks: Vec<(usize, f64)> = (1..power.len().saturating_sub(1))
+            .filter(|&i| power[i] >= power[i - 1] && power[i] >= power[i + 1])
+            .map(|i| (i, power[i]))
+            .collect();
+        peaks.sort_by(|a, b| b.1.total_cmp(&a.1));
+        for &(i, pmax) in peaks.iter().take(CANDIDATES) {
+            let (a, b, c) = (power[i - 1], pmax, power[i + 1]);
+            let den = a - 2.0 * b + c;
+            let shift = if den < 0.0 { 0.5 * (a - c) / den } else { 0.0 };
+            candidates[k].push((i + 1) as f64 * df + shift * df);
+        }
+        if candidates[k].is_empty() {
+            return Err(ArrayError::Degenerate(format!(
+                "unit {}: no beat found in the offset patterns",
+                k + 1
+            )));
+        }
+        // Half width at half maximum of the main peak as its 1-σ scale.
+        let (best, pmax) = peaks[0];
+        let mut w = 1;
+        while best >= w
+            && best + w < power.len()
+            && power[best - w].max(power[best + w]) > pmax / 2.0
+        {
+            w += 1;
+        }
+        beat_sigma[k] = w as f64 * df / 2.0;
+    }
+    Ok((candidates, beat_sigma))
 }
 
 /// The model cost with the second-order term on the scoring samples as a function of the
@@ -1258,10 +1272,27 @@ pub struct PatternFit {
 /// taken with the other units where the path has put them; on a match with several maxima of
 /// nearly the same height two paths can end on different ones, and which one a single path
 /// reaches is then a decision nobody measured. Here every start ends on a continuously refined
-/// maximum, the best is kept and its margin over the best distinct one is returned.
+/// maximum, and so does the start of `signed_start` from the magnitudes `abs(start)`; the
+/// best is kept, moved to a higher maximum while some unit has one with the others held
+/// (`climb_alternatives`), and its margin over the best distinct maximum of the starts
+/// (the best's own before the climb among them, when the climb moved it) is returned.
 pub fn fit_pattern_clocks_starts(
     patterns: &[WindowPattern],
     start: &[f64],
+    starts: usize,
+) -> PatternFit {
+    let candidates: Vec<Vec<f64>> = start.iter().map(|s| vec![s.abs()]).collect();
+    fit_pattern_clocks_candidates(patterns, start, &candidates, starts)
+}
+
+/// [`fit_pattern_clocks_starts`] with, besides its starts from `start`, the start of
+/// `signed_start` from each unit's candidate beat magnitudes `candidates` (strongest
+/// first: the periodogram's peaks), and the best maximum then moved to a higher one while a
+/// unit has one with the others held (`climb_alternatives`).
+pub fn fit_pattern_clocks_candidates(
+    patterns: &[WindowPattern],
+    start: &[f64],
+    candidates: &[Vec<f64>],
     starts: usize,
 ) -> PatternFit {
     let units = start.len();
@@ -1276,7 +1307,7 @@ pub fn fit_pattern_clocks_starts(
     let span = (patterns[patterns.len() - 1].center - patterns[0].center).max(1.0);
     let step = 0.25 / span;
     let c = weighted_centre(patterns);
-    let fits: Vec<(Vec<f64>, Vec<f64>, f64)> = (0..starts.max(1))
+    let mut fits: Vec<(Vec<f64>, Vec<f64>, f64)> = (0..starts.max(1))
         .map(|i| {
             let mut beats = start.to_vec();
             // The units spread (a common zero would make δ̂ vanish).
@@ -1291,6 +1322,11 @@ pub fn fit_pattern_clocks_starts(
             (beats, phases, m)
         })
         .collect();
+    if let Some((mut beats, mut phases)) = signed_start(patterns, candidates) {
+        refine_clocks(patterns, &mut beats, &mut phases, step);
+        let m = pattern_match(patterns, &beats, &phases);
+        fits.push((beats, phases, m));
+    }
     // The best; ties (to the last bit) to the first start.
     let mut best = 0;
     for (i, f) in fits.iter().enumerate() {
@@ -1298,7 +1334,9 @@ pub fn fit_pattern_clocks_starts(
             best = i;
         }
     }
-    let (beats, phases, score) = fits[best].clone();
+    let (mut beats, mut phases, _) = fits[best].clone();
+    climb_alternatives(patterns, &mut beats, &mut phases);
+    let score = pattern_match(patterns, &beats, &phases);
     // Distinct: some unit's beat more than a peak's half width (4·step) or its phase at the
     // centre more than a quarter cycle away, with either global sign.
     let distinct = |b: &[f64], p: &[f64]| {
@@ -1313,9 +1351,8 @@ pub fn fit_pattern_clocks_starts(
     let w: Vec<f64> = patterns.iter().map(|p| p.weight).collect();
     let joint = fits
         .iter()
-        .enumerate()
-        .filter(|(i, f)| *i != best && distinct(&f.0, &f.1))
-        .map(|(_, f)| margin_z(&terms, &match_terms(patterns, &f.0, &f.1), &w))
+        .filter(|f| distinct(&f.0, &f.1))
+        .map(|f| margin_z(&terms, &match_terms(patterns, &f.0, &f.1), &w))
         .fold(f64::INFINITY, f64::min);
     PatternFit {
         beats,
@@ -1323,6 +1360,103 @@ pub fn fit_pattern_clocks_starts(
         score,
         joint,
     }
+}
+
+/// The most units whose relative signs `signed_start` enumerates (`2^(U−1)` sign patterns).
+pub const MAX_SIGNED_UNITS: usize = 10;
+
+/// A start of the pattern fit from the periodogram alone. Unit `k`'s beat magnitude is its
+/// strongest candidate `candidates[k][0]` and its phase that of its coefficient there
+/// ([`coefficient`]: `d_k²` has its fundamental at `cos 2π(φ_k + s_k n)`, which fixes
+/// `(s_k, φ_k)` up to `(−s_k, −φ_k)`); then, in rounds while the match rises (at most four):
+/// of the `2^(U−1)` relative signs (each unit's `(s_k, φ_k)` kept or turned into
+/// `(−s_k, −φ_k)`; unit 0's kept, the global sign is not seen) the one of the highest match
+/// after two sweeps of each unit's phase over 32 values with the beats held; then each unit's
+/// beat among its candidates of either sign and 32 phases, the others held, in sweeps while
+/// the match rises. A unit's decision taken with the others held cannot turn two units
+/// together, and the coordinate sweeps of [`fit_pattern_clocks_starts`] take each unit's
+/// beat in the context of the others' starts: on the simulated hand motion both ended on
+/// lower maxima than the truth's (by 2.7–17 standard errors of the match) on the draws where
+/// the route missed beats. `None` for more than [`MAX_SIGNED_UNITS`] units or without a
+/// candidate.
+fn signed_start(
+    patterns: &[WindowPattern],
+    candidates: &[Vec<f64>],
+) -> Option<(Vec<f64>, Vec<f64>)> {
+    let u = candidates.len();
+    if !(2..=MAX_SIGNED_UNITS).contains(&u)
+        || candidates
+            .iter()
+            .any(|c| c.is_empty() || c.iter().any(|s| s.is_nan() || *s == 0.0))
+    {
+        return None;
+    }
+    let mut beats: Vec<f64> = candidates.iter().map(|c| c[0].abs()).collect();
+    let mut phases: Vec<f64> = (0..u)
+        .map(|k| {
+            let (re, im) = coefficient(patterns, k, beats[k]);
+            let a = im.atan2(re) / std::f64::consts::TAU;
+            a - a.floor()
+        })
+        .collect();
+    let phase32: Vec<f64> = (0..32).map(|j| j as f64 / 32.0).collect();
+    let mut score = f64::NEG_INFINITY;
+    for _round in 0..4 {
+        let before = score;
+        // The relative signs.
+        let mut best: Option<(f64, Vec<f64>, Vec<f64>)> = None;
+        for mask in 0..1usize << (u - 1) {
+            let sign = |k: usize| {
+                if k > 0 && (mask >> (k - 1)) & 1 == 1 {
+                    -1.0
+                } else {
+                    1.0
+                }
+            };
+            let b: Vec<f64> = (0..u).map(|k| sign(k) * beats[k]).collect();
+            let mut p: Vec<f64> = (0..u)
+                .map(|k| {
+                    let x = sign(k) * phases[k];
+                    x - x.floor()
+                })
+                .collect();
+            for _ in 0..2 {
+                for k in 0..u {
+                    let (_, _, ph) = best_for_unit(patterns, &b, &p, k, &[b[k]], &phase32);
+                    p[k] = ph;
+                }
+            }
+            let m = pattern_match(patterns, &b, &p);
+            if best.as_ref().is_none_or(|x| m > x.0) {
+                best = Some((m, b, p));
+            }
+        }
+        let (m, b, p) = best?;
+        if m > score {
+            (score, beats, phases) = (m, b, p);
+        }
+        // Each unit's beat among its candidates.
+        for _ in 0..4 {
+            let inner = score;
+            for k in 0..u {
+                let grid: Vec<f64> = candidates[k]
+                    .iter()
+                    .flat_map(|&c| [c.abs(), -c.abs()])
+                    .collect();
+                let (_, b, ph) = best_for_unit(patterns, &beats, &phases, k, &grid, &phase32);
+                beats[k] = b;
+                phases[k] = ph;
+            }
+            score = pattern_match(patterns, &beats, &phases);
+            if score.partial_cmp(&inner) != Some(std::cmp::Ordering::Greater) {
+                break;
+            }
+        }
+        if score.partial_cmp(&before) != Some(std::cmp::Ordering::Greater) {
+            break;
+        }
+    }
+    Some((beats, phases))
 }
 
 /// Per window the weighted term `w·cos²` of [`pattern_match`].
@@ -1589,42 +1723,134 @@ fn margin_z(a: &[f64], b: &[f64], w: &[f64]) -> f64 {
 /// the match with the other units held ([`Margins::beat`]): the best cell of the full grid of
 /// beats (`step`) and 32 phases outside the fit's peak (a beat more than `4·step` — the
 /// peak's half width of one cycle over the span — away, or a phase at the weighted centre more
-/// than a quarter cycle away), refined continuously like the fit.
+/// than a quarter cycle away), refined continuously like the fit (`unit_alternative`).
 pub fn pattern_margins(patterns: &[WindowPattern], beats: &[f64], phases: &[f64]) -> Vec<f64> {
     let u = beats.len();
     if patterns.len() < 2 || u < 2 {
         return vec![0.0; u];
     }
-    let span = (patterns[patterns.len() - 1].center - patterns[0].center).max(1.0);
-    let step = 0.25 / span;
-    let c = weighted_centre(patterns);
-    let m = (MAX_BEAT / step).ceil() as i64;
-    let beat_grid: Vec<f64> = (-m..=m).map(|i| i as f64 * step).collect();
-    let phase32: Vec<f64> = (0..32).map(|j| j as f64 / 32.0).collect();
-    let w: Vec<f64> = patterns.iter().map(|p| p.weight).collect();
+    let grids = AlternativeGrids::new(patterns);
     (0..u)
-        .map(|k| {
-            let um = UnitMatch::new(patterns, beats, phases, k, c);
-            let psi0 = phases[k] + beats[k] * c;
-            let best: Vec<f64> = um.terms(beats[k], psi0).collect();
-            let mut alt = (f64::NEG_INFINITY, 0.0, 0.0);
-            um.scan(&beat_grid, &phase32, |s, psi, sc| {
-                let dpsi = psi - psi0 - (psi - psi0).round();
-                if (s - beats[k]).abs() <= 4.0 * step && dpsi.abs() <= 0.25 {
-                    return;
-                }
-                if sc > alt.0 {
-                    alt = (sc, s, psi);
-                }
-            });
-            if alt.0 == f64::NEG_INFINITY {
-                return f64::INFINITY;
-            }
-            let (s, psi, _) = refine_unit(&um, alt.1, alt.2, step);
-            let other: Vec<f64> = um.terms(s, psi).collect();
-            margin_z(&best, &other, &w)
-        })
+        .map(|k| unit_alternative(patterns, beats, phases, k, &grids).margin)
         .collect()
+}
+
+/// The grids of `unit_alternative`: the full grid of signed beats at `step` (a quarter cycle
+/// over the patterns' span) and 32 phases, and the weighted centre `c` the phases refer to.
+struct AlternativeGrids {
+    step: f64,
+    c: f64,
+    beat: Vec<f64>,
+    phase: Vec<f64>,
+    weight: Vec<f64>,
+}
+
+impl AlternativeGrids {
+    fn new(patterns: &[WindowPattern]) -> Self {
+        let span = (patterns[patterns.len() - 1].center - patterns[0].center).max(1.0);
+        let step = 0.25 / span;
+        let m = (MAX_BEAT / step).ceil() as i64;
+        Self {
+            step,
+            c: weighted_centre(patterns),
+            beat: (-m..=m).map(|i| i as f64 * step).collect(),
+            phase: (0..32).map(|j| j as f64 / 32.0).collect(),
+            weight: patterns.iter().map(|p| p.weight).collect(),
+        }
+    }
+}
+
+/// Unit `k`'s best distinct local maximum of the match, the other units held.
+struct Alternative {
+    /// Its beat and its phase at host sample 0.
+    beat: f64,
+    phase: f64,
+    /// The match sum there minus the match sum at the fitted `(beat, phase)`.
+    gain: f64,
+    /// The fitted over the alternative, in standard errors ([`margin_z`]; negative when the
+    /// alternative matches better).
+    margin: f64,
+}
+
+/// The most units' moves `climb_alternatives` makes.
+pub const MAX_CLIMB: usize = 16;
+
+/// Moves the fit to a higher maximum of the match while some unit has one with the others
+/// held: per round every unit's best distinct local maximum (`unit_alternative`), the one of
+/// the largest gain taken when it raises the match sum, then every unit refined again
+/// ([`refine_clocks`]); at most [`MAX_CLIMB`] rounds. Returns the moves made.
+fn climb_alternatives(patterns: &[WindowPattern], beats: &mut [f64], phases: &mut [f64]) -> usize {
+    let u = beats.len();
+    if patterns.len() < 2 || u < 2 {
+        return 0;
+    }
+    let g = AlternativeGrids::new(patterns);
+    let mut moves = 0;
+    for _ in 0..MAX_CLIMB {
+        let before = pattern_match(patterns, beats, phases);
+        let (k, alt) = (0..u)
+            .map(|k| (k, unit_alternative(patterns, beats, phases, k, &g)))
+            .max_by(|a, b| a.1.gain.total_cmp(&b.1.gain))
+            .expect("at least two units");
+        if alt.gain.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+            break;
+        }
+        let (old_b, old_p) = (beats[k], phases[k]);
+        beats[k] = alt.beat;
+        phases[k] = alt.phase;
+        refine_clocks(patterns, beats, phases, g.step);
+        if pattern_match(patterns, beats, phases) <= before {
+            // Not an improvement after all (the refinement of the others moved back): stop
+            // where the match was highest.
+            beats[k] = old_b;
+            phases[k] = old_p;
+            refine_clocks(patterns, beats, phases, g.step);
+            break;
+        }
+        moves += 1;
+    }
+    moves
+}
+
+/// Unit `k`'s best distinct local maximum (module doc of [`pattern_margins`]), with its margin.
+fn unit_alternative(
+    patterns: &[WindowPattern],
+    beats: &[f64],
+    phases: &[f64],
+    k: usize,
+    g: &AlternativeGrids,
+) -> Alternative {
+    let (step, c) = (g.step, g.c);
+    let um = UnitMatch::new(patterns, beats, phases, k, c);
+    let psi0 = phases[k] + beats[k] * c;
+    let best: Vec<f64> = um.terms(beats[k], psi0).collect();
+    let mut alt = (f64::NEG_INFINITY, 0.0, 0.0);
+    um.scan(&g.beat, &g.phase, |s, psi, sc| {
+        let dpsi = psi - psi0 - (psi - psi0).round();
+        if (s - beats[k]).abs() <= 4.0 * step && dpsi.abs() <= 0.25 {
+            return;
+        }
+        if sc > alt.0 {
+            alt = (sc, s, psi);
+        }
+    });
+    if alt.0 == f64::NEG_INFINITY {
+        return Alternative {
+            beat: beats[k],
+            phase: phases[k],
+            gain: f64::NEG_INFINITY,
+            margin: f64::INFINITY,
+        };
+    }
+    let (s, psi, _) = refine_unit(&um, alt.1, alt.2, step);
+    let other: Vec<f64> = um.terms(s, psi).collect();
+    let ph = psi - s * c;
+    Alternative {
+        beat: s,
+        phase: ph - ph.floor(),
+        gain: other.iter().sum::<f64>() - best.iter().sum::<f64>(),
+        margin: margin_z(&best, &other, &g.weight),
+    }
 }
 
 /// The best `(score, beat, phase)` of unit `k` over a grid of beats and phases, the other
