@@ -67,6 +67,20 @@
 //! what the phases' 1-σ imply), the route the data chose per draw counted (and, for the
 //! window patterns, each draw's margins: `timing::Margins`, joint, least beat and sign), and
 //! a draw refused fails the check.
+//!
+//! The window patterns report their decisions' margins; a draw with one below
+//! `timing::AMBIGUOUS` (a unit's beat, the joint decision between the starts, or the global
+//! sign) is one the route itself calls ambiguous. Those draws are counted and listed, and the
+//! bounds above are checked over the others (the statistics of all draws are printed too, not
+//! bounded); a draw with a beat off by more than the resolution (one cycle over the record:
+//! the route's distinct maxima are that far apart) that is not reported ambiguous fails the
+//! check whatever its reported 1-σ, and with none the one-sided bound at probability 10⁻³ on
+//! the rate of such a draw, `1 − 10^(−3/n)` over the `n` draws not reported ambiguous, is
+//! printed. The other route reports no margins: there every draw counts. Only finite,
+//! positive 1-σ enter the pools: a draw whose block phases' 1-σ are not estimated (infinite,
+//! too few blocks) is listed and its block phases left out (they had emptied Satterthwaite's
+//! `ν` and given a bound with a negative lower end), a beat 1-σ that is not a positive number
+//! fails the check.
 
 use anyhow::{Context, Result, bail};
 use arrays::estimator::Tracker;
@@ -520,8 +534,208 @@ fn self_calibration(
     bad
 }
 
+/// The errors of a set of clock draws against their reported 1-σ, pooled (module doc).
+#[derive(Default)]
+struct ClockPool {
+    draws: usize,
+    beat_z: Vec<f64>,
+    phase_z: Vec<f64>,
+    /// Σe², Σσ², Σσ⁴ of the beats and of the block phases.
+    beat_variance: (f64, f64, f64),
+    variance: (f64, f64, f64),
+    /// The offsets' errors within `T/(2U)`, the count beyond, the count of all.
+    core: Vec<f64>,
+    far: usize,
+    total: usize,
+    /// Σ of the offset variance the phases' 1-σ imply, and the count.
+    predicted: (f64, usize),
+    /// Draws whose block phases' 1-σ are not estimated (infinite: too few blocks), left out
+    /// of the block phases' pool; draws with a beat 1-σ that is not a positive number.
+    phases_unestimated: Vec<u64>,
+    beats_unestimated: Vec<u64>,
+}
+
+impl ClockPool {
+    fn add(&mut self, draw: &sim::ClockDraw) {
+        self.draws += 1;
+        let fit = &draw.fit;
+        for u in 0..draw.truth.len() {
+            let e = fit.clocks[u].beat - draw.truth[u].beat;
+            let sg = fit.beat_sigma[u];
+            if !(sg.is_finite() && sg > 0.0) {
+                if !self.beats_unestimated.contains(&draw.seed) {
+                    self.beats_unestimated.push(draw.seed);
+                }
+                continue;
+            }
+            self.beat_variance.0 += e * e;
+            self.beat_variance.1 += sg * sg;
+            self.beat_variance.2 += sg.powi(4);
+            self.beat_z.push(e / sg);
+        }
+        if draw.phase_sigma.iter().all(|s| s.is_finite() && *s > 0.0) {
+            for (u, e) in draw.phase_error.iter().enumerate() {
+                let sg = draw.phase_sigma[u];
+                for x in e {
+                    self.phase_z.push(x / sg);
+                    self.variance.0 += x * x;
+                    self.variance.1 += sg * sg;
+                    self.variance.2 += sg.powi(4);
+                }
+            }
+            // δ_u = T(f̄ − f_u): its error from phase errors e_v of 1-σ σ_v, independent, is
+            // T(ē − e_u), of variance T²(σ_u²(1 − 2/U) + Σσ_v²/U²).
+            let period = fit.clocks[0].period;
+            let nu = draw.phase_sigma.len() as f64;
+            let sum2: f64 = draw.phase_sigma.iter().map(|x| x * x).sum();
+            for sg in &draw.phase_sigma {
+                self.predicted.0 +=
+                    period * period * (sg * sg * (1.0 - 2.0 / nu) + sum2 / (nu * nu));
+                self.predicted.1 += 1;
+            }
+        } else {
+            self.phases_unestimated.push(draw.seed);
+        }
+        let limit = fit.clocks[0].period / (2.0 * draw.truth.len() as f64);
+        for e in draw.offset_error.iter().flatten() {
+            self.total += 1;
+            if e.abs() > limit {
+                self.far += 1;
+            } else {
+                self.core.push(*e);
+            }
+        }
+    }
+
+    /// Prints the pool's statistics; with `bounded`, returns the failed checks (prefixed
+    /// `name`), else none.
+    fn report(&mut self, name: &str, bounded: bool) -> Vec<String> {
+        let mean_z2 = |v: &[f64]| v.iter().map(|z| z * z).sum::<f64>() / v.len().max(1) as f64;
+        let within =
+            |v: &[f64]| v.iter().filter(|z| z.abs() <= 1.0).count() as f64 / v.len().max(1) as f64;
+        self.core.sort_by(|a, b| a.abs().total_cmp(&b.abs()));
+        let predicted = if self.predicted.1 > 0 {
+            (self.predicted.0 / self.predicted.1 as f64).sqrt()
+        } else {
+            f64::NAN
+        };
+        let rms =
+            (self.core.iter().map(|e| e * e).sum::<f64>() / self.core.len().max(1) as f64).sqrt();
+        println!(
+            "{name}: {} draws{}\n  beats: {} z, mean z² {:.3}, within 1σ {:.3}\n  block phases: {} \
+             z, mean z² {:.3}, within 1σ {:.3}{}{}\n  offsets: {} of {} unit-samples ({:.4} %) \
+             beyond T/(2U) (a wrap on the wrong side of a sample); the rest RMS {:.2} µs (the \
+             phases' 1-σ imply {:.2} µs), median abs(error) {:.2} µs",
+            self.draws,
+            if bounded {
+                ", bounded"
+            } else {
+                ", not bounded"
+            },
+            self.beat_z.len(),
+            mean_z2(&self.beat_z),
+            within(&self.beat_z),
+            self.phase_z.len(),
+            mean_z2(&self.phase_z),
+            within(&self.phase_z),
+            if self.phases_unestimated.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    "; not pooled: the draws {:?}, whose phases' 1-σ are not estimated \
+                     (infinite: too few phase blocks)",
+                    self.phases_unestimated
+                )
+            },
+            if self.beats_unestimated.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    "; draws with a beat 1-σ not a positive number (those beats not pooled): {:?}",
+                    self.beats_unestimated
+                )
+            },
+            self.far,
+            self.total,
+            100.0 * self.far as f64 / self.total.max(1) as f64,
+            rms * 1e6,
+            predicted * 1e6,
+            self.core
+                .get(self.core.len() / 2)
+                .map_or(f64::NAN, |e| e.abs() * 1e6),
+        );
+        let mut bad = Vec::new();
+        if bounded && !self.beats_unestimated.is_empty() {
+            bad.push(format!(
+                "{name}: draws {:?} report a beat 1-σ that is not a positive number",
+                self.beats_unestimated
+            ));
+        }
+        // Both 1-σ are estimated from the track they describe, each unit's from its own blocks
+        // (about 24 on 3000 samples, 11 on 1500): estimates with few degrees of freedom that
+        // share their data with the errors, so `z²` is inflated even where the variance is
+        // right (under the trackers' own model 1.12 for the block phases of 24 blocks, 1.16
+        // and 1.42 for the beats of 23 and 11: `calibrate::tests::
+        // the_block_phase_variance_is_unbiased_and_its_z_inflated`,
+        // `the_beat_variance_is_unbiased_for_few_blocks`). What is bounded is the ratio of the
+        // mean squared error to the mean reported variance (1 when the reported variance is
+        // unbiased). Its sum of squared errors of unequal variances is bounded as a χ² with
+        // Satterthwaite's degrees of freedom `(Σσ²)²/Σσ⁴` (a unit with a large 1-σ weighs
+        // more; at equal 1-σ it is one per error): for the beats one error per unit and
+        // draw, for the block phases half of that (neighbouring blocks share half their
+        // samples, blocks two apart none). Only finite, positive 1-σ enter (above), so `ν` is
+        // a count; with none it is 0 and there is nothing to bound.
+        let ratio = self.variance.0 / self.variance.1;
+        let beat_ratio = self.beat_variance.0 / self.beat_variance.1;
+        for (what, m, z, nu) in [
+            (
+                "beats' variance ratio",
+                beat_ratio,
+                &self.beat_z,
+                sim::satterthwaite_dof(self.beat_variance.1, self.beat_variance.2),
+            ),
+            (
+                "block phases' variance ratio",
+                ratio,
+                &self.phase_z,
+                sim::satterthwaite_dof(self.variance.1, self.variance.2) / 2,
+            ),
+        ] {
+            if nu == 0 {
+                println!("  {what}: no 1-σ to pool (ν = 0)");
+                if bounded {
+                    bad.push(format!("{name}: {what}: no 1-σ to pool"));
+                }
+                continue;
+            }
+            let (lo, hi) = sim::chi2_ratio_bounds(nu);
+            println!("  {what} {m:.3} in [{lo:.3}, {hi:.3}] (ν = {nu})");
+            if bounded && !(lo..=hi).contains(&m) {
+                bad.push(format!("{name}: {what} {m:.3} outside [{lo:.3}, {hi:.3}]"));
+            }
+            let w = within(z);
+            let spread = 0.024 + Z * (WITHIN * (1.0 - WITHIN) / self.draws.max(1) as f64).sqrt();
+            if bounded && (w - WITHIN).abs() > spread {
+                bad.push(format!(
+                    "{name}: {what} share within 1σ {w:.3} outside {WITHIN:.3} ± {spread:.3}"
+                ));
+            }
+        }
+        bad
+    }
+}
+
+/// The one-sided upper bound at probability 10⁻³ on the rate of an event seen `0` times in
+/// `n` independent trials: `1 − 10^(−3/n)` (about `6.9/n`).
+fn zero_count_bound(n: usize) -> f64 {
+    1.0 - 10f64.powf(-3.0 / n.max(1) as f64)
+}
+
 /// The clocks' Monte Carlo (`sim::clock_draw` with the clock route `route`, module doc): per
-/// draw the beats' z, the block phases' z, the offsets' error; pooled, the bounds.
+/// draw the beats' z, the block phases' z, the offsets' error, whether the route reported a
+/// decision ambiguous (`timing::Margins`) and whether a beat is wrong (off by more than the
+/// resolution of one cycle over the record); pooled over the draws not reported ambiguous,
+/// the bounds, and no wrong draw among them.
 fn clock_fit(
     seed: u64,
     draws: usize,
@@ -535,16 +749,10 @@ fn clock_fit(
          but the clock route: {})",
         route.name()
     );
-    let (mut beat_z, mut phase_z) = (Vec::new(), Vec::new());
-    let (mut core, mut far, mut total) = (Vec::new(), 0usize, 0usize);
     let mut routes = std::collections::BTreeMap::<String, usize>::new();
     let mut failed = Vec::new();
-    // Σ over draws and units of the offset variance the phases' 1-σ imply, and the count.
-    let mut predicted = (0.0, 0usize);
-    // Σ of the block phases' squared errors and of their reported variances; the same of
-    // the beats.
-    let mut variance = (0.0, 0.0, 0.0);
-    let mut beat_variance = (0.0, 0.0, 0.0);
+    let (mut all, mut clear) = (ClockPool::default(), ClockPool::default());
+    let (mut flagged, mut wrong, mut wrong_clear) = (Vec::new(), Vec::new(), Vec::new());
     // The draws in parallel (each is deterministic in its seed), reported in seed order.
     let results: Vec<(u64, Result<sim::ClockDraw, arrays::ArrayError>)> = {
         use rayon::prelude::*;
@@ -565,143 +773,104 @@ fn clock_fit(
         *routes.entry(draw.route.clone()).or_default() += 1;
         let fit = &draw.fit;
         let bz: Vec<f64> = (0..draw.truth.len())
-            .map(|u| {
-                let e = fit.clocks[u].beat - draw.truth[u].beat;
-                beat_variance.0 += e * e;
-                beat_variance.1 += fit.beat_sigma[u].powi(2);
-                beat_variance.2 += fit.beat_sigma[u].powi(4);
-                e / fit.beat_sigma[u]
-            })
+            .map(|u| (fit.clocks[u].beat - draw.truth[u].beat) / fit.beat_sigma[u])
             .collect();
         let mut pz2 = 0.0;
         let mut pn = 0usize;
         for (u, e) in draw.phase_error.iter().enumerate() {
             for x in e {
-                let z = x / draw.phase_sigma[u];
-                phase_z.push(z);
-                pz2 += z * z;
+                pz2 += (x / draw.phase_sigma[u]).powi(2);
                 pn += 1;
-                variance.0 += x * x;
-                variance.1 += draw.phase_sigma[u].powi(2);
-                variance.2 += draw.phase_sigma[u].powi(4);
             }
         }
         let period = fit.clocks[0].period;
-        // δ_u = T(f̄ − f_u): its error from phase errors e_v of 1-σ σ_v, independent, is
-        // T(ē − e_u), of variance T²(σ_u²(1 − 2/U) + Σσ_v²/U²).
-        let nu = draw.phase_sigma.len() as f64;
-        let sum2: f64 = draw.phase_sigma.iter().map(|x| x * x).sum();
-        for sg in &draw.phase_sigma {
-            predicted.0 += period * period * (sg * sg * (1.0 - 2.0 / nu) + sum2 / (nu * nu));
-            predicted.1 += 1;
-        }
-        let mut draw_far = 0;
-        // A wrap on the wrong side of a sample moves the unit's offset by `T(1 − 1/U)` and
-        // every other unit's by `T/U` (through the mean): beyond `T/(2U)` is such a sample.
-        for e in draw.offset_error.iter().flatten() {
-            total += 1;
-            if e.abs() > period / (2.0 * nu) {
-                far += 1;
-                draw_far += 1;
-            } else {
-                core.push(*e);
-            }
-        }
+        let limit = period / (2.0 * draw.truth.len() as f64);
+        let draw_far = draw
+            .offset_error
+            .iter()
+            .flatten()
+            .filter(|e| e.abs() > limit)
+            .count();
+        // A beat off by more than one cycle over the record (the resolution; the route's
+        // distinct maxima are that far apart) is a wrong beat, whatever its reported 1-σ.
+        let off = (0..draw.truth.len())
+            .filter(|&u| (fit.clocks[u].beat - draw.truth[u].beat).abs() > 1.0 / samples as f64)
+            .count();
         // The route's own margins (window patterns only): whether it reported its decisions
         // ambiguous.
+        let ambiguous = fit
+            .margin
+            .as_ref()
+            .is_some_and(|m| !m.ambiguous_units().is_empty() || m.ambiguous_sign());
         let margins = fit.margin.as_ref().map_or(String::new(), |m| {
             let least = m.beat.iter().copied().fold(f64::INFINITY, f64::min);
             format!(
-                "; margins: joint {:.2}, least beat {least:.2}, sign {:.2}",
-                m.joint, m.sign
+                "; margins: joint {:.2}, least beat {least:.2}, sign {:.2}{}",
+                m.joint,
+                m.sign,
+                if ambiguous { " (ambiguous)" } else { "" }
             )
         });
+        // The draw's own sums (Σe², Σσ², Σσ⁴ of the beats and of the block phases), so that
+        // runs over disjoint seeds can be pooled afterwards.
+        let mut own = ClockPool::default();
+        own.add(&draw);
         println!(
             "seed {s}: {}; beat z {:.2?}; block phases mean z² {:.2}; offsets beyond T/2U \
-             {draw_far}{margins}",
+             {draw_far}; beats off by more than the resolution {off}{margins}; sums: beats \
+             {:e} {:e} {:e}, block phases {:e} {:e} {:e}",
             draw.route,
             bz,
-            pz2 / pn.max(1) as f64
+            pz2 / pn.max(1) as f64,
+            own.beat_variance.0,
+            own.beat_variance.1,
+            own.beat_variance.2,
+            own.variance.0,
+            own.variance.1,
+            own.variance.2
         );
-        beat_z.extend(bz);
+        all.add(&draw);
+        if ambiguous {
+            flagged.push(s);
+        } else {
+            clear.add(&draw);
+        }
+        if off > 0 {
+            wrong.push(s);
+            if !ambiguous {
+                wrong_clear.push(s);
+            }
+        }
     }
-    let mean_z2 = |v: &[f64]| v.iter().map(|z| z * z).sum::<f64>() / v.len().max(1) as f64;
-    let within =
-        |v: &[f64]| v.iter().filter(|z| z.abs() <= 1.0).count() as f64 / v.len().max(1) as f64;
-    core.sort_by(|a, b| a.abs().total_cmp(&b.abs()));
-    let predicted = if predicted.1 > 0 {
-        (predicted.0 / predicted.1 as f64).sqrt()
-    } else {
-        f64::NAN
-    };
-    let rms = (core.iter().map(|e| e * e).sum::<f64>() / core.len().max(1) as f64).sqrt();
+    println!("routes: {routes:?}");
+    let counted = draws - failed.len();
+    let unflagged = counted - flagged.len();
     println!(
-        "routes: {routes:?}\nbeats: {} z, mean z² {:.3}, within 1σ {:.3}\nblock phases: {} z, mean z² {:.3}, within 1σ {:.3}\n\
-         offsets: {far} of {total} unit-samples ({:.4} %) beyond T/(2U) (a wrap on the wrong side of \
-         a sample); the rest RMS {:.2} µs (the phases' 1-σ imply {:.2} µs), median |error| {:.2} µs",
-        beat_z.len(),
-        mean_z2(&beat_z),
-        within(&beat_z),
-        phase_z.len(),
-        mean_z2(&phase_z),
-        within(&phase_z),
-        100.0 * far as f64 / total.max(1) as f64,
-        rms * 1e6,
-        predicted * 1e6,
-        core.get(core.len() / 2).map_or(f64::NAN, |e| e.abs() * 1e6),
+        "reported ambiguous (a margin below {}): {} of {counted} draws {flagged:?}; with a beat \
+         off by more than the resolution: {} {wrong:?}, of them not reported ambiguous: {} \
+         {wrong_clear:?}",
+        arrays::timing::AMBIGUOUS,
+        flagged.len(),
+        wrong.len(),
+        wrong_clear.len()
     );
+    if wrong_clear.is_empty() {
+        println!(
+            "  no wrong draw among the {unflagged} not reported ambiguous: the rate of a wrong \
+             draw the route does not report is below {:.4} (one-sided, probability 10⁻³)",
+            zero_count_bound(unflagged)
+        );
+    }
     let mut bad = Vec::new();
     if !failed.is_empty() {
         bad.push(format!("clocks: draws {failed:?} refused"));
     }
-    let counted = draws - failed.len();
-    // Both 1-σ are estimated from the track they describe, each unit's from its own blocks
-    // (about 24 on 3000 samples, 11 on 1500): estimates with few degrees of freedom that
-    // share their data with the errors, so `z²` is inflated even where the variance is right
-    // (under the trackers' own model 1.12 for the block phases of 24 blocks, 1.16 and 1.42
-    // for the beats of 23 and 11: `calibrate::tests::
-    // the_block_phase_variance_is_unbiased_and_its_z_inflated`,
-    // `the_beat_variance_is_unbiased_for_few_blocks`). What is bounded is the ratio of the
-    // mean squared error to the mean reported variance (1 when the reported variance is
-    // unbiased). Its sum of squared errors of unequal variances is bounded as a χ² with
-    // Satterthwaite's degrees of freedom `(Σσ²)²/Σσ⁴` (a unit with a large 1-σ weighs more;
-    // at equal 1-σ it is one per error): for the beats one error per unit and draw, for the
-    // block phases half of that (neighbouring blocks share half their samples, blocks two
-    // apart none).
-    let ratio = variance.0 / variance.1;
-    let beat_ratio = beat_variance.0 / beat_variance.1;
-    println!(
-        "  mean squared error / mean reported variance: beats {beat_ratio:.3} (mean z² {:.3}, \
-         not bounded), block phases {ratio:.3} (mean z² {:.3}, not bounded)",
-        mean_z2(&beat_z),
-        mean_z2(&phase_z)
-    );
-    for (name, m, z, nu) in [
-        (
-            "beats' variance ratio",
-            beat_ratio,
-            &beat_z,
-            sim::satterthwaite_dof(beat_variance.1, beat_variance.2),
-        ),
-        (
-            "block phases' variance ratio",
-            ratio,
-            &phase_z,
-            sim::satterthwaite_dof(variance.1, variance.2) / 2,
-        ),
-    ] {
-        let (lo, hi) = sim::chi2_ratio_bounds(nu);
-        println!("  {name} {m:.3} in [{lo:.3}, {hi:.3}] (ν = {nu})");
-        if !(lo..=hi).contains(&m) {
-            bad.push(format!("clocks: {name} {m:.3} outside [{lo:.3}, {hi:.3}]"));
-        }
-        let w = within(z);
-        let spread = 0.024 + Z * (WITHIN * (1.0 - WITHIN) / counted.max(1) as f64).sqrt();
-        if (w - WITHIN).abs() > spread {
-            bad.push(format!(
-                "clocks: {name} share within 1σ {w:.3} outside {WITHIN:.3} ± {spread:.3}"
-            ));
-        }
+    if !wrong_clear.is_empty() {
+        bad.push(format!(
+            "clocks: draws {wrong_clear:?} have a wrong beat and were not reported ambiguous"
+        ));
     }
+    all.report("all draws", false);
+    bad.extend(clear.report("the draws not reported ambiguous", true));
     bad
 }
