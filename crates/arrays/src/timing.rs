@@ -1376,7 +1376,7 @@ pub const MAX_SIGNED_UNITS: usize = 10;
 /// the match rises. A unit's decision taken with the others held cannot turn two units
 /// together, and the coordinate sweeps of [`fit_pattern_clocks_starts`] take each unit's
 /// beat in the context of the others' starts: on the simulated hand motion both ended on
-/// lower maxima than the truth's (by 2.7–17 standard errors of the match) on the draws where
+/// lower maxima than the truth's (by 3.6–17 standard errors of the match) on the draws where
 /// the route missed beats. `None` for more than [`MAX_SIGNED_UNITS`] units or without a
 /// candidate.
 fn signed_start(
