@@ -72,7 +72,7 @@
 //! innovation squared per equation (`c_k/(mλ)`, ≈ 1 when the model fits) and a flag (0 updated,
 //! 1 rejected by the gate, 2 re-acquired or a step of `Ω̇` followed, 3 updated and then set to
 //! the sample's own least-squares fit because the estimate contradicted the sample beyond its
-//! noise: module `exact`, N ≥ 10 only).
+//! noise: module `exact`, N ≥ 10, and N = 9 on noise-free outputs).
 //!
 //! # Example
 //! ```
@@ -1617,6 +1617,7 @@ impl Filter {
 impl Filter {
     /// The outputs of `steps` (projected outputs `zs`, one after another) onto `out`.
     fn emit(&self, steps: &[Step], zs: &[f64], out: &mut Vec<Output>) {
+        // m = N − 3 ≥ 3: `Setup::new` refuses fewer than 6 sensors.
         let m = self.engine.setup.model.equations();
         for (s, z) in steps.iter().zip(zs.chunks_exact(m)) {
             out.push(self.engine.output(s.t, &s.x, &s.p, &s.d, z, s.flag, s.nis));
