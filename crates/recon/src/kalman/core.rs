@@ -98,7 +98,7 @@ impl Core {
         x: Vec6,
         p: Mat6,
     ) -> Self {
-        let m = sc.a.len() as f64;
+        let m = sc.a.len();
         Self {
             sc,
             tau,
@@ -106,7 +106,7 @@ impl Core {
             x,
             p,
             t,
-            gate: m + 10.0 * (2.0 * m).sqrt() + 20.0,
+            gate: gate(m),
             fixed,
             sum_cost: 0.0,
             n_cost: 0,
@@ -327,6 +327,13 @@ impl Core {
         }
         Some((cost, logdet_lam + logdet_pbar))
     }
+}
+
+/// The innovation gate on a cost of `m` equations, in units of the noise variance:
+/// `m + 10√(2m) + 20` (also the gate of the sample's own fit, module `exact`).
+pub(crate) fn gate(m: usize) -> f64 {
+    let m = m as f64;
+    m + 10.0 * (2.0 * m).sqrt() + 20.0
 }
 
 /// Whether every entry of a state and its covariance is finite, by one sum instead of 42 tests:

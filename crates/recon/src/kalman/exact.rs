@@ -34,6 +34,7 @@
 
 use kinematics::Vec3;
 
+use super::core::gate;
 use super::linalg::Chol6;
 use super::model::{Mat6, Scaled, Vec6};
 
@@ -43,7 +44,7 @@ const FIT_ITERATIONS: usize = 60;
 /// Samples of the tuning window refined for [`fit_lambda`] (evenly spaced).
 pub(crate) const FIT_SAMPLES: usize = 1000;
 /// `λ_fit` is at least this fraction of the mean squared projected output per equation: a
-/// noise amplitude of 10⁻¹³ of the outputs' RMS, a few hundred times their rounding.
+/// noise amplitude of 10⁻¹⁵ of the outputs' RMS, a few times their rounding.
 pub(crate) const ROUNDING_FLOOR: f64 = 1e-30;
 
 /// With six equations (N = 9) the rule acts only when the median residual of the filtered states
@@ -51,12 +52,6 @@ pub(crate) const ROUNDING_FLOOR: f64 = 1e-30;
 /// whose `λ` is the process model's misfit (10⁻¹⁰ of it on the paper's motion), never noisy
 /// ones (a fraction of order one).
 pub(crate) const NOISE_FREE_RATIO: f64 = 1e-6;
-
-/// The gate on a residual of `m` equations in units of its variance (the innovation gate's).
-pub(crate) fn gate(m: usize) -> f64 {
-    let m = m as f64;
-    m + 10.0 * (2.0 * m).sqrt() + 20.0
-}
 
 /// The least-squares minimum of one sample's residual `‖z − h(x)‖²` nearest `x0` (damped
 /// Gauss–Newton from `x0`, each step accepted only when it lowers the residual), with that
@@ -107,9 +102,9 @@ pub(crate) fn nearest_fit(sc: &Scaled, z: &[f64], x0: &Vec6) -> (Vec6, f64) {
 }
 
 /// The median of χ² with `k ≥ 1` degrees of freedom (Wilson–Hilferty; exact for `k = 1`).
-fn chi2_median(k: usize) -> f64 {
+pub(crate) fn chi2_median(k: usize) -> f64 {
     if k == 1 {
-        return 0.454_936_423_119_572_8;
+        return super::MEDIAN_CHI2_1;
     }
     let k = k as f64;
     k * (1.0 - 2.0 / (9.0 * k)).powi(3)

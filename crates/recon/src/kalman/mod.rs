@@ -851,9 +851,7 @@ fn bulk_lambda(steps: &[Step], m: usize) -> Option<f64> {
     }
     let mid = c.len() / 2;
     let (_, med, _) = c.select_nth_unstable_by(mid, f64::total_cmp);
-    let m = m as f64;
-    let chi2_median = m * (1.0 - 2.0 / (9.0 * m)).powi(3);
-    Some((*med / chi2_median).max(f64::MIN_POSITIVE))
+    Some((*med / exact::chi2_median(m)).max(f64::MIN_POSITIVE))
 }
 
 /// The fourth-difference stencil of [`noise_bound`] (the sum of its squares is 70).

@@ -222,12 +222,7 @@ impl Model {
 
     /// The residual `z − G Ω̇ − h(Ω)`'s squared norm at `(Ω, Ω̇)`.
     pub fn residual_norm2(&self, z: &[f64], omega: &Vec3, omega_dot: &Vec3) -> f64 {
-        self.a
-            .iter()
-            .zip(&self.g)
-            .zip(z)
-            .map(|((a, g), z)| (z - g.dot(omega_dot) - omega.dot(&(a * omega))).powi(2))
-            .sum()
+        residual_norm2(&self.a, &self.g, z, omega, omega_dot)
     }
 
     /// Fisher information of one sample on `(Ω, Ω̇)` (unit noise, physical units): `JᵀJ` with
@@ -241,6 +236,16 @@ impl Model {
         }
         info
     }
+}
+
+/// `Σ_ℓ (z_ℓ − g_ℓ·b − wᵀA_ℓw)²`: the residual of [`Model`] (`b = Ω̇`) and of [`Scaled`]
+/// (rows `g/τ`, `b = τΩ̇`).
+fn residual_norm2(a: &[Mat3], g: &[Vec3], z: &[f64], w: &Vec3, b: &Vec3) -> f64 {
+    a.iter()
+        .zip(g)
+        .zip(z)
+        .map(|((a, g), z)| (z - g.dot(b) - w.dot(&(a * w))).powi(2))
+        .sum()
 }
 
 /// The measurement part of the model for a filter of time unit `τ`: the rows of `G/τ` (so the
@@ -271,12 +276,7 @@ impl Scaled {
     pub(crate) fn residual(&self, z: &[f64], x: &Vec6) -> f64 {
         let w = Vec3::new(x[0], x[1], x[2]);
         let b = Vec3::new(x[3], x[4], x[5]);
-        self.a
-            .iter()
-            .zip(&self.g)
-            .zip(z)
-            .map(|((a, g), z)| (z - g.dot(&b) - w.dot(&(a * w))).powi(2))
-            .sum()
+        residual_norm2(&self.a, &self.g, z, &w, &b)
     }
 
     /// Residual `r = z − h(x)`, `JᵀJ` and `Jᵀr` at the scaled state `x`; returns `‖r‖²`.
