@@ -272,6 +272,17 @@ impl Core {
     /// The iterated update from the prediction in the scratch space into its `x`, `p`;
     /// `None` when a factorisation fails (a numerically broken state). Returns
     /// `(c, log det S̃)`.
+    ///
+    /// **Leaving rest.** The outputs are even in `Ω` at a given `Ω̇`, so the posterior has a
+    /// second mode near `−Ω*` whose data term is the same; only the prior tells them apart.
+    /// Where the prediction's `Ω̄` is nearer zero than the estimate's `Ω*` (`|Ω̄| < ½|Ω*|`: the
+    /// record leaving rest, or crossing zero), the iteration from the prediction can end in
+    /// either mode, depending on the sign of rounding-sized components, so the mode at `−Ω*` is
+    /// found too and the one of smaller posterior cost kept. The white-jerk prior correlates
+    /// the increments of `Ω` and `Ω̇` (`Ω̇` up by `J` over a step moves `Ω` by about `τJ/2` the
+    /// same way), which the mirror breaks: on exact outputs of the paper's motion at 0.1 s
+    /// (N = 11, `simgen::random_layout(11, 0.3, 10479)` from rest) the update kept
+    /// `Ω_z = −0.005` for `+0.005` where `Ω̇_z` stepped from 0 to 0.1 rad/s².
     #[inline]
     fn update(&mut self, z: &[f64]) -> Option<(f64, f64)> {
         let sc = &mut self.scratch;
@@ -280,16 +291,54 @@ impl Core {
         }
         let logdet_pbar = sc.chol_pbar.log_det();
         sc.chol_pbar.inverse_into(&mut sc.pinv);
-        let zz: f64 = z.iter().map(|v| v * v).sum();
-        let xbar = sc.xbar;
-        let mut x = xbar;
-        let mut jtr = Vec6::zeros();
+        let mut x = sc.xbar;
         // The start: the prediction moved by the last accepted correction when the last two
         // corrections agreed (see `carry`); the minimum and its tolerance are the same from
         // either start.
         if let Some(c) = self.last.filter(|_| self.carry) {
             x += c;
         }
+        let (mut x, mut cost) = self.iterate(z, x)?;
+        let w = Vec3::new(x[0], x[1], x[2]);
+        let wbar = Vec3::new(
+            self.scratch.xbar[0],
+            self.scratch.xbar[1],
+            self.scratch.xbar[2],
+        );
+        if wbar.norm() < 0.5 * w.norm() {
+            let mirror = Vec6::new(-x[0], -x[1], -x[2], x[3], x[4], x[5]);
+            let here = self.end_cost(z, &x);
+            let kept = self.scratch.chol_lam;
+            // The mirror must win by a noise variance (a likelihood ratio of e^½; any margin
+            // while the noise is not yet estimated): at rest the two modes are one point to
+            // rounding and their costs differ by rounding.
+            let margin = self.lambda().unwrap_or(0.0);
+            match self.iterate(z, mirror) {
+                Some((xm, cm)) if self.end_cost(z, &xm) < here - margin => (x, cost) = (xm, cm),
+                _ => self.scratch.chol_lam = kept,
+            }
+        }
+        let sc = &mut self.scratch;
+        let logdet_lam = sc.chol_lam.log_det();
+        sc.chol_lam.inverse_into(&mut sc.p);
+        sc.x = x;
+        let cost = cost.max(0.0);
+        if !(cost.is_finite() && x.iter().all(|v| v.is_finite())) {
+            return None;
+        }
+        Some((cost, logdet_lam + logdet_pbar))
+    }
+
+    /// Gauss–Newton on the posterior cost of `z` from `x` (the prediction and its inverse
+    /// covariance in the scratch space): the end point and the model's account of its cost,
+    /// with the posterior information at the last iterate factored; `None` when a
+    /// factorisation fails.
+    #[inline]
+    fn iterate(&mut self, z: &[f64], mut x: Vec6) -> Option<(Vec6, f64)> {
+        let sc = &mut self.scratch;
+        let zz: f64 = z.iter().map(|v| v * v).sum();
+        let xbar = sc.xbar;
+        let mut jtr = Vec6::zeros();
         let mut cost = 0.0;
         let mut factored = false;
         for _ in 0..MAX_ITERATIONS {
@@ -315,17 +364,15 @@ impl Core {
                 break;
             }
         }
-        if !factored {
-            return None;
-        }
-        let logdet_lam = sc.chol_lam.log_det();
-        sc.chol_lam.inverse_into(&mut sc.p);
-        sc.x = x;
-        let cost = cost.max(0.0);
-        if !(cost.is_finite() && x.iter().all(|v| v.is_finite())) {
-            return None;
-        }
-        Some((cost, logdet_lam + logdet_pbar))
+        factored.then_some((x, cost))
+    }
+
+    /// The posterior cost of `z` evaluated at `x` (data and prior terms).
+    fn end_cost(&mut self, z: &[f64], x: &Vec6) -> f64 {
+        let mut jtr = Vec6::zeros();
+        let rr = self.sc.linearise(z, x, &mut self.scratch.jtj, &mut jtr);
+        let dx = x - self.scratch.xbar;
+        rr + dx.dot(&(self.scratch.pinv * dx))
     }
 }
 

@@ -22,7 +22,8 @@
 //!
 //! # The rule
 //! An updated (not gate-rejected) estimate `x` whose residual `r(x)` on its own sample exceeds
-//! the gate at `λ_fit` (`m + 10√(2m) + 20` times it, as the innovation gate) is refined on that
+//! the gate at `λ_fit` (`m + 10√(2m) + 20` times it, as the innovation gate; on noise-free
+//! outputs `λ_fit` scaled to the sample's own size, [`sample_lambda`]) is refined on that
 //! sample alone, from `x`, by damped Gauss–Newton ([`nearest_fit`]) to `x*`. `x*` replaces `x`
 //! when it fits within the gate itself (a sample that nothing fits, a shock, keeps the
 //! filter's estimate), improves on `x` by more than the gate, and is not a choice of sign: the
@@ -149,6 +150,32 @@ pub(crate) fn fit_lambda<'a>(
     // pulls every state off its sample's exact fit) and only noise-free outputs bring down to
     // the rounding.
     (*med <= NOISE_FREE_RATIO * lambda).then(|| med.max(floor).max(f64::MIN_POSITIVE))
+}
+
+/// The size `|d|² + |z|²` of a sample's outputs (`d` the part along the directions, `z` the
+/// projected outputs): what the rounding of its outputs scales with.
+pub(crate) fn output_size(z: &[f64], d: &Vec3) -> f64 {
+    d.norm_squared() + z.iter().map(|v| v * v).sum::<f64>()
+}
+
+/// `λ_fit` for one sample of output size `size` ([`output_size`]), given the median size
+/// `median_size` of the samples it was measured on (0: no scaling). On noise-free outputs the
+/// residual of the per-sample fit is rounding, which scales with the outputs, so a sample
+/// smaller than the median gets `λ_fit` in proportion (never more than `λ_fit`), and at least
+/// [`ROUNDING_FLOOR`] of its own mean squared output. Noise does not shrink with the outputs:
+/// the caller passes a median size only when `λ_fit` is below [`NOISE_FREE_RATIO`] of the
+/// filter's variance. Why: the paper's motion at rest has outputs 10⁻⁵ of the moving samples'
+/// (the fit's residual 10⁻³² m²/s⁴ against a median of 10⁻²⁷), and a smoothed estimate 1e-6
+/// rad/s off at rest passed the gate at the median's level.
+pub(crate) fn sample_lambda(lambda_fit: f64, median_size: f64, size: f64, m: usize) -> f64 {
+    let ratio = if median_size > 0.0 {
+        (size / median_size).min(1.0)
+    } else {
+        1.0
+    };
+    (lambda_fit * ratio)
+        .max(ROUNDING_FLOOR * size / m as f64)
+        .max(f64::MIN_POSITIVE)
 }
 
 /// The rule of the module doc: `Some(x*)` when the sample's own fit replaces `x`.
@@ -342,5 +369,25 @@ mod tests {
         let it = || nine.iter().map(|(z, x)| (z.as_slice(), *x));
         assert!(fit_lambda(&sc9, 6, 1e-10, it()).is_some());
         assert!(fit_lambda(&sc9, 6, 1e-30, it()).is_none());
+    }
+
+    /// A sample's `λ_fit`: in proportion to its size below the median, never above `λ_fit`,
+    /// never below the rounding floor of its own outputs; unscaled without a median size.
+    #[test]
+    fn the_fit_noise_of_a_sample_scales_with_its_size() {
+        let (lf, med, m) = (1e-27, 4.0, 9);
+        assert_eq!(sample_lambda(lf, med, 4.0, m), lf);
+        assert_eq!(sample_lambda(lf, med, 400.0, m), lf);
+        let small = sample_lambda(lf, med, 4e-3, m);
+        assert!((small / (lf * 1e-3) - 1.0).abs() < 1e-12, "{small:e}");
+        // The floor: 1e-30 of the sample's own mean squared output (binding where `λ_fit` is
+        // near the median's floor itself).
+        let tiny = sample_lambda(1e-33, med, 9e-6, m);
+        assert!(
+            (tiny / (ROUNDING_FLOOR * 1e-6) - 1.0).abs() < 1e-12,
+            "{tiny:e}"
+        );
+        assert_eq!(sample_lambda(lf, 0.0, 4e-3, m), lf);
+        assert!(sample_lambda(lf, med, 0.0, m) > 0.0);
     }
 }

@@ -186,6 +186,46 @@ pub struct KalmanOptions {
     pub serial: bool,
 }
 
+/// A start the likelihood does not settle: the best of the other pairs of start hypotheses
+/// (not the kept start's mirror), run at the chosen `q`, within a log-likelihood margin of 25
+/// of the kept one. At N = 9 a sample has finitely many exact fits, and near a direction of
+/// `Ω` where the per-sample Jacobian is singular two of them lie close together; the process
+/// model separates them only as well as it fits the motion (docs/filtering.md, "What is chosen
+/// from the data": on one exact record two pairs 0.0056 rad/s apart were 0.02 apart in
+/// likelihood at the coarse ratios and 247 at the chosen `q`, where the motion's pair is then
+/// taken). What stays within 25 is reported: the estimate keeps the more likely start, and
+/// until the runs from the two starts agree the reported 1-σ of `Ω` include the other run as a
+/// mixture component of weight `1/(1 + e^margin)` (the two starts equally likely a priori).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StartAmbiguity {
+    /// Log-likelihood margin of the kept start over the other: half the difference of their
+    /// runs' `−2 log L` over the short window at the chosen `q`.
+    pub margin: f64,
+    /// `Ω` of the other start (rad/s), the sign aligned with the kept one.
+    pub other: Vec3,
+    /// The time from which the runs from the two starts agree (to 1e-6 of max(|Ω|, 1) at
+    /// every later sample of the short window); `None` when they do not within it.
+    pub agree_from: Option<f64>,
+    /// The other run's `Ω` minus the kept one's at each sample before `agree_from` (all of the
+    /// short window when they do not agree), with its time.
+    deltas: Vec<(f64, Vec3)>,
+}
+
+impl StartAmbiguity {
+    /// Weight of the other start's run in the posterior mixture.
+    fn weight(&self) -> f64 {
+        1.0 / (1.0 + self.margin.exp())
+    }
+
+    /// The other run's `Ω` minus the kept one's at time `t` (zero where they agree).
+    fn delta_at(&self, t: f64) -> Vec3 {
+        match self.deltas.binary_search_by(|d| d.0.total_cmp(&t)) {
+            Ok(k) => self.deltas[k].1,
+            Err(_) => Vec3::zeros(),
+        }
+    }
+}
+
 impl From<&Options> for KalmanOptions {
     fn from(o: &Options) -> Self {
         Self {
@@ -713,6 +753,8 @@ struct Tuned {
     lines: Vec<String>,
     /// The tuning's run over the whole window with the chosen start and `q`, with its steps.
     kept: Option<Kept>,
+    /// A rival start the short window did not rule out.
+    ambiguity: Option<StartAmbiguity>,
 }
 
 /// A tuning run over the whole window with its steps. The chosen run replays the window with
@@ -912,6 +954,53 @@ fn noise_bound(window: &[Sample]) -> Option<f64> {
     (b.is_finite() && b > 0.0).then_some(b)
 }
 
+/// The index of the hypothesis nearest `−w` among `hyps`, within half of `|w|`.
+fn mirror_index(hyps: &[Hypothesis], w: &Vec3) -> Option<usize> {
+    let off = |k: usize| (hyps[k].x.fixed_rows::<3>(0) + w).norm();
+    (0..hyps.len())
+        .filter(|&k| off(k) <= 0.5 * w.norm())
+        .min_by(|&a, &b| off(a).total_cmp(&off(b)))
+}
+
+/// The mirror of `h` among `hyps` ([`mirror_index`]), or `h` with `Ω` negated.
+fn mirror_hypothesis(hyps: &[Hypothesis], h: &Hypothesis) -> Hypothesis {
+    let w = h.x.fixed_rows::<3>(0).into_owned();
+    mirror_index(hyps, &w).map_or_else(
+        || Hypothesis {
+            x: join(&-w, &h.x.fixed_rows::<3>(3).into_owned()),
+            p: h.p,
+            what: format!("{} (negated)", h.what),
+        },
+        |k| hyps[k].clone(),
+    )
+}
+
+/// `h` with the sign of its `Ω` nearer to `reference`'s.
+fn aligned(h: &Hypothesis, reference: &Hypothesis) -> Hypothesis {
+    let (w, wr) = (h.x.fixed_rows::<3>(0), reference.x.fixed_rows::<3>(0));
+    let mut h = h.clone();
+    if (w + wr).norm() < (w - wr).norm() {
+        for i in 0..3 {
+            h.x[i] = -h.x[i];
+        }
+        h.what = format!("{} (negated)", h.what);
+    }
+    h
+}
+
+/// The sign, the jerk density and the noise variance chosen for one start pair.
+struct Selected {
+    q: f64,
+    lambda: f64,
+    choice: String,
+    idx: usize,
+    kept: Option<Kept>,
+    /// The sign margin (half the difference of `−2 log L`) and the samples it was measured on.
+    margin: Option<(f64, usize)>,
+    /// `−2 log L` of the chosen run over the tuning window (NaN with `--jerk`).
+    total: f64,
+}
+
 fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
     let name = setup.name;
     let tau = if window.len() > 1 {
@@ -944,35 +1033,41 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
     // keep the best pair by runs over the short window at three ratios.
     let short = &window[..window.len().min(SHORT_SAMPLES)];
     let mut pair: Vec<Hypothesis> = hyps.clone();
+    // The best start of the other pairs and its log-likelihood margin, when it is small.
+    let mut rival: Option<(f64, Hypothesis)> = None;
     if hyps.len() > 2 {
-        let mut best = (f64::INFINITY, 0);
-        for (k, h) in hyps.iter().enumerate() {
-            for e in [-3.0, 0.0, 3.0] {
-                let (s, _) = score(setup, short, h, tau, q_of(e), fixed);
-                if s < best.0 {
-                    best = (s, k);
-                }
+        let best_of: Vec<f64> = hyps
+            .iter()
+            .map(|h| {
+                [-3.0, 0.0, 3.0]
+                    .into_iter()
+                    .map(|e| score(setup, short, h, tau, q_of(e), fixed).0)
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        let kb = argmin(&best_of);
+        let h = hyps[kb].clone();
+        let w = h.x.fixed_rows::<3>(0).into_owned();
+        let km = mirror_index(&hyps, &w);
+        let mirror = mirror_hypothesis(&hyps, &h);
+        let kr = (0..hyps.len())
+            .filter(|&k| k != kb && Some(k) != km && best_of[k].is_finite())
+            .min_by(|&a, &b| best_of[a].total_cmp(&best_of[b]));
+        let mut said = String::new();
+        if let Some(kr) = kr {
+            let margin = 0.5 * (best_of[kr] - best_of[kb]);
+            let wr = hyps[kr].x.fixed_rows::<3>(0).into_owned();
+            said = format!(
+                ", over ±({:.4}, {:.4}, {:.4}) rad/s (log-likelihood margin {margin:.2} at three coarse ratios)",
+                wr.x, wr.y, wr.z
+            );
+            if margin < SIGN_SETTLED {
+                rival = Some((margin, hyps[kr].clone()));
             }
         }
-        let h = hyps[best.1].clone();
-        let w = h.x.fixed_rows::<3>(0).into_owned();
-        let mirror = hyps
-            .iter()
-            .filter(|o| (o.x.fixed_rows::<3>(0) + w).norm() <= 0.5 * w.norm())
-            .min_by(|a, b| {
-                (a.x.fixed_rows::<3>(0) + w)
-                    .norm()
-                    .total_cmp(&(b.x.fixed_rows::<3>(0) + w).norm())
-            })
-            .cloned()
-            .unwrap_or_else(|| Hypothesis {
-                x: join(&-w, &h.x.fixed_rows::<3>(3).into_owned()),
-                p: h.p,
-                what: format!("{} (negated)", h.what),
-            });
         lines.push(format!(
             "{name}: {} start hypotheses; the pair kept by the likelihood of a short run: \
-             ±({:.4}, {:.4}, {:.4}) rad/s",
+             ±({:.4}, {:.4}, {:.4}) rad/s{said}",
             hyps.len(),
             w.x,
             w.y,
@@ -980,208 +1075,267 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
         ));
         pair = vec![h, mirror];
     }
-    // The sign margin (half the difference of −2 log L) and the samples it was measured on.
-    let mut margin: Option<(f64, usize)> = None;
-    // The jerk density and the noise variance.
-    let (q, lambda, choice, idx, kept) = if let Some(qa) = setup.opts.jerk {
-        let (lambda, idx) = if known && pair.len() == 1 {
-            (1.0, 0)
-        } else if known {
-            let scores: Vec<f64> = pair
-                .iter()
-                .map(|h| score(setup, window, h, tau, qa, fixed).0)
-                .collect();
-            let idx = argmin(&scores);
-            if scores.len() == 2 {
-                margin = Some((0.5 * (scores[1 - idx] - scores[idx]), window.len()));
-            }
-            (1.0, idx)
-        } else {
-            // q fixed in absolute units: λ by fixed-point iteration of the concentrated
-            // estimate at q̃ = q/λ; the sign from the short window when it is clear there.
-            let mut lambda = 1e-4;
-            let mut idx = 0;
-            let mut cand: Vec<usize> = (0..pair.len()).collect();
-            let mut over = short;
-            for it in 0..5 {
-                let res: Vec<(usize, f64, f64)> = cand
+    // The sign, the jerk density and the noise variance for a start pair.
+    let select = |setup: &mut Setup, pair: &[Hypothesis]| -> Selected {
+        // The sign margin (half the difference of −2 log L) and the samples it was measured on.
+        let mut margin: Option<(f64, usize)> = None;
+        // The jerk density and the noise variance.
+        let (q, lambda, choice, idx, kept, total) = if let Some(qa) = setup.opts.jerk {
+            let (lambda, idx) = if known && pair.len() == 1 {
+                (1.0, 0)
+            } else if known {
+                let scores: Vec<f64> = pair
                     .iter()
-                    .map(|&k| {
-                        let (s, l) = score(setup, over, &pair[k], tau, qa / lambda, None);
-                        (k, s, l)
-                    })
+                    .map(|h| score(setup, window, h, tau, qa, fixed).0)
                     .collect();
-                let b = res
-                    .iter()
-                    .min_by(|a, b| a.1.total_cmp(&b.1))
-                    .expect("a hypothesis");
-                idx = b.0;
-                lambda = b.2;
-                if res.len() == 2 {
-                    let other = res.iter().find(|r| r.0 != idx).expect("two");
-                    margin = Some((0.5 * (other.1 - b.1), over.len()));
+                let idx = argmin(&scores);
+                if scores.len() == 2 {
+                    margin = Some((0.5 * (scores[1 - idx] - scores[idx]), window.len()));
                 }
-                if it == 0 {
-                    if margin.is_none_or(|m| m.0 >= SIGN_SETTLED) {
-                        cand = vec![idx];
+                (1.0, idx)
+            } else {
+                // q fixed in absolute units: λ by fixed-point iteration of the concentrated
+                // estimate at q̃ = q/λ; the sign from the short window when it is clear there.
+                let mut lambda = 1e-4;
+                let mut idx = 0;
+                let mut cand: Vec<usize> = (0..pair.len()).collect();
+                let mut over = short;
+                for it in 0..5 {
+                    let res: Vec<(usize, f64, f64)> = cand
+                        .iter()
+                        .map(|&k| {
+                            let (s, l) = score(setup, over, &pair[k], tau, qa / lambda, None);
+                            (k, s, l)
+                        })
+                        .collect();
+                    let b = res
+                        .iter()
+                        .min_by(|a, b| a.1.total_cmp(&b.1))
+                        .expect("a hypothesis");
+                    idx = b.0;
+                    lambda = b.2;
+                    if res.len() == 2 {
+                        let other = res.iter().find(|r| r.0 != idx).expect("two");
+                        margin = Some((0.5 * (other.1 - b.1), over.len()));
                     }
-                    over = window;
+                    if it == 0 {
+                        if margin.is_none_or(|m| m.0 >= SIGN_SETTLED) {
+                            cand = vec![idx];
+                        }
+                        over = window;
+                    }
                 }
-            }
-            (lambda, idx)
-        };
-        (qa / lambda, lambda, "given (--jerk)".to_string(), idx, None)
-    } else {
-        // The coarse grid on the short window with both signs; then, on the whole window, a
-        // walk in steps of one decade from the short window's optimum to a local minimum and
-        // one parabolic step (for the winner alone when the short window settled the sign).
-        let mut cache = Cache::default();
-        // Scores not yet known, computed together (on two threads when there are two). The
-        // runs over the whole window are kept with their steps (the best one so far).
-        let prefetch =
-            |setup: &mut Setup, cache: &mut Cache, jobs: &[(usize, f64)], over: &[Sample]| {
-                let todo: Vec<(usize, f64)> = jobs
-                    .iter()
-                    .copied()
-                    .filter(|&(k, e)| cache.get(k, e, over.len()).is_none())
-                    .collect();
-                let keep = over.len() == window.len();
-                let got = scores(setup, &todo, &|setup, k, e| {
-                    score_kept(setup, over, &pair[k], tau, q_of(e), fixed, keep)
-                });
-                for (&(k, e), (s, l, kept)) in todo.iter().zip(got) {
-                    cache.add(k, e, over.len(), s, l, kept);
-                }
+                (lambda, idx)
             };
-        let grid_jobs: Vec<(usize, f64)> = GRID
-            .iter()
-            .flat_map(|&e| (0..pair.len()).map(move |k| (k, e)))
-            .collect();
-        prefetch(setup, &mut cache, &grid_jobs, short);
-        let eval = |setup: &mut Setup,
-                    cache: &mut Cache,
-                    k: usize,
-                    e: f64,
-                    over: &[Sample]|
-         -> (f64, f64) {
-            if let Some(c) = cache.get(k, e, over.len()) {
-                return c;
-            }
-            let keep = over.len() == window.len();
-            let (s, l, kept) = score_kept(setup, over, &pair[k], tau, q_of(e), fixed, keep);
-            cache.add(k, e, over.len(), s, l, kept);
-            (s, l)
-        };
-        let mut best = (f64::INFINITY, GRID[0], 0usize);
-        for &(k, e) in &grid_jobs {
-            let (s, _) = eval(setup, &mut cache, k, e, short);
-            if s < best.0 {
-                best = (s, e, k);
-            }
-        }
-        let (e1, k1) = (best.1, best.2);
-        if pair.len() == 2 {
-            let other = eval(setup, &mut cache, 1 - k1, e1, short).0;
-            margin = Some((0.5 * (other - best.0), short.len()));
-        }
-        let cands: Vec<usize> = if margin.is_some_and(|m| m.0 < SIGN_SETTLED) {
-            vec![0, 1]
+            (
+                qa / lambda,
+                lambda,
+                "given (--jerk)".to_string(),
+                idx,
+                None,
+                f64::NAN,
+            )
         } else {
-            vec![k1]
-        };
-        let (lo, hi) = (GRID[0], GRID[GRID.len() - 1]);
-        let mut results: Vec<(usize, f64, f64, f64)> = Vec::new(); // (hyp, e, s, λ)
-        // The first points of every walk, computed together.
-        let first: Vec<(usize, f64)> = cands
-            .iter()
-            .flat_map(|&k| {
-                [e1, e1 - 1.0, e1 + 1.0]
-                    .into_iter()
-                    .filter(|e| (lo..=hi).contains(e))
-                    .map(move |e| (k, e))
-            })
-            .collect();
-        prefetch(setup, &mut cache, &first, window);
-        for &k in &cands {
-            let mut pts: Vec<(f64, f64, f64)> = Vec::new(); // (e, s, λ), sorted by e
-            let mut at = |setup: &mut Setup, e: f64, pts: &mut Vec<(f64, f64, f64)>| {
-                if pts.iter().any(|p| p.0 == e) {
-                    return;
+            // The coarse grid on the short window with both signs; then, on the whole window, a
+            // walk in steps of one decade from the short window's optimum to a local minimum and
+            // one parabolic step (for the winner alone when the short window settled the sign).
+            let mut cache = Cache::default();
+            // Scores not yet known, computed together (on two threads when there are two). The
+            // runs over the whole window are kept with their steps (the best one so far).
+            let prefetch =
+                |setup: &mut Setup, cache: &mut Cache, jobs: &[(usize, f64)], over: &[Sample]| {
+                    let todo: Vec<(usize, f64)> = jobs
+                        .iter()
+                        .copied()
+                        .filter(|&(k, e)| cache.get(k, e, over.len()).is_none())
+                        .collect();
+                    let keep = over.len() == window.len();
+                    let got = scores(setup, &todo, &|setup, k, e| {
+                        score_kept(setup, over, &pair[k], tau, q_of(e), fixed, keep)
+                    });
+                    for (&(k, e), (s, l, kept)) in todo.iter().zip(got) {
+                        cache.add(k, e, over.len(), s, l, kept);
+                    }
+                };
+            let grid_jobs: Vec<(usize, f64)> = GRID
+                .iter()
+                .flat_map(|&e| (0..pair.len()).map(move |k| (k, e)))
+                .collect();
+            prefetch(setup, &mut cache, &grid_jobs, short);
+            let eval = |setup: &mut Setup,
+                        cache: &mut Cache,
+                        k: usize,
+                        e: f64,
+                        over: &[Sample]|
+             -> (f64, f64) {
+                if let Some(c) = cache.get(k, e, over.len()) {
+                    return c;
                 }
-                let (s, l) = eval(setup, &mut cache, k, e, window);
-                pts.push((e, s, l));
-                pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let keep = over.len() == window.len();
+                let (s, l, kept) = score_kept(setup, over, &pair[k], tau, q_of(e), fixed, keep);
+                cache.add(k, e, over.len(), s, l, kept);
+                (s, l)
             };
-            for e in [e1, e1 - 1.0, e1 + 1.0] {
-                if (lo..=hi).contains(&e) {
-                    at(setup, e, &mut pts);
+            let mut best = (f64::INFINITY, GRID[0], 0usize);
+            for &(k, e) in &grid_jobs {
+                let (s, _) = eval(setup, &mut cache, k, e, short);
+                if s < best.0 {
+                    best = (s, e, k);
                 }
             }
-            loop {
-                let b = (0..pts.len())
-                    .min_by(|&i, &j| pts[i].1.total_cmp(&pts[j].1))
-                    .expect("evaluated");
-                let e = pts[b].0;
-                if b == 0 && e > lo {
-                    at(setup, (e - 1.0).max(lo), &mut pts);
-                } else if b + 1 == pts.len() && e < hi {
-                    at(setup, (e + 1.0).min(hi), &mut pts);
-                } else {
-                    // A parabola through the minimum and its neighbours.
-                    if b > 0 && b + 1 < pts.len() {
-                        let (a, m0, c) = (pts[b - 1], pts[b], pts[b + 1]);
-                        let (da, dc) = (a.0 - m0.0, c.0 - m0.0);
-                        let (fa, fc) = (a.1 - m0.1, c.1 - m0.1);
-                        // Vertex of the parabola through (da, fa), (0, 0), (dc, fc).
-                        let den = fa * dc - fc * da;
-                        if den.abs() > 0.0 {
-                            let v = 0.5 * (fa * dc * dc - fc * da * da) / den;
-                            let v = m0.0 + v.clamp(da, dc);
-                            if (v - m0.0).abs() > 0.05
-                                && (v - a.0).abs() > 0.05
-                                && (c.0 - v).abs() > 0.05
-                            {
-                                at(setup, v, &mut pts);
+            let (e1, k1) = (best.1, best.2);
+            if pair.len() == 2 {
+                let other = eval(setup, &mut cache, 1 - k1, e1, short).0;
+                margin = Some((0.5 * (other - best.0), short.len()));
+            }
+            let cands: Vec<usize> = if margin.is_some_and(|m| m.0 < SIGN_SETTLED) {
+                vec![0, 1]
+            } else {
+                vec![k1]
+            };
+            let (lo, hi) = (GRID[0], GRID[GRID.len() - 1]);
+            let mut results: Vec<(usize, f64, f64, f64)> = Vec::new(); // (hyp, e, s, λ)
+            // The first points of every walk, computed together.
+            let first: Vec<(usize, f64)> = cands
+                .iter()
+                .flat_map(|&k| {
+                    [e1, e1 - 1.0, e1 + 1.0]
+                        .into_iter()
+                        .filter(|e| (lo..=hi).contains(e))
+                        .map(move |e| (k, e))
+                })
+                .collect();
+            prefetch(setup, &mut cache, &first, window);
+            for &k in &cands {
+                let mut pts: Vec<(f64, f64, f64)> = Vec::new(); // (e, s, λ), sorted by e
+                let mut at = |setup: &mut Setup, e: f64, pts: &mut Vec<(f64, f64, f64)>| {
+                    if pts.iter().any(|p| p.0 == e) {
+                        return;
+                    }
+                    let (s, l) = eval(setup, &mut cache, k, e, window);
+                    pts.push((e, s, l));
+                    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                };
+                for e in [e1, e1 - 1.0, e1 + 1.0] {
+                    if (lo..=hi).contains(&e) {
+                        at(setup, e, &mut pts);
+                    }
+                }
+                loop {
+                    let b = (0..pts.len())
+                        .min_by(|&i, &j| pts[i].1.total_cmp(&pts[j].1))
+                        .expect("evaluated");
+                    let e = pts[b].0;
+                    if b == 0 && e > lo {
+                        at(setup, (e - 1.0).max(lo), &mut pts);
+                    } else if b + 1 == pts.len() && e < hi {
+                        at(setup, (e + 1.0).min(hi), &mut pts);
+                    } else {
+                        // A parabola through the minimum and its neighbours.
+                        if b > 0 && b + 1 < pts.len() {
+                            let (a, m0, c) = (pts[b - 1], pts[b], pts[b + 1]);
+                            let (da, dc) = (a.0 - m0.0, c.0 - m0.0);
+                            let (fa, fc) = (a.1 - m0.1, c.1 - m0.1);
+                            // Vertex of the parabola through (da, fa), (0, 0), (dc, fc).
+                            let den = fa * dc - fc * da;
+                            if den.abs() > 0.0 {
+                                let v = 0.5 * (fa * dc * dc - fc * da * da) / den;
+                                let v = m0.0 + v.clamp(da, dc);
+                                if (v - m0.0).abs() > 0.05
+                                    && (v - a.0).abs() > 0.05
+                                    && (c.0 - v).abs() > 0.05
+                                {
+                                    at(setup, v, &mut pts);
+                                }
                             }
                         }
+                        break;
                     }
-                    break;
                 }
+                let b = pts
+                    .iter()
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .expect("evaluated");
+                results.push((k, b.0, b.1, b.2));
             }
-            let b = pts
+            let best = *results
                 .iter()
-                .min_by(|a, b| a.1.total_cmp(&b.1))
-                .expect("evaluated");
-            results.push((k, b.0, b.1, b.2));
-        }
-        let best = *results
-            .iter()
-            .min_by(|a, b| a.2.total_cmp(&b.2))
-            .expect("a candidate");
-        if results.len() == 2 {
-            let other = results.iter().find(|r| r.0 != best.0).expect("two");
-            margin = Some((0.5 * (other.2 - best.2), window.len()));
-        }
-        let e_best = best.1;
-        let edge = if e_best <= lo || e_best >= hi {
-            " (at the edge of the grid)"
-        } else {
-            ""
+                .min_by(|a, b| a.2.total_cmp(&b.2))
+                .expect("a candidate");
+            if results.len() == 2 {
+                let other = results.iter().find(|r| r.0 != best.0).expect("two");
+                margin = Some((0.5 * (other.2 - best.2), window.len()));
+            }
+            let e_best = best.1;
+            let edge = if e_best <= lo || e_best >= hi {
+                " (at the edge of the grid)"
+            } else {
+                ""
+            };
+            (
+                q_of(e_best),
+                best.3,
+                format!(
+                    "the maximum of the innovation likelihood over log10 of q·τ·tr(GᵀG)/3 in \
+                     [{lo}, {hi}] at {e_best:.2}{edge} (coarse grid on the first {} samples, \
+                     refined on the first {})",
+                    short.len(),
+                    window.len()
+                ),
+                best.0,
+                cache.take_kept(best.0, e_best),
+                best.2,
+            )
         };
-        (
-            q_of(e_best),
-            best.3,
-            format!(
-                "the maximum of the innovation likelihood over log10 of q·τ·tr(GᵀG)/3 in \
-                 [{lo}, {hi}] at {e_best:.2}{edge} (coarse grid on the first {} samples, \
-                 refined on the first {})",
-                short.len(),
-                window.len()
-            ),
-            best.0,
-            cache.take_kept(best.0, e_best),
-        )
+        Selected {
+            q,
+            lambda,
+            choice,
+            idx,
+            kept,
+            margin,
+            total,
+        }
     };
+    let mut sel = select(setup, &pair);
+    // A rival pair the coarse ratios did not rule out is run at the chosen q: the likelihood
+    // there, not at the coarse ratios, decides between the pairs (on the N = 9 record of
+    // `StartAmbiguity` the rival, the motion, was 247 better at the chosen q, 0.02 worse at
+    // the coarse ones); it is taken when its own selection scores better over the window.
+    if let Some((_, r)) = &rival
+        && sel.total.is_finite()
+    {
+        let kept = pair[sel.idx].clone();
+        let r = aligned(r, &kept);
+        let sk = score(setup, short, &kept, tau, sel.q, fixed).0;
+        let sr = score(setup, short, &r, tau, sel.q, fixed).0;
+        if sr < sk {
+            let rpair = vec![r.clone(), mirror_hypothesis(&hyps, &r)];
+            let other = select(setup, &rpair);
+            if other.total < sel.total {
+                lines.push(format!(
+                    "{name}: the pair ±({:.4}, {:.4}, {:.4}) rad/s taken instead: over the tuning \
+                     window at its chosen q its −2 log L is {:.2} below the first pair's",
+                    r.x[0],
+                    r.x[1],
+                    r.x[2],
+                    sel.total - other.total
+                ));
+                rival = Some((0.0, pair[sel.idx].clone()));
+                pair = rpair;
+                sel = other;
+            }
+        }
+    }
+    let Selected {
+        q,
+        lambda,
+        choice,
+        idx,
+        kept,
+        margin,
+        total: _,
+    } = sel;
     // The noise level of the bulk of the samples when a minority the process model does not
     // fit (steps and pulses of Ω̇) inflates the likelihood's mean: only with q chosen here and
     // the noise not given (q is per unit variance, so the estimates do not change: the gate
@@ -1239,6 +1393,31 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
     } else {
         lines.push(format!("{name}: started from {}", pair[idx].what));
     }
+    let ambiguity = rival.and_then(|(_, r)| {
+        let a = start_ambiguity(setup, short, &pair[idx], &r, tau, q, fixed)?;
+        lines.push(format!(
+            "{name}: the start is ambiguous: a run from the other pair of per-sample branches, \
+             ±({:.4}, {:.4}, {:.4}) rad/s, is within a log-likelihood margin of {:.2} of the \
+             kept one's at the chosen q (below {SIGN_SETTLED}); {}; the 1-σ of Ω include the \
+             other run until then (weight {:.3})",
+            a.other.x,
+            a.other.y,
+            a.other.z,
+            a.margin,
+            match a.agree_from {
+                Some(t) => format!(
+                    "the runs from the two agree from t = {t} s on ({} samples before it)",
+                    a.deltas.len()
+                ),
+                None => format!(
+                    "the runs from the two do not agree within the first {} samples",
+                    short.len()
+                ),
+            },
+            a.weight()
+        ));
+        Some(a)
+    });
     let _ = m;
     Ok(Tuned {
         hyp: pair[idx].clone(),
@@ -1247,6 +1426,57 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
         lambda,
         lines,
         kept,
+        ambiguity,
+    })
+}
+
+/// The runs from the kept start `kept` and from the rival start `rival` (its sign aligned
+/// with the kept one's) over `window` at the chosen `q` (per unit noise variance; the
+/// variance `fixed` or concentrated, as in the tuning): `None` when the rival's run is worse by
+/// [`SIGN_SETTLED`] or more, else where the two agree and how far apart they are before that.
+#[allow(clippy::too_many_arguments)]
+fn start_ambiguity(
+    setup: &mut Setup,
+    window: &[Sample],
+    kept: &Hypothesis,
+    rival: &Hypothesis,
+    tau: f64,
+    q: f64,
+    fixed: Option<f64>,
+) -> Option<StartAmbiguity> {
+    let rival = aligned(rival, kept);
+    let track = |setup: &mut Setup, h: &Hypothesis| -> (f64, Vec<(f64, Vec3)>) {
+        let (s, _, run) = score_kept(setup, window, h, tau, q, fixed, true);
+        let x = run.map_or_else(Vec::new, |k| {
+            k.steps
+                .iter()
+                .map(|s| (s.t, Vec3::new(s.x[0], s.x[1], s.x[2])))
+                .collect()
+        });
+        (s, x)
+    };
+    let ((sa, a), (sb, b)) = (track(setup, kept), track(setup, &rival));
+    let margin = 0.5 * (sb - sa);
+    // A NaN margin (a failed run) is no evidence of ambiguity.
+    if margin.is_nan() || margin >= SIGN_SETTLED {
+        return None;
+    }
+    let deltas: Vec<(f64, Vec3)> = a.iter().zip(&b).map(|(x, y)| (x.0, y.1 - x.1)).collect();
+    // The last sample where the runs differ beyond the "exact" of the noise-free solvers.
+    let last = a
+        .iter()
+        .zip(&deltas)
+        .rposition(|(x, d)| d.1.norm().is_nan() || d.1.norm() > 1e-6 * x.1.norm().max(1.0));
+    let (agree_from, deltas) = match last {
+        None => (window.first().map(|s| s.t), Vec::new()),
+        Some(k) if k + 1 < deltas.len() => (Some(deltas[k + 1].0), deltas[..=k].to_vec()),
+        Some(_) => (None, deltas),
+    };
+    Some(StartAmbiguity {
+        margin,
+        other: rival.x.fixed_rows::<3>(0).into_owned(),
+        agree_from,
+        deltas,
     })
 }
 
@@ -1310,6 +1540,10 @@ struct Engine {
     gap: bool,
     /// The noise variance of the per-sample fit (`exact`), once started, where it exists.
     fit_lambda: Option<f64>,
+    /// The median output size (`exact::output_size`) of the samples `fit_lambda` was
+    /// measured on, on noise-free outputs; 0 otherwise (`λ_fit` then the same for every
+    /// sample).
+    fit_size: f64,
     /// Outputs set to their sample's own fit (`exact`).
     settled: std::cell::Cell<usize>,
 }
@@ -1355,6 +1589,7 @@ impl Engine {
             rejected: 0,
             gap: false,
             fit_lambda: None,
+            fit_size: 0.0,
             settled: std::cell::Cell::new(0),
         })
     }
@@ -1440,6 +1675,23 @@ impl Engine {
                 .step_by(every)
                 .map(|&k| (window[k].red.z.as_slice(), steps[k].x)),
         );
+        let mut sizes: Vec<f64> = accepted
+            .iter()
+            .step_by(every)
+            .map(|&k| exact::output_size(&window[k].red.z, &window[k].red.d))
+            .collect();
+        // Only noise-free outputs (the fit's noise far below the filter's) have a noise that
+        // scales with the outputs: under noise the scaling would hand small samples to their
+        // own, noisier, fit (it did: smooth N = 10 went from 1.6e-4 to 9.7e-4 of the CRB).
+        let noise_free = self
+            .fit_lambda
+            .is_some_and(|lf| lf <= exact::NOISE_FREE_RATIO * tuned.lambda);
+        self.fit_size = if sizes.is_empty() || !noise_free {
+            0.0
+        } else {
+            let mid = sizes.len() / 2;
+            *sizes.select_nth_unstable_by(mid, f64::total_cmp).1
+        };
         for (s, w) in steps.iter().zip(&window) {
             if s.flag == 1 {
                 self.rejected += 1;
@@ -1487,6 +1739,10 @@ impl Engine {
         self.run.as_ref().map_or(1.0, |r| r.1.lambda)
     }
 
+    fn ambiguity(&self) -> Option<&StartAmbiguity> {
+        self.run.as_ref().and_then(|r| r.1.ambiguity.as_ref())
+    }
+
     /// The output of the (filtered or smoothed) state `x`, `p` of the sample with projected
     /// outputs `z` (the sample's own fit when it settles it: module `exact`, flag 3).
     #[allow(clippy::too_many_arguments)]
@@ -1503,7 +1759,12 @@ impl Engine {
         let tau = self.run.as_ref().map_or(1.0, |r| r.1.tau);
         let lambda = self.lambda();
         let settled = match (&self.run, self.fit_lambda) {
-            (Some((run, _)), Some(lf)) if flag != 1 => exact::settle(&run.core.sc, z, x, lf),
+            (Some((run, _)), Some(lf)) if flag != 1 => {
+                let m = self.setup.model.equations();
+                let size = exact::output_size(z, d);
+                let lf = exact::sample_lambda(lf, self.fit_size, size, m);
+                exact::settle(&run.core.sc, z, x, lf)
+            }
             _ => None,
         };
         // A re-acquisition or a followed step keeps its flag 2 (the RTS recursion was cut
@@ -1519,8 +1780,13 @@ impl Engine {
         let b = Vec3::new(x[3], x[4], x[5]) / tau;
         let motion: Motion = self.setup.model.motion(d, &w, &b);
         let mut diag = [0.0; MAX_DIAG];
+        // The rival start's run as a mixture component (`StartAmbiguity`).
+        let (wr, dr) = match self.run.as_ref().and_then(|r| r.1.ambiguity.as_ref()) {
+            Some(a) => (a.weight(), a.delta_at(t)),
+            None => (0.0, Vec3::zeros()),
+        };
         for i in 0..3 {
-            diag[i] = (p[(i, i)] * lambda).max(0.0).sqrt();
+            diag[i] = (p[(i, i)] * lambda + wr * dr[i] * dr[i]).max(0.0).sqrt();
             diag[3 + i] = (p[(i + 3, i + 3)] * lambda).max(0.0).sqrt() / tau;
         }
         diag[6] = nis / (lambda * self.setup.model.equations() as f64);
@@ -1613,6 +1879,11 @@ impl Filter {
 }
 
 impl Filter {
+    /// The start hypothesis the likelihood did not rule out, once started.
+    pub fn start_ambiguity(&self) -> Option<&StartAmbiguity> {
+        self.engine.ambiguity()
+    }
+
     /// The outputs of `steps` (projected outputs `zs`, one after another) onto `out`.
     fn emit(&self, steps: &[Step], zs: &[f64], out: &mut Vec<Output>) {
         // m = N − 3 ≥ 3: `Setup::new` refuses fewer than 6 sensors.
@@ -1748,6 +2019,11 @@ impl Smoother {
             ahead_off: opts.serial
                 || !std::thread::available_parallelism().is_ok_and(|n| n.get() >= 2),
         })
+    }
+
+    /// The start hypothesis the likelihood did not rule out, once started.
+    pub fn start_ambiguity(&self) -> Option<&StartAmbiguity> {
+        self.engine.ambiguity()
     }
 
     /// Ends the record and hands the smoothed estimates to `sink` in time order, in chunks

@@ -115,15 +115,47 @@ mod paper_motion {
         let rec: Vec<(f64, Motion)> = r.t.into_iter().zip(r.motion).collect();
         let ko = KalmanOptions::default();
         for filter in [false, true] {
-            let mut est: Box<dyn Estimator> = if filter {
-                Box::new(Filter::new(layout, &ko).unwrap())
+            let (out, ambiguity) = if filter {
+                let mut f = Filter::new(layout, &ko).unwrap();
+                (
+                    run(&mut f, layout, &rec, 0.0, 0),
+                    f.start_ambiguity().cloned(),
+                )
             } else {
-                Box::new(Smoother::new(layout, &ko).unwrap())
+                let mut s = Smoother::new(layout, &ko).unwrap();
+                (
+                    run(&mut s, layout, &rec, 0.0, 0),
+                    s.start_ambiguity().cloned(),
+                )
             };
-            let out = run(est.as_mut(), layout, &rec, 0.0, 0);
-            for (o, (_, m)) in out.iter().zip(&rec) {
+            // An ambiguous start (`StartAmbiguity`, N = 9 only) is exact from where the runs
+            // from its two starts agree, which they must within the short window.
+            let from = match &ambiguity {
+                Some(a) => {
+                    prop_assert!(a.agree_from.is_some(), "filter {filter} dt {dt}: {a:?}");
+                    a.agree_from.unwrap_or(f64::INFINITY)
+                }
+                None => f64::NEG_INFINITY,
+            };
+            for (o, (_, m)) in out.iter().zip(&rec).filter(|(o, _)| o.t >= from) {
                 let ew = (o.motion.ang_rate - m.ang_rate).norm() / m.ang_rate.norm().max(1.0);
                 let eb = (o.motion.ang_accel - m.ang_accel).norm() / m.ang_accel.norm().max(1.0);
+                // A sample with a second exact fit closer than 1e-4 of the rate (N = 9, `Ω`
+                // crossing a direction where two fits meet) decides nothing between the two,
+                // and at these steps neither does the process model (an unknown step of Ω̇
+                // moves the prediction by ~1e-3 rad/s): there the estimate must lie on or
+                // between the two fits.
+                if ew >= 1e-6
+                    && let Some(sep) = close_fit(layout, m)
+                {
+                    let e = (o.motion.ang_rate - m.ang_rate).norm();
+                    prop_assert!(
+                        e <= 2.0 * sep + 1e-6,
+                        "filter {filter} dt {dt} t {}: Ω error {e:e} beyond the other fit at {sep:e}",
+                        o.t
+                    );
+                    continue;
+                }
                 prop_assert!(
                     ew < 1e-6 && eb < 1e-6,
                     "filter {} dt {} t {}: Ω error {:e}, Ω̇ error {:e}",
@@ -136,6 +168,93 @@ mod paper_motion {
             }
         }
         Ok(())
+    }
+
+    /// A 9-sensor layout whose first sample has two pairs of exact fits 0.0056 rad/s apart
+    /// (`Ω` near a direction where the per-sample Jacobian is singular; the property test
+    /// below drew it in CI). At the three coarse ratios the short window ranked the pair away
+    /// from the motion 0.02 ahead, and the run from it stayed there for 134 samples (errors up
+    /// to 4.8e-3, reported 1-σ 2.6e-4); at the chosen q the motion's pair is 247 ahead, and it
+    /// is taken. Both estimators exact at every sample.
+    #[test]
+    fn two_close_start_branches_are_decided_at_the_chosen_q() {
+        let layout = simgen::random_layout(9, 0.3, 5823);
+        let w0 = Vec3::new(
+            0.623_209_972_832_350_1,
+            -0.530_013_094_084_368_7,
+            0.806_279_988_611_197_4,
+        );
+        both_exact(&layout, 1500, 0.01, w0).unwrap();
+        let opts = simgen::MotionOptions {
+            samples: 1500,
+            dt: 0.01,
+            initial_rate: w0,
+            ..simgen::MotionOptions::paper()
+        };
+        let r = simgen::generate_motion(&simgen::MotionProfile::paper(), &opts).unwrap();
+        let rec: Vec<(f64, Motion)> = r.t.into_iter().zip(r.motion).collect();
+        let mut s = Smoother::new(&layout, &KalmanOptions::default()).unwrap();
+        run(&mut s, &layout, &rec, 0.0, 0);
+        assert!(s.start_ambiguity().is_none());
+        assert!(
+            s.report().iter().any(|l| l.contains("taken instead")),
+            "{:#?}",
+            s.report()
+        );
+    }
+
+    /// The distance from `m`'s rate to the nearest other exact fit of its noise-free outputs
+    /// on `layout` (not its mirror) when that is below 1e-4 of max(|Ω|, 1); `None` otherwise
+    /// and for N > 9 (where the extra equations leave isolated fits). Over 400 N = 9 records of
+    /// this motion (600 000 samples) 58 had a branch that close by the pencil solver's
+    /// `separation` (a scratch loop).
+    fn close_fit(layout: &Layout, m: &Motion) -> Option<f64> {
+        if layout.len() != 9 {
+            return None;
+        }
+        let elim = recon::Elimination::new(layout).ok()?;
+        let pencil = recon::Pencil::new(&elim).ok()?;
+        let y = layout.outputs(m);
+        let mut p = vec![0.0; elim.sensors()];
+        let mut big_p = vec![0.0; elim.equations()];
+        elim.ideal_outputs(&y, &mut p).ok()?;
+        elim.project(&p, &mut big_p);
+        let scale = p.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let w = m.ang_rate;
+        let mut found = Vec::new();
+        pencil.branches(elim.a(), &big_p, &[w, -w], scale, 0.0, &mut found);
+        let tiny = 1e-9 * w.norm().max(1.0);
+        found
+            .iter()
+            .map(|b| b.omega)
+            .filter(|b| (b - w).norm() > tiny && (b + w).norm() > tiny)
+            .map(|b| (b - w).norm())
+            .filter(|&d| d < 1e-4 * w.norm().max(1.0))
+            .min_by(f64::total_cmp)
+    }
+
+    /// Leaving rest (N = 11, exact outputs of the paper's motion at 0.1 s from rest; the
+    /// 0.1-s property test drew it in CI): where `Ω̇_z` steps from 0 to 0.1 rad/s² the update
+    /// from the prediction at rest ended in the mode `Ω_z = −0.005` for `+0.005` (the outputs
+    /// are even in `Ω`); the mode at the mirror is now tried there and the prior's correlation of
+    /// the increments of `Ω` and `Ω̇` picks `+0.005`. Both estimators exact, and the smoother's
+    /// own estimates right without rule 4 on all but a few samples (3 of 600 set; 194 before).
+    #[test]
+    fn leaving_rest_takes_the_sign_of_the_step() {
+        let layout = simgen::random_layout(11, 0.3, 10479);
+        both_exact(&layout, 600, 0.1, Vec3::zeros()).unwrap();
+        let opts = simgen::MotionOptions {
+            samples: 600,
+            dt: 0.1,
+            initial_rate: Vec3::zeros(),
+            ..simgen::MotionOptions::paper()
+        };
+        let r = simgen::generate_motion(&simgen::MotionProfile::paper(), &opts).unwrap();
+        let rec: Vec<(f64, Motion)> = r.t.into_iter().zip(r.motion).collect();
+        let mut s = Smoother::new(&layout, &KalmanOptions::default()).unwrap();
+        let out = run(&mut s, &layout, &rec, 0.0, 0);
+        let set = out.iter().filter(|o| o.diag[7] == 3.0).count();
+        assert!(set <= 10, "{set} estimates set to their sample's own fit");
     }
 
     proptest! {
@@ -702,4 +821,66 @@ fn a_step_is_followed_and_a_zero_reading_is_not() {
             );
         }
     }
+}
+
+/// A start the likelihood does not settle (`StartAmbiguity`): N = 9, the paper's motion at
+/// 0.01 s with σ = 0.01 m/s², where the first sample's two pairs of branches are close. The
+/// ambiguity is reported with its margin and where the runs from the two starts agree; until
+/// then the rate's 1-σ include the other run, and the estimate is within 3σ on every axis at
+/// every sample (measured: mean NEES 1.75 there, 1.47 after). On this record the kept start
+/// is the motion's and the filter's own 1-σ covered it already: the other run raises the
+/// first sample's from 0.027 to 0.196 rad/s. The record is one of 200 drawn (9 of them
+/// reported ambiguous); its seeds are fixed here.
+#[test]
+fn an_ambiguous_start_is_reported_and_its_sigma_covers_it() {
+    use rand::{RngExt, SeedableRng};
+    let layout = simgen::random_layout(9, 0.3, 7082);
+    let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(1082);
+    let w0 = Vec3::new(
+        r.random_range(-3.0..3.0),
+        r.random_range(-3.0..3.0),
+        r.random_range(-3.0..3.0),
+    );
+    let opts = simgen::MotionOptions {
+        samples: 1500,
+        dt: 0.01,
+        initial_rate: w0,
+        ..simgen::MotionOptions::paper()
+    };
+    let g = simgen::generate_motion(&simgen::MotionProfile::paper(), &opts).unwrap();
+    let rec: Vec<(f64, Motion)> = g.t.into_iter().zip(g.motion).collect();
+    let mut s = Smoother::new(&layout, &KalmanOptions::default()).unwrap();
+    let out = run(&mut s, &layout, &rec, 0.01, 82);
+    let a = s.start_ambiguity().cloned().expect("an ambiguous start");
+    assert!(a.margin < 25.0, "{a:?}");
+    let until = a
+        .agree_from
+        .expect("the runs agree within the short window");
+    assert!(
+        s.report()
+            .iter()
+            .any(|l| l.contains("the start is ambiguous"))
+    );
+    let before: Vec<_> = out.iter().zip(&rec).filter(|(o, _)| o.t < until).collect();
+    assert!(
+        before.len() > 100,
+        "{} samples before {until}",
+        before.len()
+    );
+    let mut nees = 0.0;
+    for (o, (_, m)) in &before {
+        let e = o.motion.ang_rate - m.ang_rate;
+        for i in 0..3 {
+            assert!(
+                e[i].abs() <= 3.0 * o.diag[i],
+                "t {} axis {i}: error {:e}, 1-σ {:e}",
+                o.t,
+                e[i],
+                o.diag[i]
+            );
+            nees += (e[i] / o.diag[i]).powi(2);
+        }
+    }
+    let nees = nees / before.len() as f64;
+    assert!(nees < 3.0, "mean NEES {nees} over the ambiguous samples");
 }
