@@ -57,6 +57,18 @@ fn smooth(seed: u64, samples: usize) -> Vec<(f64, Motion)> {
     rec.t.into_iter().zip(rec.motion).collect()
 }
 
+/// The paper's motion (`simgen::MotionProfile::paper`): `samples` at `dt` from `initial_rate`.
+fn paper_record(samples: usize, dt: f64, initial_rate: Vec3) -> Vec<(f64, Motion)> {
+    let opts = simgen::MotionOptions {
+        samples,
+        dt,
+        initial_rate,
+        ..simgen::MotionOptions::paper()
+    };
+    let r = simgen::generate_motion(&simgen::MotionProfile::paper(), &opts).unwrap();
+    r.t.into_iter().zip(r.motion).collect()
+}
+
 fn motions(rec: &[(f64, Motion)]) -> Vec<Motion> {
     rec.iter().map(|r| r.1).collect()
 }
@@ -105,14 +117,7 @@ mod paper_motion {
         dt: f64,
         initial_rate: Vec3,
     ) -> Result<(), TestCaseError> {
-        let opts = simgen::MotionOptions {
-            samples,
-            dt,
-            initial_rate,
-            ..simgen::MotionOptions::paper()
-        };
-        let r = simgen::generate_motion(&simgen::MotionProfile::paper(), &opts).unwrap();
-        let rec: Vec<(f64, Motion)> = r.t.into_iter().zip(r.motion).collect();
+        let rec = paper_record(samples, dt, initial_rate);
         let ko = KalmanOptions::default();
         for filter in [false, true] {
             let (out, ambiguity) = if filter {
@@ -185,14 +190,7 @@ mod paper_motion {
             0.806_279_988_611_197_4,
         );
         both_exact(&layout, 1500, 0.01, w0).unwrap();
-        let opts = simgen::MotionOptions {
-            samples: 1500,
-            dt: 0.01,
-            initial_rate: w0,
-            ..simgen::MotionOptions::paper()
-        };
-        let r = simgen::generate_motion(&simgen::MotionProfile::paper(), &opts).unwrap();
-        let rec: Vec<(f64, Motion)> = r.t.into_iter().zip(r.motion).collect();
+        let rec = paper_record(1500, 0.01, w0);
         let mut s = Smoother::new(&layout, &KalmanOptions::default()).unwrap();
         run(&mut s, &layout, &rec, 0.0, 0);
         assert!(s.start_ambiguity().is_none());
@@ -243,14 +241,7 @@ mod paper_motion {
     fn leaving_rest_takes_the_sign_of_the_step() {
         let layout = simgen::random_layout(11, 0.3, 10479);
         both_exact(&layout, 600, 0.1, Vec3::zeros()).unwrap();
-        let opts = simgen::MotionOptions {
-            samples: 600,
-            dt: 0.1,
-            initial_rate: Vec3::zeros(),
-            ..simgen::MotionOptions::paper()
-        };
-        let r = simgen::generate_motion(&simgen::MotionProfile::paper(), &opts).unwrap();
-        let rec: Vec<(f64, Motion)> = r.t.into_iter().zip(r.motion).collect();
+        let rec = paper_record(600, 0.1, Vec3::zeros());
         let mut s = Smoother::new(&layout, &KalmanOptions::default()).unwrap();
         let out = run(&mut s, &layout, &rec, 0.0, 0);
         let set = out.iter().filter(|o| o.diag[7] == 3.0).count();
@@ -841,14 +832,7 @@ fn an_ambiguous_start_is_reported_and_its_sigma_covers_it() {
         r.random_range(-3.0..3.0),
         r.random_range(-3.0..3.0),
     );
-    let opts = simgen::MotionOptions {
-        samples: 1500,
-        dt: 0.01,
-        initial_rate: w0,
-        ..simgen::MotionOptions::paper()
-    };
-    let g = simgen::generate_motion(&simgen::MotionProfile::paper(), &opts).unwrap();
-    let rec: Vec<(f64, Motion)> = g.t.into_iter().zip(g.motion).collect();
+    let rec = paper_record(1500, 0.01, w0);
     let mut s = Smoother::new(&layout, &KalmanOptions::default()).unwrap();
     let out = run(&mut s, &layout, &rec, 0.01, 82);
     let a = s.start_ambiguity().cloned().expect("an ambiguous start");
