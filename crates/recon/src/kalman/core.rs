@@ -243,10 +243,7 @@ impl Core {
         // of it: from a prior moved far, the account can run below zero (clamped to 0) at a
         // point that fits neither the data nor the prior.
         let x = self.scratch.x;
-        let mut jtr = Vec6::zeros();
-        let rr = self.sc.linearise(z, &x, &mut self.scratch.jtj, &mut jtr);
-        let dx = x - self.scratch.xbar;
-        let cost = rr + dx.dot(&(self.scratch.pinv * dx));
+        let cost = self.end_cost(z, &x);
         cost.is_finite().then_some((cost, x, self.scratch.p))
     }
 

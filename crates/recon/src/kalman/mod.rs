@@ -1033,8 +1033,8 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
     // keep the best pair by runs over the short window at three ratios.
     let short = &window[..window.len().min(SHORT_SAMPLES)];
     let mut pair: Vec<Hypothesis> = hyps.clone();
-    // The best start of the other pairs and its log-likelihood margin, when it is small.
-    let mut rival: Option<(f64, Hypothesis)> = None;
+    // The best start of the other pairs, when its log-likelihood margin is small.
+    let mut rival: Option<Hypothesis> = None;
     if hyps.len() > 2 {
         let best_of: Vec<f64> = hyps
             .iter()
@@ -1062,7 +1062,7 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
                 wr.x, wr.y, wr.z
             );
             if margin < SIGN_SETTLED {
-                rival = Some((margin, hyps[kr].clone()));
+                rival = Some(hyps[kr].clone());
             }
         }
         lines.push(format!(
@@ -1301,30 +1301,35 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
     // A rival pair the coarse ratios did not rule out is run at the chosen q: the likelihood
     // there, not at the coarse ratios, decides between the pairs (on the N = 9 record of
     // `StartAmbiguity` the rival, the motion, was 247 better at the chosen q, 0.02 worse at
-    // the coarse ones); it is taken when its own selection scores better over the window.
-    if let Some((_, r)) = &rival
-        && sel.total.is_finite()
+    // the coarse ones); it is taken when its own selection scores better over the window, and
+    // the pair it displaced is then the rival at the new q.
+    let mut ambiguity = rival
+        .as_ref()
+        .and_then(|r| start_ambiguity(setup, short, &pair[sel.idx], r, tau, sel.q, fixed));
+    if sel.total.is_finite()
+        && let Some(a) = ambiguity.as_ref().filter(|a| a.margin < 0.0)
     {
-        let kept = pair[sel.idx].clone();
-        let r = aligned(r, &kept);
-        let sk = score(setup, short, &kept, tau, sel.q, fixed).0;
-        let sr = score(setup, short, &r, tau, sel.q, fixed).0;
-        if sr < sk {
-            let rpair = vec![r.clone(), mirror_hypothesis(&hyps, &r)];
-            let other = select(setup, &rpair);
-            if other.total < sel.total {
-                lines.push(format!(
-                    "{name}: the pair ±({:.4}, {:.4}, {:.4}) rad/s taken instead: over the tuning \
-                     window at its chosen q its −2 log L is {:.2} below the first pair's",
-                    r.x[0],
-                    r.x[1],
-                    r.x[2],
-                    sel.total - other.total
-                ));
-                rival = Some((0.0, pair[sel.idx].clone()));
-                pair = rpair;
-                sel = other;
-            }
+        let r = aligned(
+            rival.as_ref().expect("an ambiguity has a rival"),
+            &pair[sel.idx],
+        );
+        debug_assert_eq!(r.x.fixed_rows::<3>(0).into_owned(), a.other);
+        let rpair = vec![r.clone(), mirror_hypothesis(&hyps, &r)];
+        let other = select(setup, &rpair);
+        if other.total < sel.total {
+            lines.push(format!(
+                "{name}: the pair ±({:.4}, {:.4}, {:.4}) rad/s taken instead: over the tuning \
+                 window at its chosen q its −2 log L is {:.2} below the first pair's",
+                r.x[0],
+                r.x[1],
+                r.x[2],
+                sel.total - other.total
+            ));
+            let displaced = pair[sel.idx].clone();
+            pair = rpair;
+            sel = other;
+            ambiguity =
+                start_ambiguity(setup, short, &pair[sel.idx], &displaced, tau, sel.q, fixed);
         }
     }
     let Selected {
@@ -1393,8 +1398,7 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
     } else {
         lines.push(format!("{name}: started from {}", pair[idx].what));
     }
-    let ambiguity = rival.and_then(|(_, r)| {
-        let a = start_ambiguity(setup, short, &pair[idx], &r, tau, q, fixed)?;
+    if let Some(a) = &ambiguity {
         lines.push(format!(
             "{name}: the start is ambiguous: a run from the other pair of per-sample branches, \
              ±({:.4}, {:.4}, {:.4}) rad/s, is within a log-likelihood margin of {:.2} of the \
@@ -1416,8 +1420,7 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
             },
             a.weight()
         ));
-        Some(a)
-    });
+    }
     let _ = m;
     Ok(Tuned {
         hyp: pair[idx].clone(),
