@@ -24,7 +24,8 @@
 //! An updated (not gate-rejected) estimate `x` whose residual `r(x)` on its own sample exceeds
 //! the gate at `λ_fit` (`m + 10√(2m) + 20` times it, as the innovation gate; on noise-free
 //! outputs `λ_fit` scaled to the sample's own size, [`sample_lambda`]) is refined on that
-//! sample alone, from `x`, by damped Gauss–Newton ([`nearest_fit`]) to `x*`. `x*` replaces `x`
+//! sample alone, from `x`, by damped Gauss–Newton with `Ω̇` re-solved at each trial `Ω`
+//! (variable projection: the outputs are linear in `Ω̇`; [`nearest_fit`]) to `x*`. `x*` replaces `x`
 //! when it fits within the gate itself (a sample that nothing fits, a shock, keeps the
 //! filter's estimate), improves on `x` by more than the gate, and is not a choice of sign: the
 //! outputs are even in `Ω`, so `−Ω*` fits as well, and `x*` must be clearly nearer `x` (by half)
@@ -55,8 +56,8 @@ pub(crate) const ROUNDING_FLOOR: f64 = 1e-30;
 pub(crate) const NOISE_FREE_RATIO: f64 = 1e-6;
 
 /// The least-squares minimum of one sample's residual `‖z − h(x)‖²` nearest `x0` (damped
-/// Gauss–Newton from `x0`, each step accepted only when it lowers the residual), with that
-/// residual. Returns `x0` and its residual when no step lowers it.
+/// Gauss–Newton from `x0`, `Ω̇` set to its least-squares value at each trial `Ω`, each step
+/// accepted only when it lowers the residual), with that residual. Returns `x0` and its residual when no step lowers it.
 pub(crate) fn nearest_fit(sc: &Scaled, z: &[f64], x0: &Vec6) -> (Vec6, f64) {
     let (mut jtj, mut jtr) = (Mat6::zeros(), Vec6::zeros());
     let (mut jtj1, mut jtr1) = (Mat6::zeros(), Vec6::zeros());
@@ -80,7 +81,17 @@ pub(crate) fn nearest_fit(sc: &Scaled, z: &[f64], x0: &Vec6) -> (Vec6, f64) {
             continue;
         };
         let step = chol.solve(&jtr);
-        let next = x + step;
+        let mut next = x + step;
+        // `Ω̇` enters linearly: at the trial `Ω` it takes its least-squares value (variable
+        // projection; the joint step's `Ω` part is already the projected problem's step). At
+        // rest the joint step alone fails: there `∂h/∂Ω` vanishes, the step halves `Ω` and
+        // keeps the `Ω̇` that absorbed `h(Ω)`'s part along `G`, and where that part is most of
+        // `h(Ω)` the residual rises; Marquardt's damping then crawled (N = 10 at 0.1 s: 1e-5
+        // rad/s to 4e-6 in 60 steps). With `Ω̇` re-solved each step quarters the residual.
+        let w_next = Vec3::new(next[0], next[1], next[2]);
+        if let Some(b) = sc.best_rate_change(z, &w_next) {
+            next.fixed_rows_mut::<3>(3).copy_from(&b);
+        }
         let r1 = sc.linearise(z, &next, &mut jtj1, &mut jtr1);
         if r1 < rr && r1.is_finite() {
             let small = step.norm() <= 1e-15 * next.norm().max(1.0);
@@ -285,6 +296,71 @@ mod tests {
                 gate(z.len()) * lf
             );
         }
+    }
+
+    /// At rest, from a rate `δ` off with the `Ω̇` that best absorbs `h(δ)` (what the filter
+    /// holds there: the prior keeps `δ`, the data set `Ω̇`), in a direction where `h(δ)` lies
+    /// almost in the span of `G` (the layout of the N = 10 record at 0.1 s where this was
+    /// found; the filter's error sat where all but 6·10⁻⁴ of `h(δ)` was along `G`): the joint
+    /// Gauss–Newton step halves `δ` and keeps `Ω̇`, the residual rises, and the damped steps
+    /// crawled (1e-5 to 4e-6 rad/s in 60 steps there; from 1e-4 here, 1e-5 is left). With
+    /// `Ω̇` re-solved at each trial rate every step quarters the residual, down to the rounding:
+    /// in that direction only `√(1 − share)` of `|R||δ|²` shows, so outputs of 10 m/s² hold
+    /// `δ` to about 2·10⁻⁷.
+    #[test]
+    fn the_nearest_fit_at_rest_re_solves_the_rate_change() {
+        let (sc, z, x) = sample(10, 1038, &motion(Vec3::zeros()), 0.0);
+        // The share of `h(d)` in the span of `G`.
+        let share = |d: &Vec3| {
+            let h: Vec<f64> = sc.a.iter().map(|a| d.dot(&(a * d))).collect();
+            let hh: f64 = h.iter().map(|v| v * v).sum();
+            let b = sc.best_rate_change(&h, &Vec3::zeros()).unwrap();
+            let left: f64 = h
+                .iter()
+                .zip(&sc.g)
+                .map(|(h, g)| (h - g.dot(&b)).powi(2))
+                .sum();
+            1.0 - left / hh
+        };
+        // The direction of largest share: the best of 500 drawn, then a random climb.
+        let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+        let mut draw = |s: f64| {
+            Vec3::new(
+                rng.random::<f64>() - 0.5,
+                rng.random::<f64>() - 0.5,
+                rng.random::<f64>() - 0.5,
+            ) * s
+        };
+        let mut best = (0.0, Vec3::x());
+        let mut step = 1.0;
+        for k in 0..900 {
+            let d = if k < 500 {
+                draw(1.0).normalize()
+            } else {
+                (best.1 + draw(step)).normalize()
+            };
+            let v = share(&d);
+            if v > best.0 {
+                best = (v, d);
+            } else if k >= 500 {
+                step *= 0.97;
+            }
+            if k == 499 {
+                step = 0.1;
+            }
+        }
+        let (s, d) = best;
+        assert!(s > 0.99, "share {s}");
+        let w = d * 1e-4;
+        let b = sc.best_rate_change(&z, &w).unwrap();
+        let start = Vec6::new(w.x, w.y, w.z, b.x, b.y, b.z);
+        let (fit, r) = nearest_fit(&sc, &z, &start);
+        let e = (fit - x).norm();
+        assert!(
+            e < 1e-6,
+            "share {s:.6}: {e:e} off, residual {r:e} from {:e}",
+            sc.residual(&z, &start)
+        );
     }
 
     /// Under noise the truth is not the fit, and the fit nearest it moves by about the noise's

@@ -279,6 +279,20 @@ impl Scaled {
         residual_norm2(&self.a, &self.g, z, &w, &b)
     }
 
+    /// The scaled `τΩ̇` of least residual at the rate `w`: `(GᵀG)⁻¹ Gᵀ(z − wᵀA w)` over the
+    /// scaled rows (the outputs are linear in `Ω̇`); `None` when `GᵀG` is not positive definite.
+    pub(crate) fn best_rate_change(&self, z: &[f64], w: &Vec3) -> Option<Vec3> {
+        let rhs = self
+            .a
+            .iter()
+            .zip(&self.g)
+            .zip(z)
+            .fold(Vec3::zeros(), |acc, ((a, g), z)| {
+                acc + g * (z - w.dot(&(a * w)))
+            });
+        self.gtg.cholesky().map(|c| c.solve(&rhs))
+    }
+
     /// Residual `r = z − h(x)`, `JᵀJ` and `Jᵀr` at the scaled state `x`; returns `‖r‖²`.
     #[inline]
     pub(crate) fn linearise(&self, z: &[f64], x: &Vec6, jtj: &mut Mat6, jtr: &mut Vec6) -> f64 {

@@ -248,6 +248,17 @@ mod paper_motion {
         assert!(set <= 10, "{set} estimates set to their sample's own fit");
     }
 
+    /// Rest at 0.1 s (N = 10, exact outputs of the paper's motion from rest; sample 11): the
+    /// filter's rate was 1e-5 rad/s off in the direction the outputs show least (`h(δ)` all
+    /// but 6·10⁻⁴ along `G`, which `Ω̇` absorbs) and the sample's own fit, the rest, was not
+    /// reached from it (module `exact`: `Ω̇` is now re-solved at each trial rate). Both
+    /// estimators exact.
+    #[test]
+    fn rest_is_reached_where_the_rate_change_absorbs_the_rate() {
+        let layout = simgen::random_layout(10, 0.3, 1038);
+        both_exact(&layout, 600, 0.1, Vec3::zeros()).unwrap();
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(8))]
         #[test]
@@ -265,12 +276,13 @@ mod paper_motion {
 
         /// At 0.1 s the white-jerk model misfits the motion by far more than the rounding (its
         /// noise estimate is 10⁹ times that), and at rest the outputs hold `Ω` only
-        /// quadratically: there the sample's own fit decides (flag 3, module `exact`). From 11
-        /// sensors; at N = 9 and 10 some records keep samples off near rest, where the smoother
-        /// takes the wrong sign of a small rate (docs/filtering.md, "Steps of Ω̇").
+        /// quadratically: there the sample's own fit decides (flag 3, module `exact`). From 10
+        /// sensors (0 of 500 N = 10 records off, a scratch loop); at N = 9 some records keep
+        /// samples off near rest, where the smoother takes another exact fit of a small rate,
+        /// and after steps (docs/filtering.md, "Steps of Ω̇").
         #[test]
         fn both_estimators_are_exact_at_a_step_of_a_tenth_of_a_second(
-            n in 11usize..=16,
+            n in 10usize..=16,
             layout_seed in 0u64..100_000,
             rate in prop::array::uniform3(-3.0f64..3.0),
             zero_start in any::<bool>(),
