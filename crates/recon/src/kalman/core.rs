@@ -59,8 +59,6 @@ pub(crate) struct Core {
     pub(crate) ll_n: usize,
     /// Samples rejected in a row.
     pub(crate) rejected_run: usize,
-    /// Samples rejected in all.
-    pub(crate) rejected: usize,
     /// The last accepted update's correction `x − x̄` (`None` after a rejection or a reset).
     last: Option<Vec6>,
     /// Whether the next update's iterations start at its prediction moved by `last`: when
@@ -114,7 +112,6 @@ impl Core {
             ll_logdet: 0.0,
             ll_n: 0,
             rejected_run: 0,
-            rejected: 0,
             last: None,
             carry: false,
             scratch: Scratch {
@@ -247,13 +244,12 @@ impl Core {
         cost.is_finite().then_some((cost, x, self.scratch.p))
     }
 
-    /// Takes `(x, p)` (from [`Core::retry`]) as the state at the rejected sample: no longer
-    /// counted as rejected.
+    /// Takes `(x, p)` (from [`Core::retry`]) as the state at the rejected sample: the run of
+    /// rejected samples ends there.
     pub(crate) fn follow(&mut self, x: Vec6, p: Mat6) {
         self.x = x;
         self.p = p;
         self.rejected_run = 0;
-        self.rejected -= 1;
         self.last = None;
     }
 
@@ -263,7 +259,6 @@ impl Core {
         self.x = self.scratch.xbar;
         self.p = self.scratch.pbar;
         self.rejected_run += 1;
-        self.rejected += 1;
     }
 
     /// The iterated update from the prediction in the scratch space into its `x`, `p`;
