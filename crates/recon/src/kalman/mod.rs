@@ -1001,82 +1001,32 @@ struct Selected {
     total: f64,
 }
 
-fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
-    let name = setup.name;
-    let tau = if window.len() > 1 {
-        window[1].t - window[0].t
-    } else {
-        1e-3
-    };
-    let hyps = setup.hypotheses(window);
-    if hyps.is_empty() {
-        return Err(ReconError::NotConverged {
-            solver: name.into(),
-            t: window[0].t,
-            reason: "no start: the first sample has no real per-sample solution".into(),
-        });
+/// What the tuning of a window holds while it selects, for each start pair it is given, the
+/// sign, the jerk density and the noise variance ([`Tuning::select`]).
+struct Tuning<'a> {
+    /// The tuning window and its first [`SHORT_SAMPLES`].
+    window: &'a [Sample],
+    short: &'a [Sample],
+    /// The time unit of the scaled state (the first step).
+    tau: f64,
+    /// `tr(GᵀG)/3`, which with `τ` turns a jerk-to-noise ratio into `q` ([`Tuning::q_of`]).
+    s_a: f64,
+    /// The noise variance per unit when the layout gives the noise (`Some(1)`), else `None`.
+    fixed: Option<f64>,
+    known: bool,
+}
+
+impl Tuning<'_> {
+    /// The jerk density of `log10` ratio `e`.
+    fn q_of(&self, e: f64) -> f64 {
+        10f64.powf(e) / (self.tau * self.s_a)
     }
-    let m = setup.model.equations();
-    let s_a = setup
-        .model
-        .g()
-        .iter()
-        .map(|g| g.norm_squared())
-        .sum::<f64>()
-        / 3.0;
-    let q_of = |e: f64| 10f64.powf(e) / (tau * s_a);
-    let known = setup.model.known_noise();
-    let fixed = if known { Some(1.0) } else { None };
-    setup.lambda_bound = if known { None } else { noise_bound(window) };
-    let mut lines = Vec::new();
-    // Several hypotheses (more than one pair of branches, or the batch minima for N = 7, 8):
-    // keep the best pair by runs over the short window at three ratios.
-    let short = &window[..window.len().min(SHORT_SAMPLES)];
-    let mut pair: Vec<Hypothesis> = hyps.clone();
-    // The best start of the other pairs, when its log-likelihood margin is small.
-    let mut rival: Option<Hypothesis> = None;
-    if hyps.len() > 2 {
-        let best_of: Vec<f64> = hyps
-            .iter()
-            .map(|h| {
-                [-3.0, 0.0, 3.0]
-                    .into_iter()
-                    .map(|e| score(setup, short, h, tau, q_of(e), fixed).0)
-                    .fold(f64::INFINITY, f64::min)
-            })
-            .collect();
-        let kb = argmin(&best_of);
-        let h = hyps[kb].clone();
-        let w = h.x.fixed_rows::<3>(0).into_owned();
-        let km = mirror_index(&hyps, &w);
-        let mirror = mirror_hypothesis(&hyps, &h);
-        let kr = (0..hyps.len())
-            .filter(|&k| k != kb && Some(k) != km && best_of[k].is_finite())
-            .min_by(|&a, &b| best_of[a].total_cmp(&best_of[b]));
-        let mut said = String::new();
-        if let Some(kr) = kr {
-            let margin = 0.5 * (best_of[kr] - best_of[kb]);
-            let wr = hyps[kr].x.fixed_rows::<3>(0).into_owned();
-            said = format!(
-                ", over ±({:.4}, {:.4}, {:.4}) rad/s (log-likelihood margin {margin:.2} at three coarse ratios)",
-                wr.x, wr.y, wr.z
-            );
-            if margin < SIGN_SETTLED {
-                rival = Some(hyps[kr].clone());
-            }
-        }
-        lines.push(format!(
-            "{name}: {} start hypotheses; the pair kept by the likelihood of a short run: \
-             ±({:.4}, {:.4}, {:.4}) rad/s{said}",
-            hyps.len(),
-            w.x,
-            w.y,
-            w.z
-        ));
-        pair = vec![h, mirror];
-    }
-    // The sign, the jerk density and the noise variance for a start pair.
-    let select = |setup: &mut Setup, pair: &[Hypothesis]| -> Selected {
+
+    /// The sign, the jerk density and the noise variance for a start pair.
+    fn select(&self, setup: &mut Setup, pair: &[Hypothesis]) -> Selected {
+        let (window, short, tau, fixed, known) =
+            (self.window, self.short, self.tau, self.fixed, self.known);
+        let q_of = |e: f64| self.q_of(e);
         // The sign margin (half the difference of −2 log L) and the samples it was measured on.
         let mut margin: Option<(f64, usize)> = None;
         // The jerk density and the noise variance.
@@ -1296,8 +1246,91 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
             margin,
             total,
         }
+    }
+}
+
+fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
+    let name = setup.name;
+    let tau = if window.len() > 1 {
+        window[1].t - window[0].t
+    } else {
+        1e-3
     };
-    let mut sel = select(setup, &pair);
+    let hyps = setup.hypotheses(window);
+    if hyps.is_empty() {
+        return Err(ReconError::NotConverged {
+            solver: name.into(),
+            t: window[0].t,
+            reason: "no start: the first sample has no real per-sample solution".into(),
+        });
+    }
+    let m = setup.model.equations();
+    let s_a = setup
+        .model
+        .g()
+        .iter()
+        .map(|g| g.norm_squared())
+        .sum::<f64>()
+        / 3.0;
+    let known = setup.model.known_noise();
+    let fixed = if known { Some(1.0) } else { None };
+    setup.lambda_bound = if known { None } else { noise_bound(window) };
+    let mut lines = Vec::new();
+    let short = &window[..window.len().min(SHORT_SAMPLES)];
+    let tuning = Tuning {
+        window,
+        short,
+        tau,
+        s_a,
+        fixed,
+        known,
+    };
+    // Several hypotheses (more than one pair of branches, or the batch minima for N = 7, 8):
+    // keep the best pair by runs over the short window at three ratios.
+    let mut pair: Vec<Hypothesis> = hyps.clone();
+    // The best start of the other pairs, when its log-likelihood margin is small.
+    let mut rival: Option<Hypothesis> = None;
+    if hyps.len() > 2 {
+        let best_of: Vec<f64> = hyps
+            .iter()
+            .map(|h| {
+                [-3.0, 0.0, 3.0]
+                    .into_iter()
+                    .map(|e| score(setup, short, h, tau, tuning.q_of(e), fixed).0)
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        let kb = argmin(&best_of);
+        let h = hyps[kb].clone();
+        let w = h.x.fixed_rows::<3>(0).into_owned();
+        let km = mirror_index(&hyps, &w);
+        let mirror = mirror_hypothesis(&hyps, &h);
+        let kr = (0..hyps.len())
+            .filter(|&k| k != kb && Some(k) != km && best_of[k].is_finite())
+            .min_by(|&a, &b| best_of[a].total_cmp(&best_of[b]));
+        let mut said = String::new();
+        if let Some(kr) = kr {
+            let margin = 0.5 * (best_of[kr] - best_of[kb]);
+            let wr = hyps[kr].x.fixed_rows::<3>(0).into_owned();
+            said = format!(
+                ", over ±({:.4}, {:.4}, {:.4}) rad/s (log-likelihood margin {margin:.2} at three coarse ratios)",
+                wr.x, wr.y, wr.z
+            );
+            if margin < SIGN_SETTLED {
+                rival = Some(hyps[kr].clone());
+            }
+        }
+        lines.push(format!(
+            "{name}: {} start hypotheses; the pair kept by the likelihood of a short run: \
+             ±({:.4}, {:.4}, {:.4}) rad/s{said}",
+            hyps.len(),
+            w.x,
+            w.y,
+            w.z
+        ));
+        pair = vec![h, mirror];
+    }
+    let mut sel = tuning.select(setup, &pair);
     // A rival pair the coarse ratios did not rule out is run at the chosen q: the likelihood
     // there, not at the coarse ratios, decides between the pairs (on the N = 9 record of
     // `StartAmbiguity` the rival, the motion, was 247 better at the chosen q, 0.02 worse at
@@ -1315,7 +1348,7 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
         );
         debug_assert_eq!(r.x.fixed_rows::<3>(0).into_owned(), a.other);
         let rpair = vec![r.clone(), mirror_hypothesis(&hyps, &r)];
-        let other = select(setup, &rpair);
+        let other = tuning.select(setup, &rpair);
         if other.total < sel.total {
             lines.push(format!(
                 "{name}: the pair ±({:.4}, {:.4}, {:.4}) rad/s taken instead: over the tuning \
