@@ -1920,6 +1920,29 @@ impl Filter {
         self.engine.ambiguity()
     }
 
+    /// Runs one stage of the engine (its push or its finish) and puts the outputs of the steps
+    /// it releases onto `out`, in buffers kept from one call to the next.
+    fn stage(
+        &mut self,
+        out: &mut Vec<Output>,
+        stage: impl FnOnce(&mut Engine, &mut Emit<'_>) -> Result<(), ReconError>,
+    ) -> Result<(), ReconError> {
+        let (mut steps, mut zs) = (
+            std::mem::take(&mut self.steps),
+            std::mem::take(&mut self.zs),
+        );
+        steps.clear();
+        zs.clear();
+        let r = stage(&mut self.engine, &mut |s, z| {
+            steps.push(*s);
+            zs.extend_from_slice(z);
+            Ok(())
+        });
+        self.emit(&steps, &zs, out);
+        (self.steps, self.zs) = (steps, zs);
+        r
+    }
+
     /// The outputs of `steps` (projected outputs `zs`, one after another) onto `out`.
     fn emit(&self, steps: &[Step], zs: &[f64], out: &mut Vec<Output>) {
         // m = N − 3 ≥ 3: `Setup::new` refuses fewer than 6 sensors.
@@ -1940,37 +1963,11 @@ impl Estimator for Filter {
     }
 
     fn push(&mut self, t: f64, y: &[f64], out: &mut Vec<Output>) -> Result<(), ReconError> {
-        let (mut steps, mut zs) = (
-            std::mem::take(&mut self.steps),
-            std::mem::take(&mut self.zs),
-        );
-        steps.clear();
-        zs.clear();
-        let r = self.engine.push(t, y, &mut |s, z| {
-            steps.push(*s);
-            zs.extend_from_slice(z);
-            Ok(())
-        });
-        self.emit(&steps, &zs, out);
-        (self.steps, self.zs) = (steps, zs);
-        r
+        self.stage(out, |engine, emit| engine.push(t, y, emit))
     }
 
     fn finish(&mut self, out: &mut Vec<Output>) -> Result<(), ReconError> {
-        let (mut steps, mut zs) = (
-            std::mem::take(&mut self.steps),
-            std::mem::take(&mut self.zs),
-        );
-        steps.clear();
-        zs.clear();
-        let r = self.engine.finish(&mut |s, z| {
-            steps.push(*s);
-            zs.extend_from_slice(z);
-            Ok(())
-        });
-        self.emit(&steps, &zs, out);
-        (self.steps, self.zs) = (steps, zs);
-        r
+        self.stage(out, |engine, emit| engine.finish(emit))
     }
 
     fn report(&self) -> Vec<String> {
