@@ -29,10 +29,19 @@
 //! when it fits within the gate itself (a sample that nothing fits, a shock, keeps the
 //! filter's estimate), improves on `x` by more than the gate, and is not a choice of sign: the
 //! outputs are even in `Ω`, so `−Ω*` fits as well, and `x*` must be clearly nearer `x` (by half)
-//! than its mirror, or nearer zero than `x` (at rest the two coincide). Under noise with a fitting
-//! model `r(x) − r(x*)` is of the order of `λ_fit` times the six unknowns, and the rule acts on
-//! about one sample in 10⁹; on exact outputs it makes the estimate exact wherever the sample
-//! decides it. The reported 1-σ stay the estimator's.
+//! than its mirror, or nearer zero than `x` (at rest the two coincide). On exact outputs it
+//! makes the estimate exact wherever the sample decides it. The reported 1-σ stay the
+//! estimator's.
+//!
+//! The rule acts only on noise-free outputs: where `λ_fit` is below [`NOISE_FREE_RATIO`] of the
+//! filter's variance (the engine's `fit_settles`). Under noise with a fitting model `r(x) −
+//! r(x*)` is of the order of `λ_fit` times the six unknowns and the rule would act on about
+//! one sample in 10⁹; under noise with a model that misfits it acts often and harms: with a
+//! jerk density given too small (`--jerk 0.01` on a noisy N = 12 record of the paper's motion,
+//! σ = 0.01 m/s², 12 000 samples) it set 453 estimates to their samples' fits, whose mean
+//! `|ΔΩ|²` was 0.012 rad²/s² against 1.0e-4 of the estimates they replaced (the smoother's
+//! `Ω̇` lagged the steps and failed the gate; the per-sample `Ω` is noisy along its weak
+//! directions), and the record's went from 1.9e-5 to 4.7e-4.
 
 use kinematics::Vec3;
 

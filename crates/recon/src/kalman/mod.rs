@@ -1580,6 +1580,9 @@ struct Engine {
     /// measured on, on noise-free outputs; 0 otherwise (`λ_fit` then the same for every
     /// sample).
     fit_size: f64,
+    /// Whether rule 4 (`exact`) acts: only on noise-free outputs (`fit_lambda` below
+    /// `exact::NOISE_FREE_RATIO` of the filter's variance).
+    fit_settles: bool,
     /// Outputs set to their sample's own fit (`exact`).
     settled: std::cell::Cell<usize>,
 }
@@ -1626,6 +1629,7 @@ impl Engine {
             gap: false,
             fit_lambda: None,
             fit_size: 0.0,
+            fit_settles: false,
             settled: std::cell::Cell::new(0),
         })
     }
@@ -1722,6 +1726,7 @@ impl Engine {
         let noise_free = self
             .fit_lambda
             .is_some_and(|lf| lf <= exact::NOISE_FREE_RATIO * tuned.lambda);
+        self.fit_settles = noise_free;
         self.fit_size = if sizes.is_empty() || !noise_free {
             0.0
         } else {
@@ -1795,7 +1800,7 @@ impl Engine {
         let tau = self.run.as_ref().map_or(1.0, |r| r.1.tau);
         let lambda = self.lambda();
         let settled = match (&self.run, self.fit_lambda) {
-            (Some((run, _)), Some(lf)) if flag != 1 => {
+            (Some((run, _)), Some(lf)) if flag != 1 && self.fit_settles => {
                 let m = self.setup.model.equations();
                 let size = exact::output_size(z, d);
                 let lf = exact::sample_lambda(lf, self.fit_size, size, m);
@@ -1857,7 +1862,20 @@ impl Engine {
                 k => format!("{k} samples"),
             }
         ));
-        if let Some(lf) = self.fit_lambda {
+        if let (Some(lf), false) = (self.fit_lambda, self.fit_settles) {
+            lines.push(format!(
+                "{name}: noise of the per-sample least-squares fit σ = {:.4e} m/s²{}, not \
+                 below {:.0e} of the filter's (no estimate is set to its sample's own fit, which \
+                 is done only on noise-free outputs)",
+                lf.sqrt(),
+                if self.setup.model.known_noise() {
+                    " in units of the given noise"
+                } else {
+                    ""
+                },
+                exact::NOISE_FREE_RATIO.sqrt()
+            ));
+        } else if let Some(lf) = self.fit_lambda {
             let k = self.settled.get();
             lines.push(format!(
                 "{name}: {k} estimate{} set to {} own least-squares fit (the estimate \
