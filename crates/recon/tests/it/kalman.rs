@@ -318,6 +318,41 @@ fn filter_equals_ml_on_exact_data() {
     }
 }
 
+/// Noisy outputs (σ = 0.01 m/s²) of the paper's motion at 10 ms on a random N = 12 layout with a
+/// jerk density given far too small (`--jerk 0.01`, the likelihood's choice is about 4e3): the
+/// smoother's `Ω̇` lags the steps, its estimates fail their samples' gate, and rule 4 (module
+/// `exact`) set them to the samples' own fits, whose `Ω` is noisy along its weak directions:
+/// here 303 of 4000 (mean `|ΔΩ|²` 1.42e-3 rad²/s² against 1.40e-3 without them); on the
+/// 12 000-sample record of docs/filtering.md 453, those samples 100× worse. The rule now acts
+/// only on noise-free outputs, and says so.
+#[test]
+fn a_misfitting_jerk_density_does_not_hand_noisy_samples_to_their_own_fits() {
+    let layout = simgen::random_layout(12, 0.3, 4242);
+    let rec = paper_record(4000, 0.01, Vec3::new(0.3, -0.2, 0.5));
+    let opts = KalmanOptions {
+        jerk: Some(0.01),
+        ..KalmanOptions::default()
+    };
+    let mut s = Smoother::new(&layout, &opts).unwrap();
+    let out = run(&mut s, &layout, &rec, 0.01, 9);
+    let set = out.iter().filter(|o| o.diag[7] == 3.0).count();
+    let mse = out
+        .iter()
+        .zip(&rec)
+        .map(|(o, (_, m))| (o.motion.ang_rate - m.ang_rate).norm_squared())
+        .sum::<f64>()
+        / out.len() as f64;
+    assert_eq!(
+        set, 0,
+        "{set} estimates set to their samples' own fits, mean |ΔΩ|² {mse:e}"
+    );
+    assert!(
+        s.report().iter().any(|l| l.contains("no estimate is set")),
+        "{:#?}",
+        s.report()
+    );
+}
+
 /// Without an initial rate the sign is decided by the likelihood of ±Ω: right on every one of
 /// 12 random starts (layouts N = 9, 10, 12, σ = 0.01 m/s²); the decision is reported.
 #[test]
