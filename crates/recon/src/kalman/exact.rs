@@ -18,7 +18,11 @@
 //! median of `r*` over up to [`FIT_SAMPLES`] accepted samples of the tuning window (each
 //! refined from its filtered state) over the median of `χ²_{m−6}`, at least
 //! [`ROUNDING_FLOOR`] of the mean squared projected output (the rounding of the outputs).
-//! With `N = 9` a sample fits any state exactly and there is no such measure: nothing is done.
+//! With `N = 9` a sample fits any state exactly and there is no such measure. There the rule
+//! acts when the filtered states fit their samples to [`NOISE_FREE_RATIO`] of the filter's
+//! noise variance, or else when the likelihood says the outputs are noise-free: the window's
+//! `−2 log L` in the limit of vanishing noise, each sample at its exact fit
+//! ([`vanishing_noise_score`]), is below the tuned model's. `λ_fit` is then the rounding level.
 //!
 //! # The rule
 //! An updated (not gate-rejected) estimate `x` whose residual `r(x)` on its own sample exceeds
@@ -170,6 +174,103 @@ pub(crate) fn fit_lambda<'a>(
     // pulls every state off its sample's exact fit) and only noise-free outputs bring down to
     // the rounding.
     (*med <= NOISE_FREE_RATIO * lambda).then(|| med.max(floor).max(f64::MIN_POSITIVE))
+}
+
+/// A fit leaves at most this fraction of its sample's squared projected outputs (plus
+/// [`EXACT_FLOOR`] times the rounding level) to be an exact fit: a noise amplitude of 10⁻¹⁰ of
+/// the outputs, far above their rounding (10⁻¹⁵) and far below any sensor's noise.
+const EXACT_FIT: f64 = 1e-20;
+/// The residual allowed besides [`EXACT_FIT`], in units of the window's rounding level
+/// `λ₀` ([`vanishing_noise_score`]): a sample at rest, whose outputs vanish, has an exact fit
+/// to the rounding of the others.
+const EXACT_FLOOR: f64 = 1e6;
+
+/// One sample's exact fit for [`vanishing_noise_score`]: the least-squares minimum of the
+/// projected outputs `z` nearest the state `x` ([`nearest_fit`], its mirror when that is the
+/// nearer), with `JᵀJ` there, when its residual is at most [`EXACT_FIT`] of `|z|²` plus
+/// [`EXACT_FLOOR`]` λ₀`.
+pub(crate) fn exact_fit(sc: &Scaled, z: &[f64], x: &Vec6, lambda0: f64) -> Option<(Vec6, Mat6)> {
+    let (mut xs, rs) = nearest_fit(sc, z, x);
+    let size: f64 = z.iter().map(|v| v * v).sum();
+    // A NaN residual is no fit either.
+    let fits = rs <= EXACT_FIT * size + EXACT_FLOOR * lambda0;
+    if !fits || !xs.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let w = Vec3::new(x[0], x[1], x[2]);
+    let ws = Vec3::new(xs[0], xs[1], xs[2]);
+    if (w + ws).norm() < (w - ws).norm() {
+        xs.fixed_rows_mut::<3>(0).copy_from(&-ws);
+    }
+    let (mut jtj, mut jtr) = (Mat6::zeros(), Vec6::zeros());
+    sc.linearise(z, &xs, &mut jtj, &mut jtr);
+    Some((xs, jtj))
+}
+
+/// `−2 log L` of a window of samples with six equations each in the limit of vanishing noise,
+/// given the first: `fits` holds each sample's time, exact fit `x*` (scaled state, time unit
+/// `tau`) and `JᵀJ` there ([`exact_fit`]); `lambda0` is the rounding level of the outputs
+/// ([`ROUNDING_FLOOR`] of their mean square per equation). `None` with fewer than 20 samples
+/// or times not increasing.
+///
+/// With six equations a sample's outputs `z = h(x)` fix its state up to finitely many exact
+/// fits, so as the noise variance `λ → 0` at a fixed jerk density `q` the density of `z_k`
+/// given the samples before tends to that of the state at its fit through the change of
+/// variables: `N(x*_k; F x*_{k−1}, qQ) / |det J(x*_k)|`, `Q` the white-jerk covariance of one
+/// step at unit density, `[[dt³/3, τdt²/2], [τdt²/2, τ²dt]] ⊗ I₃` on `(Ω, τΩ̇)`. Its `−2 log`
+/// summed over the window, `Σ dᵀ(qQ)⁻¹d + log det(qQ) + log det(JᵀJ)` with `d = x*_k −
+/// F x*_{k−1}`, is least at `q̂ = Σ dᵀQ⁻¹d / 6(K − 1)`, and is taken there. It is the tuning's
+/// score (`run_score`: the same projected outputs, the same `2π`-free convention) at the
+/// boundary `λ = 0` of its grid. The limit is not uniform where `J` is singular (at rest
+/// `∂h/∂Ω` vanishes): there the determinant is that of `λ₀ I + J(qQ)Jᵀ`, which is `det(qQ) ·
+/// det(JᵀJ + λ₀(qQ)⁻¹)`.
+pub(crate) fn vanishing_noise_score(
+    tau: f64,
+    lambda0: f64,
+    fits: &[(f64, Vec6, Mat6)],
+) -> Option<f64> {
+    let k = fits.len();
+    if k < 20 {
+        return None;
+    }
+    // Per transition: the quadratic form of `d` in `Q⁻¹` and the blocks of `Q⁻¹`,
+    // `[[q22, −q12], [−q12, q11]] / (q11 q22 − q12²)`.
+    let mut quad = 0.0;
+    let mut logdet_q = 0.0;
+    let mut inverse = Vec::with_capacity(k - 1);
+    for p in fits.windows(2) {
+        let dt = p[1].0 - p[0].0;
+        if dt.is_nan() || dt <= 0.0 {
+            return None;
+        }
+        let u = dt / tau;
+        let (q11, q12, q22) = (dt * dt * dt / 3.0, tau * dt * dt / 2.0, tau * tau * dt);
+        let det = q11 * q22 - q12 * q12;
+        let (x0, x1) = (&p[0].1, &p[1].1);
+        for i in 0..3 {
+            let a = x1[i] - (x0[i] + u * x0[i + 3]);
+            let c = x1[i + 3] - x0[i + 3];
+            quad += (q22 * a * a - 2.0 * q12 * a * c + q11 * c * c) / det;
+        }
+        logdet_q += 3.0 * det.ln();
+        inverse.push((q11 / det, q12 / det, q22 / det));
+    }
+    let n = (6 * (k - 1)) as f64;
+    let q = (quad / n).max(f64::MIN_POSITIVE);
+    let s = lambda0 / q;
+    let mut logdet_j = 0.0;
+    for ((_, _, jtj), (i11, i12, i22)) in fits[1..].iter().zip(inverse) {
+        let mut a = *jtj;
+        for i in 0..3 {
+            a[(i, i)] += s * i22;
+            a[(i + 3, i + 3)] += s * i11;
+            a[(i, i + 3)] -= s * i12;
+            a[(i + 3, i)] -= s * i12;
+        }
+        logdet_j += Chol6::new(&a)?.log_det();
+    }
+    let score = quad / q + n * q.ln() + logdet_q + logdet_j;
+    score.is_finite().then_some(score)
 }
 
 /// The size `|d|² + |z|²` of a sample's outputs (`d` the part along the directions, `z` the
@@ -474,5 +575,141 @@ mod tests {
         );
         assert_eq!(sample_lambda(lf, 0.0, 4e-3, m), lf);
         assert!(sample_lambda(lf, med, 0.0, m) > 0.0);
+    }
+
+    /// The limit score against a dense evaluation of its definition: nalgebra's 6×6 inverse and
+    /// determinant of `qQ` and of `λ₀ I + J(qQ)Jᵀ` (the Jacobian itself from central
+    /// differences of the model's residual, not `JᵀJ`) at the closed-form `q̂`, which must
+    /// also be the minimum over `q` at `λ₀ = 0` (the score is higher at `q̂·(1 ± 0.2)`). Uneven steps, a
+    /// random N = 9 layout and states along a random walk. It fails when a block of `Q⁻¹`, the
+    /// determinant of `Q`, the factor `u = dt/τ` or `q̂`'s count is wrong.
+    #[test]
+    fn the_vanishing_noise_score_is_its_definition() {
+        let tau = 0.01;
+        let layout = simgen::random_layout(9, 0.3, 17);
+        let model = Model::new(&layout, None).unwrap();
+        let sc = Scaled::new(&model, tau);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let mut t = 0.0;
+        let mut x = Vec6::new(1.0, -0.5, 2.0, 0.02, 0.01, -0.03);
+        let mut fits = Vec::new();
+        let mut zs = Vec::new();
+        for _ in 0..30 {
+            let z: Vec<f64> = {
+                let w = Vec3::new(x[0], x[1], x[2]);
+                let b = Vec3::new(x[3], x[4], x[5]) / tau;
+                let m = Motion::new(Vec3::new(0.3, -1.0, 9.8), b, w);
+                model.reduce(&layout.outputs(&m)).z
+            };
+            let (mut jtj, mut jtr) = (Mat6::zeros(), Vec6::zeros());
+            sc.linearise(&z, &x, &mut jtj, &mut jtr);
+            fits.push((t, x, jtj));
+            zs.push(z);
+            let dt = 0.01 * (1.0 + rng.random::<f64>());
+            t += dt;
+            let step = Vec6::from_fn(|_, _| 0.05 * (rng.random::<f64>() - 0.5));
+            x = Vec6::new(
+                x[0] + dt / tau * x[3],
+                x[1] + dt / tau * x[4],
+                x[2] + dt / tau * x[5],
+                x[3],
+                x[4],
+                x[5],
+            ) + step;
+        }
+        let lambda0 = 1e-6;
+        let got = vanishing_noise_score(tau, lambda0, &fits).unwrap();
+        // The Jacobian `∂(z − r)/∂x = −∂r/∂x` by central differences of the signed residual.
+        let jac = |k: usize| {
+            let z = &zs[k];
+            let x = fits[k].1;
+            let r = |x: &Vec6| -> Vec<f64> {
+                let w = Vec3::new(x[0], x[1], x[2]);
+                let b = Vec3::new(x[3], x[4], x[5]);
+                sc.a.iter()
+                    .zip(&sc.g)
+                    .zip(z)
+                    .map(|((a, g), z)| z - g.dot(&b) - w.dot(&(a * w)))
+                    .collect()
+            };
+            nalgebra::DMatrix::from_fn(6, 6, |i, j| {
+                let h = 1e-6;
+                let mut xp = x;
+                let mut xm = x;
+                xp[j] += h;
+                xm[j] -= h;
+                -(r(&xp)[i] - r(&xm)[i]) / (2.0 * h)
+            })
+        };
+        let dense = |q: f64, lambda0: f64| -> f64 {
+            let mut total = 0.0;
+            for k in 1..fits.len() {
+                let dt = fits[k].0 - fits[k - 1].0;
+                let mut f = nalgebra::DMatrix::<f64>::identity(6, 6);
+                let mut qm = nalgebra::DMatrix::<f64>::zeros(6, 6);
+                for i in 0..3 {
+                    f[(i, i + 3)] = dt / tau;
+                    qm[(i, i)] = q * dt.powi(3) / 3.0;
+                    qm[(i, i + 3)] = q * tau * dt * dt / 2.0;
+                    qm[(i + 3, i)] = q * tau * dt * dt / 2.0;
+                    qm[(i + 3, i + 3)] = q * tau * tau * dt;
+                }
+                let x0 = nalgebra::DVector::from_column_slice(fits[k - 1].1.as_slice());
+                let x1 = nalgebra::DVector::from_column_slice(fits[k].1.as_slice());
+                let d = x1 - &f * x0;
+                let qi = qm.clone().try_inverse().unwrap();
+                let j = jac(k);
+                let s =
+                    nalgebra::DMatrix::<f64>::identity(6, 6) * lambda0 + &j * &qm * j.transpose();
+                total += (d.transpose() * qi * &d)[(0, 0)] + s.determinant().ln();
+            }
+            total
+        };
+        // `q̂` from the definition: the mean of `dᵀQ⁻¹d` over the 6(K − 1) components.
+        let mut quad = 0.0;
+        for k in 1..fits.len() {
+            let dt = fits[k].0 - fits[k - 1].0;
+            let mut f = nalgebra::DMatrix::<f64>::identity(6, 6);
+            let mut qm = nalgebra::DMatrix::<f64>::zeros(6, 6);
+            for i in 0..3 {
+                f[(i, i + 3)] = dt / tau;
+                qm[(i, i)] = dt.powi(3) / 3.0;
+                qm[(i, i + 3)] = tau * dt * dt / 2.0;
+                qm[(i + 3, i)] = tau * dt * dt / 2.0;
+                qm[(i + 3, i + 3)] = tau * tau * dt;
+            }
+            let x0 = nalgebra::DVector::from_column_slice(fits[k - 1].1.as_slice());
+            let x1 = nalgebra::DVector::from_column_slice(fits[k].1.as_slice());
+            let d = x1 - &f * x0;
+            quad += (d.transpose() * qm.try_inverse().unwrap() * &d)[(0, 0)];
+        }
+        let q_hat = quad / (6 * (fits.len() - 1)) as f64;
+        let want = dense(q_hat, lambda0);
+        // The scores are sums of 29 terms of size ~10² each (log-determinants of matrices with
+        // entries of 10⁻⁸ … 10²): 1e-6 of their magnitude covers the central differences'
+        // error (h = 1e-6 on states of size 1: ~1e-10 relative in J, 1e-9 in its log-det).
+        let scale = fits.len() as f64 * 100.0;
+        assert!((got - want).abs() <= 1e-6 * scale, "{got} against {want}");
+        // The minimum over `q` in the limit itself (`λ₀ = 0`, where the determinant is
+        // `q⁶ det(JQJᵀ)`; with `λ₀ > 0` the minimum moves by the regularisation).
+        let at = dense(q_hat, 0.0);
+        assert!(dense(0.8 * q_hat, 0.0) > at && dense(1.2 * q_hat, 0.0) > at);
+        let got0 = vanishing_noise_score(tau, 0.0, &fits).unwrap();
+        assert!((got0 - at).abs() <= 1e-6 * scale, "{got0} against {at}");
+    }
+
+    /// An exact fit is found from a state near it, and none for outputs that no state fits:
+    /// on N = 9 the sample's mirror-free fit, on N = 10 (seven equations) outputs with noise
+    /// leave a residual.
+    #[test]
+    fn an_exact_fit_is_only_an_exact_fit() {
+        let truth = motion(Vec3::new(1.0, 2.0, -0.5));
+        let (sc, z, x) = sample(9, 3, &truth, 0.0);
+        let lambda0 = ROUNDING_FLOOR * z.iter().map(|v| v * v).sum::<f64>() / 6.0;
+        let near = x + Vec6::new(0.01, -0.02, 0.005, 0.001, 0.0, -0.002);
+        let (xs, _) = exact_fit(&sc, &z, &near, lambda0).unwrap();
+        assert!((xs - x).norm() <= 1e-9 * x.norm(), "{xs} against {x}");
+        let (sc10, z10, x10) = sample(10, 3, &truth, 0.01);
+        assert!(exact_fit(&sc10, &z10, &x10, lambda0).is_none());
     }
 }

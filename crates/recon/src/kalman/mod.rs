@@ -755,6 +755,10 @@ struct Tuned {
     kept: Option<Kept>,
     /// A rival start the short window did not rule out.
     ambiguity: Option<StartAmbiguity>,
+    /// `−2 log L` of the chosen run over the window at the chosen `q` (NaN when `q` is given)
+    /// and the noise variance it was taken at (before the bulk's replaced it).
+    score: f64,
+    score_lambda: f64,
 }
 
 /// A tuning run over the whole window with its steps. The chosen run replays the window with
@@ -1372,7 +1376,7 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
         idx,
         kept,
         margin,
-        total: _,
+        total,
     } = sel;
     // The noise level of the bulk of the samples when a minority the process model does not
     // fit (steps and pulses of Ω̇) inflates the likelihood's mean: only with q chosen here and
@@ -1463,6 +1467,8 @@ fn tune(setup: &mut Setup, window: &[Sample]) -> Result<Tuned, ReconError> {
         lines,
         kept,
         ambiguity,
+        score: total,
+        score_lambda: ml_lambda,
     })
 }
 
@@ -1723,9 +1729,28 @@ impl Engine {
         // Only noise-free outputs (the fit's noise far below the filter's) have a noise that
         // scales with the outputs: under noise the scaling would hand small samples to their
         // own, noisier, fit (it did: smooth N = 10 went from 1.6e-4 to 9.7e-4 of the CRB).
-        let noise_free = self
-            .fit_lambda
-            .is_some_and(|lf| lf <= exact::NOISE_FREE_RATIO * tuned.lambda);
+        // Six equations: the filtered states' residuals did not show noise-free outputs; the
+        // likelihood may (`vanishing_noise`).
+        let mut by_likelihood = false;
+        if m == 6
+            && self.fit_lambda.is_none()
+            && let Some((lambda0, margin)) = self.vanishing_noise(&window, &steps, &run, &tuned)
+        {
+            self.fit_lambda = Some(lambda0);
+            by_likelihood = true;
+            tuned.lines.push(format!(
+                "{}: the outputs are taken as noise-free: with six equations every sample fits \
+                 some state exactly, noisy or not, and in the limit of vanishing noise (each \
+                 sample at its exact fit nearest the filtered state, the jerk density at its \
+                 maximum) the log-likelihood of the tuning window is {margin:.1} above the \
+                 tuned model's",
+                self.setup.name
+            ));
+        }
+        let noise_free = by_likelihood
+            || self
+                .fit_lambda
+                .is_some_and(|lf| lf <= exact::NOISE_FREE_RATIO * tuned.lambda);
         self.fit_settles = noise_free;
         self.fit_size = if sizes.is_empty() || !noise_free {
             0.0
@@ -1741,6 +1766,80 @@ impl Engine {
         }
         self.run = Some((run, tuned));
         Ok(())
+    }
+
+    /// With six equations (N = 9), whether the outputs of `window` are noise-free by their
+    /// likelihood: `Some((λ₀, margin))` (the rounding level of the outputs and the
+    /// log-likelihood margin) when every sample has an exact fit near its filtered state in
+    /// `steps` (`exact::exact_fit`; else among the sample's per-sample branches) and the
+    /// window's `−2 log L` in the limit of vanishing noise (`exact::vanishing_noise_score`) is
+    /// below the tuned model's, both given the first sample (the tuning's start prior is in
+    /// units of the noise and has no such limit).
+    ///
+    /// Why: a sample's residual cannot tell noise-free outputs from noisy ones when six
+    /// equations fit any state near a branch, and on noise-free outputs of a motion the
+    /// white-jerk model does not describe (the paper's blocks of `Ω̇` sampled at 1 s) the
+    /// tuning's `λ` is the model's misfit, 10⁻⁸–10⁻⁵ (m/s²)², which the filtered states' residuals
+    /// share. The limit `λ → 0` is the boundary of the tuning's grid, where the iterated
+    /// filter's Laplace approximation does not reach: there its updates from a prediction an
+    /// unknown step of `Ω̇` away land off the fits. Noisy outputs fail either test: a few
+    /// percent of their samples have no real exact fit near the state (the fit's minimum
+    /// leaves a residual; σ = 10⁻⁴–10⁻² m/s² on the paper's motion at 1 s to 10 ms), and where
+    /// all have one the fits scatter by the noise and the jerk they imply costs more than the
+    /// noise the tuned model allows.
+    fn vanishing_noise(
+        &mut self,
+        window: &[Sample],
+        steps: &[Step],
+        run: &Runner,
+        tuned: &Tuned,
+    ) -> Option<(f64, f64)> {
+        if !tuned.score.is_finite() || window.len() < 2 || window.len() != steps.len() {
+            return None;
+        }
+        let sc = &run.core.sc;
+        let tau = tuned.tau;
+        let zz: f64 = window
+            .iter()
+            .map(|w| w.red.z.iter().map(|v| v * v).sum::<f64>())
+            .sum();
+        let lambda0 =
+            (exact::ROUNDING_FLOOR * zz / (6 * window.len()) as f64).max(f64::MIN_POSITIVE);
+        let mut fits = Vec::with_capacity(window.len());
+        for (w, s) in window.iter().zip(steps) {
+            let z = w.red.z.as_slice();
+            let fit = exact::exact_fit(sc, z, &s.x, lambda0).or_else(|| {
+                // A filtered state far from the sample's fits (after a step of Ω̇): the
+                // exact branch nearest it in Ω.
+                let br = self.setup.branches.as_mut()?;
+                let ws = Vec3::new(s.x[0], s.x[1], s.x[2]);
+                br.all(&w.y, &[ws, -ws], 0.0, false)
+                    .into_iter()
+                    .filter_map(|(wb, bb, _)| {
+                        let xb = join(&wb, &bb).component_mul(&scale(tau));
+                        exact::exact_fit(sc, z, &xb, lambda0)
+                    })
+                    .min_by(|a, b| {
+                        let d = |x: &Vec6| (Vec3::new(x[0], x[1], x[2]) - ws).norm();
+                        d(&a.0).total_cmp(&d(&b.0))
+                    })
+            })?;
+            fits.push((w.t, fit.0, fit.1));
+        }
+        let limit = exact::vanishing_noise_score(tau, lambda0, &fits)?;
+        // The tuned model's score given the first sample: its score over the window less the
+        // first sample's alone, at the same noise variance.
+        let first = score(
+            &mut self.setup,
+            &window[..1],
+            &tuned.hyp,
+            tau,
+            tuned.q,
+            Some(tuned.score_lambda),
+        )
+        .0;
+        let tuned_score = tuned.score - first;
+        (limit < tuned_score).then_some((lambda0, 0.5 * (tuned_score - limit)))
     }
 
     /// The tuning on `window` and the chosen run over it with its steps (the tuning's own
