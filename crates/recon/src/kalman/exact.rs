@@ -207,6 +207,11 @@ pub(crate) fn exact_fit(sc: &Scaled, z: &[f64], x: &Vec6, lambda0: f64) -> Optio
     Some((xs, jtj))
 }
 
+/// Eigenvalues of a sample's `P^{1/2} JᵀJ P^{1/2}` below this fraction of its largest are
+/// below the rounding of `JᵀJ` itself (entries of relative error ~10⁻¹⁶) and count at this
+/// level in [`vanishing_noise_score`]'s determinant.
+const RESOLVED: f64 = 1e-13;
+
 /// `−2 log L` of a window of samples with six equations each in the limit of vanishing noise,
 /// given the first: `fits` holds each sample's time, exact fit `x*` (scaled state, time unit
 /// `tau`) and `JᵀJ` there ([`exact_fit`]); `lambda0` is the rounding level of the outputs
@@ -218,12 +223,15 @@ pub(crate) fn exact_fit(sc: &Scaled, z: &[f64], x: &Vec6, lambda0: f64) -> Optio
 /// given the samples before tends to that of the state at its fit through the change of
 /// variables: `N(x*_k; F x*_{k−1}, qQ) / |det J(x*_k)|`, `Q` the white-jerk covariance of one
 /// step at unit density, `[[dt³/3, τdt²/2], [τdt²/2, τ²dt]] ⊗ I₃` on `(Ω, τΩ̇)`. Its `−2 log`
-/// summed over the window, `Σ dᵀ(qQ)⁻¹d + log det(qQ) + log det(JᵀJ)` with `d = x*_k −
-/// F x*_{k−1}`, is least at `q̂ = Σ dᵀQ⁻¹d / 6(K − 1)`, and is taken there. It is the tuning's
-/// score (`run_score`: the same projected outputs, the same `2π`-free convention) at the
-/// boundary `λ = 0` of its grid. The limit is not uniform where `J` is singular (at rest
-/// `∂h/∂Ω` vanishes): there the determinant is that of `λ₀ I + J(qQ)Jᵀ`, which is `det(qQ) ·
-/// det(JᵀJ + λ₀(qQ)⁻¹)`.
+/// summed over the window is `Σ dᵀ(qQ)⁻¹d + log det(J qQ Jᵀ)` with `d = x*_k − F x*_{k−1}`,
+/// least at `q̂ = Σ dᵀQ⁻¹d / 6(K − 1)` (the determinant is `q⁶ det(JQJᵀ)`), and is taken
+/// there. It is the tuning's score (`run_score`: the same projected outputs, the same
+/// `2π`-free convention, whose determinant is that of `λI + J P̄ Jᵀ`) at the boundary `λ = 0`
+/// of its grid. The limit is not uniform where `J` is singular (at rest `∂h/∂Ω` vanishes; the
+/// 3-2-2-2 arrangement does not see `Ω_z` where `Ω_x = Ω_y = 0`): there the determinant is that
+/// of `λ₀ I + J(qQ)Jᵀ`, computed as `Π (μ_i + λ₀)` over the eigenvalues `μ_i` of `L ᵀJᵀJ L`
+/// (`qQ = L Lᵀ`, the same nonzero eigenvalues as `J qQ Jᵀ`), each at least [`RESOLVED`] of the
+/// largest: an eigenvalue below that is the rounding of `JᵀJ`, not the sample's.
 pub(crate) fn vanishing_noise_score(
     tau: f64,
     lambda0: f64,
@@ -233,11 +241,10 @@ pub(crate) fn vanishing_noise_score(
     if k < 20 {
         return None;
     }
-    // Per transition: the quadratic form of `d` in `Q⁻¹` and the blocks of `Q⁻¹`,
-    // `[[q22, −q12], [−q12, q11]] / (q11 q22 − q12²)`.
+    // Per transition: the quadratic form of `d` in `Q⁻¹`, `[[q22, −q12], [−q12, q11]] /
+    // (q11 q22 − q12²)` on each axis, and the Cholesky factor of `Q`'s 2×2 block.
     let mut quad = 0.0;
-    let mut logdet_q = 0.0;
-    let mut inverse = Vec::with_capacity(k - 1);
+    let mut factors = Vec::with_capacity(k - 1);
     for p in fits.windows(2) {
         let dt = p[1].0 - p[0].0;
         if dt.is_nan() || dt <= 0.0 {
@@ -252,25 +259,94 @@ pub(crate) fn vanishing_noise_score(
             let c = x1[i + 3] - x0[i + 3];
             quad += (q22 * a * a - 2.0 * q12 * a * c + q11 * c * c) / det;
         }
-        logdet_q += 3.0 * det.ln();
-        inverse.push((q11 / det, q12 / det, q22 / det));
+        let l11 = q11.sqrt();
+        let l21 = q12 / l11;
+        let l22 = (q22 - l21 * l21).max(0.0).sqrt();
+        factors.push((l11, l21, l22));
     }
     let n = (6 * (k - 1)) as f64;
     let q = (quad / n).max(f64::MIN_POSITIVE);
-    let s = lambda0 / q;
-    let mut logdet_j = 0.0;
-    for ((_, _, jtj), (i11, i12, i22)) in fits[1..].iter().zip(inverse) {
-        let mut a = *jtj;
+    let sq = q.sqrt();
+    let mut logdet = 0.0;
+    for ((_, _, jtj), (l11, l21, l22)) in fits[1..].iter().zip(factors) {
+        // `L` of `qQ`: on axis `i` rows `(Ω_i, τΩ̇_i)` get `√q [[l11, 0], [l21, l22]]`.
+        let mut l = Mat6::zeros();
         for i in 0..3 {
-            a[(i, i)] += s * i22;
-            a[(i + 3, i + 3)] += s * i11;
-            a[(i, i + 3)] -= s * i12;
-            a[(i + 3, i)] -= s * i12;
+            l[(i, i)] = sq * l11;
+            l[(i + 3, i)] = sq * l21;
+            l[(i + 3, i + 3)] = sq * l22;
         }
-        logdet_j += Chol6::new(&a)?.log_det();
+        let b = l.transpose() * jtj * l;
+        let b = (b + b.transpose()) * 0.5;
+        let mu = b.symmetric_eigenvalues();
+        let top = mu.iter().copied().fold(0.0, f64::max);
+        if !top.is_finite() {
+            return None;
+        }
+        let floor = RESOLVED * top;
+        logdet += mu
+            .iter()
+            .map(|&m| (m.max(floor) + lambda0).ln())
+            .sum::<f64>();
     }
-    let score = quad / q + n * q.ln() + logdet_q + logdet_j;
+    let score = quad / q + logdet;
     score.is_finite().then_some(score)
+}
+
+/// Directions tried by [`rate_line`]: points of a Fibonacci lattice on the half sphere (the
+/// outputs are even in `Ω`), besides the axes and the face and body diagonals.
+const LINE_DIRECTIONS: usize = 2000;
+
+/// A direction `v` along which rates are not seen by the outputs beyond what `Ω̇` absorbs:
+/// `min_b ‖G b + h(v)‖²` (the residual of zero projected outputs at the rate `v`) at most
+/// 10⁻¹⁶ of its largest value over the directions tried. Then `Ω = c v` fits the outputs of
+/// rest for every `c` (`h(cv) = c² h(v)`, and `Ω̇` takes `c²` times the value at `v`), and a
+/// sample near that line has a line of exact fits, not isolated ones: the 3-2-2-2
+/// arrangement, whose outputs hold the products `ω_iω_j` and not the squares, has the three
+/// axes. (Any line of fits `Ω* + t v` needs such a `v`: its `t²` term is `h(v)`.) Tried on the
+/// axes, the face and body diagonals and [`LINE_DIRECTIONS`] lattice points; a layout whose
+/// line lies elsewhere (no designed arrangement known here) is not found.
+pub(crate) fn rate_line(sc: &Scaled) -> Option<Vec3> {
+    let zero = vec![0.0; sc.g.len()];
+    let f = |v: &Vec3| -> Option<f64> {
+        let b = sc.best_rate_change(&zero, v)?;
+        Some(sc.residual(&zero, &Vec6::new(v.x, v.y, v.z, b.x, b.y, b.z)))
+    };
+    let mut dirs: Vec<Vec3> = Vec::with_capacity(LINE_DIRECTIONS + 13);
+    for (x, y, z) in [
+        (1.0, 0.0, 0.0),
+        (0.0, 1.0, 0.0),
+        (0.0, 0.0, 1.0),
+        (1.0, 1.0, 0.0),
+        (1.0, -1.0, 0.0),
+        (1.0, 0.0, 1.0),
+        (1.0, 0.0, -1.0),
+        (0.0, 1.0, 1.0),
+        (0.0, 1.0, -1.0),
+        (1.0, 1.0, 1.0),
+        (1.0, 1.0, -1.0),
+        (1.0, -1.0, 1.0),
+        (-1.0, 1.0, 1.0),
+    ] {
+        dirs.push(Vec3::new(x, y, z).normalize());
+    }
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    for i in 0..LINE_DIRECTIONS {
+        let z = (i as f64 + 0.5) / LINE_DIRECTIONS as f64;
+        let r = (1.0 - z * z).sqrt();
+        let a = golden * i as f64;
+        dirs.push(Vec3::new(r * a.cos(), r * a.sin(), z));
+    }
+    let values: Vec<(Vec3, f64)> = dirs
+        .into_iter()
+        .filter_map(|v| f(&v).map(|r| (v, r)))
+        .collect();
+    let top = values.iter().map(|p| p.1).fold(0.0, f64::max);
+    values
+        .into_iter()
+        .filter(|p| p.1 <= 1e-16 * top)
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|p| p.0)
 }
 
 /// The size `|d|² + |z|²` of a sample's outputs (`d` the part along the directions, `z` the
@@ -711,5 +787,55 @@ mod tests {
         assert!((xs - x).norm() <= 1e-9 * x.norm(), "{xs} against {x}");
         let (sc10, z10, x10) = sample(10, 3, &truth, 0.01);
         assert!(exact_fit(&sc10, &z10, &x10, lambda0).is_none());
+    }
+
+    /// The 3-2-2-2 arrangement (the preset's geometry, L = 0.1 m) has a rate line along an
+    /// axis, and rates along it give the outputs of rest to rounding at any magnitude; random
+    /// nine-sensor layouts have none.
+    #[test]
+    fn the_three_two_arrangement_has_a_rate_line() {
+        use kinematics::{Layout, Sensor};
+        let l = 0.1;
+        let ex = Vec3::x();
+        let ey = Vec3::y();
+        let ez = Vec3::z();
+        let spec = || -> Layout {
+            let s = [
+                (Vec3::zeros(), ex),
+                (Vec3::zeros(), ey),
+                (Vec3::zeros(), ez),
+                (ex * l, ey),
+                (ex * l, ez),
+                (ey * l, ex),
+                (ey * l, ez),
+                (ez * l, ex),
+                (ez * l, ey),
+            ];
+            Layout::new(
+                s.iter()
+                    .enumerate()
+                    .map(|(i, (r, d))| Sensor::new(format!("s{i}"), *r, *d).unwrap())
+                    .collect(),
+            )
+            .unwrap()
+        };
+        let sc = Scaled::new(&Model::new(&spec(), None).unwrap(), 0.01);
+        let v = rate_line(&sc).expect("a rate line");
+        assert!(
+            [ex, ey, ez].iter().any(|a| a.dot(&v).abs() > 1.0 - 1e-12),
+            "{v}"
+        );
+        let zero = vec![0.0; 6];
+        for c in [0.1, 10.0] {
+            let w = v * c;
+            let b = sc.best_rate_change(&zero, &w).unwrap();
+            let r = sc.residual(&zero, &Vec6::new(w.x, w.y, w.z, b.x, b.y, b.z));
+            assert!(r <= 1e-28 * c.powi(4), "c {c}: {r:e}");
+        }
+        for seed in 0..20 {
+            let layout = simgen::random_layout(9, 0.3, seed);
+            let sc = Scaled::new(&Model::new(&layout, None).unwrap(), 0.01);
+            assert!(rate_line(&sc).is_none(), "seed {seed}");
+        }
     }
 }

@@ -1732,7 +1732,19 @@ impl Engine {
         // Six equations: the filtered states' residuals did not show noise-free outputs; the
         // likelihood may (`vanishing_noise`).
         let mut by_likelihood = false;
+        let line = (m == 6 && self.fit_lambda.is_none())
+            .then(|| exact::rate_line(&run.core.sc))
+            .flatten();
+        if let Some(v) = line {
+            tuned.lines.push(format!(
+                "{}: the outputs are not tested for noise by their likelihood: rates along \
+                 ({:.4}, {:.4}, {:.4}) are not seen by the outputs beyond what Ω̇ absorbs, so \
+                 a sample near that line has a line of exact fits, not one",
+                self.setup.name, v.x, v.y, v.z
+            ));
+        }
         if m == 6
+            && line.is_none()
             && self.fit_lambda.is_none()
             && let Some((lambda0, margin)) = self.vanishing_noise(&window, &steps, &run, &tuned)
         {
