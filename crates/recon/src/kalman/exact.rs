@@ -717,22 +717,26 @@ mod tests {
                 -(r(&xp)[i] - r(&xm)[i]) / (2.0 * h)
             })
         };
+        // Transition `k`: `d = x*_k − F x*_{k−1}` and `qQ`, dense.
+        let transition = |k: usize, q: f64| {
+            let dt = fits[k].0 - fits[k - 1].0;
+            let mut f = nalgebra::DMatrix::<f64>::identity(6, 6);
+            let mut qm = nalgebra::DMatrix::<f64>::zeros(6, 6);
+            for i in 0..3 {
+                f[(i, i + 3)] = dt / tau;
+                qm[(i, i)] = q * dt.powi(3) / 3.0;
+                qm[(i, i + 3)] = q * tau * dt * dt / 2.0;
+                qm[(i + 3, i)] = q * tau * dt * dt / 2.0;
+                qm[(i + 3, i + 3)] = q * tau * tau * dt;
+            }
+            let x0 = nalgebra::DVector::from_column_slice(fits[k - 1].1.as_slice());
+            let x1 = nalgebra::DVector::from_column_slice(fits[k].1.as_slice());
+            (x1 - &f * x0, qm)
+        };
         let dense = |q: f64, lambda0: f64| -> f64 {
             let mut total = 0.0;
             for k in 1..fits.len() {
-                let dt = fits[k].0 - fits[k - 1].0;
-                let mut f = nalgebra::DMatrix::<f64>::identity(6, 6);
-                let mut qm = nalgebra::DMatrix::<f64>::zeros(6, 6);
-                for i in 0..3 {
-                    f[(i, i + 3)] = dt / tau;
-                    qm[(i, i)] = q * dt.powi(3) / 3.0;
-                    qm[(i, i + 3)] = q * tau * dt * dt / 2.0;
-                    qm[(i + 3, i)] = q * tau * dt * dt / 2.0;
-                    qm[(i + 3, i + 3)] = q * tau * tau * dt;
-                }
-                let x0 = nalgebra::DVector::from_column_slice(fits[k - 1].1.as_slice());
-                let x1 = nalgebra::DVector::from_column_slice(fits[k].1.as_slice());
-                let d = x1 - &f * x0;
+                let (d, qm) = transition(k, q);
                 let qi = qm.clone().try_inverse().unwrap();
                 let j = jac(k);
                 let s =
@@ -742,23 +746,12 @@ mod tests {
             total
         };
         // `q̂` from the definition: the mean of `dᵀQ⁻¹d` over the 6(K − 1) components.
-        let mut quad = 0.0;
-        for k in 1..fits.len() {
-            let dt = fits[k].0 - fits[k - 1].0;
-            let mut f = nalgebra::DMatrix::<f64>::identity(6, 6);
-            let mut qm = nalgebra::DMatrix::<f64>::zeros(6, 6);
-            for i in 0..3 {
-                f[(i, i + 3)] = dt / tau;
-                qm[(i, i)] = dt.powi(3) / 3.0;
-                qm[(i, i + 3)] = tau * dt * dt / 2.0;
-                qm[(i + 3, i)] = tau * dt * dt / 2.0;
-                qm[(i + 3, i + 3)] = tau * tau * dt;
-            }
-            let x0 = nalgebra::DVector::from_column_slice(fits[k - 1].1.as_slice());
-            let x1 = nalgebra::DVector::from_column_slice(fits[k].1.as_slice());
-            let d = x1 - &f * x0;
-            quad += (d.transpose() * qm.try_inverse().unwrap() * &d)[(0, 0)];
-        }
+        let quad: f64 = (1..fits.len())
+            .map(|k| {
+                let (d, qm) = transition(k, 1.0);
+                (d.transpose() * qm.try_inverse().unwrap() * &d)[(0, 0)]
+            })
+            .sum();
         let q_hat = quad / (6 * (fits.len() - 1)) as f64;
         let want = dense(q_hat, lambda0);
         // The scores are sums of 29 terms of size ~10² each (log-determinants of matrices with
