@@ -355,6 +355,10 @@ pub(crate) fn output_size(z: &[f64], d: &Vec3) -> f64 {
     d.norm_squared() + z.iter().map(|v| v * v).sum::<f64>()
 }
 
+/// [`sample_lambda`] scales `λ_fit` down to this fraction of itself at most: a sample 10⁻¹⁰
+/// of the median in amplitude (the paper's motion at rest is 10⁻⁵ of it).
+const SMALLEST_RATIO: f64 = 1e-20;
+
 /// `λ_fit` for one sample of output size `size` ([`output_size`]), given the median size
 /// `median_size` of the samples it was measured on (0: no scaling). On noise-free outputs the
 /// residual of the per-sample fit is rounding, which scales with the outputs, so a sample
@@ -363,10 +367,14 @@ pub(crate) fn output_size(z: &[f64], d: &Vec3) -> f64 {
 /// the caller passes a median size only when `λ_fit` is below [`NOISE_FREE_RATIO`] of the
 /// filter's variance. Why: the paper's motion at rest has outputs 10⁻⁵ of the moving samples'
 /// (the fit's residual 10⁻³² m²/s⁴ against a median of 10⁻²⁷), and a smoothed estimate 1e-6
-/// rad/s off at rest passed the gate at the median's level.
+/// rad/s off at rest passed the gate at the median's level. The proportion stops at
+/// [`SMALLEST_RATIO`]: a sample whose outputs vanish (at rest without gravity, simulated)
+/// would otherwise need a fit exact to `f64::MIN_POSITIVE`, which no finite number of steps
+/// reaches (from rest 6e-5 rad/s off the fit's residual went to 1e-57 of the outputs' scale,
+/// and the estimate was kept).
 pub(crate) fn sample_lambda(lambda_fit: f64, median_size: f64, size: f64, m: usize) -> f64 {
     let ratio = if median_size > 0.0 {
-        (size / median_size).min(1.0)
+        (size / median_size).clamp(SMALLEST_RATIO, 1.0)
     } else {
         1.0
     };
@@ -650,7 +658,8 @@ mod tests {
             "{tiny:e}"
         );
         assert_eq!(sample_lambda(lf, 0.0, 4e-3, m), lf);
-        assert!(sample_lambda(lf, med, 0.0, m) > 0.0);
+        // Vanishing outputs: at most 20 orders of magnitude below `λ_fit`.
+        assert_eq!(sample_lambda(lf, med, 0.0, m), lf * SMALLEST_RATIO);
     }
 
     /// The limit score against a dense evaluation of its definition: nalgebra's 6×6 inverse and
