@@ -43,6 +43,12 @@
 //!   the expansion holds at `Ω̂`, `Ω̂` elsewhere), with that corrected ML over all samples.
 //!   Then `--starts` random N = 10 records against the bounds of `recon::auto`'s property
 //!   test (which covers N = 11, 12).
+//! - **exact9**: nine sensors on the paper's motion (600 samples at 1 s, 0.1 s, 10 ms;
+//!   layouts `random_layout(9, 0.3, 1000 + k)` for `k` < `--records`, from rest for even `k`,
+//!   from a random rate for odd `k`), noise-free and with σ = 10⁻², 10⁻³, 10⁻⁴ m/s² (half as
+//!   many records): the samples more than 1e-6 off, the mean |ΔΩ|², and the records taken as
+//!   noise-free by the likelihood in the limit of vanishing noise (`recon::kalman`, module
+//!   `exact`).
 //! - **speed**: CPU seconds (from /proc/self/stat) of the filter and the smoother at N = 12 on
 //!   200 000 samples with q, σ and the initial rate given, and with nothing given.
 //! - `--memory K`: streams K generated samples (N = 12) through the smoother, the output
@@ -51,7 +57,8 @@
 //!
 //! Flags: `--layouts L` (default 3), `--samples K` (default 2500), `--pulses P` (default 3),
 //! `--runs R` (process-model runs, default 12), `--starts S` (default 200), `--draws D`
-//! (noise draws per layout of the auto table, default 1), `--only TABLE`,
+//! (noise draws per layout of the auto table, default 1), `--records E` (exact9, default 40),
+//! `--only TABLE`,
 //! `--out FILE`.
 
 use anyhow::{Context, Result, bail};
@@ -77,6 +84,7 @@ struct Config {
     runs: usize,
     starts: usize,
     draws: usize,
+    records: usize,
     only: Option<String>,
     memory: Option<usize>,
     out: Option<String>,
@@ -90,6 +98,7 @@ fn parse(args: &[String]) -> Result<Config> {
         runs: 12,
         starts: 200,
         draws: 1,
+        records: 40,
         only: None,
         memory: None,
         out: None,
@@ -104,19 +113,30 @@ fn parse(args: &[String]) -> Result<Config> {
             "--runs" => c.runs = val()?.parse().context("--runs")?,
             "--starts" => c.starts = val()?.parse().context("--starts")?,
             "--draws" => c.draws = val()?.parse().context("--draws")?,
+            "--records" => c.records = val()?.parse().context("--records")?,
             "--only" => c.only = Some(val()?.clone()),
             "--memory" => c.memory = Some(val()?.parse().context("--memory")?),
             "--out" => c.out = Some(val()?.clone()),
             _ => bail!(
                 "unknown flag {a}; usage: cargo xtask report-filter [--layouts L] [--samples K] \
-                 [--pulses P] [--runs R] [--starts S] [--draws D] [--only smooth|impact|process|sign|auto|speed] \
+                 [--pulses P] [--runs R] [--starts S] [--draws D] [--records E] \
+                 [--only smooth|impact|process|sign|auto|exact9|speed] \
                  [--memory K] [--out FILE]"
             ),
         }
     }
-    if c.layouts < 1 || c.samples < 100 || c.pulses < 1 || c.runs < 1 || c.starts < 1 || c.draws < 1
+    if c.layouts < 1
+        || c.samples < 100
+        || c.pulses < 1
+        || c.runs < 1
+        || c.starts < 1
+        || c.draws < 1
+        || c.records < 2
     {
-        bail!("need --layouts ≥ 1, --samples ≥ 100, --pulses, --runs, --starts, --draws ≥ 1");
+        bail!(
+            "need --layouts ≥ 1, --samples ≥ 100, --pulses, --runs, --starts, --draws ≥ 1, \
+             --records ≥ 2"
+        );
     }
     Ok(c)
 }
@@ -832,6 +852,119 @@ fn auto_random_records(c: &Config, md: &mut String) {
 }
 
 /// CPU seconds used by this process so far (user + system, from /proc/self/stat).
+/// The paper's motion (600 samples at `dt`) on nine-sensor layouts `random_layout(9, 0.3,
+/// 1000 + k)`, `k` < `records`, from rest for even `k` and from a rate drawn uniformly in
+/// `(−1, 1)³` (`ChaCha8Rng` of seed `k`) for odd `k`, with noise `sigma` (seed `k`): the
+/// samples whose `Ω` or `Ω̇` is more than 1e-6 of max(|value|, 1) off, in how many records, the
+/// mean `|ΔΩ|²`, and the records the likelihood took as noise-free (module `recon::kalman`'s
+/// vanishing-noise test), for the default smoother or the filter, with or without the
+/// initial rate.
+fn exact9_row(records: usize, dt: f64, sigma: f64, filter: bool, given: bool) -> String {
+    use rand::{RngExt, SeedableRng};
+    let res: Vec<Option<(usize, f64, bool)>> = (0..records)
+        .into_par_iter()
+        .map(|k| {
+            let k = k as u64;
+            let layout = simgen::random_layout(9, 0.3, 1000 + k);
+            let w0 = if k.is_multiple_of(2) {
+                Vec3::zeros()
+            } else {
+                let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(k);
+                Vec3::new(
+                    r.random_range(-1.0..1.0),
+                    r.random_range(-1.0..1.0),
+                    r.random_range(-1.0..1.0),
+                )
+            };
+            let opts = simgen::MotionOptions {
+                samples: 600,
+                dt,
+                initial_rate: w0,
+                ..simgen::MotionOptions::paper()
+            };
+            let m = simgen::generate_motion(&simgen::MotionProfile::paper(), &opts).ok()?;
+            let rec: Vec<(f64, Motion)> = m.t.into_iter().zip(m.motion).collect();
+            let ms: Vec<Motion> = rec.iter().map(|r| r.1).collect();
+            let noise = if sigma > 0.0 {
+                SensorNoise::Gaussian { sigma }
+            } else {
+                SensorNoise::None
+            };
+            let ys = simgen::sensor_outputs(&layout, &ms, noise, k);
+            let ko = KalmanOptions {
+                initial_rate: given.then_some(w0),
+                ..KalmanOptions::default()
+            };
+            let mut est: Box<dyn Estimator> = if filter {
+                Box::new(Filter::new(&layout, &ko).ok()?)
+            } else {
+                Box::new(Smoother::new(&layout, &ko).ok()?)
+            };
+            let out = drive(est.as_mut(), &rec, &ys)?;
+            let mut off = 0;
+            let mut se = 0.0;
+            for (o, (_, m)) in out.iter().zip(&rec) {
+                let ew = (o.motion.ang_rate - m.ang_rate).norm() / m.ang_rate.norm().max(1.0);
+                let eb = (o.motion.ang_accel - m.ang_accel).norm() / m.ang_accel.norm().max(1.0);
+                se += (o.motion.ang_rate - m.ang_rate).norm_squared();
+                if ew >= 1e-6 || eb >= 1e-6 {
+                    off += 1;
+                }
+            }
+            let decided = est
+                .report()
+                .iter()
+                .any(|l| l.contains("taken as noise-free"));
+            Some((off, se / rec.len() as f64, decided))
+        })
+        .collect();
+    let ok: Vec<&(usize, f64, bool)> = res.iter().flatten().collect();
+    let off: usize = ok.iter().map(|r| r.0).sum();
+    let recs = ok.iter().filter(|r| r.0 > 0).count();
+    let mse = ok.iter().map(|r| r.1).sum::<f64>() / ok.len().max(1) as f64;
+    let decided = ok.iter().filter(|r| r.2).count();
+    format!(
+        "| {dt} s | {} | {} | {} | {off} in {recs} | {mse:.4e} | {decided} | {} |\n",
+        if sigma > 0.0 {
+            format!("{sigma:e}")
+        } else {
+            "0".into()
+        },
+        if filter { "filter" } else { "smoother" },
+        if given { "yes" } else { "no" },
+        records - ok.len()
+    )
+}
+
+/// The `exact9` table (docs/filtering.md, "What is still not exact"): nine sensors on the
+/// paper's motion, exact and noisy.
+fn exact9_table(c: &Config, md: &mut String) {
+    let r = c.records;
+    md.push_str(&format!(
+        "### Nine sensors on the paper's motion ({r} records of 600 samples for exact outputs, \
+         {} for noisy ones)\n\n| step | σ (m/s²) | estimator | initial rate given | samples off \
+         (records) | mean \\|ΔΩ\\|² (rad²/s²) | taken as noise-free by the likelihood | failed \
+         runs |\n|---|---|---|---|---|---|---|---|\n",
+        r.div_ceil(2)
+    ));
+    for (dt, filter, given) in [
+        (1.0, false, false),
+        (1.0, false, true),
+        (1.0, true, true),
+        (0.1, false, true),
+        (0.01, false, true),
+    ] {
+        md.push_str(&exact9_row(r, dt, 0.0, filter, given));
+    }
+    for sigma in [1e-2, 1e-3, 1e-4] {
+        for dt in [1.0, 0.1, 0.01] {
+            md.push_str(&exact9_row(r.div_ceil(2), dt, sigma, false, true));
+        }
+    }
+    md.push('\n');
+    eprintln!("exact9 done");
+}
+
 fn cpu_seconds() -> f64 {
     let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
         return f64::NAN;
@@ -950,6 +1083,9 @@ pub fn run(args: &[String]) -> Result<()> {
     }
     if want("auto") {
         auto_table(&c, &mut md);
+    }
+    if want("exact9") {
+        exact9_table(&c, &mut md);
     }
     if want("speed") {
         speed_table(&mut md);
