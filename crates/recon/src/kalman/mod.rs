@@ -1794,9 +1794,9 @@ impl Engine {
     /// tuning's `λ` is the model's misfit, 10⁻⁸–10⁻⁵ (m/s²)², which the filtered states' residuals
     /// share. The limit `λ → 0` is the boundary of the tuning's grid, where the iterated
     /// filter's Laplace approximation does not reach: there its updates from a prediction an
-    /// unknown step of `Ω̇` away land off the fits. Noisy outputs fail either test: a few
-    /// percent of their samples have no real exact fit near the state (the fit's minimum
-    /// leaves a residual; σ = 10⁻⁴–10⁻² m/s² on the paper's motion at 1 s to 10 ms), and where
+    /// unknown step of `Ω̇` away land off the fits. Noisy outputs fail either test: 1–16 % of
+    /// their samples have no real exact fit near the state (the fit's minimum leaves a
+    /// residual; σ = 10⁻² m/s² on the paper's motion at 1 s to 10 ms), and where
     /// all have one the fits scatter by the noise and the jerk they imply costs more than the
     /// noise the tuned model allows.
     fn vanishing_noise(
