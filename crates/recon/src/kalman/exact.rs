@@ -37,6 +37,12 @@
 //! makes the estimate exact wherever the sample decides it. The reported 1-σ stay the
 //! estimator's.
 //!
+//! Which of its exact fits a sample takes: the one nearest the estimate, unless the sample's
+//! exact fit reached from its neighbour's track (the adjacent output, by the trapezoid with
+//! each fit's own `Ω̇`) agrees with that neighbour at most half as badly
+//! ([`nearer_the_neighbour`]; also where the estimate fits its sample already); not on layouts
+//! with a rate line ([`rate_line`]), whose fits lie on lines.
+//!
 //! The rule acts only on noise-free outputs: where `λ_fit` is below [`NOISE_FREE_RATIO`] of the
 //! filter's variance (the engine's `fit_settles`). Under noise with a fitting model `r(x) −
 //! r(x*)` is of the order of `λ_fit` times the six unknowns and the rule would act on about
@@ -383,6 +389,12 @@ pub(crate) fn sample_lambda(lambda_fit: f64, median_size: f64, size: f64, m: usi
         .max(f64::MIN_POSITIVE)
 }
 
+/// Whether the state `x` fits its sample `z` within the gate at `lambda_fit` (what [`settle`]
+/// leaves alone).
+pub(crate) fn fits(sc: &Scaled, z: &[f64], x: &Vec6, lambda_fit: f64) -> bool {
+    sc.residual(z, x) <= gate(z.len()) * lambda_fit
+}
+
 /// The rule of the module doc: `Some(x*)` when the sample's own fit replaces `x`.
 pub(crate) fn settle(sc: &Scaled, z: &[f64], x: &Vec6, lambda_fit: f64) -> Option<Vec6> {
     let g = gate(z.len()) * lambda_fit;
@@ -410,6 +422,61 @@ pub(crate) fn settle(sc: &Scaled, z: &[f64], x: &Vec6, lambda_fit: f64) -> Optio
         && ws.norm() < super::core::OMEGA_LIMIT)
         .then_some(xs)
 }
+
+/// Rule 4's fit `xs` of `z`, or the sample's exact fit nearest the track of its neighbour
+/// `nb` (the adjacent output, scaled, `u` time units away: after `xs` for the smoother's
+/// backward pass, `u > 0`, before it for the filter) when that one agrees with the neighbour
+/// by the trapezoid, `Ω_nb − Ω = u (τΩ̇_nb + τΩ̇)/2`, at most half as badly.
+///
+/// Why: at N = 9 a sample's outputs have several exact fits, and where the motion steps in
+/// `Ω̇` between two samples the estimate can lie between two of them, so the fit nearest the
+/// estimate can be the wrong one (the paper's motion at 1 s: sample 21, a second fit
+/// 0.12–0.36 rad/s from the motion). Each fit carries its own `Ω̇`, and the trapezoid with the
+/// neighbour's tells the fits apart where the white-jerk prediction, which uses the
+/// neighbour's `Ω̇` alone, does not. The other fit is sought by [`nearest_fit`] from the rate
+/// the trapezoid gives with `xs`'s `Ω̇`; it must fit within the gate at `lambda_fit`.
+pub(crate) fn nearer_the_neighbour(
+    sc: &Scaled,
+    z: &[f64],
+    xs: &Vec6,
+    lambda_fit: f64,
+    u: f64,
+    nb: &Vec6,
+) -> Vec6 {
+    if u.is_nan() || u.abs() > NEIGHBOUR_STEPS || u == 0.0 {
+        return *xs;
+    }
+    let mismatch = |x: &Vec6| -> f64 {
+        (0..3)
+            .map(|i| {
+                let e = nb[i] - x[i] - u * 0.5 * (nb[i + 3] + x[i + 3]);
+                e * e
+            })
+            .sum()
+    };
+    let mut start = *xs;
+    for i in 0..3 {
+        start[i] = nb[i] - u * 0.5 * (nb[i + 3] + xs[i + 3]);
+    }
+    let (xa, ra) = nearest_fit(sc, z, &start);
+    let g = gate(z.len()) * lambda_fit;
+    let wa = Vec3::new(xa[0], xa[1], xa[2]);
+    let other = (xa - xs).norm() > 1e-9 * (1.0 + xs.norm());
+    if ra <= g
+        && other
+        && xa.iter().all(|v| v.is_finite())
+        && wa.norm() < super::core::OMEGA_LIMIT
+        && mismatch(&xa) < 0.25 * mismatch(xs)
+    {
+        xa
+    } else {
+        *xs
+    }
+}
+
+/// [`nearer_the_neighbour`] looks at a neighbour at most this many time units away (a time
+/// gap leaves the trapezoid meaningless).
+const NEIGHBOUR_STEPS: f64 = 4.0;
 
 #[cfg(test)]
 mod tests {
@@ -839,5 +906,68 @@ mod tests {
             let sc = Scaled::new(&Model::new(&layout, None).unwrap(), 0.01);
             assert!(rate_line(&sc).is_none(), "seed {seed}");
         }
+    }
+
+    /// Two exact fits of one N = 9 sample: from the wrong one, a neighbour on the motion's
+    /// track (the trapezoid from the true state, one time unit away, either side) leads to the
+    /// true fit; a neighbour on the wrong fit's own track keeps it; a neighbour beyond
+    /// [`NEIGHBOUR_STEPS`] is not looked at. It fails when the trapezoid's sign of `u` or its
+    /// half is wrong.
+    #[test]
+    fn the_fit_nearer_the_neighbour_s_track_is_taken() {
+        // A time unit of 1 s: the scaled `Ω̇` terms are of the size of the rates, so the
+        // trapezoid's form matters.
+        let tau = 1.0;
+        let truth = motion(Vec3::new(0.8, -1.5, 2.0));
+        let mut found = None;
+        for seed in 0..50 {
+            let layout = simgen::random_layout(9, 0.3, seed);
+            let model = Model::new(&layout, None).unwrap();
+            let sc = Scaled::new(&model, tau);
+            let y = layout.outputs(&truth);
+            let z = model.reduce(&y).z;
+            let w = truth.ang_rate;
+            let mut br = crate::kalman::acquire::Branches::new(&layout, None).unwrap();
+            let other = br
+                .all(&y, &[w, -w], 0.0, false)
+                .into_iter()
+                .map(|(wb, bb, _)| Vec6::new(wb.x, wb.y, wb.z, bb.x * tau, bb.y * tau, bb.z * tau))
+                .find(|x| {
+                    let wb = Vec3::new(x[0], x[1], x[2]);
+                    (wb - w).norm().min((wb + w).norm()) > 0.05
+                });
+            if let Some(x) = other {
+                found = Some((sc, z, x));
+                break;
+            }
+        }
+        let (sc, z, wrong) = found.expect("a layout whose sample has a second fit");
+        let lf = ROUNDING_FLOOR * z.iter().map(|v| v * v).sum::<f64>() / 6.0;
+        let (wrong, rw) = nearest_fit(&sc, &z, &wrong);
+        assert!(rw <= gate(6) * lf, "{rw:e}");
+        let w = truth.ang_rate;
+        let b = truth.ang_accel * tau;
+        let x = Vec6::new(w.x, w.y, w.z, b.x, b.y, b.z);
+        for u in [1.0, -1.0] {
+            // The neighbour's state: Ω̇ moved by (0.3, 0.2, −0.1) rad/s² and the rate the
+            // trapezoid gives.
+            let on_track = |x: &Vec6| {
+                let mut nb = *x;
+                for (i, d) in [0.3, 0.2, -0.1].into_iter().enumerate() {
+                    nb[i + 3] = x[i + 3] + d;
+                    nb[i] = x[i] + u * 0.5 * (x[i + 3] + nb[i + 3]);
+                }
+                nb
+            };
+            let got = nearer_the_neighbour(&sc, &z, &wrong, lf, u, &on_track(&x));
+            assert!(
+                (got - x).norm() <= 1e-9 * x.norm(),
+                "u {u}: {got} against {x}"
+            );
+            let kept = nearer_the_neighbour(&sc, &z, &wrong, lf, u, &on_track(&wrong));
+            assert_eq!(kept, wrong);
+        }
+        let far = nearer_the_neighbour(&sc, &z, &wrong, lf, 5.0, &x);
+        assert_eq!(far, wrong);
     }
 }

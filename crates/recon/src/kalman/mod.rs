@@ -1591,7 +1591,14 @@ struct Engine {
     fit_settles: bool,
     /// Outputs set to their sample's own fit (`exact`).
     settled: std::cell::Cell<usize>,
+    /// A direction of `Ω` the outputs do not see beyond what `Ω̇` absorbs
+    /// (`exact::rate_line`), found at the start: samples near it have lines of exact fits.
+    rate_line: Option<Vec3>,
 }
+
+/// The output next to a sample in the order the outputs are made (the one before for the
+/// filter, the one after for the smoother's backward pass): time, `Ω`, `Ω̇`.
+type Neighbour = (f64, Vec3, Vec3);
 
 /// Where the engine hands each processed sample, with its projected outputs.
 type Emit<'a> = dyn FnMut(&Step, &[f64]) -> Result<(), ReconError> + 'a;
@@ -1637,6 +1644,7 @@ impl Engine {
             fit_size: 0.0,
             fit_settles: false,
             settled: std::cell::Cell::new(0),
+            rate_line: None,
         })
     }
 
@@ -1732,8 +1740,9 @@ impl Engine {
         // Six equations: the filtered states' residuals did not show noise-free outputs; the
         // likelihood may (`vanishing_noise`).
         let mut by_likelihood = false;
+        self.rate_line = exact::rate_line(&run.core.sc);
         let line = (m == 6 && self.fit_lambda.is_none())
-            .then(|| exact::rate_line(&run.core.sc))
+            .then_some(self.rate_line)
             .flatten();
         if let Some(v) = line {
             tuned.lines.push(format!(
@@ -1907,6 +1916,7 @@ impl Engine {
         z: &[f64],
         flag: u8,
         nis: f64,
+        neighbour: Option<&Neighbour>,
     ) -> Output {
         let tau = self.run.as_ref().map_or(1.0, |r| r.1.tau);
         let lambda = self.lambda();
@@ -1915,7 +1925,22 @@ impl Engine {
                 let m = self.setup.model.equations();
                 let size = exact::output_size(z, d);
                 let lf = exact::sample_lambda(lf, self.fit_size, size, m);
-                exact::settle(&run.core.sc, z, x, lf)
+                let sc = &run.core.sc;
+                let fit = exact::settle(sc, z, x, lf);
+                // The fit in place, or the estimate itself where it fits its sample already
+                // (at the top of the tuning's grid the filter's updates reach exact fits, not
+                // always the motion's), checked against the neighbour's track; not where
+                // fits lie on lines (a rate line), which the trapezoid does not decide.
+                let base = fit.or_else(|| exact::fits(sc, z, x, lf).then_some(*x));
+                match (base, neighbour.filter(|_| self.rate_line.is_none())) {
+                    (Some(b), Some(nb)) => {
+                        let nb_x = join(&nb.1, &(nb.2 * tau));
+                        let other =
+                            exact::nearer_the_neighbour(sc, z, &b, lf, (nb.0 - t) / tau, &nb_x);
+                        if other == b { fit } else { Some(other) }
+                    }
+                    _ => fit,
+                }
             }
             _ => None,
         };
@@ -2030,6 +2055,8 @@ pub struct Filter {
     steps: Vec<Step>,
     /// The projected outputs of `steps`, one after another.
     zs: Vec<f64>,
+    /// The last output made.
+    last: std::cell::Cell<Option<Neighbour>>,
 }
 
 impl Filter {
@@ -2039,6 +2066,7 @@ impl Filter {
             engine: Engine::new("filter", layout, opts, TUNING_SAMPLES_FILTER)?,
             steps: Vec::new(),
             zs: Vec::new(),
+            last: std::cell::Cell::new(None),
         })
     }
 }
@@ -2077,7 +2105,13 @@ impl Filter {
         // m = N − 3 ≥ 3: `Setup::new` refuses fewer than 6 sensors.
         let m = self.engine.setup.model.equations();
         for (s, z) in steps.iter().zip(zs.chunks_exact(m)) {
-            out.push(self.engine.output(s.t, &s.x, &s.p, &s.d, z, s.flag, s.nis));
+            let nb = self.last.get();
+            let o = self
+                .engine
+                .output(s.t, &s.x, &s.p, &s.d, z, s.flag, s.nis, nb.as_ref());
+            self.last
+                .set(Some((o.t, o.motion.ang_rate, o.motion.ang_accel)));
+            out.push(o);
         }
     }
 }
@@ -2308,7 +2342,7 @@ impl Smoother {
             .as_ref()
             .map(|r| (r.1.tau, r.1.q))
             .expect("started by end_forward");
-        let mut next: Option<(Step, Vec6, Mat6)> = None; // (forward record k+1, x_s, P_s)
+        let mut back = Backward::default();
         let mut k = n;
         let mut gains = Gains::new(self.ahead.as_mut());
         let m = self
@@ -2317,7 +2351,7 @@ impl Smoother {
             .map_or(0, |_| engine.setup.model.equations());
         let mut process = |r: &[f64], z: &[f64]| -> Result<(), ReconError> {
             k -= 1;
-            let o = smooth_record(engine, tau, q, r, z, &mut next, gains.at(k));
+            let o = smooth_record(engine, tau, q, r, z, &mut back, gains.at(k));
             emit(k, &o)
         };
         let (forward, zs) = (&mut self.forward, &mut self.zs);
@@ -2377,7 +2411,7 @@ impl Smoother {
             .as_ref()
             .map_or(0, |_| engine.setup.model.equations());
         let mut gains = Gains::new(self.ahead.as_mut());
-        let mut next: Option<(Step, Vec6, Mat6)> = None;
+        let mut back = Backward::default();
         let mut block_start = forward.len();
         for b in (0..forward.blocks()).rev() {
             let zb = self.zs.as_ref().map_or(&[][..], |zs| zs.block(b));
@@ -2387,7 +2421,7 @@ impl Smoother {
             for (i, r) in block.chunks_exact_mut(FWD).enumerate().rev() {
                 let g = gains.at(block_start + i);
                 let z = zb.get(i * m..(i + 1) * m).unwrap_or(&[]);
-                let o = smooth_record(engine, tau, q, r, z, &mut next, g);
+                let o = smooth_record(engine, tau, q, r, z, &mut back, g);
                 pack_output(&o, (&mut r[..OUT]).try_into().expect("OUT values"));
             }
         }
@@ -2436,15 +2470,24 @@ impl<'a> Gains<'a> {
 /// The smoothed output of the forward record `r` given `next`, the forward step and smoothed
 /// state of the sample after it (`None` at the end of the record), which it then replaces by
 /// its own.
+/// What the backward pass carries from a record to the one before it: the forward record
+/// after it with its smoothed state and covariance, and its output.
+#[derive(Default)]
+struct Backward {
+    next: Option<(Step, Vec6, Mat6)>,
+    last: Option<Neighbour>,
+}
+
 fn smooth_record(
     engine: &Engine,
     tau: f64,
     q: f64,
     r: &[f64],
     z: &[f64],
-    next: &mut Option<(Step, Vec6, Mat6)>,
+    back: &mut Backward,
     gain: Option<Mat6>,
 ) -> Output {
+    let Backward { next, last } = back;
     let cur = unpack(r);
     let (xs, ps) = match next {
         Some((nx, xs1, ps1)) if nx.flag != 2 => {
@@ -2458,8 +2501,9 @@ fn smooth_record(
         }
         _ => (cur.x, cur.p),
     };
-    let o = engine.output(cur.t, &xs, &ps, &cur.d, z, cur.flag, cur.nis);
+    let o = engine.output(cur.t, &xs, &ps, &cur.d, z, cur.flag, cur.nis, last.as_ref());
     *next = Some((cur, xs, ps));
+    *last = Some((o.t, o.motion.ang_rate, o.motion.ang_accel));
     o
 }
 
