@@ -132,6 +132,18 @@ pub(crate) fn nearest_fit(sc: &Scaled, z: &[f64], x0: &Vec6) -> (Vec6, f64) {
     (x, rr)
 }
 
+/// [`nearest_fit`] from `x`, its rate mirrored where the mirror `−Ω*` (which fits as well:
+/// the outputs are even in `Ω`) is the nearer `x` (a fit reached across zero).
+fn nearest_fit_or_mirror(sc: &Scaled, z: &[f64], x: &Vec6) -> (Vec6, f64) {
+    let (mut xs, rs) = nearest_fit(sc, z, x);
+    let w = Vec3::new(x[0], x[1], x[2]);
+    let ws = Vec3::new(xs[0], xs[1], xs[2]);
+    if (w + ws).norm() < (w - ws).norm() {
+        xs.fixed_rows_mut::<3>(0).copy_from(&-ws);
+    }
+    (xs, rs)
+}
+
 /// The median of χ² with `k ≥ 1` degrees of freedom (Wilson–Hilferty; exact for `k = 1`).
 pub(crate) fn chi2_median(k: usize) -> f64 {
     if k == 1 {
@@ -196,17 +208,12 @@ const EXACT_FLOOR: f64 = 1e6;
 /// nearer), with `JᵀJ` there, when its residual is at most [`EXACT_FIT`] of `|z|²` plus
 /// [`EXACT_FLOOR`]` λ₀`.
 pub(crate) fn exact_fit(sc: &Scaled, z: &[f64], x: &Vec6, lambda0: f64) -> Option<(Vec6, Mat6)> {
-    let (mut xs, rs) = nearest_fit(sc, z, x);
+    let (xs, rs) = nearest_fit_or_mirror(sc, z, x);
     let size: f64 = z.iter().map(|v| v * v).sum();
     // A NaN residual is no fit either.
     let fits = rs <= EXACT_FIT * size + EXACT_FLOOR * lambda0;
     if !fits || !xs.iter().all(|v| v.is_finite()) {
         return None;
-    }
-    let w = Vec3::new(x[0], x[1], x[2]);
-    let ws = Vec3::new(xs[0], xs[1], xs[2]);
-    if (w + ws).norm() < (w - ws).norm() {
-        xs.fixed_rows_mut::<3>(0).copy_from(&-ws);
     }
     let (mut jtj, mut jtr) = (Mat6::zeros(), Vec6::zeros());
     sc.linearise(z, &xs, &mut jtj, &mut jtr);
@@ -402,14 +409,9 @@ pub(crate) fn settle(sc: &Scaled, z: &[f64], x: &Vec6, lambda_fit: f64) -> Optio
     if r.is_nan() || r <= g {
         return None;
     }
-    let (mut xs, rs) = nearest_fit(sc, z, x);
+    let (xs, rs) = nearest_fit_or_mirror(sc, z, x);
     let w = Vec3::new(x[0], x[1], x[2]);
-    let mut ws = Vec3::new(xs[0], xs[1], xs[2]);
-    if (w + ws).norm() < (w - ws).norm() {
-        // The mirror of the fit is the nearer (a fit reached across zero).
-        ws = -ws;
-        xs.fixed_rows_mut::<3>(0).copy_from(&ws);
-    }
+    let ws = Vec3::new(xs[0], xs[1], xs[2]);
     // `−Ω*` fits as well as `Ω*` (the outputs are even in `Ω`), and the nearer of the two to `x`
     // is taken; it replaces `x` only when it is clearly nearer `x` than its mirror, or nearer
     // zero than `x` (at rest, where the two coincide). A state near zero with a fit far from it

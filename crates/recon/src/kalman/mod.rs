@@ -1592,7 +1592,8 @@ struct Engine {
     /// Outputs set to their sample's own fit (`exact`).
     settled: std::cell::Cell<usize>,
     /// A direction of `Ω` the outputs do not see beyond what `Ω̇` absorbs
-    /// (`exact::rate_line`), found at the start: samples near it have lines of exact fits.
+    /// (`exact::rate_line`), found at the start where rule 4 acts: samples near it have lines
+    /// of exact fits.
     rate_line: Option<Vec3>,
 }
 
@@ -1740,10 +1741,12 @@ impl Engine {
         // Six equations: the filtered states' residuals did not show noise-free outputs; the
         // likelihood may (`vanishing_noise`).
         let mut by_likelihood = false;
-        self.rate_line = exact::rate_line(&run.core.sc);
-        let line = (m == 6 && self.fit_lambda.is_none())
-            .then_some(self.rate_line)
-            .flatten();
+        let untested = m == 6 && self.fit_lambda.is_none();
+        let line = if untested {
+            exact::rate_line(&run.core.sc)
+        } else {
+            None
+        };
         if let Some(v) = line {
             tuned.lines.push(format!(
                 "{}: the outputs are not tested for noise by their likelihood: rates along \
@@ -1752,9 +1755,8 @@ impl Engine {
                 self.setup.name, v.x, v.y, v.z
             ));
         }
-        if m == 6
+        if untested
             && line.is_none()
-            && self.fit_lambda.is_none()
             && let Some((lambda0, margin)) = self.vanishing_noise(&window, &steps, &run, &tuned)
         {
             self.fit_lambda = Some(lambda0);
@@ -1773,6 +1775,13 @@ impl Engine {
                 .fit_lambda
                 .is_some_and(|lf| lf <= exact::NOISE_FREE_RATIO * tuned.lambda);
         self.fit_settles = noise_free;
+        // The rate line matters where rule 4 acts (`output`); found above where it was tested
+        // for (a line there, or none that let the likelihood decide).
+        self.rate_line = match (noise_free, untested) {
+            (false, _) => None,
+            (true, true) => line,
+            (true, false) => exact::rate_line(&run.core.sc),
+        };
         self.fit_size = if sizes.is_empty() || !noise_free {
             0.0
         } else {
