@@ -811,16 +811,94 @@ fn score_kept(
     fixed: Option<f64>,
     keep: bool,
 ) -> (f64, f64, Option<Kept>) {
+    let (s, l, kept, _) = score_traced(setup, window, hyp, tau, q, fixed, keep, false);
+    (s, l, kept)
+}
+
+/// One sample of a traced tuning run ([`score_traced`]): the state after the sample, the
+/// trace of its covariance, and the run's `−2 log L` terms up to and with the sample.
+#[derive(Clone, Copy, Debug)]
+struct TracePoint {
+    x: Vec6,
+    spread: f64,
+    cost: f64,
+    logdet: f64,
+}
+
+/// [`score_kept`], and with `trace` the run's [`TracePoint`]s.
+#[allow(clippy::too_many_arguments)]
+fn score_traced(
+    setup: &mut Setup,
+    window: &[Sample],
+    hyp: &Hypothesis,
+    tau: f64,
+    q: f64,
+    fixed: Option<f64>,
+    keep: bool,
+    trace: bool,
+) -> (f64, f64, Option<Kept>, Option<Vec<TracePoint>>) {
     let mut r = Runner::new(setup, hyp, window[0].t, tau, q, fixed);
     let mut steps = Vec::with_capacity(if keep { window.len() } else { 0 });
+    let mut points = Vec::with_capacity(if trace { window.len() } else { 0 });
     for s in window {
         let (flag, cost) = r.step(setup, s.t, &s.y, &s.red.z, s.gap);
         if keep {
             steps.push(make_step(&r, s.t, s.red.d, flag, cost));
         }
+        if trace {
+            points.push(TracePoint {
+                x: r.core.x,
+                spread: r.core.p.trace(),
+                cost: r.core.ll_cost,
+                logdet: r.core.ll_logdet,
+            });
+        }
     }
     let (s, l) = run_score(setup, &r, fixed);
-    (s, l, keep.then_some(Kept { runner: r, steps }))
+    (
+        s,
+        l,
+        keep.then_some(Kept { runner: r, steps }),
+        trace.then_some(points),
+    )
+}
+
+/// Two runs of a start pair have joined at a sample when their states differ by at most this
+/// many times the root of the summed traces of their covariances.
+const JOIN_SPREAD: f64 = 3.0;
+/// ... and stay joined for this many samples after it (or to the end of the window).
+const JOIN_SAMPLES: usize = 5;
+
+/// The sign evidence of a start pair before its two runs joined: where the runs from `Ω₀` and
+/// from its mirror reach one state (the mirror run's track was pulled or re-acquired onto the
+/// other's), the samples after that are explained alike by both, and the difference of their
+/// likelihoods there is how the two runs happened to lose and regain the track (a run that
+/// loses it for a stretch at some `q` far from the start loses hundreds in `log L`), not
+/// evidence about the start. Returns the margin of `a` over `b` (half the difference of
+/// `−2 log L` at the noise variance `lambda`) over the samples up to and with the join, and
+/// their count; `None` when the runs do not join in the window (their whole margin stands).
+fn joined_margin(a: &[TracePoint], b: &[TracePoint], lambda: f64) -> Option<(f64, usize)> {
+    let n = a.len().min(b.len());
+    let joined = |k: usize| {
+        let (pa, pb) = (&a[k], &b[k]);
+        let d = (pa.x - pb.x).norm_squared();
+        let floor = 1e-9 * (pa.x.norm() + pb.x.norm());
+        d <= JOIN_SPREAD * JOIN_SPREAD * (pa.spread + pb.spread) + floor * floor
+    };
+    let mut run = 0;
+    for k in 0..n {
+        if joined(k) {
+            run += 1;
+            if run > JOIN_SAMPLES || k + 1 == n {
+                let j = k + 1 - run;
+                let d = (b[j].cost - a[j].cost) / lambda + (b[j].logdet - a[j].logdet);
+                return d.is_finite().then_some((0.5 * d, j + 1));
+            }
+        } else {
+            run = 0;
+        }
+    }
+    None
 }
 
 /// `−2 log L` of the run `r` over its samples, with the noise variance.
@@ -845,19 +923,15 @@ fn run_score(setup: &Setup, r: &Runner, fixed: Option<f64>) -> (f64, f64) {
 
 /// A tuning run: `(setup, hypothesis, log10 ratio)` to its score, noise variance and (when
 /// kept) the run itself.
-type TuningRun<'a> = dyn Fn(&mut Setup, usize, f64) -> (f64, f64, Option<Kept>) + Sync + 'a;
+type TuningRun<'a, T> = dyn Fn(&mut Setup, usize, f64) -> T + Sync + 'a;
 
 /// `run` of each `(hypothesis, log10 ratio)` of `jobs`, in order. Each score
 /// is a function of its inputs alone (the setup's per-sample branches keep nothing between
 /// calls), so on a machine with two cores the second half runs on a second thread with a copy
 /// of the setup: the same numbers, in about half the time (the tuning is a third of the
 /// smoother's forward pass on a 100 000-sample record).
-fn scores(
-    setup: &mut Setup,
-    jobs: &[(usize, f64)],
-    one: &TuningRun<'_>,
-) -> Vec<(f64, f64, Option<Kept>)> {
-    let run = |setup: &mut Setup, part: &[(usize, f64)]| -> Vec<(f64, f64, Option<Kept>)> {
+fn scores<T: Send>(setup: &mut Setup, jobs: &[(usize, f64)], one: &TuningRun<'_, T>) -> Vec<T> {
+    let run = |setup: &mut Setup, part: &[(usize, f64)]| -> Vec<T> {
         part.iter().map(|&(k, e)| one(setup, k, e)).collect()
     };
     let two =
@@ -1104,11 +1178,16 @@ impl Tuning<'_> {
                         .filter(|&(k, e)| cache.get(k, e, over.len()).is_none())
                         .collect();
                     let keep = over.len() == window.len();
+                    // The short window's runs of a pair are traced for `joined_margin`.
+                    let trace = pair.len() == 2 && over.len() == short.len();
                     let got = scores(setup, &todo, &|setup, k, e| {
-                        score_kept(setup, over, &pair[k], tau, q_of(e), fixed, keep)
+                        score_traced(setup, over, &pair[k], tau, q_of(e), fixed, keep, trace)
                     });
-                    for (&(k, e), (s, l, kept)) in todo.iter().zip(got) {
+                    for (&(k, e), (s, l, kept, points)) in todo.iter().zip(got) {
                         cache.add(k, e, over.len(), s, l, kept);
+                        if let Some(points) = points {
+                            cache.traces.push((k, e, points));
+                        }
                     }
                 };
             let grid_jobs: Vec<(usize, f64)> = GRID
@@ -1137,10 +1216,20 @@ impl Tuning<'_> {
                     best = (s, e, k);
                 }
             }
-            let (e1, k1) = (best.1, best.2);
+            let (e1, mut k1) = (best.1, best.2);
             if pair.len() == 2 {
                 let other = eval(setup, &mut cache, 1 - k1, e1, short).0;
                 margin = Some((0.5 * (other - best.0), short.len()));
+                // Where the two runs joined, only the samples before count.
+                let lambda = cache.get(k1, e1, short.len()).map_or(f64::NAN, |c| c.1);
+                if let (Some(a), Some(b)) = (cache.trace(k1, e1), cache.trace(1 - k1, e1))
+                    && let Some((m, over)) = joined_margin(a, b, lambda)
+                {
+                    if m < 0.0 {
+                        k1 = 1 - k1;
+                    }
+                    margin = Some((m.abs(), over));
+                }
             }
             let cands: Vec<usize> = if margin.is_some_and(|m| m.0 < SIGN_SETTLED) {
                 vec![0, 1]
@@ -1528,6 +1617,8 @@ fn start_ambiguity(
 struct Cache {
     scores: Vec<(usize, f64, usize, f64, f64)>,
     kept: Option<(f64, usize, f64, Kept)>,
+    /// The traced runs over the short window by `(hypothesis, log10 ratio)`.
+    traces: Vec<(usize, f64, Vec<TracePoint>)>,
 }
 
 impl Cache {
@@ -1546,6 +1637,14 @@ impl Cache {
         {
             self.kept = Some((s, k, e, run));
         }
+    }
+
+    /// The traced run of hypothesis `k` at ratio `e` over the short window, if traced.
+    fn trace(&self, k: usize, e: f64) -> Option<&[TracePoint]> {
+        self.traces
+            .iter()
+            .find(|c| c.0 == k && c.1 == e)
+            .map(|c| c.2.as_slice())
     }
 
     /// The kept run of hypothesis `k` at ratio `e`, if it is the one kept.
@@ -2718,6 +2817,56 @@ mod tests {
         let g = noise_bound(&gapped).unwrap();
         assert!((g / white - 1.0).abs() < 0.02, "{g:e}");
         assert!(noise_bound(&samples(|k| noise[k].clone(), 10, 1e-3)).is_none());
+    }
+
+    /// `joined_margin` counts the samples up to the join and nothing after it: a run that
+    /// follows the other's state from sample 3 on and loses the track later (sample 10 on,
+    /// cost 1000 a sample) is judged by samples 0–3 alone; a crossing of two samples is no
+    /// join; a join in the last samples of the window counts; a NaN cost gives no margin.
+    #[test]
+    fn the_sign_evidence_stops_where_the_runs_join() {
+        let pt = |x: f64, cost: f64| TracePoint {
+            x: Vec6::new(x, 0.5, 0.0, 0.0, 0.0, 0.0),
+            spread: 1e-4,
+            cost,
+            logdet: 0.0,
+        };
+        let n = 20;
+        let a: Vec<TracePoint> = (0..n).map(|k| pt(1.0, (k + 1) as f64)).collect();
+        let cum = |per: &dyn Fn(usize) -> f64| -> Vec<f64> {
+            (0..n)
+                .scan(0.0, |c, k| {
+                    *c += per(k);
+                    Some(*c)
+                })
+                .collect()
+        };
+        // Per-sample costs of b: 3 before the join, 1 after, 1000 from sample 10.
+        let cb = cum(&|k| match k {
+            0..3 => 3.0,
+            3..10 => 1.0,
+            _ => 1000.0,
+        });
+        let joins: Vec<TracePoint> = (0..n)
+            .map(|k| pt(if k < 3 { -1.0 } else { 1.0 + 1e-3 }, cb[k]))
+            .collect();
+        // λ = 2: (3·3 + 1 − 4)/2 = 3, half of it 1.5, over samples 0–3.
+        let (m, over) = joined_margin(&a, &joins, 2.0).expect("joined");
+        assert!((m - 1.5).abs() < 1e-12 && over == 4, "{m} {over}");
+        let (m, _) = joined_margin(&joins, &a, 2.0).expect("joined");
+        assert!((m + 1.5).abs() < 1e-12, "{m}");
+        let crossing: Vec<TracePoint> = (0..n)
+            .map(|k| pt(if (5..7).contains(&k) { 1.0 } else { -1.0 }, cb[k]))
+            .collect();
+        assert!(joined_margin(&a, &crossing, 2.0).is_none());
+        let late: Vec<TracePoint> = (0..n)
+            .map(|k| pt(if k >= n - 2 { 1.0 } else { -1.0 }, cb[k]))
+            .collect();
+        let (_, over) = joined_margin(&a, &late, 2.0).expect("joined at the end");
+        assert_eq!(over, n - 1);
+        let mut nan = joins.clone();
+        nan[3].cost = f64::NAN;
+        assert!(joined_margin(&a, &nan, 2.0).is_none());
     }
 
     /// The tuning's scores computed together (split over two threads on a machine with two

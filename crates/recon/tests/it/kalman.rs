@@ -201,6 +201,52 @@ mod paper_motion {
         );
     }
 
+    /// The sign of a start pair whose runs join (exact data, nine sensors, the paper's step of
+    /// 1 s, `report-filter --only exact9` record 7): Ω̇ is along z alone for the first 21
+    /// samples, so the mirror run of `−Ω₀` fits each sample exactly and pays only at the steps
+    /// of Ω̇_z, and from sample 22 on (a step of Ω̇_x) it is re-acquired onto the true track.
+    /// At the coarse grid's best ratio the true run lost the track for a stretch at samples
+    /// 344–367, far from the start: over the whole window the mirror scored 2181 better, so
+    /// its start was kept and 24 samples came out with the sign of Ω reversed. The margin now
+    /// counts only the samples before the runs joined (`joined_margin`); both estimators are
+    /// exact at every sample and start from `Ω₀`.
+    #[test]
+    fn a_mirror_that_joins_the_true_track_does_not_win_the_sign() {
+        let layout = simgen::random_layout(9, 0.3, 1007);
+        let w0 = Vec3::new(
+            -0.684_407_805_958_761_3,
+            -0.664_021_274_455_797_6,
+            0.408_552_256_072_912_9,
+        );
+        let rec = paper_record(600, 1.0, w0);
+        for filter in [false, true] {
+            let ko = KalmanOptions::default();
+            let mut est: Box<dyn Estimator> = if filter {
+                Box::new(Filter::new(&layout, &ko).unwrap())
+            } else {
+                Box::new(Smoother::new(&layout, &ko).unwrap())
+            };
+            let out = run(est.as_mut(), &layout, &rec, 0.0, 0);
+            let report = est.report();
+            assert!(
+                report
+                    .iter()
+                    .any(|l| l.contains("sign: started from Ω = (-0.6844, -0.6640, 0.4086)")),
+                "filter {filter}: {report:#?}"
+            );
+            for (o, (_, m)) in out.iter().zip(&rec) {
+                // Exact data: 1e-6 of max(|Ω|, 1 rad/s), the promise of the default.
+                let ew = (o.motion.ang_rate - m.ang_rate).norm() / m.ang_rate.norm().max(1.0);
+                let eb = (o.motion.ang_accel - m.ang_accel).norm() / m.ang_accel.norm().max(1.0);
+                assert!(
+                    ew < 1e-6 && eb < 1e-6,
+                    "filter {filter} t {}: Ω error {ew:e}, Ω̇ error {eb:e}",
+                    o.t
+                );
+            }
+        }
+    }
+
     /// Nine sensors at the paper's own step of 1 s (noise-free, from rest): six equations fit
     /// any state near a branch, so no sample's residual shows that the outputs are noise-free,
     /// and the tuned noise is the white-jerk model's misfit (here σ ≈ 3e-4 m/s²). Before the
