@@ -1193,6 +1193,61 @@ mod tests {
         assert!(w > 5.0 * tr, "windows {w} against the true offsets' {tr}");
     }
 
+    /// A timing table's offsets are relative to the units' mean instant: the same table with
+    /// half a millisecond added to every unit (a common delay, which a table from another tool
+    /// may carry) gives the same reconstruction and the same offsets, to rounding. Before the
+    /// rows were centred, the audit of issue 13 measured the held-out median of the real
+    /// excerpt at 3.51 rad/s with such a table against 3.04 with zeros.
+    #[test]
+    fn a_common_offset_in_a_timing_table_changes_nothing() {
+        let c = crate::clocks::tests::clocked_record(3, 400);
+        let a = crate::sim::with_true_instrument(&c.truth);
+        let clocks = c.truth.clocks.clone().unwrap();
+        let t: Vec<f64> = c.index.iter().map(|n| n * 0.016).collect();
+        let rows: Vec<Vec<f64>> =
+            c.p.iter()
+                .map(|p| {
+                    p.iter()
+                        .enumerate()
+                        .map(|(j, v)| v * c.model.scale[j] + c.model.bias[j])
+                        .collect()
+                })
+                .collect();
+        let table: Vec<Vec<f64>> = c
+            .index
+            .iter()
+            .map(|&n| crate::timing::offsets_at(&clocks, |u, _| clocks[u].phase, n))
+            .collect();
+        let shifted: Vec<Vec<f64>> = table
+            .iter()
+            .map(|r| r.iter().map(|v| v + 5e-4).collect())
+            .collect();
+        let run = |table: Vec<Vec<f64>>| {
+            reconstruct_record(
+                &a,
+                &t,
+                &rows,
+                &Timing::Table(t.clone(), table),
+                &RecordOptions::default(),
+            )
+            .unwrap()
+        };
+        let (plain, common) = (run(table), run(shifted));
+        // Centring `o + c` rounds differently from centring `o` (offsets of ~1e-3 s, so 1e-19 s
+        // apart), which the solves pass on at their own conditioning: 1e-9 of the motion's
+        // scale is far above that and far below the 0.5-ms shift's effect (|Ω̇| · 5e-4 s, tens
+        // of mrad/s on this motion).
+        for (x, y) in plain.motion.iter().zip(&common.motion) {
+            let d = (x.ang_rate - y.ang_rate).norm();
+            assert!(d <= 1e-9 * x.ang_rate.norm().max(1.0), "{d:e}");
+        }
+        for (x, y) in plain.offsets.iter().zip(&common.offsets) {
+            for (u, v) in x.iter().zip(y) {
+                assert!((u - v).abs() < 1e-15, "{u} {v}");
+            }
+        }
+    }
+
     /// The clocks' Monte Carlo in CI (`cargo xtask mc-array --clocks 200` is the full one,
     /// docs/real-data.md): the fixed draws 1–4 of `sim::clock_draw` (3000 samples, the
     /// calibrate-array route with default options, the `sim::violent` motion), every one of

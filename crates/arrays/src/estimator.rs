@@ -63,7 +63,10 @@ pub enum Timing {
     None,
     /// Clocks per unit; phases tracked on the record.
     Clocks(Vec<ClockModel>),
-    /// A table: times and one offset per unit (s) per row, interpolated linearly.
+    /// A table: times and one offset per unit (s) per row, interpolated linearly. The offsets
+    /// are taken relative to the units' mean instant, as the clocks' are: each interpolated
+    /// row's mean over the units is removed ([`centred`]), so `Ω` belongs to the time stamp
+    /// (a common offset would move every unit, and so the estimate, off its stamp).
     Table(Vec<f64>, Vec<Vec<f64>>),
 }
 
@@ -517,6 +520,17 @@ fn restart_inconsistent(
     replaced
 }
 
+/// `offsets` less their mean: relative to the units' mean instant.
+pub fn centred(mut offsets: Vec<f64>) -> Vec<f64> {
+    if !offsets.is_empty() {
+        let mean = offsets.iter().sum::<f64>() / offsets.len() as f64;
+        for v in &mut offsets {
+            *v -= mean;
+        }
+    }
+    offsets
+}
+
 fn interpolate_table(times: &[f64], rows: &[Vec<f64>], t: f64) -> Vec<f64> {
     if t <= times[0] {
         return rows[0].clone();
@@ -672,7 +686,7 @@ pub(crate) fn reconstruct_from(
             }
             vec![(
                 t.iter()
-                    .map(|&x| interpolate_table(times, table, x))
+                    .map(|&x| centred(interpolate_table(times, table, x)))
                     .collect(),
                 None,
                 None,

@@ -145,6 +145,20 @@ pub(crate) fn read_timing(
             path.display()
         )));
     }
+    // The offsets are relative to the units' mean instant (`Timing::Table`): say so where
+    // the table's rows do not average to zero.
+    let common = rows
+        .iter()
+        .map(|r| (r.iter().sum::<f64>() / r.len().max(1) as f64).abs())
+        .fold(0.0, f64::max);
+    if common > 0.0 {
+        eprintln!(
+            "{}: the offsets are taken relative to the units' mean instant, so that Ω belongs to \
+             the time stamp: each row's mean over the units (up to {:.4} ms) is removed",
+            path.display(),
+            common * 1e3
+        );
+    }
     Ok((t, rows))
 }
 

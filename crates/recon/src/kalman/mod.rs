@@ -43,7 +43,11 @@
 //!   `−Ω` smoothed over the first [`BATCH_SAMPLES`] (`acquire::batch_start`), the best
 //!   four and the mirror `−Ω` of each. More than one pair is ranked on the short window; the
 //!   sign is decided on the coarse grid there, and both signs go on to the refinement when the
-//!   margin is below 25. The decision and its log-likelihood margin are reported. N ≤ 6 is
+//!   margin is below 25. Where the two runs of the pair reach one state within the short window
+//!   (the mirror's track pulled or re-acquired onto the other's), the margin counts only the
+//!   samples up to that join (`joined_margin`): after it both explain the samples alike, and
+//!   their difference is which of them happened to lose the track somewhere at that ratio.
+//!   The decision and its log-likelihood margin are reported. N ≤ 6 is
 //!   refused without an initial rate (only `Ω̇` is measured: Ω by integration alone). With
 //!   `jerk`, the noise and the start all given, no sample is held back.
 //! - **Robustness**: an innovation gate (`c_k/λ > m + 10√(2m) + 20` rejects the sample: the
