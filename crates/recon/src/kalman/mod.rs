@@ -820,11 +820,13 @@ fn score_kept(
 }
 
 /// One sample of a traced tuning run ([`score_traced`]): the state after the sample, the
-/// trace of its covariance, and the run's `−2 log L` terms up to and with the sample.
+/// `Ω` block of its covariance and the variances of its scaled `Ω̇`, and the run's `−2 log L`
+/// terms up to and with the sample.
 #[derive(Clone, Copy, Debug)]
 struct TracePoint {
     x: Vec6,
-    spread: f64,
+    p_rate: Mat3,
+    var_accel: Vec3,
     cost: f64,
     logdet: f64,
 }
@@ -850,9 +852,11 @@ fn score_traced(
             steps.push(make_step(&r, s.t, s.red.d, flag, cost));
         }
         if trace {
+            let p = &r.core.p;
             points.push(TracePoint {
                 x: r.core.x,
-                spread: r.core.p.trace(),
+                p_rate: p.fixed_view::<3, 3>(0, 0).into_owned(),
+                var_accel: Vec3::new(p[(3, 3)], p[(4, 4)], p[(5, 5)]),
                 cost: r.core.ll_cost,
                 logdet: r.core.ll_logdet,
             });
@@ -868,8 +872,12 @@ fn score_traced(
 }
 
 /// Two runs of a start pair have joined at a sample when their states differ by at most this
-/// many times the root of the summed traces of their covariances.
-const JOIN_SPREAD: f64 = 3.0;
+/// many standard deviations of the two covariances summed: in `Ω` by the Mahalanobis distance
+/// (three degrees of freedom: 4² is beyond the 99.8 % point of χ²₃, 14.8), in each component of
+/// `Ω̇` alone. (A bound on the whole state's distance by the trace of the covariance joined the
+/// mirror pair at the first sample, where `Ω̇` is known to tenths of its size and `Ω` to
+/// thousandths.)
+const JOIN_SPREAD: f64 = 4.0;
 /// ... and stay joined for this many samples after it (or to the end of the window).
 const JOIN_SAMPLES: usize = 5;
 
@@ -879,15 +887,28 @@ const JOIN_SAMPLES: usize = 5;
 /// likelihoods there is how the two runs happened to lose and regain the track (a run that
 /// loses it for a stretch at some `q` far from the start loses hundreds in `log L`), not
 /// evidence about the start. Returns the margin of `a` over `b` (half the difference of
-/// `−2 log L` at the noise variance `lambda`) over the samples up to and with the join, and
+/// `−2 log L` at the noise variance `lambda`, which also scales the runs' covariances, kept
+/// per unit variance) over the samples up to and with the join, and
 /// their count; `None` when the runs do not join in the window (their whole margin stands).
 fn joined_margin(a: &[TracePoint], b: &[TracePoint], lambda: f64) -> Option<(f64, usize)> {
     let n = a.len().min(b.len());
     let joined = |k: usize| {
         let (pa, pb) = (&a[k], &b[k]);
-        let d = (pa.x - pb.x).norm_squared();
-        let floor = 1e-9 * (pa.x.norm() + pb.x.norm());
-        d <= JOIN_SPREAD * JOIN_SPREAD * (pa.spread + pb.spread) + floor * floor
+        let d = pa.x - pb.x;
+        // Rounding of states that are one: 1e-9 of their size on every variance.
+        let floor = (1e-9 * (pa.x.norm() + pb.x.norm())).powi(2);
+        let dw = Vec3::new(d[0], d[1], d[2]);
+        // The runs' covariances are per unit noise variance.
+        let s = (pa.p_rate + pb.p_rate) * lambda + Mat3::identity() * floor;
+        let rate = s
+            .cholesky()
+            .is_some_and(|c| dw.dot(&c.solve(&dw)) <= JOIN_SPREAD * JOIN_SPREAD);
+        rate && (0..3).all(|i| {
+            d[i + 3] * d[i + 3]
+                <= JOIN_SPREAD
+                    * JOIN_SPREAD
+                    * ((pa.var_accel[i] + pb.var_accel[i]) * lambda + floor)
+        })
     };
     let mut run = 0;
     for k in 0..n {
@@ -2831,7 +2852,8 @@ mod tests {
     fn the_sign_evidence_stops_where_the_runs_join() {
         let pt = |x: f64, cost: f64| TracePoint {
             x: Vec6::new(x, 0.5, 0.0, 0.0, 0.0, 0.0),
-            spread: 1e-4,
+            p_rate: Mat3::identity() * 1e-6,
+            var_accel: Vec3::repeat(1e-6),
             cost,
             logdet: 0.0,
         };
@@ -2871,6 +2893,17 @@ mod tests {
         let mut nan = joins.clone();
         nan[3].cost = f64::NAN;
         assert!(joined_margin(&a, &nan, 2.0).is_none());
+        // A mirror (`Ω` reversed, `Ω̇` alike) is no join however loosely `Ω̇` is known: the
+        // test is on `Ω`'s own covariance (a bound by the whole covariance's trace joined the
+        // pair at the first sample of a 12-sensor record and sent every such record to the
+        // refinement of both signs).
+        let loose = |x: f64| TracePoint {
+            var_accel: Vec3::repeat(1e6),
+            ..pt(x, 0.0)
+        };
+        let (l, m): (Vec<TracePoint>, Vec<TracePoint>) =
+            (0..n).map(|_| (loose(1.0), loose(-1.0))).unzip();
+        assert!(joined_margin(&l, &m, 2.0).is_none());
     }
 
     /// The tuning's scores computed together (split over two threads on a machine with two
