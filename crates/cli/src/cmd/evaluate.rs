@@ -145,21 +145,26 @@ pub(crate) fn read_timing(
             path.display()
         )));
     }
-    // The offsets are relative to the units' mean instant (`Timing::Table`): say so where
-    // the table's rows do not average to zero.
+    Ok((t, rows))
+}
+
+/// How the offsets of a timing table's `rows` are taken, for the line that names the timing
+/// model: relative to the units' mean instant (`Timing::Table`), so that Ω belongs to the time
+/// stamp, and how far the rows' means were from zero when they were not.
+pub(crate) fn timing_table_note(rows: &[Vec<f64>]) -> String {
     let common = rows
         .iter()
         .map(|r| (r.iter().sum::<f64>() / r.len().max(1) as f64).abs())
         .fold(0.0, f64::max);
     if common > 0.0 {
-        eprintln!(
-            "{}: the offsets are taken relative to the units' mean instant, so that Ω belongs to \
-             the time stamp: each row's mean over the units (up to {:.4} ms) is removed",
-            path.display(),
-            common * 1e3
-        );
+        format!(
+            " (offsets relative to the units' mean instant, so that Ω belongs to the time \
+             stamp: each row's mean over the units, up to {} ms, removed)",
+            formats::fmt_f64(common * 1e3)
+        )
+    } else {
+        String::new()
     }
-    Ok((t, rows))
 }
 
 /// The error of a reconstruction or calibration, naming the file at fault: the layout when
@@ -449,7 +454,8 @@ pub fn run(args: &Args) -> CliResult {
         (Some(path), _) => {
             let (t, rows) = read_timing(path, &units)?;
             check_timing(path, &t, &rows, &units, &args.data, &data.t)?;
-            (Timing::Table(t, rows), "timing table".to_string())
+            let note = timing_table_note(&rows);
+            (Timing::Table(t, rows), format!("timing table{note}"))
         }
         (None, false) if layout.has_clocks() => {
             check_clocks(&args.layout, &layout, &args.data, &data.t)?;

@@ -259,9 +259,10 @@ fn timing_route(
         Some(path) => {
             let units: Vec<String> = layout.units().into_iter().map(|(u, _)| u).collect();
             let (t, rows) = crate::cmd::evaluate::read_timing(path, &units)?;
+            let note = crate::cmd::evaluate::timing_table_note(&rows);
             (
                 Timing::Table(t, rows),
-                format!("the offsets of {}", path.display()),
+                format!("the offsets of {}{note}", path.display()),
                 Some((path.clone(), units)),
             )
         }
