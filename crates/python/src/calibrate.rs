@@ -174,6 +174,7 @@ pub fn calibrate<'py>(
             layout: calibrated,
             noise: None,
             source: None,
+            clocks: false,
         },
         list,
     ))

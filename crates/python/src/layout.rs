@@ -38,6 +38,10 @@ pub struct PyLayout {
     pub noise: Option<Vec<f64>>,
     /// The file it was read from, named in error messages as the CLI names it.
     pub source: Option<String>,
+    /// Whether the file carries the units' sampling clocks (`clock_period`, `clock_beat`,
+    /// `clock_phase`, written by `gyrofree calibrate-array`), which `gyrofree reconstruct`
+    /// tracks and [`crate::reconstruct::reconstruct`] does not.
+    pub clocks: bool,
 }
 
 impl PyLayout {
@@ -128,6 +132,7 @@ impl PyLayout {
             layout,
             noise,
             source: None,
+            clocks: false,
         })
     }
 
@@ -136,10 +141,14 @@ impl PyLayout {
     #[staticmethod]
     fn from_csv(path: PathBuf) -> PyResult<Self> {
         let table = guard(|| Ok(formats::read_layout(&path)?))?;
+        let clocks = table.clock_period.is_some()
+            || table.clock_beat.is_some()
+            || table.clock_phase.is_some();
         Ok(Self {
             layout: table.layout,
             noise: table.noise,
             source: Some(path.display().to_string()),
+            clocks,
         })
     }
 

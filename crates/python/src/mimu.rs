@@ -55,5 +55,6 @@ pub fn mimu_layout(positions_csv: PathBuf) -> PyResult<PyLayout> {
         layout,
         noise: None,
         source: Some(positions_csv.display().to_string()),
+        clocks: false,
     })
 }

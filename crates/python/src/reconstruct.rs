@@ -95,6 +95,11 @@ fn classify(message: String, e: &ReconError) -> Failure {
 ///               solver's documented rule chooses (the sign of Ω is then a convention).
 /// noise_sigma:  white-noise 1-σ of every sensor, m/s² (overrides the layout's noise column);
 ///               with a noise level the result has the column crb_rate.
+/// ignore_clocks: a layout read from a file with the units' sampling clocks (written by
+///               `gyrofree calibrate-array`) is refused unless this is True: `gyrofree
+///               reconstruct` tracks the units' sampling offsets on such a layout and this
+///               function does not, so it would differ from the CLI without a word. With True
+///               the clocks are ignored, as `gyrofree reconstruct --no-clocks` does.
 ///
 /// Returns a dict of NumPy arrays: t (n,), accel (n, 3) σ_L in m/s², ang_accel (n, 3) Ω̇ in
 /// rad/s², ang_rate (n, 3) Ω in rad/s, and the diagnostic columns `gyrofree reconstruct`
@@ -103,7 +108,7 @@ fn classify(message: String, e: &ReconError) -> Failure {
 /// runs and Ctrl-C interrupts it (KeyboardInterrupt). What the estimator decided (its report)
 /// is logged to the logger "gyrofree" at INFO level.
 #[pyfunction]
-#[pyo3(signature = (layout, data, t=None, dt=None, solver=None, initial_rate=None, noise_sigma=None))]
+#[pyo3(signature = (layout, data, t=None, dt=None, solver=None, initial_rate=None, noise_sigma=None, ignore_clocks=false))]
 #[allow(clippy::too_many_arguments)]
 pub fn reconstruct<'py>(
     py: Python<'py>,
@@ -114,7 +119,17 @@ pub fn reconstruct<'py>(
     solver: Option<String>,
     initial_rate: Option<&Bound<'py, PyAny>>,
     noise_sigma: Option<f64>,
+    ignore_clocks: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
+    if layout.clocks && !ignore_clocks {
+        return Err(Failure::bad(format!(
+            "{} carries the units' sampling clocks, which `gyrofree reconstruct` tracks and this \
+             function does not: run the CLI for the timing-aware reconstruction, or pass \
+             ignore_clocks=True for the one without them (gyrofree reconstruct --no-clocks)",
+            layout.label()
+        ))
+        .into());
+    }
     let n_sensors = layout.layout.len();
     let data = f64_array(data, "data")?;
     check_2d(&data, "data", None, n_sensors)?;

@@ -225,3 +225,44 @@ def test_ctrl_c_interrupts_a_long_reconstruct():
     elapsed = time.perf_counter() - start
     # 3 M samples take far longer than this; the interrupt is seen within one chunk.
     assert elapsed < 5.0
+
+
+def test_a_layout_with_clocks_is_refused_unless_they_are_ignored(tmp_path, cli):
+    """A layout with the units' sampling clocks (as calibrate-array writes it): the CLI tracks
+    the units' offsets there, this function does not, so it refuses the layout rather than
+    differ from the CLI without a word; with ignore_clocks=True it is `reconstruct
+    --no-clocks`, bit for bit. The in-repo excerpt of the real recording, with clocks added."""
+    from conftest import REPO
+
+    excerpt = REPO / "crates" / "arrays" / "tests" / "data" / "exp_1_excerpt.bin"
+    r = cli("import", "mimu4444bt", excerpt, "--out", tmp_path / "imp")
+    assert r.returncode == 0, r.stderr
+    lines = (tmp_path / "imp" / "layout.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    unit = header.index("unit")
+    units = sorted({l.split(",")[unit] for l in lines[1:]})
+    rows = [lines[0] + ",clock_period,clock_beat,clock_phase"]
+    for l in lines[1:]:
+        u = units.index(l.split(",")[unit])
+        rows.append(l + f",0.001,{0.01 * (u - 3.5)},{0.1 * u}")
+    clocked = tmp_path / "clocked.csv"
+    clocked.write_text("\n".join(rows) + "\n")
+    lay = gyrofree.Layout.from_csv(clocked)
+    t, data = data_of(lay, tmp_path / "imp" / "data.csv")
+    with pytest.raises(ValueError, match="sampling clocks.*ignore_clocks=True"):
+        gyrofree.reconstruct(lay, data, t=t)
+    got = gyrofree.reconstruct(lay, data, t=t, ignore_clocks=True)
+    out = tmp_path / "m.csv"
+    r = cli("reconstruct", "--layout", clocked, "--data", tmp_path / "imp" / "data.csv",
+            "--no-clocks", "-o", out, "--quiet")
+    assert r.returncode == 0, r.stderr
+    ref = motion_of(read_csv(out))
+    np.testing.assert_array_equal(got["ang_rate"], ref["ang_rate"])
+    np.testing.assert_array_equal(got["ang_accel"], ref["ang_accel"])
+    # The CLI without --no-clocks is the timing-aware reconstruction: another result.
+    r = cli("reconstruct", "--layout", clocked, "--data", tmp_path / "imp" / "data.csv",
+            "-o", tmp_path / "timed.csv", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert "timing-aware" in r.stderr
+    timed = motion_of(read_csv(tmp_path / "timed.csv"))
+    assert not np.array_equal(timed["ang_rate"], ref["ang_rate"])

@@ -11,7 +11,8 @@ Units are SI: m, s, m/s^2, rad/s, rad/s^2; vectors are in the body frame of the 
 
 - Layout(positions, directions, names=None, bias=None, scale=None, noise=None),
   Layout.from_csv(path), layout.to_csv(path), layout.info(rate=None, noise_sigma=None)
-- reconstruct(layout, data, t=None, dt=None, solver=None, initial_rate=None, noise_sigma=None)
+- reconstruct(layout, data, t=None, dt=None, solver=None, initial_rate=None, noise_sigma=None,
+  ignore_clocks=False)
 - simulate(layout, profile_or_motion, noise=0.0, seed=0, ...)
 - calibrate(layout, motion, data, bias=False, scale=False, method="gn")
 - solver_names(), default_solver(layout)

@@ -86,8 +86,13 @@ def reconstruct(
     solver: Optional[str] = None,
     initial_rate: Optional[ArrayLike] = None,
     noise_sigma: Optional[float] = None,
+    ignore_clocks: bool = False,
 ) -> Dict[str, F64]:
     """σ_L, Ω̇ and Ω at every sample of data (n, N) m/s², with times t (n,) s or interval dt s.
+
+    A layout read from a file with the units' sampling clocks (calibrate-array's output) is
+    refused (ValueError) unless ignore_clocks=True: the CLI tracks the units' sampling offsets
+    there and this function does not; with True it equals `gyrofree reconstruct --no-clocks`.
 
     Returns t (n,), accel (n, 3) m/s², ang_accel (n, 3) rad/s², ang_rate (n, 3) rad/s and the
     CLI's diagnostic columns for the solver (branches, separation rad/s, crb_rate rad/s with a
