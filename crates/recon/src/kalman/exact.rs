@@ -78,12 +78,17 @@ pub(crate) const NOISE_FREE_RATIO: f64 = 1e-6;
 /// Gauss–Newton from `x0`, `Ω̇` set to its least-squares value at each trial `Ω`, each step
 /// accepted only when it lowers the residual), with that residual. Returns `x0` and its residual when no step lowers it.
 pub(crate) fn nearest_fit(sc: &Scaled, z: &[f64], x0: &Vec6) -> (Vec6, f64) {
+    fit_steps(sc, z, x0, FIT_ITERATIONS)
+}
+
+/// [`nearest_fit`] stopped after at most `iterations` trial steps.
+fn fit_steps(sc: &Scaled, z: &[f64], x0: &Vec6, iterations: usize) -> (Vec6, f64) {
     let (mut jtj, mut jtr) = (Mat6::zeros(), Vec6::zeros());
     let (mut jtj1, mut jtr1) = (Mat6::zeros(), Vec6::zeros());
     let mut x = *x0;
     let mut rr = sc.linearise(z, &x, &mut jtj, &mut jtr);
     let mut mu = 1e-12;
-    for _ in 0..FIT_ITERATIONS {
+    for _ in 0..iterations {
         let dmax = (0..6).map(|i| jtj[(i, i)]).fold(0.0, f64::max);
         // Also a NaN `dmax` (a non-finite state) stops here.
         if dmax.is_nan() || dmax <= 0.0 || rr == 0.0 {
@@ -123,6 +128,13 @@ pub(crate) fn nearest_fit(sc: &Scaled, z: &[f64], x0: &Vec6) -> (Vec6, f64) {
                 break;
             }
         } else {
+            // A step at the rounding level of `x` that does not lower the residual: `x` is the
+            // minimum to rounding, and more damping only shortens the step (without this stop
+            // a converged fit took 23 more linearisations, raising `mu` to 1e8: 41 % of the
+            // instructions of the default on an exact 100 000-sample record).
+            if step.norm() <= 1e-12 * x.norm().max(1.0) {
+                break;
+            }
             mu *= 10.0;
             if mu > 1e8 {
                 break;
@@ -459,6 +471,16 @@ pub(crate) fn nearer_the_neighbour(
     let mut start = *xs;
     for i in 0..3 {
         start[i] = nb[i] - u * 0.5 * (nb[i + 3] + xs[i + 3]);
+    }
+    // Where the first step from the trapezoid's rate lands ten times nearer `xs` than it
+    // starts, Gauss–Newton is converging onto the fit in place, and the search would end
+    // there: no other fit to weigh (on finely sampled records every sample; the search to
+    // the end had cost a fifth of the default's instructions on an exact 100 000-sample
+    // record).
+    let d0 = (start - xs).norm();
+    let (x1, _) = fit_steps(sc, z, &start, 1);
+    if (x1 - xs).norm() <= 0.1 * d0 {
+        return *xs;
     }
     let (xa, ra) = nearest_fit(sc, z, &start);
     let g = gate(z.len()) * lambda_fit;
