@@ -78,17 +78,12 @@ pub(crate) const NOISE_FREE_RATIO: f64 = 1e-6;
 /// Gauss–Newton from `x0`, `Ω̇` set to its least-squares value at each trial `Ω`, each step
 /// accepted only when it lowers the residual), with that residual. Returns `x0` and its residual when no step lowers it.
 pub(crate) fn nearest_fit(sc: &Scaled, z: &[f64], x0: &Vec6) -> (Vec6, f64) {
-    fit_steps(sc, z, x0, FIT_ITERATIONS)
-}
-
-/// [`nearest_fit`] stopped after at most `iterations` trial steps.
-fn fit_steps(sc: &Scaled, z: &[f64], x0: &Vec6, iterations: usize) -> (Vec6, f64) {
     let (mut jtj, mut jtr) = (Mat6::zeros(), Vec6::zeros());
     let (mut jtj1, mut jtr1) = (Mat6::zeros(), Vec6::zeros());
     let mut x = *x0;
     let mut rr = sc.linearise(z, &x, &mut jtj, &mut jtr);
     let mut mu = 1e-12;
-    for _ in 0..iterations {
+    for _ in 0..FIT_ITERATIONS {
         let dmax = (0..6).map(|i| jtj[(i, i)]).fold(0.0, f64::max);
         // Also a NaN `dmax` (a non-finite state) stops here.
         if dmax.is_nan() || dmax <= 0.0 || rr == 0.0 {
@@ -142,6 +137,27 @@ fn fit_steps(sc: &Scaled, z: &[f64], x0: &Vec6, iterations: usize) -> (Vec6, f64
         }
     }
     (x, rr)
+}
+
+/// The first trial step of [`nearest_fit`] from `x0` (its `Ω̇` re-solved), whether or not it
+/// lowers the residual; `None` where the normal matrix does not factor.
+fn first_step(sc: &Scaled, z: &[f64], x0: &Vec6) -> Option<Vec6> {
+    let (mut jtj, mut jtr) = (Mat6::zeros(), Vec6::zeros());
+    sc.linearise(z, x0, &mut jtj, &mut jtr);
+    let dmax = (0..6).map(|i| jtj[(i, i)]).fold(0.0, f64::max);
+    if dmax.is_nan() || dmax <= 0.0 {
+        return None;
+    }
+    let mut a = jtj;
+    for i in 0..6 {
+        a[(i, i)] += 1e-12 * jtj[(i, i)].max(1e-12 * dmax);
+    }
+    let mut next = x0 + Chol6::new(&a)?.solve(&jtr);
+    let w_next = Vec3::new(next[0], next[1], next[2]);
+    if let Some(b) = sc.best_rate_change(z, &w_next) {
+        next.fixed_rows_mut::<3>(3).copy_from(&b);
+    }
+    Some(next)
 }
 
 /// [`nearest_fit`] from `x`, its rate mirrored where the mirror `−Ω*` (which fits as well:
@@ -478,8 +494,7 @@ pub(crate) fn nearer_the_neighbour(
     // the end had cost a fifth of the default's instructions on an exact 100 000-sample
     // record).
     let d0 = (start - xs).norm();
-    let (x1, _) = fit_steps(sc, z, &start, 1);
-    if (x1 - xs).norm() <= 0.1 * d0 {
+    if first_step(sc, z, &start).is_some_and(|x1| (x1 - xs).norm() <= 0.1 * d0) {
         return *xs;
     }
     let (xa, ra) = nearest_fit(sc, z, &start);
