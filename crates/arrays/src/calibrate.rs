@@ -1123,15 +1123,21 @@ mod tests {
         assert!((mean_z2 - 1.12).abs() < 0.03, "{mean_z2}");
     }
 
-    /// `Tracker::Auto` is the better of the two routes, bit for bit, and on a simulated array
-    /// with its true clocks (the model's own data) the better is the differenced rates, at the
-    /// cost of the true offsets (independent route: a `Timing::Table` of the offsets the
-    /// simulation used) to 25 %; the window patterns, from the same true clocks, stand far
-    /// above it (measured: 347 against 9.0 on seed 1 of `sim::clock_draw`, whose record this is
-    /// not).
-    #[test]
-    fn the_tracker_is_chosen_by_the_cost_of_the_reconstruction() {
-        let c = crate::clocks::tests::clocked_record(3, 1500);
+    /// A clocked record of `clocks::tests::clocked_record` as `reconstruct_record` takes it:
+    /// the record, the true instrument's layout, the true clocks, the host times (16 ms) and
+    /// the raw readings.
+    #[allow(clippy::type_complexity)]
+    fn clocked_inputs(
+        seed: u64,
+        samples: usize,
+    ) -> (
+        crate::clocks::tests::Clocked,
+        ArrayLayout,
+        Vec<ClockModel>,
+        Vec<f64>,
+        Vec<Vec<f64>>,
+    ) {
+        let c = crate::clocks::tests::clocked_record(seed, samples);
         let a = crate::sim::with_true_instrument(&c.truth);
         let clocks = c.truth.clocks.clone().unwrap();
         let t: Vec<f64> = c.index.iter().map(|n| n * 0.016).collect();
@@ -1144,6 +1150,18 @@ mod tests {
                         .collect()
                 })
                 .collect();
+        (c, a, clocks, t, rows)
+    }
+
+    /// `Tracker::Auto` is the better of the two routes, bit for bit, and on a simulated array
+    /// with its true clocks (the model's own data) the better is the differenced rates, at the
+    /// cost of the true offsets (independent route: a `Timing::Table` of the offsets the
+    /// simulation used) to 25 %; the window patterns, from the same true clocks, stand far
+    /// above it (measured: 347 against 9.0 on seed 1 of `sim::clock_draw`, whose record this is
+    /// not).
+    #[test]
+    fn the_tracker_is_chosen_by_the_cost_of_the_reconstruction() {
+        let (c, a, clocks, t, rows) = clocked_inputs(3, 1500);
         let run = |tracker: Tracker| {
             reconstruct_record(
                 &a,
@@ -1200,19 +1218,7 @@ mod tests {
     /// excerpt at 3.51 rad/s with such a table against 3.04 with zeros.
     #[test]
     fn a_common_offset_in_a_timing_table_changes_nothing() {
-        let c = crate::clocks::tests::clocked_record(3, 400);
-        let a = crate::sim::with_true_instrument(&c.truth);
-        let clocks = c.truth.clocks.clone().unwrap();
-        let t: Vec<f64> = c.index.iter().map(|n| n * 0.016).collect();
-        let rows: Vec<Vec<f64>> =
-            c.p.iter()
-                .map(|p| {
-                    p.iter()
-                        .enumerate()
-                        .map(|(j, v)| v * c.model.scale[j] + c.model.bias[j])
-                        .collect()
-                })
-                .collect();
+        let (c, a, clocks, t, rows) = clocked_inputs(3, 400);
         let table: Vec<Vec<f64>> = c
             .index
             .iter()
