@@ -801,22 +801,8 @@ fn score(
     q: f64,
     fixed: Option<f64>,
 ) -> (f64, f64) {
-    let (s, l, _) = score_kept(setup, window, hyp, tau, q, fixed, false);
+    let (s, l, _, _) = score_traced(setup, window, hyp, tau, q, fixed, false, false);
     (s, l)
-}
-
-/// [`score`], and with `keep` the run itself with its steps.
-fn score_kept(
-    setup: &mut Setup,
-    window: &[Sample],
-    hyp: &Hypothesis,
-    tau: f64,
-    q: f64,
-    fixed: Option<f64>,
-    keep: bool,
-) -> (f64, f64, Option<Kept>) {
-    let (s, l, kept, _) = score_traced(setup, window, hyp, tau, q, fixed, keep, false);
-    (s, l, kept)
 }
 
 /// One sample of a traced tuning run ([`score_traced`]): the state after the sample, the
@@ -831,7 +817,8 @@ struct TracePoint {
     logdet: f64,
 }
 
-/// [`score_kept`], and with `trace` the run's [`TracePoint`]s.
+/// [`score`], with `keep` the run itself with its steps, and with `trace` the run's
+/// [`TracePoint`]s.
 #[allow(clippy::too_many_arguments)]
 fn score_traced(
     setup: &mut Setup,
@@ -1230,7 +1217,8 @@ impl Tuning<'_> {
                     return c;
                 }
                 let keep = over.len() == window.len();
-                let (s, l, kept) = score_kept(setup, over, &pair[k], tau, q_of(e), fixed, keep);
+                let (s, l, kept, _) =
+                    score_traced(setup, over, &pair[k], tau, q_of(e), fixed, keep, false);
                 cache.add(k, e, over.len(), s, l, kept);
                 (s, l)
             };
@@ -1602,7 +1590,7 @@ fn start_ambiguity(
 ) -> Option<StartAmbiguity> {
     let rival = aligned(rival, kept);
     let track = |setup: &mut Setup, h: &Hypothesis| -> (f64, Vec<(f64, Vec3)>) {
-        let (s, _, run) = score_kept(setup, window, h, tau, q, fixed, true);
+        let (s, _, run, _) = score_traced(setup, window, h, tau, q, fixed, true, false);
         let x = run.map_or_else(Vec::new, |k| {
             k.steps
                 .iter()
@@ -2926,7 +2914,9 @@ mod tests {
             .flat_map(|k| [-6.0, -2.0, 0.0, 2.0, 5.0].map(|e| (k, e)))
             .collect();
         let together = scores(&mut setup, &jobs, &|setup, k, e| {
-            score_kept(setup, &window, &hyps[k], 0.002, q_of(e), None, false)
+            let (s, l, kept, _) =
+                score_traced(setup, &window, &hyps[k], 0.002, q_of(e), None, false, false);
+            (s, l, kept)
         });
         let one_by_one: Vec<(f64, f64)> = jobs
             .iter()
