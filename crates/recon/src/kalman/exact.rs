@@ -82,35 +82,19 @@ pub(crate) fn nearest_fit(sc: &Scaled, z: &[f64], x0: &Vec6) -> (Vec6, f64) {
     let (mut jtj1, mut jtr1) = (Mat6::zeros(), Vec6::zeros());
     let mut x = *x0;
     let mut rr = sc.linearise(z, &x, &mut jtj, &mut jtr);
-    let mut mu = 1e-12;
+    let mut mu = FIRST_DAMPING;
     for _ in 0..FIT_ITERATIONS {
-        let dmax = (0..6).map(|i| jtj[(i, i)]).fold(0.0, f64::max);
-        // Also a NaN `dmax` (a non-finite state) stops here.
-        if dmax.is_nan() || dmax <= 0.0 || rr == 0.0 {
+        if rr == 0.0 {
             break;
         }
-        let mut a = jtj;
-        for i in 0..6 {
-            // Marquardt's scaling, floored so that the column of a vanishing `∂h/∂Ω` (at rest)
-            // still damps.
-            a[(i, i)] += mu * jtj[(i, i)].max(1e-12 * dmax);
-        }
-        let Some(chol) = Chol6::new(&a) else {
+        // Also a non-finite state stops here.
+        let Some(dmax) = largest_diagonal(&jtj) else {
+            break;
+        };
+        let Some((step, next)) = trial_step(sc, z, &x, &jtj, &jtr, mu, dmax) else {
             mu *= 10.0;
             continue;
         };
-        let step = chol.solve(&jtr);
-        let mut next = x + step;
-        // `Ω̇` enters linearly: at the trial `Ω` it takes its least-squares value (variable
-        // projection; the joint step's `Ω` part is already the projected problem's step). At
-        // rest the joint step alone fails: there `∂h/∂Ω` vanishes, the step halves `Ω` and
-        // keeps the `Ω̇` that absorbed `h(Ω)`'s part along `G`, and where that part is most of
-        // `h(Ω)` the residual rises; Marquardt's damping then crawled (N = 10 at 0.1 s: 1e-5
-        // rad/s to 4e-6 in 60 steps). With `Ω̇` re-solved each step quarters the residual.
-        let w_next = Vec3::new(next[0], next[1], next[2]);
-        if let Some(b) = sc.best_rate_change(z, &w_next) {
-            next.fixed_rows_mut::<3>(3).copy_from(&b);
-        }
         let r1 = sc.linearise(z, &next, &mut jtj1, &mut jtr1);
         if r1 < rr && r1.is_finite() {
             let small = step.norm() <= 1e-15 * next.norm().max(1.0);
@@ -139,25 +123,56 @@ pub(crate) fn nearest_fit(sc: &Scaled, z: &[f64], x0: &Vec6) -> (Vec6, f64) {
     (x, rr)
 }
 
-/// The first trial step of [`nearest_fit`] from `x0` (its `Ω̇` re-solved), whether or not it
-/// lowers the residual; `None` where the normal matrix does not factor.
-fn first_step(sc: &Scaled, z: &[f64], x0: &Vec6) -> Option<Vec6> {
-    let (mut jtj, mut jtr) = (Mat6::zeros(), Vec6::zeros());
-    sc.linearise(z, x0, &mut jtj, &mut jtr);
+/// The damping of [`nearest_fit`]'s first step.
+const FIRST_DAMPING: f64 = 1e-12;
+
+/// The largest diagonal entry of `JᵀJ`; `None` when it is not positive (or NaN: a
+/// non-finite state), where no step can be scaled.
+fn largest_diagonal(jtj: &Mat6) -> Option<f64> {
     let dmax = (0..6).map(|i| jtj[(i, i)]).fold(0.0, f64::max);
-    if dmax.is_nan() || dmax <= 0.0 {
-        return None;
-    }
-    let mut a = jtj;
+    (dmax > 0.0).then_some(dmax)
+}
+
+/// One trial step of [`nearest_fit`] from `x` with `JᵀJ`, `Jᵀr` there at damping `mu`:
+/// `(step, x + step)` with the trial point's `Ω̇` re-solved; `None` where the damped normal
+/// matrix does not factor.
+fn trial_step(
+    sc: &Scaled,
+    z: &[f64],
+    x: &Vec6,
+    jtj: &Mat6,
+    jtr: &Vec6,
+    mu: f64,
+    dmax: f64,
+) -> Option<(Vec6, Vec6)> {
+    let mut a = *jtj;
     for i in 0..6 {
-        a[(i, i)] += 1e-12 * jtj[(i, i)].max(1e-12 * dmax);
+        // Marquardt's scaling, floored so that the column of a vanishing `∂h/∂Ω` (at rest)
+        // still damps.
+        a[(i, i)] += mu * jtj[(i, i)].max(1e-12 * dmax);
     }
-    let mut next = x0 + Chol6::new(&a)?.solve(&jtr);
+    let step = Chol6::new(&a)?.solve(jtr);
+    let mut next = x + step;
+    // `Ω̇` enters linearly: at the trial `Ω` it takes its least-squares value (variable
+    // projection; the joint step's `Ω` part is already the projected problem's step). At
+    // rest the joint step alone fails: there `∂h/∂Ω` vanishes, the step halves `Ω` and
+    // keeps the `Ω̇` that absorbed `h(Ω)`'s part along `G`, and where that part is most of
+    // `h(Ω)` the residual rises; Marquardt's damping then crawled (N = 10 at 0.1 s: 1e-5
+    // rad/s to 4e-6 in 60 steps). With `Ω̇` re-solved each step quarters the residual.
     let w_next = Vec3::new(next[0], next[1], next[2]);
     if let Some(b) = sc.best_rate_change(z, &w_next) {
         next.fixed_rows_mut::<3>(3).copy_from(&b);
     }
-    Some(next)
+    Some((step, next))
+}
+
+/// The first trial step of [`nearest_fit`] from `x0`, whether or not it lowers the residual;
+/// `None` where it cannot be taken.
+fn first_step(sc: &Scaled, z: &[f64], x0: &Vec6) -> Option<Vec6> {
+    let (mut jtj, mut jtr) = (Mat6::zeros(), Vec6::zeros());
+    sc.linearise(z, x0, &mut jtj, &mut jtr);
+    let dmax = largest_diagonal(&jtj)?;
+    trial_step(sc, z, x0, &jtj, &jtr, FIRST_DAMPING, dmax).map(|(_, next)| next)
 }
 
 /// [`nearest_fit`] from `x`, its rate mirrored where the mirror `−Ω*` (which fits as well:
@@ -424,18 +439,37 @@ pub(crate) fn sample_lambda(lambda_fit: f64, median_size: f64, size: f64, m: usi
         .max(f64::MIN_POSITIVE)
 }
 
-/// Whether the state `x` fits its sample `z` within the gate at `lambda_fit` (what [`settle`]
-/// leaves alone).
-pub(crate) fn fits(sc: &Scaled, z: &[f64], x: &Vec6, lambda_fit: f64) -> bool {
-    sc.residual(z, x) <= gate(z.len()) * lambda_fit
+/// What the rule of the module doc makes of a state ([`rule`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Rule {
+    /// The state fits its sample within the gate: left as it is.
+    Fits,
+    /// The sample's own fit replaces the state.
+    Settled(Vec6),
+    /// Neither: the state does not fit, and no fit replaces it.
+    Kept,
 }
 
-/// The rule of the module doc: `Some(x*)` when the sample's own fit replaces `x`.
+/// The rule of the module doc: `Some(x*)` when the sample's own fit replaces `x` (the engine
+/// asks [`rule`], which also says whether `x` fits).
+#[cfg(test)]
 pub(crate) fn settle(sc: &Scaled, z: &[f64], x: &Vec6, lambda_fit: f64) -> Option<Vec6> {
+    match rule(sc, z, x, lambda_fit) {
+        Rule::Settled(xs) => Some(xs),
+        Rule::Fits | Rule::Kept => None,
+    }
+}
+
+/// The rule of the module doc on the state `x` of the sample `z`: whether `x` fits within the
+/// gate at `lambda_fit`, else whether the sample's own fit replaces it.
+pub(crate) fn rule(sc: &Scaled, z: &[f64], x: &Vec6, lambda_fit: f64) -> Rule {
     let g = gate(z.len()) * lambda_fit;
     let r = sc.residual(z, x);
-    if r.is_nan() || r <= g {
-        return None;
+    if r <= g {
+        return Rule::Fits;
+    }
+    if r.is_nan() {
+        return Rule::Kept;
     }
     let (xs, rs) = nearest_fit_or_mirror(sc, z, x);
     let w = Vec3::new(x[0], x[1], x[2]);
@@ -445,12 +479,16 @@ pub(crate) fn settle(sc: &Scaled, z: &[f64], x: &Vec6, lambda_fit: f64) -> Optio
     // zero than `x` (at rest, where the two coincide). A state near zero with a fit far from it
     // is left (its sign is not the sample's to decide).
     let unambiguous = ws.norm() <= 0.5 * w.norm() || (w - ws).norm() <= 0.5 * (w + ws).norm();
-    (rs <= g
+    if rs <= g
         && r - rs > g
         && unambiguous
         && xs.iter().all(|v| v.is_finite())
-        && ws.norm() < super::core::OMEGA_LIMIT)
-        .then_some(xs)
+        && ws.norm() < super::core::OMEGA_LIMIT
+    {
+        Rule::Settled(xs)
+    } else {
+        Rule::Kept
+    }
 }
 
 /// Rule 4's fit `xs` of `z`, or the sample's exact fit nearest the track of its neighbour

@@ -2047,12 +2047,15 @@ impl Engine {
                 let size = exact::output_size(z, d);
                 let lf = exact::sample_lambda(lf, self.fit_size, size, m);
                 let sc = &run.core.sc;
-                let fit = exact::settle(sc, z, x, lf);
                 // The fit in place, or the estimate itself where it fits its sample already
                 // (at the top of the tuning's grid the filter's updates reach exact fits, not
                 // always the motion's), checked against the neighbour's track; not where
                 // fits lie on lines (a rate line), which the trapezoid does not decide.
-                let base = fit.or_else(|| exact::fits(sc, z, x, lf).then_some(*x));
+                let (fit, base) = match exact::rule(sc, z, x, lf) {
+                    exact::Rule::Settled(xs) => (Some(xs), Some(xs)),
+                    exact::Rule::Fits => (None, Some(*x)),
+                    exact::Rule::Kept => (None, None),
+                };
                 match (base, neighbour.filter(|_| self.rate_line.is_none())) {
                     (Some(b), Some(nb)) => {
                         let nb_x = join(&nb.1, &(nb.2 * tau));
