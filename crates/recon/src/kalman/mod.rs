@@ -2180,7 +2180,7 @@ pub struct Filter {
     /// The projected outputs of `steps`, one after another.
     zs: Vec<f64>,
     /// The last output made.
-    last: std::cell::Cell<Option<Neighbour>>,
+    last: Option<Neighbour>,
 }
 
 impl Filter {
@@ -2190,7 +2190,7 @@ impl Filter {
             engine: Engine::new("filter", layout, opts, TUNING_SAMPLES_FILTER)?,
             steps: Vec::new(),
             zs: Vec::new(),
-            last: std::cell::Cell::new(None),
+            last: None,
         })
     }
 }
@@ -2225,16 +2225,14 @@ impl Filter {
     }
 
     /// The outputs of `steps` (projected outputs `zs`, one after another) onto `out`.
-    fn emit(&self, steps: &[Step], zs: &[f64], out: &mut Vec<Output>) {
+    fn emit(&mut self, steps: &[Step], zs: &[f64], out: &mut Vec<Output>) {
         // m = N − 3 ≥ 3: `Setup::new` refuses fewer than 6 sensors.
         let m = self.engine.setup.model.equations();
         for (s, z) in steps.iter().zip(zs.chunks_exact(m)) {
-            let nb = self.last.get();
             let o = self
                 .engine
-                .output(s.t, &s.x, &s.p, &s.d, z, s.flag, s.nis, nb.as_ref());
-            self.last
-                .set(Some((o.t, o.motion.ang_rate, o.motion.ang_accel)));
+                .output(s.t, &s.x, &s.p, &s.d, z, s.flag, s.nis, self.last.as_ref());
+            self.last = Some((o.t, o.motion.ang_rate, o.motion.ang_accel));
             out.push(o);
         }
     }
@@ -2591,9 +2589,6 @@ impl<'a> Gains<'a> {
     }
 }
 
-/// The smoothed output of the forward record `r` given `next`, the forward step and smoothed
-/// state of the sample after it (`None` at the end of the record), which it then replaces by
-/// its own.
 /// What the backward pass carries from a record to the one before it: the forward record
 /// after it with its smoothed state and covariance, and its output.
 #[derive(Default)]
@@ -2602,6 +2597,8 @@ struct Backward {
     last: Option<Neighbour>,
 }
 
+/// The smoothed output of the forward record `r` given `back` (of the sample after it: `None`
+/// at the end of the record), which it then replaces by its own.
 fn smooth_record(
     engine: &Engine,
     tau: f64,
