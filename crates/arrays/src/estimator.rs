@@ -65,7 +65,7 @@ pub enum Timing {
     Clocks(Vec<ClockModel>),
     /// A table: times and one offset per unit (s) per row, interpolated linearly. The offsets
     /// are taken relative to the units' mean instant, as the clocks' are: each interpolated
-    /// row's mean over the units is removed ([`centred`]), so `Ω` belongs to the time stamp
+    /// row's mean over the units is removed (`timing::common_offset`), so `Ω` belongs to the time stamp
     /// (a common offset would move every unit, and so the estimate, off its stamp).
     Table(Vec<f64>, Vec<Vec<f64>>),
 }
@@ -520,13 +520,11 @@ fn restart_inconsistent(
     replaced
 }
 
-/// `offsets` less their mean: relative to the units' mean instant.
-pub fn centred(mut offsets: Vec<f64>) -> Vec<f64> {
-    if !offsets.is_empty() {
-        let mean = offsets.iter().sum::<f64>() / offsets.len() as f64;
-        for v in &mut offsets {
-            *v -= mean;
-        }
+/// `offsets` less their mean (`timing::common_offset`): relative to the units' mean instant.
+fn centred(mut offsets: Vec<f64>) -> Vec<f64> {
+    let mean = crate::timing::common_offset(&offsets);
+    for v in &mut offsets {
+        *v -= mean;
     }
     offsets
 }

@@ -355,8 +355,19 @@ pub fn offsets_at(clocks: &[ClockModel], phase: impl Fn(usize, f64) -> f64, n: f
             c.period * (x - x.floor())
         })
         .collect();
-    let mean = ages.iter().sum::<f64>() / ages.len() as f64;
+    let mean = common_offset(&ages);
     ages.iter().map(|a| mean - a).collect()
+}
+
+/// The common part of a row of per-unit times (s): their mean over the units (0 for none).
+/// Offsets are relative to it ([`offsets_at`], and a timing table's rows, which
+/// `estimator::Timing::Table` centres).
+pub fn common_offset(offsets: &[f64]) -> f64 {
+    if offsets.is_empty() {
+        0.0
+    } else {
+        offsets.iter().sum::<f64>() / offsets.len() as f64
+    }
 }
 
 /// The normalised offset pattern of one window, its weight and its metric (see the module

@@ -154,7 +154,7 @@ pub(crate) fn read_timing(
 pub(crate) fn timing_table_note(rows: &[Vec<f64>]) -> String {
     let common = rows
         .iter()
-        .map(|r| (r.iter().sum::<f64>() / r.len().max(1) as f64).abs())
+        .map(|r| arrays::timing::common_offset(r).abs())
         .fold(0.0, f64::max);
     if common > 0.0 {
         format!(
