@@ -69,6 +69,14 @@ fn paper_record(samples: usize, dt: f64, initial_rate: Vec3) -> Vec<(f64, Motion
     r.t.into_iter().zip(r.motion).collect()
 }
 
+/// The errors of an output's `Ω` and `Ω̇` relative to max(|value|, 1): the measure of "exact"
+/// (1e-6 of it) on noise-free data.
+fn relative_errors(o: &Output, m: &Motion) -> (f64, f64) {
+    let ew = (o.motion.ang_rate - m.ang_rate).norm() / m.ang_rate.norm().max(1.0);
+    let eb = (o.motion.ang_accel - m.ang_accel).norm() / m.ang_accel.norm().max(1.0);
+    (ew, eb)
+}
+
 fn motions(rec: &[(f64, Motion)]) -> Vec<Motion> {
     rec.iter().map(|r| r.1).collect()
 }
@@ -143,8 +151,7 @@ mod paper_motion {
                 None => f64::NEG_INFINITY,
             };
             for (o, (_, m)) in out.iter().zip(&rec).filter(|(o, _)| o.t >= from) {
-                let ew = (o.motion.ang_rate - m.ang_rate).norm() / m.ang_rate.norm().max(1.0);
-                let eb = (o.motion.ang_accel - m.ang_accel).norm() / m.ang_accel.norm().max(1.0);
+                let (ew, eb) = relative_errors(o, m);
                 // A sample with a second exact fit closer than 1e-4 of the rate (N = 9, `Ω`
                 // crossing a direction where two fits meet) decides nothing between the two,
                 // and at these steps neither does the process model (an unknown step of Ω̇
@@ -236,8 +243,7 @@ mod paper_motion {
             );
             for (o, (_, m)) in out.iter().zip(&rec) {
                 // Exact data: 1e-6 of max(|Ω|, 1 rad/s), the promise of the default.
-                let ew = (o.motion.ang_rate - m.ang_rate).norm() / m.ang_rate.norm().max(1.0);
-                let eb = (o.motion.ang_accel - m.ang_accel).norm() / m.ang_accel.norm().max(1.0);
+                let (ew, eb) = relative_errors(o, m);
                 assert!(
                     ew < 1e-6 && eb < 1e-6,
                     "filter {filter} t {}: Ω error {ew:e}, Ω̇ error {eb:e}",
@@ -290,9 +296,7 @@ mod paper_motion {
                     "{report:#?}"
                 );
                 for (o, (_, m)) in out.iter().zip(&rec) {
-                    let ew = (o.motion.ang_rate - m.ang_rate).norm() / m.ang_rate.norm().max(1.0);
-                    let eb =
-                        (o.motion.ang_accel - m.ang_accel).norm() / m.ang_accel.norm().max(1.0);
+                    let (ew, eb) = relative_errors(o, m);
                     assert!(
                         ew < 1e-6 && eb < 1e-6,
                         "seed {seed} filter {filter} given {given} t {}: Ω error {ew:e}, Ω̇ \
